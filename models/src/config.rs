@@ -1,0 +1,297 @@
+//! Model and structure files (TOML). Parsing is pure: the caller reads the
+//! text and resolves file references; every error names the file and field.
+//!
+//! A model file (`configs/models/*.toml`) lists every setting explicitly:
+//!
+//! ```toml
+//! name = "shake-table-poff"
+//! [run]
+//! rate_hz = 5000.0
+//! [ground_motion]
+//! record = "elcentro"   # a known name or a file path (relative to this file)
+//! scale = 0.5
+//! [structure]
+//! file = "../structures/mck-eq-3.41.toml"
+//! [damper]
+//! model = "spencer"
+//! substeps = 2
+//! [damper.parameters]   # Table 4.1
+//! alpha_a = 2740.734
+//! # …
+//! [controller]
+//! kind = "passive"
+//! voltage_V = 0.0
+//! ```
+
+use nalgebra::DMatrix;
+use serde::Deserialize;
+
+use crate::{
+    Error, Result,
+    control::LqgWeights,
+    damper::{DEFAULT_SUBSTEPS, SpencerParams},
+    structure::Structure,
+};
+
+fn parse<T: for<'de> Deserialize<'de>>(text: &str, source: &str) -> Result<T> {
+    toml::from_str(text).map_err(|e| Error::Parse {
+        source_name: source.to_string(),
+        message: e.to_string().trim_end().to_string(),
+    })
+}
+
+/// A whole model file.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelFile {
+    pub name: String,
+    #[serde(default)]
+    pub description: String,
+    pub run: RunSection,
+    pub ground_motion: GroundMotionSection,
+    pub structure: StructureRef,
+    pub damper: DamperSection,
+    pub controller: ControllerSection,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct RunSection {
+    /// Run (integration and logging) rate [Hz]; the seed runs at 5000.
+    pub rate_hz: f64,
+    /// Length of the run [s]; the whole record when absent.
+    pub duration_s: Option<f64>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GroundMotionSection {
+    /// `elcentro`, `kobe`, `morgan-hill`, or a path to an AT2 or two-column file.
+    pub record: String,
+    /// Amplitude factor (the seed: El Centro 0.5, Kobe 0.35, Morgan Hill 1.0).
+    pub scale: Option<f64>,
+    /// Alternative to `scale`: the peak ground acceleration to scale to [g].
+    pub target_pga_g: Option<f64>,
+    /// Acceleration unit of a two-column file (`g`, `m/s^2`, `cm/s^2`).
+    pub units: Option<String>,
+    /// Remove the parabolic displacement drift (default true).
+    #[serde(default = "yes")]
+    pub baseline_correction: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StructureRef {
+    /// Path of a structure file, relative to the model file.
+    pub file: String,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DamperSection {
+    /// `spencer` (Eq. 4.1–4.2) or `none` (bare structure).
+    pub model: String,
+    #[serde(default = "default_substeps")]
+    pub substeps: u32,
+    pub parameters: Option<SpencerParams>,
+}
+
+fn default_substeps() -> u32 {
+    DEFAULT_SUBSTEPS
+}
+
+/// The damper controller, tagged by `kind`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum ControllerSection {
+    /// Constant voltage (passive-off 0 V, passive-on 1.7 V).
+    Passive {
+        #[serde(rename = "voltage_V")]
+        voltage_v: f64,
+    },
+    /// Clipped-optimal (Eq. 4.4) with H2/LQG (Eq. 4.5–4.15).
+    ClippedOptimal {
+        #[serde(rename = "v_max_V")]
+        v_max_v: f64,
+        q_accel: f64,
+        r_force: f64,
+        process_noise: f64,
+        accel_noise: f64,
+        displacement_noise: f64,
+    },
+}
+
+impl ModelFile {
+    pub fn from_toml(text: &str, source: &str) -> Result<Self> {
+        let m: ModelFile = parse(text, source)?;
+        m.validate().map_err(|e| Error::Parse {
+            source_name: source.to_string(),
+            message: e.to_string(),
+        })?;
+        Ok(m)
+    }
+
+    fn validate(&self) -> Result<()> {
+        let r = &self.run;
+        if !(r.rate_hz.is_finite() && r.rate_hz > 0.0) {
+            return Err(Error::invalid("run.rate_hz", format!("must be a positive rate in Hz, got {}", r.rate_hz)));
+        }
+        if let Some(d) = r.duration_s
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(Error::invalid("run.duration_s", format!("must be a positive time in s, got {d}")));
+        }
+        let g = &self.ground_motion;
+        match (g.scale, g.target_pga_g) {
+            (Some(_), Some(_)) => {
+                return Err(Error::invalid("ground_motion", "give either scale or target_pga_g, not both"));
+            }
+            (Some(s), None) if !(s.is_finite() && s >= 0.0) => {
+                return Err(Error::invalid("ground_motion.scale", format!("must be a non-negative factor, got {s}")));
+            }
+            (None, Some(p)) if !(p.is_finite() && p >= 0.0) => {
+                return Err(Error::invalid("ground_motion.target_pga_g", format!("must be a non-negative PGA in g, got {p}")));
+            }
+            _ => {}
+        }
+        if let Some(u) = &g.units {
+            crate::ground_motion::AccelUnit::parse(u, "ground_motion.units")?;
+        }
+        let d = &self.damper;
+        match (d.model.as_str(), &d.parameters) {
+            ("spencer", Some(p)) => p.validate("damper.parameters.")?,
+            ("spencer", None) => {
+                return Err(Error::invalid("damper.parameters", "the spencer model needs its [damper.parameters] table (Table 4.1)"));
+            }
+            ("none", _) => {}
+            (other, _) => {
+                return Err(Error::invalid("damper.model", format!("unknown model {other:?}; expected \"spencer\" or \"none\"")));
+            }
+        }
+        if d.substeps == 0 || d.substeps > 1000 {
+            return Err(Error::invalid("damper.substeps", format!("must be 1..=1000, got {}", d.substeps)));
+        }
+        match &self.controller {
+            ControllerSection::Passive { voltage_v } if !(voltage_v.is_finite() && *voltage_v >= 0.0) => {
+                Err(Error::invalid("controller.voltage_V", format!("must be a non-negative voltage, got {voltage_v}")))
+            }
+            ControllerSection::ClippedOptimal { v_max_v, .. } if !(v_max_v.is_finite() && *v_max_v > 0.0) => {
+                Err(Error::invalid("controller.v_max_V", format!("must be a positive voltage, got {v_max_v}")))
+            }
+            ControllerSection::ClippedOptimal { .. } if d.model == "none" => Err(Error::invalid(
+                "controller.kind",
+                "clipped-optimal needs a damper (damper.model = \"spencer\")",
+            )),
+            _ => Ok(()),
+        }
+    }
+
+    /// The LQG weights of a clipped-optimal controller.
+    pub fn lqg_weights(&self) -> Option<LqgWeights> {
+        match self.controller {
+            ControllerSection::ClippedOptimal {
+                q_accel,
+                r_force,
+                process_noise,
+                accel_noise,
+                displacement_noise,
+                ..
+            } => Some(LqgWeights {
+                q_accel,
+                r_force,
+                process_noise,
+                accel_noise,
+                displacement_noise,
+            }),
+            ControllerSection::Passive { .. } => None,
+        }
+    }
+}
+
+/// A structure file (`configs/structures/*.toml`): M, C, K row by row with
+/// their units, and whether to symmetrize (Eq. 3.41 as printed needs it).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StructureFile {
+    pub name: String,
+    #[serde(default)]
+    pub source: String,
+    #[serde(default)]
+    pub symmetrize: bool,
+    pub mass_unit: String,
+    pub damping_unit: String,
+    pub stiffness_unit: String,
+    pub mass: Vec<Vec<f64>>,
+    pub damping: Vec<Vec<f64>>,
+    pub stiffness: Vec<Vec<f64>>,
+}
+
+fn unit_factor(field: &str, unit: &str, allowed: &[(&str, f64)]) -> Result<f64> {
+    allowed
+        .iter()
+        .find(|(u, _)| *u == unit.trim())
+        .map(|(_, f)| *f)
+        .ok_or_else(|| {
+            let names: Vec<String> = allowed.iter().map(|(u, _)| format!("\"{u}\"")).collect();
+            Error::invalid(field, format!("unknown unit {unit:?}; expected one of {}", names.join(", ")))
+        })
+}
+
+fn matrix(field: &str, rows: &[Vec<f64>], factor: f64) -> Result<DMatrix<f64>> {
+    let n = rows.len();
+    if n == 0 {
+        return Err(Error::invalid(field, "must have at least one row"));
+    }
+    for (i, r) in rows.iter().enumerate() {
+        if r.len() != n {
+            return Err(Error::invalid(
+                format!("{field}[{i}]"),
+                format!("has {} entries; a {n}×{n} matrix needs {n}", r.len()),
+            ));
+        }
+        if let Some(j) = r.iter().position(|v| !v.is_finite()) {
+            return Err(Error::invalid(format!("{field}[{i}][{j}]"), "must be finite"));
+        }
+    }
+    Ok(DMatrix::from_fn(n, n, |i, j| rows[i][j] * factor))
+}
+
+impl StructureFile {
+    pub fn from_toml(text: &str, source: &str) -> Result<Self> {
+        parse(text, source)
+    }
+
+    /// M, C, K in SI units, symmetrized when the file asks, validated.
+    pub fn structure(&self, source: &str) -> Result<Structure> {
+        let wrap = |e: Error| Error::Parse {
+            source_name: source.to_string(),
+            message: e.to_string(),
+        };
+        let build = || -> Result<Structure> {
+            let fm = unit_factor("mass_unit", &self.mass_unit, &[("kg", 1.0), ("t", 1e3)])?;
+            let fc = unit_factor(
+                "damping_unit",
+                &self.damping_unit,
+                &[("N*s/m", 1.0), ("N·s/m", 1.0), ("Ns/m", 1.0), ("kN*s/m", 1e3), ("kN·s/m", 1e3)],
+            )?;
+            let fk = unit_factor(
+                "stiffness_unit",
+                &self.stiffness_unit,
+                &[("N/m", 1.0), ("kN/m", 1e3), ("N/mm", 1e3), ("MN/m", 1e6)],
+            )?;
+            let (m, c, k) = (
+                matrix("mass", &self.mass, fm)?,
+                matrix("damping", &self.damping, fc)?,
+                matrix("stiffness", &self.stiffness, fk)?,
+            );
+            let s = Structure { m, c, k };
+            let s = if self.symmetrize { s.symmetrized() } else { s };
+            Structure::new(s.m, s.c, s.k)
+        };
+        build().map_err(wrap)
+    }
+}

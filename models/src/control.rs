@@ -1,0 +1,257 @@
+//! Semi-active damper control (Ch. 4.3): passive-off / passive-on constant
+//! voltage and the clipped-optimal controller (Eq. 4.4) around an H2/LQG
+//! regulator (Eq. 4.5–4.15).
+
+use nalgebra::{DMatrix, SVector};
+use serde::{Deserialize, Serialize};
+
+use crate::{
+    Error, Result, linalg,
+    state_space::{Discrete, StateSpace},
+    structure::Structure,
+};
+
+/// What the damper controller measures at a step: the three floor absolute
+/// accelerations [m/s²], the damper displacement [m] and the damper force [N].
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Measurement {
+    pub accel: [f64; 3],
+    pub xd: f64,
+    pub fd: f64,
+}
+
+/// A constant-voltage (passive) damper: passive-off at 0 V, passive-on at
+/// 1.7 V for the HIT damper (2.1 V for the Purdue one).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Passive {
+    pub voltage: f64,
+}
+
+/// Weights and noise intensities of the H2/LQG design.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LqgWeights {
+    /// Weight on each floor's absolute acceleration in Eq. 4.7 (seed: 23000).
+    pub q_accel: f64,
+    /// Weight on the control force (seed: R = 1).
+    pub r_force: f64,
+    /// Ground-acceleration process-noise intensity Q_LQE [(m/s²)²·s].
+    pub process_noise: f64,
+    /// Measurement-noise intensity of each accelerometer [(m/s²)²·s].
+    pub accel_noise: f64,
+    /// Measurement-noise intensity of the damper LVDT [m²·s].
+    pub displacement_noise: f64,
+}
+
+impl Default for LqgWeights {
+    /// The seed's regulator weights (Sec. 5.1); the estimator's noise
+    /// intensities follow Dyke et al. (1996): process-to-accelerometer-noise
+    /// ratio 50, and an LVDT noise scaled by the squared ratio of typical
+    /// displacement (5 mm) to acceleration (3 m/s²) magnitudes.
+    fn default() -> Self {
+        Self {
+            q_accel: 23000.0,
+            r_force: 1.0,
+            process_noise: 1.0,
+            accel_noise: 0.02,
+            displacement_noise: 0.02 * (0.005f64 / 3.0).powi(2),
+        }
+    }
+}
+
+/// The continuous LQG design: regulator gain K (f_c = −K x̂, in damper-force
+/// convention) and estimator gain L, with both Riccati residuals.
+#[derive(Debug, Clone)]
+pub struct LqgDesign {
+    pub k: DMatrix<f64>,
+    pub l: DMatrix<f64>,
+    pub regulator_residual: f64,
+    pub estimator_residual: f64,
+    /// The estimator as a continuous system: inputs [a1, a2, a3, xd, fd],
+    /// state x̂, output f_c = −K x̂ (Eq. 4.5–4.6).
+    pub estimator: StateSpace,
+    /// Closed-loop matrices A − B K and A − L C (for stability checks).
+    pub regulator_closed_loop: DMatrix<f64>,
+    pub estimator_closed_loop: DMatrix<f64>,
+}
+
+impl LqgDesign {
+    /// Designs the regulator on the structure model with the damper force as
+    /// the control input (it acts as −f on floor 1), weighting the absolute
+    /// floor accelerations (MATLAB `lqry`), and the Kalman filter with the
+    /// ground acceleration as process noise (`lqew`), measuring the three floor
+    /// accelerations and the damper displacement.
+    pub fn new(structure: &Structure, w: &LqgWeights) -> Result<Self> {
+        for (name, v) in [
+            ("q_accel", w.q_accel),
+            ("r_force", w.r_force),
+            ("process_noise", w.process_noise),
+            ("accel_noise", w.accel_noise),
+            ("displacement_noise", w.displacement_noise),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::invalid(
+                    format!("controller.{name}"),
+                    format!("must be a positive number, got {v}"),
+                ));
+            }
+        }
+        let ss = structure.state_space()?;
+        let n = structure.dofs();
+        let ns = 2 * n;
+        let a = ss.a.clone();
+        // Damper-force input: the structure receives −fd on floor 1.
+        let bu = -ss.b.columns(0, 1).into_owned();
+        let g = ss.b.columns(1, 1).into_owned();
+        let cz = ss.c.rows(2 * n, n).into_owned();
+        let dz = -ss.d.view((2 * n, 0), (n, 1)).into_owned();
+
+        let qy = DMatrix::<f64>::identity(n, n) * w.q_accel;
+        let q = cz.transpose() * &qy * &cz;
+        let r = DMatrix::from_element(1, 1, w.r_force) + dz.transpose() * &qy * &dz;
+        let nn = cz.transpose() * &qy * &dz;
+        let reg = linalg::care(&a, &bu, &q, &r, Some(&nn))?;
+
+        // Measurements y_m = [a1..an, x1].
+        let mut cm = DMatrix::zeros(n + 1, ns);
+        cm.rows_mut(0, n).copy_from(&cz);
+        cm[(n, 0)] = 1.0;
+        let mut dm = DMatrix::zeros(n + 1, 1);
+        dm.rows_mut(0, n).copy_from(&dz);
+        let mut rv = DMatrix::zeros(n + 1, n + 1);
+        for i in 0..n {
+            rv[(i, i)] = w.accel_noise;
+        }
+        rv[(n, n)] = w.displacement_noise;
+        let qn = &g * g.transpose() * w.process_noise;
+        let est = linalg::care(&a.transpose(), &cm.transpose(), &qn, &rv, None)?;
+        let l = est.k.transpose(); // L = P Cᵀ R⁻¹ (Eq. 4.15 with H = 0)
+
+        let ae = &a - &l * &cm;
+        let mut be = DMatrix::zeros(ns, n + 2);
+        be.columns_mut(0, n + 1).copy_from(&l);
+        be.column_mut(n + 1).copy_from(&(&bu - &l * &dm));
+        let estimator = StateSpace::new(ae.clone(), be, -&reg.k, DMatrix::zeros(1, n + 2))?;
+        Ok(Self {
+            regulator_closed_loop: &a - &bu * &reg.k,
+            estimator_closed_loop: ae,
+            k: reg.k,
+            l,
+            regulator_residual: reg.relative_residual,
+            estimator_residual: est.relative_residual,
+            estimator,
+        })
+    }
+}
+
+/// Clipped-optimal control, Eq. 4.4: v = V_max·H((f_c − f_m)·f_m), with f_c
+/// from the discretized LQG estimator/regulator of a 3-story structure.
+#[derive(Debug, Clone)]
+pub struct ClippedOptimal {
+    estimator: Discrete<6, 5, 1>,
+    x_hat: SVector<f64, 6>,
+    /// Maximum command voltage [V].
+    pub v_max: f64,
+    /// The desired force of the last step [N] (for logging).
+    pub last_desired_force: f64,
+}
+
+impl ClippedOptimal {
+    pub fn new(design: &LqgDesign, v_max: f64, dt: f64) -> Result<Self> {
+        if !(v_max.is_finite() && v_max > 0.0) {
+            return Err(Error::invalid(
+                "controller.v_max",
+                format!("must be a positive voltage, got {v_max}"),
+            ));
+        }
+        Ok(Self {
+            estimator: design.estimator.discretize(dt).map_err(|e| match e {
+                Error::Numerical { .. } => Error::invalid(
+                    "structure",
+                    "clipped-optimal control is designed for 3-story structures",
+                ),
+                other => other,
+            })?,
+            x_hat: SVector::zeros(),
+            v_max,
+            last_desired_force: 0.0,
+        })
+    }
+
+    /// The command voltage for this step; advances the estimator.
+    #[inline]
+    pub fn command(&mut self, m: &Measurement) -> f64 {
+        let u = SVector::<f64, 5>::new(m.accel[0], m.accel[1], m.accel[2], m.xd, m.fd);
+        let fc = self.estimator.output(&self.x_hat, &u)[0];
+        self.x_hat = self.estimator.advance(&self.x_hat, &u);
+        self.last_desired_force = fc;
+        if (fc - m.fd) * m.fd > 0.0 { self.v_max } else { 0.0 }
+    }
+}
+
+/// The damper controllers a model file can name.
+#[derive(Debug, Clone)]
+pub enum DamperController {
+    Passive(Passive),
+    ClippedOptimal(Box<ClippedOptimal>),
+}
+
+impl DamperController {
+    #[inline]
+    pub fn command(&mut self, m: &Measurement) -> f64 {
+        match self {
+            DamperController::Passive(p) => p.voltage,
+            DamperController::ClippedOptimal(c) => c.command(m),
+        }
+    }
+
+    /// The voltage the damper starts in equilibrium with.
+    pub fn initial_voltage(&self) -> f64 {
+        match self {
+            DamperController::Passive(p) => p.voltage,
+            DamperController::ClippedOptimal(_) => 0.0,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lqg_riccati_residuals_and_stability() {
+        for s in [Structure::mck_eq_3_41(), Structure::baseline_eq_3_39(), Structure::ck_eq_3_40()] {
+            let d = LqgDesign::new(&s, &LqgWeights::default()).unwrap();
+            assert!(d.regulator_residual < 1e-9, "LQR residual {}", d.regulator_residual);
+            assert!(d.estimator_residual < 1e-9, "Kalman residual {}", d.estimator_residual);
+            assert!(linalg::is_hurwitz(&d.regulator_closed_loop));
+            assert!(linalg::is_hurwitz(&d.estimator_closed_loop));
+        }
+    }
+
+    #[test]
+    fn regulator_adds_damping_to_first_mode() {
+        // The optimal force should damp the structure: the closed loop's
+        // slowest-decaying mode decays faster than the open loop's.
+        let s = Structure::mck_eq_3_41();
+        let d = LqgDesign::new(&s, &LqgWeights::default()).unwrap();
+        let slowest = |a: &DMatrix<f64>| {
+            a.clone()
+                .complex_eigenvalues()
+                .iter()
+                .map(|l| -l.re)
+                .fold(f64::INFINITY, f64::min)
+        };
+        let open = slowest(&s.state_space().unwrap().a);
+        assert!(slowest(&d.regulator_closed_loop) > 2.0 * open);
+    }
+
+    #[test]
+    fn clipping_rule_eq_4_4() {
+        let s = Structure::mck_eq_3_41();
+        let d = LqgDesign::new(&s, &LqgWeights::default()).unwrap();
+        let mut c = ClippedOptimal::new(&d, 1.7, 2e-4).unwrap();
+        // x̂ = 0 → f_c = 0: (0 − f)·f < 0 for any f ≠ 0 → 0 V.
+        assert_eq!(c.command(&Measurement { fd: 10.0, ..Default::default() }), 0.0);
+    }
+}

@@ -1,0 +1,32 @@
+//! Physics, control and ground-motion library for real-time hybrid simulation
+//! (RTHS) of the seed's three-story frame with an MR damper.
+//!
+//! Everything here is pure: no I/O, no async, no clocks. The in-process
+//! simulator ([`sim::Simulation`]) and the distributed nodes call the same
+//! types, so a distributed run executes exactly the arithmetic of an
+//! in-process one.
+//!
+//! Units are SI throughout (m, s, N, kg, V) unless a field name says otherwise.
+//! Equation numbers refer to the seed report (`shared/seed/…`, "Verification of
+//! Real-time Hybrid Simulation with Shake Table Tests for a Three Story
+//! Structure Equipped with MR Damper").
+//!
+//! ```
+//! use rths_models::structure::Structure;
+//! let s = Structure::mck_eq_3_41();
+//! let modes = s.modes().unwrap();
+//! assert!((modes[0].frequency_hz - 2.858).abs() < 0.005);
+//! ```
+
+pub mod actuator;
+pub mod config;
+pub mod control;
+pub mod damper;
+pub mod error;
+pub mod ground_motion;
+pub mod linalg;
+pub mod sim;
+pub mod state_space;
+pub mod structure;
+
+pub use error::{Error, Result};
