@@ -1,0 +1,46 @@
+//! Exit codes (SPEC §6): 0 success, 2 bad input, 3 run aborted by a fault.
+
+use std::fmt;
+
+/// Marks an error as the user's input being wrong (exit 2).
+#[derive(Debug)]
+pub struct BadInput(pub String);
+
+impl fmt::Display for BadInput {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for BadInput {}
+
+/// Marks an error as a fault during a run (exit 3).
+#[derive(Debug)]
+pub struct Fault(pub String);
+
+impl fmt::Display for Fault {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        f.write_str(&self.0)
+    }
+}
+impl std::error::Error for Fault {}
+
+/// Wraps any displayable error as bad input.
+pub fn bad_input(e: impl fmt::Display) -> anyhow::Error {
+    anyhow::Error::new(BadInput(e.to_string()))
+}
+
+pub fn code(e: &anyhow::Error) -> i32 {
+    if e.chain().any(|c| c.is::<BadInput>()) {
+        2
+    } else if e.chain().any(|c| c.is::<Fault>()) {
+        3
+    } else {
+        1
+    }
+}
+
+/// The message with its context chain, outermost first.
+pub fn describe(e: &anyhow::Error) -> String {
+    let parts: Vec<String> = e.chain().map(|c| c.to_string()).collect();
+    parts.join(": ")
+}

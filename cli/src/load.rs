@@ -1,0 +1,142 @@
+//! Reading model, structure and record files; every failure is bad input
+//! (exit 2) naming the file and field.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use rths_models::{
+    config::{ModelFile, StructureFile},
+    ground_motion::{self, AccelUnit, Record},
+    structure::Structure,
+};
+
+use crate::exit::bad_input;
+
+fn read(path: &Path) -> Result<String> {
+    std::fs::read_to_string(path).map_err(|e| bad_input(format!("{}: cannot read: {e}", path.display())))
+}
+
+/// A model file with its structure loaded.
+pub struct Model {
+    pub path: PathBuf,
+    pub file: ModelFile,
+    pub structure: Structure,
+}
+
+pub fn model(path: &Path) -> Result<Model> {
+    let source = path.display().to_string();
+    let file = ModelFile::from_toml(&read(path)?, &source).map_err(bad_input)?;
+    let structure_path = relative_to(path, &file.structure.file);
+    let structure_source = structure_path.display().to_string();
+    let structure = StructureFile::from_toml(&read(&structure_path)?, &structure_source)
+        .and_then(|s| s.structure(&structure_source))
+        .map_err(bad_input)?;
+    Ok(Model {
+        path: path.to_path_buf(),
+        file,
+        structure,
+    })
+}
+
+fn relative_to(model: &Path, reference: &str) -> PathBuf {
+    let p = Path::new(reference);
+    if p.is_absolute() {
+        p.to_path_buf()
+    } else {
+        model.parent().unwrap_or(Path::new(".")).join(p)
+    }
+}
+
+/// How to obtain the run's ground acceleration.
+pub struct RecordRequest<'a> {
+    /// A known name or a file path.
+    pub record: &'a str,
+    /// Unit of a two-column file.
+    pub units: Option<&'a str>,
+    pub scale: Option<f64>,
+    pub target_pga_g: Option<f64>,
+    pub baseline_correction: bool,
+}
+
+/// The directories searched for a named record that is not bundled:
+/// `$RTHS_RECORDS`, `configs/records/` beside the model's `configs/`, and
+/// `./configs/records`.
+fn record_dirs(model: &Path) -> Vec<PathBuf> {
+    let mut dirs = Vec::new();
+    if let Some(d) = std::env::var_os("RTHS_RECORDS") {
+        dirs.push(PathBuf::from(d));
+    }
+    if let Some(configs) = model.parent().and_then(Path::parent) {
+        dirs.push(configs.join("records"));
+    }
+    dirs.push(PathBuf::from("configs/records"));
+    dirs
+}
+
+/// Loads, scales, resamples to `rate_hz` and baseline-corrects a record.
+pub fn record(req: &RecordRequest, model: &Path, rate_hz: f64) -> Result<Record> {
+    let raw = match ground_motion::known(req.record) {
+        Some(k) if k.download.is_none() => ground_motion::elcentro(),
+        Some(k) => {
+            let dirs = record_dirs(model);
+            let found = dirs
+                .iter()
+                .flat_map(|d| ["AT2", "at2", "csv"].map(|ext| d.join(format!("{}.{ext}", k.name))))
+                .find(|p| p.is_file());
+            match found {
+                Some(p) => record_file(&p, req.units)?,
+                None => {
+                    let where_ = dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
+                    return Err(bad_input(format!(
+                        "record {:?} ({}) is not bundled: download {} from the PEER NGA-West2 ground-motion database \
+                         and save it as {}.AT2 in one of: {where_} (or pass --record <path to the AT2 file>)",
+                        k.name, k.description, k.download.unwrap_or(""), k.name
+                    )));
+                }
+            }
+        }
+        None => {
+            let p = relative_to(model, req.record);
+            let p = if p.is_file() { p } else { PathBuf::from(req.record) };
+            if !p.is_file() {
+                let names: Vec<&str> = ground_motion::KNOWN_RECORDS.iter().map(|k| k.name).collect();
+                return Err(bad_input(format!(
+                    "ground_motion.record: unknown record {:?}: expected one of {} or the path of an AT2 or two-column (t, a) file",
+                    req.record,
+                    names.join(", ")
+                )));
+            }
+            record_file(&p, req.units)?
+        }
+    };
+    let scaled = match (req.scale, req.target_pga_g) {
+        (_, Some(pga)) => raw.scaled_to_pga(pga * ground_motion::G),
+        (Some(s), None) => raw.scaled(s),
+        (None, None) => Ok(raw),
+    }
+    .map_err(bad_input)?;
+    let resampled = scaled.resampled(rate_hz).map_err(bad_input)?;
+    Ok(if req.baseline_correction {
+        resampled.baseline_corrected()
+    } else {
+        resampled
+    })
+}
+
+fn record_file(path: &Path, units: Option<&str>) -> Result<Record> {
+    let source = path.display().to_string();
+    let text = read(path)?;
+    let is_at2 = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("at2"));
+    if is_at2 {
+        return ground_motion::parse_at2(&text, &source).map_err(bad_input);
+    }
+    let units = units.ok_or_else(|| {
+        bad_input(format!(
+            "{source}: ground_motion.units is required for a two-column record (\"g\", \"m/s^2\" or \"cm/s^2\")"
+        ))
+    })?;
+    let unit = AccelUnit::parse(units, "ground_motion.units").map_err(bad_input)?;
+    ground_motion::parse_two_column(&text, &source, unit).map_err(bad_input)
+}

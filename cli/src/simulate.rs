@@ -1,0 +1,220 @@
+//! `rths simulate`: the in-process run of a model file (SPEC §6).
+
+use std::{
+    collections::BTreeMap,
+    fs::File,
+    io::{BufWriter, Write},
+    path::{Path, PathBuf},
+    time::Instant,
+};
+
+use anyhow::{Context, Result};
+use indicatif::{ProgressBar, ProgressStyle};
+use rths_models::sim::{Sample, Simulation};
+use rths_recording::table::{CsvWriter, McapTableWriter, SIMULATE_TOPIC};
+
+use crate::{
+    exit::{Fault, bad_input},
+    load,
+};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Model file (e.g. configs/models/shake-table-sa.toml).
+    #[arg(long)]
+    model: PathBuf,
+    /// Ground motion: elcentro, kobe, morgan-hill, or an AT2 / two-column file.
+    /// Overrides the model's record; a named record takes the seed's scale
+    /// (El Centro 0.5, Kobe 0.35, Morgan Hill 1.0) unless --scale is given.
+    #[arg(long)]
+    record: Option<String>,
+    /// Amplitude factor applied to the record.
+    #[arg(long)]
+    scale: Option<f64>,
+    /// Acceleration unit of a two-column --record file: g, m/s^2 or cm/s^2.
+    #[arg(long)]
+    units: Option<String>,
+    /// Run length [s] (default: the model's run.duration_s, else the record's).
+    /// Past the record's end the ground is at rest (free vibration).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Output table: .csv or .mcap. Columns t, ag, x1..x3, v1..v3, a1..a3, fd, xd, v_cmd.
+    #[arg(long)]
+    out: Option<PathBuf>,
+}
+
+enum Sink {
+    Csv(CsvWriter<BufWriter<File>>),
+    Mcap(McapTableWriter<BufWriter<File>>),
+}
+
+impl Sink {
+    fn write(&mut self, values: &[f64]) -> Result<()> {
+        match self {
+            Sink::Csv(w) => w.write_row(values)?,
+            Sink::Mcap(w) => w.write_row(values)?,
+        }
+        Ok(())
+    }
+    fn finish(self) -> Result<()> {
+        let mut f = match self {
+            Sink::Csv(w) => w.finish()?,
+            Sink::Mcap(w) => w.finish()?,
+        };
+        f.flush()?;
+        Ok(())
+    }
+}
+
+/// The output file is written under a `.partial` name and renamed when
+/// complete, so an interrupted run never leaves a table that looks finished.
+fn open_sink(out: &Path, metadata: BTreeMap<String, String>) -> Result<(Sink, PathBuf)> {
+    let ext = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let mut partial = out.as_os_str().to_owned();
+    partial.push(".partial");
+    let partial = PathBuf::from(partial);
+    let open = || {
+        File::create(&partial)
+            .map(BufWriter::new)
+            .map_err(|e| bad_input(format!("--out {}: cannot create: {e}", out.display())))
+    };
+    let sink = match ext.as_deref() {
+        Some("csv") => Sink::Csv(CsvWriter::new(open()?, &Sample::COLUMNS)?),
+        Some("mcap") => Sink::Mcap(McapTableWriter::new(open()?, SIMULATE_TOPIC, &Sample::COLUMNS, metadata)?),
+        _ => {
+            return Err(bad_input(format!(
+                "--out {}: unknown output format; expected a .csv or .mcap file name",
+                out.display()
+            )));
+        }
+    };
+    Ok((sink, partial))
+}
+
+/// Peak and RMS of one channel.
+fn peak_rms(v: &[f64]) -> (f64, f64) {
+    let peak = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let rms = (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
+    (peak, rms)
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let model = load::model(&args.model)?;
+    let gm = &model.file.ground_motion;
+    let (record_name, scale, target) = match &args.record {
+        Some(r) => {
+            let seed = rths_models::ground_motion::known(r).map(|k| k.seed_scale);
+            (r.as_str(), args.scale.or(seed), None)
+        }
+        None => (gm.record.as_str(), args.scale.or(gm.scale), if args.scale.is_some() { None } else { gm.target_pga_g }),
+    };
+    let rate = model.file.run.rate_hz;
+    let record = load::record(
+        &load::RecordRequest {
+            record: record_name,
+            units: args.units.as_deref().or(gm.units.as_deref()),
+            scale,
+            target_pga_g: target,
+            baseline_correction: gm.baseline_correction,
+        },
+        &model.path,
+        rate,
+    )?;
+    let duration = args.duration.or(model.file.run.duration_s);
+    if let Some(d) = duration
+        && !(d.is_finite() && d > 0.0)
+    {
+        return Err(bad_input(format!("--duration: must be a positive time in s, got {d}")));
+    }
+    let steps = match duration {
+        Some(d) => (d * rate).round() as usize + 1,
+        None => record.accel.len(),
+    };
+    let mut ground = record.accel.clone();
+    ground.resize(steps, 0.0);
+
+    let mut sim = Simulation::from_model(&model.file, &model.structure)
+        .map_err(|e| bad_input(format!("{}: {e}", model.path.display())))?;
+
+    let metadata = BTreeMap::from([
+        ("model".to_string(), model.path.display().to_string()),
+        ("model_name".to_string(), model.file.name.clone()),
+        ("record".to_string(), record.name.clone()),
+        ("rate_hz".to_string(), rate.to_string()),
+        ("scale".to_string(), scale.map_or("1".into(), |s| s.to_string())),
+    ]);
+    let mut sink = match &args.out {
+        Some(out) => Some(open_sink(out, metadata)?),
+        None => None,
+    };
+
+    let bar = ProgressBar::new(steps as u64).with_style(
+        ProgressStyle::with_template("{spinner} simulating {bar:40} {pos}/{len} steps ({eta})")
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+    );
+    let mut channels: Vec<Vec<f64>> = vec![Vec::with_capacity(steps); Sample::COLUMNS.len()];
+    let started = Instant::now();
+    let mut write_error = None;
+    for (k, &ag) in ground.iter().enumerate() {
+        let s = sim.step(ag);
+        let values = s.values();
+        if values.iter().any(|v| !v.is_finite()) {
+            return Err(anyhow::Error::new(Fault(format!(
+                "the simulation diverged at t = {:.4} s (non-finite response); nothing was written as complete",
+                s.t
+            ))));
+        }
+        for (c, v) in channels.iter_mut().zip(values) {
+            c.push(v);
+        }
+        if let Some((w, _)) = sink.as_mut()
+            && write_error.is_none()
+            && let Err(e) = w.write(&values)
+        {
+            write_error = Some(e);
+        }
+        if k % 10_000 == 0 {
+            bar.set_position(k as u64);
+        }
+    }
+    let elapsed = started.elapsed();
+    bar.finish_and_clear();
+    if let Some(e) = write_error {
+        return Err(e.context("writing the output table"));
+    }
+    if let (Some((w, partial)), Some(out)) = (sink, &args.out) {
+        w.finish().context("finishing the output table")?;
+        std::fs::rename(&partial, out).with_context(|| format!("renaming {} to {}", partial.display(), out.display()))?;
+    }
+
+    let col = |name: &str| {
+        let j = Sample::COLUMNS.iter().position(|c| *c == name).unwrap_or(0);
+        &channels[j]
+    };
+    let sim_time = steps.saturating_sub(1) as f64 / rate;
+    println!(
+        "rths simulate: {} ({}) on {} scaled {}, {} steps at {} Hz = {:.2} s simulated in {:.1} ms ({:.0}× real time)",
+        model.file.name,
+        model.path.display(),
+        record.name,
+        scale.map_or("1".to_string(), |s| format!("{s}")),
+        steps,
+        rate,
+        sim_time,
+        elapsed.as_secs_f64() * 1e3,
+        sim_time / elapsed.as_secs_f64().max(1e-12),
+    );
+    println!("floor  peak|x| [mm]  rms x [mm]  peak|a| [m/s²]  rms a [m/s²]");
+    for f in 1..=3 {
+        let (xp, xr) = peak_rms(col(&format!("x{f}")));
+        let (ap, ar) = peak_rms(col(&format!("a{f}")));
+        println!("{f:>5}  {:>13.3}  {:>10.3}  {:>14.3}  {:>12.3}", xp * 1e3, xr * 1e3, ap, ar);
+    }
+    let (fp, fr) = peak_rms(col("fd"));
+    let (gp, _) = peak_rms(col("ag"));
+    println!("peak |ag| {gp:.3} m/s²; damper force peak {fp:.1} N, rms {fr:.1} N");
+    if let Some(out) = &args.out {
+        println!("wrote {}", out.display());
+    }
+    Ok(())
+}
