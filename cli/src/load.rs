@@ -70,7 +70,13 @@ fn record_dirs(model: &Path) -> Vec<PathBuf> {
         dirs.push(configs.join("records"));
     }
     dirs.push(PathBuf::from("configs/records"));
-    dirs
+    let mut unique: Vec<PathBuf> = Vec::new();
+    for d in dirs {
+        if !unique.iter().any(|u| u == &d) {
+            unique.push(d);
+        }
+    }
+    unique
 }
 
 /// Loads, scales, resamples to `rate_hz` and baseline-corrects a record.

@@ -192,7 +192,10 @@ pub fn run(args: &Args) -> Result<()> {
         &channels[j]
     };
     let sim_time = steps.saturating_sub(1) as f64 / rate;
-    println!(
+    use std::fmt::Write as _;
+    let mut text = String::new();
+    let _ = writeln!(
+        text,
         "rths simulate: {} ({}) on {} scaled {}, {} steps at {} Hz = {:.2} s simulated in {:.1} ms ({:.0}× real time)",
         model.file.name,
         model.path.display(),
@@ -204,17 +207,18 @@ pub fn run(args: &Args) -> Result<()> {
         elapsed.as_secs_f64() * 1e3,
         sim_time / elapsed.as_secs_f64().max(1e-12),
     );
-    println!("floor  peak|x| [mm]  rms x [mm]  peak|a| [m/s²]  rms a [m/s²]");
+    let _ = writeln!(text, "floor  peak|x| [mm]  rms x [mm]  peak|a| [m/s²]  rms a [m/s²]");
     for f in 1..=3 {
         let (xp, xr) = peak_rms(col(&format!("x{f}")));
         let (ap, ar) = peak_rms(col(&format!("a{f}")));
-        println!("{f:>5}  {:>13.3}  {:>10.3}  {:>14.3}  {:>12.3}", xp * 1e3, xr * 1e3, ap, ar);
+        let _ = writeln!(text, "{f:>5}  {:>13.3}  {:>10.3}  {:>14.3}  {:>12.3}", xp * 1e3, xr * 1e3, ap, ar);
     }
     let (fp, fr) = peak_rms(col("fd"));
     let (gp, _) = peak_rms(col("ag"));
-    println!("peak |ag| {gp:.3} m/s²; damper force peak {fp:.1} N, rms {fr:.1} N");
+    let _ = writeln!(text, "peak |ag| {gp:.3} m/s²; damper force peak {fp:.1} N, rms {fr:.1} N");
     if let Some(out) = &args.out {
-        println!("wrote {}", out.display());
+        let _ = writeln!(text, "wrote {}", out.display());
     }
+    crate::exit::print_stdout(&text);
     Ok(())
 }
