@@ -13,7 +13,8 @@ use rths_models::{
 use crate::exit::bad_input;
 
 fn read(path: &Path) -> Result<String> {
-    std::fs::read_to_string(path).map_err(|e| bad_input(format!("{}: cannot read: {e}", path.display())))
+    std::fs::read_to_string(path)
+        .map_err(|e| bad_input(format!("{}: cannot read: {e}", path.display())))
 }
 
 /// A model file with its structure loaded.
@@ -92,20 +93,34 @@ pub fn record(req: &RecordRequest, model: &Path, rate_hz: f64) -> Result<Record>
             match found {
                 Some(p) => record_file(&p, req.units)?,
                 None => {
-                    let where_ = dirs.iter().map(|d| d.display().to_string()).collect::<Vec<_>>().join(", ");
+                    let where_ = dirs
+                        .iter()
+                        .map(|d| d.display().to_string())
+                        .collect::<Vec<_>>()
+                        .join(", ");
                     return Err(bad_input(format!(
                         "record {:?} ({}) is not bundled: download {} from the PEER NGA-West2 ground-motion database \
                          and save it as {}.AT2 in one of: {where_} (or pass --record <path to the AT2 file>)",
-                        k.name, k.description, k.download.unwrap_or(""), k.name
+                        k.name,
+                        k.description,
+                        k.download.unwrap_or(""),
+                        k.name
                     )));
                 }
             }
         }
         None => {
             let p = relative_to(model, req.record);
-            let p = if p.is_file() { p } else { PathBuf::from(req.record) };
+            let p = if p.is_file() {
+                p
+            } else {
+                PathBuf::from(req.record)
+            };
             if !p.is_file() {
-                let names: Vec<&str> = ground_motion::KNOWN_RECORDS.iter().map(|k| k.name).collect();
+                let names: Vec<&str> = ground_motion::KNOWN_RECORDS
+                    .iter()
+                    .map(|k| k.name)
+                    .collect();
                 return Err(bad_input(format!(
                     "ground_motion.record: unknown record {:?}: expected one of {} or the path of an AT2 or two-column (t, a) file",
                     req.record,

@@ -45,7 +45,7 @@ pub struct Args {
 
 enum Sink {
     Csv(CsvWriter<BufWriter<File>>),
-    Mcap(McapTableWriter<BufWriter<File>>),
+    Mcap(Box<McapTableWriter<BufWriter<File>>>),
 }
 
 impl Sink {
@@ -69,7 +69,10 @@ impl Sink {
 /// The output file is written under a `.partial` name and renamed when
 /// complete, so an interrupted run never leaves a table that looks finished.
 fn open_sink(out: &Path, metadata: BTreeMap<String, String>) -> Result<(Sink, PathBuf)> {
-    let ext = out.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
+    let ext = out
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase);
     let mut partial = out.as_os_str().to_owned();
     partial.push(".partial");
     let partial = PathBuf::from(partial);
@@ -80,7 +83,12 @@ fn open_sink(out: &Path, metadata: BTreeMap<String, String>) -> Result<(Sink, Pa
     };
     let sink = match ext.as_deref() {
         Some("csv") => Sink::Csv(CsvWriter::new(open()?, &Sample::COLUMNS)?),
-        Some("mcap") => Sink::Mcap(McapTableWriter::new(open()?, SIMULATE_TOPIC, &Sample::COLUMNS, metadata)?),
+        Some("mcap") => Sink::Mcap(Box::new(McapTableWriter::new(
+            open()?,
+            SIMULATE_TOPIC,
+            &Sample::COLUMNS,
+            metadata,
+        )?)),
         _ => {
             return Err(bad_input(format!(
                 "--out {}: unknown output format; expected a .csv or .mcap file name",
@@ -106,7 +114,15 @@ pub fn run(args: &Args) -> Result<()> {
             let seed = rths_models::ground_motion::known(r).map(|k| k.seed_scale);
             (r.as_str(), args.scale.or(seed), None)
         }
-        None => (gm.record.as_str(), args.scale.or(gm.scale), if args.scale.is_some() { None } else { gm.target_pga_g }),
+        None => (
+            gm.record.as_str(),
+            args.scale.or(gm.scale),
+            if args.scale.is_some() {
+                None
+            } else {
+                gm.target_pga_g
+            },
+        ),
     };
     let rate = model.file.run.rate_hz;
     let record = load::record(
@@ -124,7 +140,9 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(d) = duration
         && !(d.is_finite() && d > 0.0)
     {
-        return Err(bad_input(format!("--duration: must be a positive time in s, got {d}")));
+        return Err(bad_input(format!(
+            "--duration: must be a positive time in s, got {d}"
+        )));
     }
     let steps = match duration {
         Some(d) => (d * rate).round() as usize + 1,
@@ -141,7 +159,10 @@ pub fn run(args: &Args) -> Result<()> {
         ("model_name".to_string(), model.file.name.clone()),
         ("record".to_string(), record.name.clone()),
         ("rate_hz".to_string(), rate.to_string()),
-        ("scale".to_string(), scale.map_or("1".into(), |s| s.to_string())),
+        (
+            "scale".to_string(),
+            scale.map_or("1".into(), |s| s.to_string()),
+        ),
     ]);
     let mut sink = match &args.out {
         Some(out) => Some(open_sink(out, metadata)?),
@@ -184,7 +205,8 @@ pub fn run(args: &Args) -> Result<()> {
     }
     if let (Some((w, partial)), Some(out)) = (sink, &args.out) {
         w.finish().context("finishing the output table")?;
-        std::fs::rename(&partial, out).with_context(|| format!("renaming {} to {}", partial.display(), out.display()))?;
+        std::fs::rename(&partial, out)
+            .with_context(|| format!("renaming {} to {}", partial.display(), out.display()))?;
     }
 
     let col = |name: &str| {
@@ -207,15 +229,28 @@ pub fn run(args: &Args) -> Result<()> {
         elapsed.as_secs_f64() * 1e3,
         sim_time / elapsed.as_secs_f64().max(1e-12),
     );
-    let _ = writeln!(text, "floor  peak|x| [mm]  rms x [mm]  peak|a| [m/s²]  rms a [m/s²]");
+    let _ = writeln!(
+        text,
+        "floor  peak|x| [mm]  rms x [mm]  peak|a| [m/s²]  rms a [m/s²]"
+    );
     for f in 1..=3 {
         let (xp, xr) = peak_rms(col(&format!("x{f}")));
         let (ap, ar) = peak_rms(col(&format!("a{f}")));
-        let _ = writeln!(text, "{f:>5}  {:>13.3}  {:>10.3}  {:>14.3}  {:>12.3}", xp * 1e3, xr * 1e3, ap, ar);
+        let _ = writeln!(
+            text,
+            "{f:>5}  {:>13.3}  {:>10.3}  {:>14.3}  {:>12.3}",
+            xp * 1e3,
+            xr * 1e3,
+            ap,
+            ar
+        );
     }
     let (fp, fr) = peak_rms(col("fd"));
     let (gp, _) = peak_rms(col("ag"));
-    let _ = writeln!(text, "peak |ag| {gp:.3} m/s²; damper force peak {fp:.1} N, rms {fr:.1} N");
+    let _ = writeln!(
+        text,
+        "peak |ag| {gp:.3} m/s²; damper force peak {fp:.1} N, rms {fr:.1} N"
+    );
     if let Some(out) = &args.out {
         let _ = writeln!(text, "wrote {}", out.display());
     }

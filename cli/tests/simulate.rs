@@ -53,7 +53,12 @@ fn peak(t: &Table, c: &str) -> f64 {
 #[test]
 fn el_centro_50_percent_study_orders_the_control_cases() {
     let mut peaks = Vec::new();
-    for m in ["uncontrolled", "shake-table-poff", "shake-table-pon", "shake-table-sa"] {
+    for m in [
+        "uncontrolled",
+        "shake-table-poff",
+        "shake-table-pon",
+        "shake-table-sa",
+    ] {
         let t = simulate(m, &tmp(&format!("{m}.csv")), &[]);
         assert_eq!(t.names, Sample::COLUMNS);
         // The whole bundled record (31.18 s) at 5 kHz.
@@ -72,7 +77,13 @@ fn el_centro_50_percent_study_orders_the_control_cases() {
         peaks.push((peak(&t, "x1"), peak(&t, "a3"), peak(&t, "fd")));
     }
     let [unc, poff, pon, sa] = [peaks[0], peaks[1], peaks[2], peaks[3]];
-    assert!(pon.0 < poff.0 && poff.0 < unc.0, "peak x1: PON {} POFF {} UNC {}", pon.0, poff.0, unc.0);
+    assert!(
+        pon.0 < poff.0 && poff.0 < unc.0,
+        "peak x1: PON {} POFF {} UNC {}",
+        pon.0,
+        poff.0,
+        unc.0
+    );
     assert!(sa.1 < unc.1, "peak a3: SA {} UNC {}", sa.1, unc.1);
     assert_eq!(unc.2, 0.0);
     // Damper force stays in the range the Spencer model gives at these
@@ -83,27 +94,48 @@ fn el_centro_50_percent_study_orders_the_control_cases() {
 /// The same run in process, through the library.
 fn in_process(model: &str, seconds: f64) -> Vec<[f64; 14]> {
     let dir = root().join("configs/models");
-    let file = ModelFile::from_toml(&std::fs::read_to_string(dir.join(format!("{model}.toml"))).unwrap(), model).unwrap();
+    let file = ModelFile::from_toml(
+        &std::fs::read_to_string(dir.join(format!("{model}.toml"))).unwrap(),
+        model,
+    )
+    .unwrap();
     let sfile = dir.join(&file.structure.file);
     let s = StructureFile::from_toml(&std::fs::read_to_string(&sfile).unwrap(), "s")
         .unwrap()
         .structure("s")
         .unwrap();
-    let rec = ground_motion::elcentro().scaled(0.5).unwrap().resampled(5000.0).unwrap().baseline_corrected();
+    let rec = ground_motion::elcentro()
+        .scaled(0.5)
+        .unwrap()
+        .resampled(5000.0)
+        .unwrap()
+        .baseline_corrected();
     let mut sim = Simulation::from_model(&file, &s).unwrap();
     let n = (seconds * 5000.0).round() as usize + 1;
-    rec.accel[..n].iter().map(|&a| sim.step(a).values()).collect()
+    rec.accel[..n]
+        .iter()
+        .map(|&a| sim.step(a).values())
+        .collect()
 }
 
 #[test]
 fn csv_and_mcap_read_back_to_the_same_numbers() {
     let want = in_process("shake-table-sa", 8.0);
     for ext in ["csv", "mcap"] {
-        let t = simulate("shake-table-sa", &tmp(&format!("rt.{ext}")), &["--duration", "8"]);
+        let t = simulate(
+            "shake-table-sa",
+            &tmp(&format!("rt.{ext}")),
+            &["--duration", "8"],
+        );
         assert_eq!(t.rows(), want.len(), "{ext}");
         for (i, row) in want.iter().enumerate() {
             for (j, v) in row.iter().enumerate() {
-                assert_eq!(t.columns[j][i].to_bits(), v.to_bits(), "{ext} row {i} column {}", t.names[j]);
+                assert_eq!(
+                    t.columns[j][i].to_bits(),
+                    v.to_bits(),
+                    "{ext} row {i} column {}",
+                    t.names[j]
+                );
             }
         }
     }
@@ -126,9 +158,8 @@ fn variant(name: &str, base: &str, edit: impl Fn(String) -> String) -> String {
     std::fs::create_dir_all(&dir).unwrap();
     let sdir = dir.join("../structures");
     std::fs::create_dir_all(&sdir).unwrap();
-    for f in ["mck-eq-3.41.toml"] {
-        std::fs::copy(root().join("configs/structures").join(f), sdir.join(f)).unwrap();
-    }
+    let f = "mck-eq-3.41.toml";
+    std::fs::copy(root().join("configs/structures").join(f), sdir.join(f)).unwrap();
     let text = std::fs::read_to_string(root().join(format!("configs/models/{base}.toml"))).unwrap();
     let p = dir.join(format!("{name}.toml"));
     std::fs::write(&p, edit(text)).unwrap();
@@ -138,32 +169,77 @@ fn variant(name: &str, base: &str, edit: impl Fn(String) -> String) -> String {
 #[test]
 fn bad_input_exits_2_naming_file_and_field() {
     // Missing field.
-    let m = variant("missing", "shake-table-poff", |t| t.replace("rate_hz = 5000.0", ""));
-    fails_with(&["simulate", "--model", &m], 2, &["missing.toml", "rate_hz"]);
+    let m = variant("missing", "shake-table-poff", |t| {
+        t.replace("rate_hz = 5000.0", "")
+    });
+    fails_with(
+        &["simulate", "--model", &m],
+        2,
+        &["missing.toml", "rate_hz"],
+    );
     // Wrong unit in a structure file.
     let m = variant("unit", "shake-table-poff", |t| t);
-    let sfile = Path::new(&m).parent().unwrap().join("../structures/mck-eq-3.41.toml");
-    let s = std::fs::read_to_string(&sfile).unwrap().replace("\"kN/m\"", "\"furlong\"");
+    let sfile = Path::new(&m)
+        .parent()
+        .unwrap()
+        .join("../structures/mck-eq-3.41.toml");
+    let s = std::fs::read_to_string(&sfile)
+        .unwrap()
+        .replace("\"kN/m\"", "\"furlong\"");
     std::fs::write(&sfile, s).unwrap();
-    fails_with(&["simulate", "--model", &m], 2, &["mck-eq-3.41.toml", "stiffness_unit", "furlong"]);
+    fails_with(
+        &["simulate", "--model", &m],
+        2,
+        &["mck-eq-3.41.toml", "stiffness_unit", "furlong"],
+    );
     // NaN in a record.
     let rec = tmp("nan.csv");
     std::fs::write(&rec, "t,a\n0,0\n0.01,0.1\n0.02,nan\n").unwrap();
     let poff = "configs/models/shake-table-poff.toml";
     fails_with(
-        &["simulate", "--model", poff, "--record", rec.to_str().unwrap(), "--units", "g"],
+        &[
+            "simulate",
+            "--model",
+            poff,
+            "--record",
+            rec.to_str().unwrap(),
+            "--units",
+            "g",
+        ],
         2,
         &["nan.csv:4", "non-finite"],
     );
     // A two-column record without its unit, and with an unknown unit.
-    fails_with(&["simulate", "--model", poff, "--record", rec.to_str().unwrap()], 2, &["ground_motion.units"]);
     fails_with(
-        &["simulate", "--model", poff, "--record", rec.to_str().unwrap(), "--units", "ft/s^2"],
+        &[
+            "simulate",
+            "--model",
+            poff,
+            "--record",
+            rec.to_str().unwrap(),
+        ],
+        2,
+        &["ground_motion.units"],
+    );
+    fails_with(
+        &[
+            "simulate",
+            "--model",
+            poff,
+            "--record",
+            rec.to_str().unwrap(),
+            "--units",
+            "ft/s^2",
+        ],
         2,
         &["ground_motion.units", "ft/s^2"],
     );
     // Unknown record name.
-    fails_with(&["simulate", "--model", poff, "--record", "northridge"], 2, &["ground_motion.record", "northridge"]);
+    fails_with(
+        &["simulate", "--model", poff, "--record", "northridge"],
+        2,
+        &["ground_motion.record", "northridge"],
+    );
     // A seed record the user must download names what to get and where.
     let o = Command::new(env!("CARGO_BIN_EXE_rths"))
         .args(["simulate", "--model", poff, "--record", "kobe"])
@@ -173,18 +249,47 @@ fn bad_input_exits_2_naming_file_and_field() {
         .unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(err.contains("RSN 1119") && err.contains("Takarazuka") && err.contains("kobe.AT2"), "{err}");
-    fails_with(&["simulate", "--model", poff, "--record", "morgan-hill"], 2, &["RSN 459", "Gilroy Array #6"]);
+    assert!(
+        err.contains("RSN 1119") && err.contains("Takarazuka") && err.contains("kobe.AT2"),
+        "{err}"
+    );
+    fails_with(
+        &["simulate", "--model", poff, "--record", "morgan-hill"],
+        2,
+        &["RSN 459", "Gilroy Array #6"],
+    );
     // Unknown output format; nothing is written.
-    fails_with(&["simulate", "--model", poff, "--out", tmp("x.txt").to_str().unwrap()], 2, &["--out", ".csv or .mcap"]);
+    fails_with(
+        &[
+            "simulate",
+            "--model",
+            poff,
+            "--out",
+            tmp("x.txt").to_str().unwrap(),
+        ],
+        2,
+        &["--out", ".csv or .mcap"],
+    );
     // A model file that does not exist.
-    fails_with(&["simulate", "--model", "configs/models/nope.toml"], 2, &["nope.toml", "cannot read"]);
+    fails_with(
+        &["simulate", "--model", "configs/models/nope.toml"],
+        2,
+        &["nope.toml", "cannot read"],
+    );
     // Malformed TOML.
-    let m = variant("malformed", "shake-table-poff", |t| t.replace("[run]", "[run"));
+    let m = variant("malformed", "shake-table-poff", |t| {
+        t.replace("[run]", "[run")
+    });
     fails_with(&["simulate", "--model", &m], 2, &["malformed.toml", "line"]);
     // Non-physical values.
-    let m = variant("rate", "shake-table-poff", |t| t.replace("rate_hz = 5000.0", "rate_hz = -5.0"));
-    fails_with(&["simulate", "--model", &m], 2, &["rate.toml", "run.rate_hz"]);
+    let m = variant("rate", "shake-table-poff", |t| {
+        t.replace("rate_hz = 5000.0", "rate_hz = -5.0")
+    });
+    fails_with(
+        &["simulate", "--model", &m],
+        2,
+        &["rate.toml", "run.rate_hz"],
+    );
 }
 
 #[test]

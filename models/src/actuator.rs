@@ -24,7 +24,9 @@ impl TransferFunction {
             return Err(bad("den must start with a non-zero leading coefficient"));
         }
         if num.is_empty() || num.len() > den.len() {
-            return Err(bad("num must be non-empty and of degree ≤ den (a proper system)"));
+            return Err(bad(
+                "num must be non-empty and of degree ≤ den (a proper system)",
+            ));
         }
         if num.iter().chain(&den).any(|v| !v.is_finite()) {
             return Err(bad("coefficients must be finite"));
@@ -86,7 +88,11 @@ impl TransferFunction {
             );
         }
         let a0 = self.den[n].abs();
-        let w0 = if a0 > 0.0 { a0.powf(1.0 / n as f64) } else { 1.0 };
+        let w0 = if a0 > 0.0 {
+            a0.powf(1.0 / n as f64)
+        } else {
+            1.0
+        };
         // Pad num to n+1 coefficients and split off the direct term.
         let mut num = vec![0.0; n + 1 - self.num.len()];
         num.extend_from_slice(&self.num);
@@ -132,7 +138,12 @@ mod tests {
             for f in [1.0, 2.9, 10.0, 20.0] {
                 let g = tf.eval(f);
                 let h = ss.frequency_response(f).unwrap()[(0, 0)];
-                assert!((h.norm() - g.norm()).abs() < 1e-6, "gain at {f} Hz: {} vs {}", h.norm(), g.norm());
+                assert!(
+                    (h.norm() - g.norm()).abs() < 1e-6,
+                    "gain at {f} Hz: {} vs {}",
+                    h.norm(),
+                    g.norm()
+                );
                 assert!((h.arg() - g.arg()).abs() < 1e-6, "phase at {f} Hz");
             }
         }
@@ -141,7 +152,8 @@ mod tests {
     #[test]
     fn seed_delay_and_gain_at_2_9_hz() {
         // SPEC §4: HIT ≈ 38 ms, gain 0.90; Purdue average ≈ 16 ms, gain 0.97.
-        let delay = |tf: &TransferFunction| -tf.eval(2.9).arg() / (2.0 * std::f64::consts::PI * 2.9);
+        let delay =
+            |tf: &TransferFunction| -tf.eval(2.9).arg() / (2.0 * std::f64::consts::PI * 2.9);
         let hit = TransferFunction::hit_eq_6_1();
         assert!((delay(&hit) - 0.038).abs() < 0.002, "{}", delay(&hit));
         assert!((hit.eval(2.9).norm() - 0.90).abs() < 0.02);

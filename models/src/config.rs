@@ -138,23 +138,38 @@ impl ModelFile {
     fn validate(&self) -> Result<()> {
         let r = &self.run;
         if !(r.rate_hz.is_finite() && r.rate_hz > 0.0) {
-            return Err(Error::invalid("run.rate_hz", format!("must be a positive rate in Hz, got {}", r.rate_hz)));
+            return Err(Error::invalid(
+                "run.rate_hz",
+                format!("must be a positive rate in Hz, got {}", r.rate_hz),
+            ));
         }
         if let Some(d) = r.duration_s
             && !(d.is_finite() && d > 0.0)
         {
-            return Err(Error::invalid("run.duration_s", format!("must be a positive time in s, got {d}")));
+            return Err(Error::invalid(
+                "run.duration_s",
+                format!("must be a positive time in s, got {d}"),
+            ));
         }
         let g = &self.ground_motion;
         match (g.scale, g.target_pga_g) {
             (Some(_), Some(_)) => {
-                return Err(Error::invalid("ground_motion", "give either scale or target_pga_g, not both"));
+                return Err(Error::invalid(
+                    "ground_motion",
+                    "give either scale or target_pga_g, not both",
+                ));
             }
             (Some(s), None) if !(s.is_finite() && s >= 0.0) => {
-                return Err(Error::invalid("ground_motion.scale", format!("must be a non-negative factor, got {s}")));
+                return Err(Error::invalid(
+                    "ground_motion.scale",
+                    format!("must be a non-negative factor, got {s}"),
+                ));
             }
             (None, Some(p)) if !(p.is_finite() && p >= 0.0) => {
-                return Err(Error::invalid("ground_motion.target_pga_g", format!("must be a non-negative PGA in g, got {p}")));
+                return Err(Error::invalid(
+                    "ground_motion.target_pga_g",
+                    format!("must be a non-negative PGA in g, got {p}"),
+                ));
             }
             _ => {}
         }
@@ -165,22 +180,41 @@ impl ModelFile {
         match (d.model.as_str(), &d.parameters) {
             ("spencer", Some(p)) => p.validate("damper.parameters.")?,
             ("spencer", None) => {
-                return Err(Error::invalid("damper.parameters", "the spencer model needs its [damper.parameters] table (Table 4.1)"));
+                return Err(Error::invalid(
+                    "damper.parameters",
+                    "the spencer model needs its [damper.parameters] table (Table 4.1)",
+                ));
             }
             ("none", _) => {}
             (other, _) => {
-                return Err(Error::invalid("damper.model", format!("unknown model {other:?}; expected \"spencer\" or \"none\"")));
+                return Err(Error::invalid(
+                    "damper.model",
+                    format!("unknown model {other:?}; expected \"spencer\" or \"none\""),
+                ));
             }
         }
         if d.substeps == 0 || d.substeps > 1000 {
-            return Err(Error::invalid("damper.substeps", format!("must be 1..=1000, got {}", d.substeps)));
+            return Err(Error::invalid(
+                "damper.substeps",
+                format!("must be 1..=1000, got {}", d.substeps),
+            ));
         }
         match &self.controller {
-            ControllerSection::Passive { voltage_v } if !(voltage_v.is_finite() && *voltage_v >= 0.0) => {
-                Err(Error::invalid("controller.voltage_V", format!("must be a non-negative voltage, got {voltage_v}")))
+            ControllerSection::Passive { voltage_v }
+                if !(voltage_v.is_finite() && *voltage_v >= 0.0) =>
+            {
+                Err(Error::invalid(
+                    "controller.voltage_V",
+                    format!("must be a non-negative voltage, got {voltage_v}"),
+                ))
             }
-            ControllerSection::ClippedOptimal { v_max_v, .. } if !(v_max_v.is_finite() && *v_max_v > 0.0) => {
-                Err(Error::invalid("controller.v_max_V", format!("must be a positive voltage, got {v_max_v}")))
+            ControllerSection::ClippedOptimal { v_max_v, .. }
+                if !(v_max_v.is_finite() && *v_max_v > 0.0) =>
+            {
+                Err(Error::invalid(
+                    "controller.v_max_V",
+                    format!("must be a positive voltage, got {v_max_v}"),
+                ))
             }
             ControllerSection::ClippedOptimal { .. } if d.model == "none" => Err(Error::invalid(
                 "controller.kind",
@@ -237,7 +271,13 @@ fn unit_factor(field: &str, unit: &str, allowed: &[(&str, f64)]) -> Result<f64> 
         .map(|(_, f)| *f)
         .ok_or_else(|| {
             let names: Vec<String> = allowed.iter().map(|(u, _)| format!("\"{u}\"")).collect();
-            Error::invalid(field, format!("unknown unit {unit:?}; expected one of {}", names.join(", ")))
+            Error::invalid(
+                field,
+                format!(
+                    "unknown unit {unit:?}; expected one of {}",
+                    names.join(", ")
+                ),
+            )
         })
 }
 
@@ -254,7 +294,10 @@ fn matrix(field: &str, rows: &[Vec<f64>], factor: f64) -> Result<DMatrix<f64>> {
             ));
         }
         if let Some(j) = r.iter().position(|v| !v.is_finite()) {
-            return Err(Error::invalid(format!("{field}[{i}][{j}]"), "must be finite"));
+            return Err(Error::invalid(
+                format!("{field}[{i}][{j}]"),
+                "must be finite",
+            ));
         }
     }
     Ok(DMatrix::from_fn(n, n, |i, j| rows[i][j] * factor))
@@ -276,7 +319,13 @@ impl StructureFile {
             let fc = unit_factor(
                 "damping_unit",
                 &self.damping_unit,
-                &[("N*s/m", 1.0), ("N·s/m", 1.0), ("Ns/m", 1.0), ("kN*s/m", 1e3), ("kN·s/m", 1e3)],
+                &[
+                    ("N*s/m", 1.0),
+                    ("N·s/m", 1.0),
+                    ("Ns/m", 1.0),
+                    ("kN*s/m", 1e3),
+                    ("kN·s/m", 1e3),
+                ],
             )?;
             let fk = unit_factor(
                 "stiffness_unit",

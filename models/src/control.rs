@@ -185,7 +185,11 @@ impl ClippedOptimal {
         let fc = self.estimator.output(&self.x_hat, &u)[0];
         self.x_hat = self.estimator.advance(&self.x_hat, &u);
         self.last_desired_force = fc;
-        if (fc - m.fd) * m.fd > 0.0 { self.v_max } else { 0.0 }
+        if (fc - m.fd) * m.fd > 0.0 {
+            self.v_max
+        } else {
+            0.0
+        }
     }
 }
 
@@ -220,10 +224,22 @@ mod tests {
 
     #[test]
     fn lqg_riccati_residuals_and_stability() {
-        for s in [Structure::mck_eq_3_41(), Structure::baseline_eq_3_39(), Structure::ck_eq_3_40()] {
+        for s in [
+            Structure::mck_eq_3_41(),
+            Structure::baseline_eq_3_39(),
+            Structure::ck_eq_3_40(),
+        ] {
             let d = LqgDesign::new(&s, &LqgWeights::default()).unwrap();
-            assert!(d.regulator_residual < 1e-9, "LQR residual {}", d.regulator_residual);
-            assert!(d.estimator_residual < 1e-9, "Kalman residual {}", d.estimator_residual);
+            assert!(
+                d.regulator_residual < 1e-9,
+                "LQR residual {}",
+                d.regulator_residual
+            );
+            assert!(
+                d.estimator_residual < 1e-9,
+                "Kalman residual {}",
+                d.estimator_residual
+            );
             assert!(linalg::is_hurwitz(&d.regulator_closed_loop));
             assert!(linalg::is_hurwitz(&d.estimator_closed_loop));
         }
@@ -252,6 +268,12 @@ mod tests {
         let d = LqgDesign::new(&s, &LqgWeights::default()).unwrap();
         let mut c = ClippedOptimal::new(&d, 1.7, 2e-4).unwrap();
         // x̂ = 0 → f_c = 0: (0 − f)·f < 0 for any f ≠ 0 → 0 V.
-        assert_eq!(c.command(&Measurement { fd: 10.0, ..Default::default() }), 0.0);
+        assert_eq!(
+            c.command(&Measurement {
+                fd: 10.0,
+                ..Default::default()
+            }),
+            0.0
+        );
     }
 }

@@ -96,7 +96,11 @@ impl SpencerParams {
                     format!("{prefix}{name}"),
                     format!(
                         "must be a finite {} number, got {v}",
-                        if strictly_positive { "positive" } else { "non-negative" }
+                        if strictly_positive {
+                            "positive"
+                        } else {
+                            "non-negative"
+                        }
                     ),
                 ));
             }
@@ -148,7 +152,11 @@ impl Spencer {
     #[inline]
     fn coefficients(&self, u: f64) -> (f64, f64, f64) {
         let p = &self.params;
-        (p.alpha_a + p.alpha_b * u, p.c0a + p.c0b * u, p.c1a + p.c1b * u)
+        (
+            p.alpha_a + p.alpha_b * u,
+            p.c0a + p.c0b * u,
+            p.c1a + p.c1b * u,
+        )
     }
 
     /// ẏ from Eq. 4.1a solved for ẏ: (c0 + c1) ẏ = αz + k0(x − y) + c0 ẋ.
@@ -280,7 +288,10 @@ mod tests {
                 .map(|w| 0.5 * (w[0].2 + w[1].2) * (w[1].1 - w[0].1))
                 .sum();
             // A viscous-like loop dissipates ≈ π F X; demand a substantial fraction.
-            assert!(energy > 0.5 * 0.005 * 100.0, "{volts} V: ∮F dx = {energy} J");
+            assert!(
+                energy > 0.5 * 0.005 * 100.0,
+                "{volts} V: ∮F dx = {energy} J"
+            );
         }
     }
 
@@ -302,7 +313,10 @@ mod tests {
                     (fine[j].2 - c.2).abs()
                 })
                 .fold(0.0, f64::max);
-            assert!(max_err < 0.01 * peak, "{volts} V: max error {max_err} N of {peak} N");
+            assert!(
+                max_err < 0.01 * peak,
+                "{volts} V: max error {max_err} N of {peak} N"
+            );
         }
     }
 

@@ -12,7 +12,10 @@ pub enum Error {
     Numerical { what: &'static str, message: String },
     /// A model file or record could not be parsed.
     #[error("{source_name}: {message}")]
-    Parse { source_name: String, message: String },
+    Parse {
+        source_name: String,
+        message: String,
+    },
 }
 
 impl Error {

@@ -41,7 +41,9 @@ impl AccelUnit {
             "cm/s^2" | "cm/s2" | "cm/s²" | "gal" => Ok(Self::CentimetersPerSecond2),
             other => Err(Error::invalid(
                 field,
-                format!("unknown acceleration unit {other:?}; expected \"g\", \"m/s^2\" or \"cm/s^2\""),
+                format!(
+                    "unknown acceleration unit {other:?}; expected \"g\", \"m/s^2\" or \"cm/s^2\""
+                ),
             )),
         }
     }
@@ -109,7 +111,11 @@ fn finite(v: f64, source: &str, line: usize) -> Result<f64> {
     if v.is_finite() {
         Ok(v)
     } else {
-        Err(parse_err(source, line, format!("non-finite acceleration value {v}")))
+        Err(parse_err(
+            source,
+            line,
+            format!("non-finite acceleration value {v}"),
+        ))
     }
 }
 
@@ -120,7 +126,13 @@ pub fn parse_at2(text: &str, source: &str) -> Result<Record> {
     let header = lines
         .iter()
         .position(|l| l.to_ascii_uppercase().contains("NPTS"))
-        .ok_or_else(|| parse_err(source, 4, "no NPTS=…, DT=… header line (is this a PEER AT2 file?)"))?;
+        .ok_or_else(|| {
+            parse_err(
+                source,
+                4,
+                "no NPTS=…, DT=… header line (is this a PEER AT2 file?)",
+            )
+        })?;
     let upper = lines[header].to_ascii_uppercase();
     let field = |key: &str| -> Result<f64> {
         let start = upper
@@ -129,14 +141,22 @@ pub fn parse_at2(text: &str, source: &str) -> Result<Record> {
             + key.len();
         let rest = upper[start..].trim_start_matches(['=', ' ']);
         let end = rest.find([',', ' ', '\t']).unwrap_or(rest.len());
-        rest[..end]
-            .parse::<f64>()
-            .map_err(|_| parse_err(source, header + 1, format!("{key} is not a number: {:?}", &rest[..end])))
+        rest[..end].parse::<f64>().map_err(|_| {
+            parse_err(
+                source,
+                header + 1,
+                format!("{key} is not a number: {:?}", &rest[..end]),
+            )
+        })
     };
     let npts = field("NPTS")?;
     let dt = field("DT")?;
     if !(dt > 0.0 && dt.is_finite()) {
-        return Err(parse_err(source, header + 1, format!("DT must be positive, got {dt}")));
+        return Err(parse_err(
+            source,
+            header + 1,
+            format!("DT must be positive, got {dt}"),
+        ));
     }
     let mut accel = Vec::with_capacity(npts.max(0.0) as usize);
     for (i, line) in lines.iter().enumerate().skip(header + 1) {
@@ -151,7 +171,10 @@ pub fn parse_at2(text: &str, source: &str) -> Result<Record> {
         return Err(parse_err(
             source,
             header + 1,
-            format!("header says NPTS={npts} but the file has {} values (truncated?)", accel.len()),
+            format!(
+                "header says NPTS={npts} but the file has {} values (truncated?)",
+                accel.len()
+            ),
         ));
     }
     if accel.is_empty() {
@@ -182,13 +205,27 @@ pub fn parse_two_column(text: &str, source: &str, unit: AccelUnit) -> Result<Rec
         let nums: Option<Vec<f64>> = cols.iter().map(|c| c.parse::<f64>().ok()).collect();
         match nums {
             None if t.is_empty() && a.is_empty() => continue, // header line
-            None => return Err(parse_err(source, i + 1, format!("not two numbers: {line:?}"))),
+            None => {
+                return Err(parse_err(
+                    source,
+                    i + 1,
+                    format!("not two numbers: {line:?}"),
+                ));
+            }
             Some(v) if v.len() != 2 => {
-                return Err(parse_err(source, i + 1, format!("expected 2 columns (t, a), found {}", v.len())));
+                return Err(parse_err(
+                    source,
+                    i + 1,
+                    format!("expected 2 columns (t, a), found {}", v.len()),
+                ));
             }
             Some(v) => {
                 if !v[0].is_finite() {
-                    return Err(parse_err(source, i + 1, format!("non-finite time {}", v[0])));
+                    return Err(parse_err(
+                        source,
+                        i + 1,
+                        format!("non-finite time {}", v[0]),
+                    ));
                 }
                 t.push((v[0], i + 1));
                 a.push(finite(v[1], source, i + 1)? * unit.to_si());
@@ -199,7 +236,7 @@ pub fn parse_two_column(text: &str, source: &str, unit: AccelUnit) -> Result<Rec
         return Err(parse_err(source, 1, "a record needs at least two samples"));
     }
     let dt = t[1].0 - t[0].0;
-    if !(dt > 0.0) {
+    if dt.is_nan() || dt <= 0.0 {
         return Err(parse_err(source, t[1].1, "time must increase"));
     }
     for (k, &(tk, line)) in t.iter().enumerate() {
@@ -208,7 +245,9 @@ pub fn parse_two_column(text: &str, source: &str, unit: AccelUnit) -> Result<Rec
             return Err(parse_err(
                 source,
                 line,
-                format!("non-uniform time: t = {tk} s, expected {expect} s (dt = {dt} s from the first two rows)"),
+                format!(
+                    "non-uniform time: t = {tk} s, expected {expect} s (dt = {dt} s from the first two rows)"
+                ),
             ));
         }
     }
@@ -269,7 +308,10 @@ impl Record {
     /// frequency beyond the interpolation's own (small) images.
     pub fn resampled(&self, rate_hz: f64) -> Result<Self> {
         if !(rate_hz > 0.0 && rate_hz.is_finite()) {
-            return Err(Error::invalid("run.rate_hz", format!("must be positive, got {rate_hz}")));
+            return Err(Error::invalid(
+                "run.rate_hz",
+                format!("must be positive, got {rate_hz}"),
+            ));
         }
         let dt = 1.0 / rate_hz;
         let steps = (self.duration() * rate_hz + 1e-9).floor() as usize + 1;
@@ -407,7 +449,9 @@ mod tests {
         // a = −ω² sin ωt from rest.
         let w = 2.0 * std::f64::consts::PI;
         let dt = 1e-4;
-        let a: Vec<f64> = (0..10_001).map(|k| -w * w * (w * k as f64 * dt).sin()).collect();
+        let a: Vec<f64> = (0..10_001)
+            .map(|k| -w * w * (w * k as f64 * dt).sin())
+            .collect();
         let (_, d) = integrate(&a, dt);
         // v = ω cos ωt − ω, d = sin ωt − ωt; at t = 1 s: −2π.
         let exact = -w;
@@ -424,13 +468,24 @@ mod tests {
         let end_biased = d_biased.last().copied().unwrap_or(0.0).abs();
         let end_fixed = d_fixed.last().copied().unwrap_or(0.0).abs();
         let peak: f64 = d_fixed.iter().fold(0.0, |m, v| m.max(v.abs()));
-        assert!(end_biased > 1.0, "offset should drift by metres: {end_biased}");
-        assert!(end_fixed < 0.1 * peak, "residual drift {end_fixed} m vs peak {peak} m");
+        assert!(
+            end_biased > 1.0,
+            "offset should drift by metres: {end_biased}"
+        );
+        assert!(
+            end_fixed < 0.1 * peak,
+            "residual drift {end_fixed} m vs peak {peak} m"
+        );
     }
 
     #[test]
     fn units() {
         assert_eq!(AccelUnit::parse("gal", "u").unwrap().to_si(), 0.01);
-        assert!(AccelUnit::parse("ft/s^2", "ground_motion.units").unwrap_err().to_string().starts_with("ground_motion.units"));
+        assert!(
+            AccelUnit::parse("ft/s^2", "ground_motion.units")
+                .unwrap_err()
+                .to_string()
+                .starts_with("ground_motion.units")
+        );
     }
 }

@@ -20,7 +20,10 @@ use crate::{Error, Result};
 pub fn lyapunov(a: &DMatrix<f64>, w: &DMatrix<f64>) -> Result<DMatrix<f64>> {
     let n = a.nrows();
     if a.ncols() != n || w.shape() != (n, n) {
-        return Err(Error::numerical("lyapunov", "A and W must be square and of equal size"));
+        return Err(Error::numerical(
+            "lyapunov",
+            "A and W must be square and of equal size",
+        ));
     }
     let at = a.transpose();
     let mut big = DMatrix::<f64>::zeros(n * n, n * n);
@@ -122,7 +125,11 @@ pub fn is_hurwitz(a: &DMatrix<f64>) -> bool {
 
 /// Initial guess from sign(H), H = [[A, −G], [−Q, −Aᵀ]]: the stable invariant
 /// subspace [I; X] is the null space of sign(H) + I.
-fn sign_function_guess(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> Result<DMatrix<f64>> {
+fn sign_function_guess(
+    a: &DMatrix<f64>,
+    g: &DMatrix<f64>,
+    q: &DMatrix<f64>,
+) -> Result<DMatrix<f64>> {
     let n = a.nrows();
     let mut h = DMatrix::<f64>::zeros(2 * n, 2 * n);
     h.view_mut((0, 0), (n, n)).copy_from(a);
@@ -133,9 +140,9 @@ fn sign_function_guess(a: &DMatrix<f64>, g: &DMatrix<f64>, q: &DMatrix<f64>) -> 
     for _ in 0..100 {
         let lu = z.clone().lu();
         let det = lu.determinant().abs();
-        let z_inv = lu
-            .try_inverse()
-            .ok_or_else(|| Error::numerical("care", "Hamiltonian has imaginary-axis eigenvalues"))?;
+        let z_inv = lu.try_inverse().ok_or_else(|| {
+            Error::numerical("care", "Hamiltonian has imaginary-axis eigenvalues")
+        })?;
         let c = if det.is_finite() && det > 0.0 {
             det.powf(1.0 / (2.0 * n as f64))
         } else {
@@ -222,11 +229,24 @@ mod tests {
     #[test]
     fn scalar_care_matches_closed_form() {
         // a x + x a − x² b²/r + q = 0 → x = r(a + sqrt(a² + b² q / r)) / b².
-        for &(a, b, q, r) in &[(1.0, 1.0, 1.0, 1.0), (-2.0, 0.5, 3.0, 0.1), (5.0, 2.0, 1e6, 1.0)] {
-            let s = care(&m(1, 1, &[a]), &m(1, 1, &[b]), &m(1, 1, &[q]), &m(1, 1, &[r]), None)
-                .unwrap();
+        for &(a, b, q, r) in &[
+            (1.0, 1.0, 1.0, 1.0),
+            (-2.0, 0.5, 3.0, 0.1),
+            (5.0, 2.0, 1e6, 1.0),
+        ] {
+            let s = care(
+                &m(1, 1, &[a]),
+                &m(1, 1, &[b]),
+                &m(1, 1, &[q]),
+                &m(1, 1, &[r]),
+                None,
+            )
+            .unwrap();
             let exact = r * (a + (a * a + b * b * q / r).sqrt()) / (b * b);
-            assert!((s.x[(0, 0)] - exact).abs() <= 1e-12 * exact.abs(), "{a} {b} {q} {r}");
+            assert!(
+                (s.x[(0, 0)] - exact).abs() <= 1e-12 * exact.abs(),
+                "{a} {b} {q} {r}"
+            );
         }
     }
 

@@ -49,8 +49,8 @@ impl Sample {
 
     pub fn values(&self) -> [f64; 14] {
         [
-            self.t, self.ag, self.x[0], self.x[1], self.x[2], self.v[0], self.v[1], self.v[2], self.a[0],
-            self.a[1], self.a[2], self.fd, self.xd, self.v_cmd,
+            self.t, self.ag, self.x[0], self.x[1], self.x[2], self.v[0], self.v[1], self.v[2],
+            self.a[0], self.a[1], self.a[2], self.fd, self.xd, self.v_cmd,
         ]
     }
 }
@@ -77,7 +77,10 @@ impl Simulation {
         let structure = ss.discretize(dt).map_err(|e| match e {
             crate::Error::Numerical { .. } => crate::Error::invalid(
                 "structure",
-                format!("the simulator models 3-story frames; this one has {} floors", structure.dofs()),
+                format!(
+                    "the simulator models 3-story frames; this one has {} floors",
+                    structure.dofs()
+                ),
             ),
             other => other,
         })?;
@@ -111,7 +114,11 @@ impl Simulation {
         let u = Vector2::new(-fd, ag);
         let y = self.structure.output(&self.x, &u);
         let accel = [y[6], y[7], y[8]];
-        let v_cmd = self.controller.command(&Measurement { accel, xd: kin.x, fd });
+        let v_cmd = self.controller.command(&Measurement {
+            accel,
+            xd: kin.x,
+            fd,
+        });
         let sample = Sample {
             t: self.k as f64 * self.structure.dt,
             ag,
@@ -149,15 +156,23 @@ impl Simulation {
         use crate::control::{ClippedOptimal, LqgDesign, Passive};
         let dt = 1.0 / model.run.rate_hz;
         let controller = match &model.controller {
-            ControllerSection::Passive { voltage_v } => DamperController::Passive(Passive { voltage: *voltage_v }),
+            ControllerSection::Passive { voltage_v } => DamperController::Passive(Passive {
+                voltage: *voltage_v,
+            }),
             ControllerSection::ClippedOptimal { v_max_v, .. } => {
                 let weights = model.lqg_weights().unwrap_or_default();
                 let design = LqgDesign::new(structure, &weights)?;
-                DamperController::ClippedOptimal(Box::new(ClippedOptimal::new(&design, *v_max_v, dt)?))
+                DamperController::ClippedOptimal(Box::new(ClippedOptimal::new(
+                    &design, *v_max_v, dt,
+                )?))
             }
         };
         let damper = match (model.damper.model.as_str(), model.damper.parameters) {
-            ("spencer", Some(p)) => Some(Spencer::new(p, model.damper.substeps, controller.initial_voltage())?),
+            ("spencer", Some(p)) => Some(Spencer::new(
+                p,
+                model.damper.substeps,
+                controller.initial_voltage(),
+            )?),
             _ => None,
         };
         Self::new(structure, damper, controller, dt)

@@ -68,7 +68,10 @@ impl StateSpace {
         dt: f64,
     ) -> Result<Discrete<N, M, P>> {
         if !(dt > 0.0 && dt.is_finite()) {
-            return Err(Error::invalid("dt", format!("must be a positive time step, got {dt}")));
+            return Err(Error::invalid(
+                "dt",
+                format!("must be a positive time step, got {dt}"),
+            ));
         }
         if (self.states(), self.inputs(), self.outputs()) != (N, M, P) {
             return Err(Error::numerical(

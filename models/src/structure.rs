@@ -45,11 +45,17 @@ impl Structure {
                 ));
             }
             if let Some(v) = mat.iter().find(|v| !v.is_finite()) {
-                return Err(Error::invalid(name, format!("contains a non-finite value {v}")));
+                return Err(Error::invalid(
+                    name,
+                    format!("contains a non-finite value {v}"),
+                ));
             }
         }
-        for (name, mat, strict) in [("mass", &m, true), ("stiffness", &k, true), ("damping", &c, false)]
-        {
+        for (name, mat, strict) in [
+            ("mass", &m, true),
+            ("stiffness", &k, true),
+            ("damping", &c, false),
+        ] {
             let sym = (mat + mat.transpose()) * 0.5;
             let min = sym.symmetric_eigenvalues().min();
             let tol = 1e-12 * sym.norm();
@@ -70,8 +76,16 @@ impl Structure {
     pub fn baseline_eq_3_39() -> Self {
         Self {
             m: m3([[400.1, 0.0, 0.0], [0.0, 355.3, 0.0], [0.0, 0.0, 355.3]]),
-            c: m3([[211.1, -60.5, -13.6], [-60.5, 187.4, -71.1], [-13.6, -71.1, 128.5]]),
-            k: m3([[1222.2, -611.1, 0.0], [-611.1, 1222.2, -611.1], [0.0, -611.1, 611.1]]) * 1e3,
+            c: m3([
+                [211.1, -60.5, -13.6],
+                [-60.5, 187.4, -71.1],
+                [-13.6, -71.1, 128.5],
+            ]),
+            k: m3([
+                [1222.2, -611.1, 0.0],
+                [-611.1, 1222.2, -611.1],
+                [0.0, -611.1, 611.1],
+            ]) * 1e3,
         }
     }
 
@@ -80,7 +94,11 @@ impl Structure {
         Self {
             m: m3([[400.1, 0.0, 0.0], [0.0, 355.3, 0.0], [0.0, 0.0, 355.3]]),
             c: m3([[101.6, 3.3, 3.8], [3.3, 93.3, 6.2], [3.8, 6.2, 96.2]]),
-            k: m3([[1316.4, -703.8, 30.5], [-703.8, 1357.1, -680.2], [30.5, -680.2, 649.8]]) * 1e3,
+            k: m3([
+                [1316.4, -703.8, 30.5],
+                [-703.8, 1357.1, -680.2],
+                [30.5, -680.2, 649.8],
+            ]) * 1e3,
         }
     }
 
@@ -91,7 +109,11 @@ impl Structure {
         Self {
             m: m3([[419.1, 2.6, 2.4], [2.6, 359.1, 10.1], [2.4, 1.1, 325.9]]),
             c: m3([[91.4, -1.7, 0.3], [-1.7, 75.23, -0.1], [-0.1, -0.1, 69.0]]),
-            k: m3([[1446.7, -726.0, 44.7], [-726.0, 1299.6, -615.9], [44.72, -609.3, 552.3]]) * 1e3,
+            k: m3([
+                [1446.7, -726.0, 44.7],
+                [-726.0, 1299.6, -615.9],
+                [44.72, -609.3, 552.3],
+            ]) * 1e3,
         }
         .symmetrized()
     }
@@ -152,19 +174,18 @@ impl Structure {
     /// lowest first. Only underdamped (complex-pair) modes are listed.
     pub fn modes(&self) -> Result<Vec<Mode>> {
         let ss = self.state_space()?;
-        let mut modes: Vec<Mode> = ss
-            .a
-            .complex_eigenvalues()
-            .iter()
-            .filter(|l| l.im > 0.0)
-            .map(|l| {
-                let wn = l.norm();
-                Mode {
-                    frequency_hz: wn / (2.0 * PI),
-                    damping_ratio: -l.re / wn,
-                }
-            })
-            .collect();
+        let mut modes: Vec<Mode> =
+            ss.a.complex_eigenvalues()
+                .iter()
+                .filter(|l| l.im > 0.0)
+                .map(|l| {
+                    let wn = l.norm();
+                    Mode {
+                        frequency_hz: wn / (2.0 * PI),
+                        damping_ratio: -l.re / wn,
+                    }
+                })
+                .collect();
         modes.sort_by(|a, b| a.frequency_hz.total_cmp(&b.frequency_hz));
         Ok(modes)
     }
@@ -186,7 +207,11 @@ mod tests {
             );
             if let Some(z) = zeta_pct {
                 let got = 100.0 * mode.damping_ratio;
-                assert!((got - z[i]).abs() < 0.01, "mode {i}: ζ {got} %, expected {}", z[i]);
+                assert!(
+                    (got - z[i]).abs() < 0.01,
+                    "mode {i}: ζ {got} %, expected {}",
+                    z[i]
+                );
             }
         }
     }
@@ -228,8 +253,17 @@ mod tests {
         // Steady state under a constant floor-1 force: q = K⁻¹ P f, zero acceleration.
         let s = Structure::mck_eq_3_41();
         let ss = s.state_space().unwrap();
-        let x = -ss.a.clone().lu().solve(&ss.b.column(0).into_owned()).unwrap();
-        let q = s.k.clone().lu().solve(&DVector::from_vec(vec![1.0, 0.0, 0.0])).unwrap();
+        let x = -ss
+            .a
+            .clone()
+            .lu()
+            .solve(&ss.b.column(0).into_owned())
+            .unwrap();
+        let q =
+            s.k.clone()
+                .lu()
+                .solve(&DVector::from_vec(vec![1.0, 0.0, 0.0]))
+                .unwrap();
         for i in 0..3 {
             assert!((x[i] - q[i]).abs() < 1e-12 * q.norm());
         }

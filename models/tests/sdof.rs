@@ -21,8 +21,15 @@ fn sdof() -> (rths_models::state_space::Discrete<2, 2, 3>, f64, f64) {
     (s.state_space().unwrap().discretize(dt).unwrap(), wn, dt)
 }
 
-fn max_rel_error(exact: impl Fn(f64) -> f64, run: impl Fn(usize) -> f64, steps: usize, dt: f64) -> f64 {
-    let peak = (0..steps).map(|k| exact(k as f64 * dt).abs()).fold(0.0, f64::max);
+fn max_rel_error(
+    exact: impl Fn(f64) -> f64,
+    run: impl Fn(usize) -> f64,
+    steps: usize,
+    dt: f64,
+) -> f64 {
+    let peak = (0..steps)
+        .map(|k| exact(k as f64 * dt).abs())
+        .fold(0.0, f64::max);
     (0..steps)
         .map(|k| (run(k) - exact(k as f64 * dt)).abs())
         .fold(0.0, f64::max)
@@ -34,7 +41,8 @@ fn free_vibration_matches_closed_form() {
     let (d, wn, dt) = sdof();
     let wd = wn * (1.0 - ZETA * ZETA).sqrt();
     let x0 = 0.01;
-    let exact = |t: f64| (-ZETA * wn * t).exp() * x0 * ((wd * t).cos() + ZETA * wn / wd * (wd * t).sin());
+    let exact =
+        |t: f64| (-ZETA * wn * t).exp() * x0 * ((wd * t).cos() + ZETA * wn / wd * (wd * t).sin());
     let steps = 5000;
     let mut xs = Vec::with_capacity(steps);
     let mut x = SVector::<f64, 2>::new(x0, 0.0);
@@ -51,8 +59,9 @@ fn step_response_matches_closed_form() {
     let (d, wn, dt) = sdof();
     let wd = wn * (1.0 - ZETA * ZETA).sqrt();
     let f0 = 250.0;
-    let exact =
-        |t: f64| f0 / K * (1.0 - (-ZETA * wn * t).exp() * ((wd * t).cos() + ZETA * wn / wd * (wd * t).sin()));
+    let exact = |t: f64| {
+        f0 / K * (1.0 - (-ZETA * wn * t).exp() * ((wd * t).cos() + ZETA * wn / wd * (wd * t).sin()))
+    };
     let steps = 5000;
     let mut xs = Vec::with_capacity(steps);
     let mut x = SVector::<f64, 2>::zeros();

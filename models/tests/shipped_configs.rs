@@ -7,7 +7,10 @@ use rths_models::{
 };
 
 fn structure(text: &str, name: &str) -> Structure {
-    StructureFile::from_toml(text, name).unwrap().structure(name).unwrap()
+    StructureFile::from_toml(text, name)
+        .unwrap()
+        .structure(name)
+        .unwrap()
 }
 
 const BASELINE: &str = include_str!("../../configs/structures/baseline-eq-3.39.toml");
@@ -31,7 +34,8 @@ fn structure_files_equal_the_seed_equations() {
 #[test]
 fn structure_files_have_the_seed_frequencies_and_damping() {
     // SPEC §4; damping given for the baseline (0.5 %) and MCK models.
-    let cases: [(&str, [f64; 3], Option<[f64; 3]>); 3] = [
+    type Case = (&'static str, [f64; 3], Option<[f64; 3]>);
+    let cases: [Case; 3] = [
         (BASELINE, [2.918, 7.957, 11.672], Some([0.5, 0.5, 0.5])),
         (CK, [2.880, 8.100, 12.350], None),
         (MCK, [2.858, 8.056, 12.292], Some([0.573, 0.212, 0.142])),
@@ -39,7 +43,12 @@ fn structure_files_have_the_seed_frequencies_and_damping() {
     for (text, f, z) in cases {
         let modes = structure(text, "file").modes().unwrap();
         for i in 0..3 {
-            assert!((modes[i].frequency_hz - f[i]).abs() < 0.005, "{} vs {}", modes[i].frequency_hz, f[i]);
+            assert!(
+                (modes[i].frequency_hz - f[i]).abs() < 0.005,
+                "{} vs {}",
+                modes[i].frequency_hz,
+                f[i]
+            );
             if let Some(z) = z {
                 assert!((100.0 * modes[i].damping_ratio - z[i]).abs() < 0.01);
             }
@@ -50,10 +59,22 @@ fn structure_files_have_the_seed_frequencies_and_damping() {
 #[test]
 fn model_files_parse() {
     for (name, text) in [
-        ("uncontrolled", include_str!("../../configs/models/uncontrolled.toml")),
-        ("poff", include_str!("../../configs/models/shake-table-poff.toml")),
-        ("pon", include_str!("../../configs/models/shake-table-pon.toml")),
-        ("sa", include_str!("../../configs/models/shake-table-sa.toml")),
+        (
+            "uncontrolled",
+            include_str!("../../configs/models/uncontrolled.toml"),
+        ),
+        (
+            "poff",
+            include_str!("../../configs/models/shake-table-poff.toml"),
+        ),
+        (
+            "pon",
+            include_str!("../../configs/models/shake-table-pon.toml"),
+        ),
+        (
+            "sa",
+            include_str!("../../configs/models/shake-table-sa.toml"),
+        ),
     ] {
         let m = ModelFile::from_toml(text, name).unwrap();
         assert_eq!(m.run.rate_hz, 5000.0);
@@ -64,7 +85,9 @@ fn model_files_parse() {
 #[test]
 fn unknown_and_missing_fields_are_named() {
     let text = include_str!("../../configs/models/shake-table-poff.toml");
-    let err = ModelFile::from_toml(&text.replace("rate_hz", "rate"), "poff.toml").unwrap_err().to_string();
+    let err = ModelFile::from_toml(&text.replace("rate_hz", "rate"), "poff.toml")
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("poff.toml") && err.contains("rate"), "{err}");
     let err = ModelFile::from_toml(&text.replace("k0 = 1940.41", "k0 = -1.0"), "poff.toml")
         .unwrap_err()

@@ -15,7 +15,10 @@ use std::{
 #[derive(Debug, thiserror::Error)]
 pub enum Error {
     #[error("{source_name}: {message}")]
-    Format { source_name: String, message: String },
+    Format {
+        source_name: String,
+        message: String,
+    },
     #[error("{0}")]
     Io(#[from] std::io::Error),
     #[error("MCAP: {0}")]
@@ -102,7 +105,10 @@ pub fn read_csv(text: &str, source: &str) -> Result<Table> {
         .next()
         .ok_or_else(|| format_err(source, "empty file: expected a header row of column names"))?;
     let names: Vec<String> = header.split(',').map(|s| s.trim().to_string()).collect();
-    if names.iter().any(|n| n.is_empty() || n.parse::<f64>().is_ok()) {
+    if names
+        .iter()
+        .any(|n| n.is_empty() || n.parse::<f64>().is_ok())
+    {
         return Err(format_err(
             &format!("{source}:1"),
             "the first row must name the columns (e.g. t,ag,x1,…)",
@@ -114,7 +120,11 @@ pub fn read_csv(text: &str, source: &str) -> Result<Table> {
         if cells.len() != names.len() {
             return Err(format_err(
                 &format!("{source}:{}", i + 1),
-                format!("{} values, but the header names {} columns", cells.len(), names.len()),
+                format!(
+                    "{} values, but the header names {} columns",
+                    cells.len(),
+                    names.len()
+                ),
             ));
         }
         for (j, cell) in cells.iter().enumerate() {
@@ -166,13 +176,22 @@ pub struct McapTableWriter<W: Write + Seek> {
 }
 
 impl<W: Write + Seek> McapTableWriter<W> {
-    pub fn new(out: W, topic: &str, names: &[&str], metadata: BTreeMap<String, String>) -> Result<Self> {
+    pub fn new(
+        out: W,
+        topic: &str,
+        names: &[&str],
+        metadata: BTreeMap<String, String>,
+    ) -> Result<Self> {
         let mut writer = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .profile("")
             .library(concat!("rths-recording ", env!("CARGO_PKG_VERSION")))
             .create(out)?;
-        let schema = writer.add_schema("rths.TableRow", "jsonschema", json_schema("rths.TableRow", names).as_bytes())?;
+        let schema = writer.add_schema(
+            "rths.TableRow",
+            "jsonschema",
+            json_schema("rths.TableRow", names).as_bytes(),
+        )?;
         let channel = writer.add_channel(schema, topic, "json", &BTreeMap::new())?;
         writer.write_metadata(&mcap::records::Metadata {
             name: "rths".into(),
@@ -226,7 +245,8 @@ impl<W: Write + Seek> McapTableWriter<W> {
 /// Reads the rows of `topic` (or of the only channel when `topic` is `None`)
 /// back into a table. Columns are those of the first message, in schema order.
 pub fn read_mcap(bytes: &[u8], topic: Option<&str>, source: &str) -> Result<Table> {
-    let stream = mcap::MessageStream::new(bytes).map_err(|e| format_err(source, format!("not a readable MCAP file: {e}")))?;
+    let stream = mcap::MessageStream::new(bytes)
+        .map_err(|e| format_err(source, format!("not a readable MCAP file: {e}")))?;
     let mut table = Table::default();
     let mut chosen: Option<String> = None;
     for message in stream {
@@ -235,30 +255,55 @@ pub fn read_mcap(bytes: &[u8], topic: Option<&str>, source: &str) -> Result<Tabl
         match (&chosen, topic) {
             (_, Some(want)) if want != name => continue,
             (Some(c), None) if c != name => {
-                return Err(format_err(source, format!("several channels ({c}, {name}); name the topic to read")));
+                return Err(format_err(
+                    source,
+                    format!("several channels ({c}, {name}); name the topic to read"),
+                ));
             }
             _ => {}
         }
         if message.channel.message_encoding != "json" {
             return Err(format_err(
                 source,
-                format!("channel {name}: message encoding {:?}, expected json", message.channel.message_encoding),
+                format!(
+                    "channel {name}: message encoding {:?}, expected json",
+                    message.channel.message_encoding
+                ),
             ));
         }
         let obj: serde_json::Map<String, serde_json::Value> = serde_json::from_slice(&message.data)
-            .map_err(|e| format_err(source, format!("channel {name}: message is not a JSON object: {e}")))?;
+            .map_err(|e| {
+                format_err(
+                    source,
+                    format!("channel {name}: message is not a JSON object: {e}"),
+                )
+            })?;
         if chosen.is_none() {
             chosen = Some(name.clone());
-            table.names = match message.channel.schema.as_ref().and_then(|s| schema_order(&s.data)) {
+            table.names = match message
+                .channel
+                .schema
+                .as_ref()
+                .and_then(|s| schema_order(&s.data))
+            {
                 Some(order) => order,
                 None => obj.keys().cloned().collect(),
             };
             table.columns = vec![Vec::new(); table.names.len()];
         }
         for (j, n) in table.names.iter().enumerate() {
-            let v = obj.get(n).and_then(serde_json::Value::as_f64).ok_or_else(|| {
-                format_err(source, format!("channel {name}: message {} lacks number {n}", message.sequence))
-            })?;
+            let v = obj
+                .get(n)
+                .and_then(serde_json::Value::as_f64)
+                .ok_or_else(|| {
+                    format_err(
+                        source,
+                        format!(
+                            "channel {name}: message {} lacks number {n}",
+                            message.sequence
+                        ),
+                    )
+                })?;
             table.columns[j].push(v);
         }
     }
@@ -293,10 +338,23 @@ mod tests {
         let rows = (0..5000)
             .map(|i| {
                 let t = i as f64 / 5000.0;
-                vec![t, (t * 17.3).sin() * 1e-3, 1.0 / (1.0 + t) + 1e-17 * i as f64]
+                vec![
+                    t,
+                    (t * 17.3).sin() * 1e-3,
+                    1.0 / (1.0 + t) + 1e-17 * i as f64,
+                ]
             })
             .collect();
         (names, rows)
+    }
+
+    fn assert_bit_exact(t: &Table, rows: &[Vec<f64>]) {
+        assert_eq!(t.rows(), rows.len());
+        for (i, r) in rows.iter().enumerate() {
+            for (col, want) in t.columns.iter().zip(r) {
+                assert_eq!(col[i].to_bits(), want.to_bits());
+            }
+        }
     }
 
     #[test]
@@ -309,17 +367,19 @@ mod tests {
         let text = String::from_utf8(w.finish().unwrap()).unwrap();
         let t = read_csv(&text, "mem.csv").unwrap();
         assert_eq!(t.names, names);
-        for (i, r) in rows.iter().enumerate() {
-            for j in 0..3 {
-                assert_eq!(t.columns[j][i].to_bits(), r[j].to_bits());
-            }
-        }
+        assert_bit_exact(&t, &rows);
     }
 
     #[test]
     fn mcap_round_trip_is_exact() {
         let (names, rows) = sample();
-        let mut w = McapTableWriter::new(std::io::Cursor::new(Vec::new()), "x", &names, BTreeMap::new()).unwrap();
+        let mut w = McapTableWriter::new(
+            std::io::Cursor::new(Vec::new()),
+            "x",
+            &names,
+            BTreeMap::new(),
+        )
+        .unwrap();
         for r in &rows {
             w.write_row(r).unwrap();
         }
@@ -327,16 +387,14 @@ mod tests {
         let t = read_mcap(&bytes, None, "mem.mcap").unwrap();
         assert_eq!(t.names, names);
         assert_eq!(t.rows(), rows.len());
-        for (i, r) in rows.iter().enumerate() {
-            for j in 0..3 {
-                assert_eq!(t.columns[j][i].to_bits(), r[j].to_bits());
-            }
-        }
+        assert_bit_exact(&t, &rows);
     }
 
     #[test]
     fn csv_errors_name_line_and_column() {
-        let err = read_csv("t,x\n0,1\n0.1,abc\n", "m.csv").unwrap_err().to_string();
+        let err = read_csv("t,x\n0,1\n0.1,abc\n", "m.csv")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("m.csv:3") && err.contains("column x"), "{err}");
         let err = read_csv("t,x\n0,1,2\n", "m.csv").unwrap_err().to_string();
         assert!(err.contains("m.csv:2"), "{err}");
@@ -344,7 +402,9 @@ mod tests {
 
     #[test]
     fn foreign_bytes_are_an_error() {
-        let err = read_mcap(b"not an mcap file at all", None, "f.mcap").unwrap_err().to_string();
+        let err = read_mcap(b"not an mcap file at all", None, "f.mcap")
+            .unwrap_err()
+            .to_string();
         assert!(err.starts_with("f.mcap"), "{err}");
     }
 }
