@@ -18,11 +18,16 @@ fn root() -> PathBuf {
 }
 
 fn rths(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rths"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run rths")
+    rths_env(args, &[])
+}
+
+fn rths_env(args: &[&str], env: &[(&str, &Path)]) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_rths"));
+    c.args(args).current_dir(root());
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    c.output().expect("run rths")
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -142,7 +147,11 @@ fn csv_and_mcap_read_back_to_the_same_numbers() {
 }
 
 fn fails_with(args: &[&str], code: i32, needles: &[&str]) {
-    let o = rths(args);
+    fails_with_env(args, &[], code, needles)
+}
+
+fn fails_with_env(args: &[&str], env: &[(&str, &Path)], code: i32, needles: &[&str]) {
+    let o = rths_env(args, env);
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(code), "args {args:?}: {err}");
     for n in needles {
@@ -241,17 +250,12 @@ fn bad_input_exits_2_naming_file_and_field() {
         &["ground_motion.record", "northridge"],
     );
     // A seed record the user must download names what to get and where.
-    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
-        .args(["simulate", "--model", poff, "--record", "kobe"])
-        .current_dir(root())
-        .env("RTHS_RECORDS", tmp("empty-records"))
-        .output()
-        .unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(
-        err.contains("RSN 1119") && err.contains("Takarazuka") && err.contains("kobe.AT2"),
-        "{err}"
+    let empty = tmp("empty-records");
+    fails_with_env(
+        &["simulate", "--model", poff, "--record", "kobe"],
+        &[("RTHS_RECORDS", &empty)],
+        2,
+        &["RSN 1119", "Takarazuka", "kobe.AT2"],
     );
     fails_with(
         &["simulate", "--model", poff, "--record", "morgan-hill"],
