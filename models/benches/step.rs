@@ -1,13 +1,16 @@
 //! Nanoseconds per simulation step (SPEC §7: ≤ 200 ns for 3-DOF + Spencer +
 //! LQG at 5 kHz). Run: `cargo bench -p rths-models --bench step`.
 
-use criterion::{Criterion, criterion_group, criterion_main};
+use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use rths_models::{
     control::{ClippedOptimal, DamperController, LqgDesign, LqgWeights, Passive},
     damper::{DEFAULT_SUBSTEPS, Spencer, SpencerParams},
     ground_motion,
-    sim::Simulation,
+    numerical::NumericalSubstructure,
+    plant::SimPlant,
+    sim::{Parts, Simulation},
     structure::Structure,
+    tracking::Tracking,
 };
 use std::hint::black_box;
 
@@ -20,50 +23,44 @@ fn bench(c: &mut Criterion) {
         .expect("record");
     let s = Structure::mck_eq_3_41();
     let design = LqgDesign::new(&s, &LqgWeights::default()).expect("design");
-    let make_sa = || {
-        let ctl = DamperController::ClippedOptimal(Box::new(
-            ClippedOptimal::new(&design, 1.7, dt).expect("co"),
-        ));
+    let make = |controller: DamperController| {
         let d =
             Spencer::new(SpencerParams::hit_table_4_1(), DEFAULT_SUBSTEPS, 0.0).expect("damper");
-        Simulation::new(&s, Some(d), ctl, dt).expect("sim")
+        Simulation::new(Parts {
+            numerical: NumericalSubstructure::new(&s, dt).expect("structure"),
+            tracking: Tracking::None,
+            plant: SimPlant::new(None, Some(d), None, dt).expect("plant"),
+            controller,
+        })
     };
-    let make_poff = || {
-        let d =
-            Spencer::new(SpencerParams::hit_table_4_1(), DEFAULT_SUBSTEPS, 0.0).expect("damper");
-        Simulation::new(
-            &s,
-            Some(d),
-            DamperController::Passive(Passive { voltage: 0.0 }),
-            dt,
-        )
-        .expect("sim")
-    };
-    let n = record.accel.len() as u64;
+    let cases: [(&str, Box<dyn Fn() -> Simulation>); 2] = [
+        (
+            "sa_clipped_optimal",
+            Box::new(|| {
+                let co = ClippedOptimal::new(&design, 1.7, dt).expect("controller");
+                make(DamperController::ClippedOptimal(Box::new(co)))
+            }),
+        ),
+        (
+            "passive_off",
+            Box::new(|| make(DamperController::Passive(Passive { voltage: 0.0 }))),
+        ),
+    ];
     let mut g = c.benchmark_group("el_centro_5khz_record");
-    g.throughput(criterion::Throughput::Elements(n));
-    g.bench_function("sa_clipped_optimal", |b| {
-        b.iter_batched(
-            make_sa,
-            |mut sim| {
-                sim.run(black_box(&record.accel), |s| {
-                    black_box(s);
-                })
-            },
-            criterion::BatchSize::LargeInput,
-        )
-    });
-    g.bench_function("passive_off", |b| {
-        b.iter_batched(
-            make_poff,
-            |mut sim| {
-                sim.run(black_box(&record.accel), |s| {
-                    black_box(s);
-                })
-            },
-            criterion::BatchSize::LargeInput,
-        )
-    });
+    g.throughput(Throughput::Elements(record.accel.len() as u64));
+    for (name, setup) in &cases {
+        g.bench_function(*name, |b| {
+            b.iter_batched(
+                setup,
+                |mut sim| {
+                    sim.run(black_box(&record.accel), |s| {
+                        black_box(s);
+                    })
+                },
+                BatchSize::LargeInput,
+            )
+        });
+    }
     g.finish();
 }
 

@@ -30,7 +30,9 @@ use crate::{
     Error, Result,
     control::LqgWeights,
     damper::{DEFAULT_SUBSTEPS, SpencerParams},
+    plant::SensorNoise,
     structure::Structure,
+    tracking::TrackingSpec,
 };
 
 fn parse<T: for<'de> Deserialize<'de>>(text: &str, source: &str) -> Result<T> {
@@ -52,6 +54,20 @@ pub struct ModelFile {
     pub structure: StructureRef,
     pub damper: DamperSection,
     pub controller: ControllerSection,
+    /// The actuator between the tracking command and the damper (the plant's);
+    /// absent: ideal tracking.
+    pub actuator: Option<ActuatorSection>,
+    /// Tracking compensation (the actuator node's); absent: none.
+    pub tracking: Option<TrackingSpec>,
+    /// Sensor noise of the physical side; absent: noise-free.
+    pub sensors: Option<SensorNoise>,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ActuatorSection {
+    /// `none`, `hit-eq-6.1`, `purdue-off-eq-6.2a`, `purdue-on-eq-6.2b`, `purdue-avg-eq-6.2c`.
+    pub model: String,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -198,6 +214,12 @@ impl ModelFile {
                 "damper.substeps",
                 format!("must be 1..=1000, got {}", d.substeps),
             ));
+        }
+        if let Some(a) = &self.actuator {
+            crate::plant::actuator_by_name(&a.model)?;
+        }
+        if let Some(t) = &self.tracking {
+            crate::tracking::Tracking::new(t, 1.0 / r.rate_hz)?;
         }
         match &self.controller {
             ControllerSection::Passive { voltage_v }

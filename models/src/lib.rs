@@ -25,8 +25,11 @@ pub mod damper;
 pub mod error;
 pub mod ground_motion;
 pub mod linalg;
+pub mod numerical;
+pub mod plant;
 pub mod sim;
 pub mod state_space;
 pub mod structure;
+pub mod tracking;
 
 pub use error::{Error, Result};

@@ -1,23 +1,26 @@
-//! The in-process simulation of the seed's pure-simulation study (Ch. 5): the
-//! 3-story structure (exact ZOH, Eq. 3.9), the Spencer damper on floor 1 and
-//! the damper controller, stepped at the run rate.
+//! The in-process simulation: the numerical substructure, the tracking
+//! compensator, the simulated plant and the damper controller stepped in one
+//! process, in exactly the order the distributed graph runs them, so a
+//! lockstep run over Zenoh gives the same numbers.
 //!
-//! Step k, in the order a distributed run follows too:
-//! 1. damper kinematics from the structure state (xd = x1, vd = v1);
-//! 2. damper force fd[k] from its internal state (Eq. 4.1c);
-//! 3. structure outputs y[k] with −fd[k] on floor 1 (Eq. 3.5, 3.7);
-//! 4. controller command v[k] from [a1..a3, xd, fd] (Eq. 4.4);
-//! 5. structure state to k+1 with fd[k] and ẍg[k] held (ZOH);
-//! 6. damper state to k+1 along the structure's floor-1 motion, v[k] held.
-
-use nalgebra::{SVector, Vector2};
+//! Step k:
+//! 1. numerical: desired damper kinematics from the structure state (x1, v1);
+//! 2. actuator: tracking command from the desired kinematics;
+//! 3. plant: actuator moves (Eq. 6.x), the damper advances from k−1 to k with
+//!    v[k−1] held (RK4), damper force fd[k] (Eq. 4.1c), sensors read;
+//! 4. numerical: outputs y[k] with −fd[k] on floor 1 (Eq. 3.5, 3.7), then
+//!    the ZOH step to k+1 with fd[k] and ẍg[k] held;
+//! 5. damper controller: v[k] from [a1..a3, xd, fd] (Eq. 4.4).
 
 use crate::{
     Result,
-    control::{DamperController, Measurement},
-    damper::{Damper, Kinematics, Spencer},
-    state_space::Discrete,
+    config::{ControllerSection, ModelFile},
+    control::{ClippedOptimal, DamperController, LqgDesign, Measurement, Passive},
+    damper::Spencer,
+    numerical::NumericalSubstructure,
+    plant::{self, SimPlant},
     structure::Structure,
+    tracking::{Tracking, TrackingSpec},
 };
 
 /// One row of a run: the measurement-table channels (SPEC §5) plus velocities.
@@ -55,105 +58,19 @@ impl Sample {
     }
 }
 
-/// The structure + damper + controller system, ready to step.
+/// The parts of a run, one per node of the distributed graph.
 #[derive(Debug, Clone)]
-pub struct Simulation {
-    structure: Discrete<6, 2, 9>,
-    x: SVector<f64, 6>,
-    damper: Option<Spencer>,
-    controller: DamperController,
-    k: u64,
+pub struct Parts {
+    pub numerical: NumericalSubstructure,
+    pub tracking: Tracking,
+    pub plant: SimPlant,
+    pub controller: DamperController,
 }
 
-impl Simulation {
-    /// A system at rest. `damper` is `None` for the bare (uncontrolled) frame.
-    pub fn new(
-        structure: &Structure,
-        damper: Option<Spencer>,
-        controller: DamperController,
-        dt: f64,
-    ) -> Result<Self> {
-        let ss = structure.state_space()?;
-        let structure = ss.discretize(dt).map_err(|e| match e {
-            crate::Error::Numerical { .. } => crate::Error::invalid(
-                "structure",
-                format!(
-                    "the simulator models 3-story frames; this one has {} floors",
-                    structure.dofs()
-                ),
-            ),
-            other => other,
-        })?;
-        Ok(Self {
-            structure,
-            x: SVector::zeros(),
-            damper,
-            controller,
-            k: 0,
-        })
-    }
-
-    pub fn dt(&self) -> f64 {
-        self.structure.dt
-    }
-
-    #[inline]
-    fn kinematics(&self) -> Kinematics {
-        Kinematics {
-            x: self.x[0],
-            v: self.x[3],
-        }
-    }
-
-    /// Advances one step under the ground acceleration `ag` [m/s²] held over
-    /// the step; returns the sample at the start of the step.
-    #[inline]
-    pub fn step(&mut self, ag: f64) -> Sample {
-        let kin = self.kinematics();
-        let fd = self.damper.as_ref().map_or(0.0, |d| d.force(kin));
-        let u = Vector2::new(-fd, ag);
-        let y = self.structure.output(&self.x, &u);
-        let accel = [y[6], y[7], y[8]];
-        let v_cmd = self.controller.command(&Measurement {
-            accel,
-            xd: kin.x,
-            fd,
-        });
-        let sample = Sample {
-            t: self.k as f64 * self.structure.dt,
-            ag,
-            x: [y[0], y[1], y[2]],
-            v: [y[3], y[4], y[5]],
-            a: accel,
-            fd,
-            xd: kin.x,
-            v_cmd,
-        };
-        self.x = self.structure.advance(&self.x, &u);
-        let next = self.kinematics();
-        let dt = self.structure.dt;
-        if let Some(d) = self.damper.as_mut() {
-            d.advance(kin, next, v_cmd, dt);
-        }
-        self.k += 1;
-        sample
-    }
-
-    /// Runs the whole record, calling `each` with every sample.
-    pub fn run(&mut self, ground_accel: &[f64], mut each: impl FnMut(&Sample)) {
-        for &ag in ground_accel {
-            let s = self.step(ag);
-            each(&s);
-        }
-    }
-}
-
-impl Simulation {
-    /// Builds the simulation a model file describes, on an already loaded
-    /// structure (the file reference is resolved by the caller).
-    pub fn from_model(model: &crate::config::ModelFile, structure: &Structure) -> Result<Self> {
-        use crate::config::ControllerSection;
-        use crate::control::{ClippedOptimal, LqgDesign, Passive};
+impl Parts {
+    /// Builds what a model file describes on an already loaded structure
+    /// (the file reference is resolved by the caller).
+    pub fn from_model(model: &ModelFile, structure: &Structure) -> Result<Self> {
         let dt = 1.0 / model.run.rate_hz;
         let controller = match &model.controller {
             ControllerSection::Passive { voltage_v } => DamperController::Passive(Passive {
@@ -175,6 +92,80 @@ impl Simulation {
             )?),
             _ => None,
         };
-        Self::new(structure, damper, controller, dt)
+        let actuator =
+            plant::actuator_by_name(model.actuator.as_ref().map_or("none", |a| a.model.as_str()))?;
+        let tracking = Tracking::new(model.tracking.as_ref().unwrap_or(&TrackingSpec::None), dt)?;
+        Ok(Self {
+            numerical: NumericalSubstructure::new(structure, dt)?,
+            tracking,
+            plant: SimPlant::new(actuator.as_ref(), damper, model.sensors, dt)?,
+            controller,
+        })
+    }
+}
+
+/// The whole loop in one process, in the order the distributed graph runs it.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    parts: Parts,
+    v_prev: f64,
+    k: u64,
+}
+
+impl Simulation {
+    /// A system at rest.
+    pub fn new(parts: Parts) -> Self {
+        let v_prev = parts.controller.initial_voltage();
+        Self {
+            parts,
+            v_prev,
+            k: 0,
+        }
+    }
+
+    /// Builds the simulation a model file describes.
+    pub fn from_model(model: &ModelFile, structure: &Structure) -> Result<Self> {
+        Ok(Self::new(Parts::from_model(model, structure)?))
+    }
+
+    pub fn dt(&self) -> f64 {
+        self.parts.numerical.dt()
+    }
+
+    /// Advances one step under the ground acceleration `ag` [m/s²] held over
+    /// the step; returns the sample at the start of the step.
+    #[inline]
+    pub fn step(&mut self, ag: f64) -> Sample {
+        let p = &mut self.parts;
+        let desired = p.numerical.desired();
+        let command = p.tracking.command(desired);
+        let m = p.plant.measure(command, self.v_prev);
+        let r = p.numerical.respond(m.fd, ag);
+        let v_cmd = p.controller.command(&Measurement {
+            accel: r.a,
+            xd: m.xm,
+            fd: m.fd,
+        });
+        self.v_prev = v_cmd;
+        let sample = Sample {
+            t: self.k as f64 * self.dt(),
+            ag,
+            x: r.x,
+            v: r.v,
+            a: r.a,
+            fd: m.fd,
+            xd: m.xm,
+            v_cmd,
+        };
+        self.k += 1;
+        sample
+    }
+
+    /// Runs the whole record, calling `each` with every sample.
+    pub fn run(&mut self, ground_accel: &[f64], mut each: impl FnMut(&Sample)) {
+        for &ag in ground_accel {
+            let s = self.step(ag);
+            each(&s);
+        }
     }
 }

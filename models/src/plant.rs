@@ -1,0 +1,164 @@
+//! The physical substructure, simulated (the `plant` node's `sim` backend):
+//! the servo-hydraulic actuator (Eq. 6.1/6.2) moving the MR damper
+//! (Eq. 4.1–4.2), measured by an LVDT and a load cell with seeded noise.
+
+use nalgebra::{DMatrix, SVector, Vector1};
+use rand_core::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+use serde::Deserialize;
+
+use crate::{
+    Error, Result,
+    actuator::TransferFunction,
+    damper::{Damper, Kinematics, Spencer},
+    state_space::{Discrete, StateSpace},
+};
+
+/// Sensor noise of the physical side (`[sensors]` in a model file).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SensorNoise {
+    /// Load-cell noise standard deviation [N].
+    #[serde(rename = "force_noise_N")]
+    pub force_std: f64,
+    /// LVDT noise standard deviation [m].
+    #[serde(rename = "displacement_noise_m")]
+    pub displacement_std: f64,
+    /// Seed of the noise generator (PCG-64 MCG): equal seeds, equal runs.
+    pub seed: u64,
+}
+
+/// Actuator models by name (`[actuator] model = …`).
+pub fn actuator_by_name(name: &str) -> Result<Option<TransferFunction>> {
+    Ok(match name {
+        "none" => None,
+        "hit-eq-6.1" => Some(TransferFunction::hit_eq_6_1()),
+        "purdue-off-eq-6.2a" => Some(TransferFunction::purdue_off_eq_6_2a()),
+        "purdue-on-eq-6.2b" => Some(TransferFunction::purdue_on_eq_6_2b()),
+        "purdue-avg-eq-6.2c" => Some(TransferFunction::purdue_avg_eq_6_2c()),
+        other => {
+            return Err(Error::invalid(
+                "actuator.model",
+                format!(
+                    "unknown actuator {other:?}; expected none, hit-eq-6.1, purdue-off-eq-6.2a, purdue-on-eq-6.2b or purdue-avg-eq-6.2c"
+                ),
+            ));
+        }
+    })
+}
+
+/// What the plant reports at a step.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct PlantMeasurement {
+    /// Measured damper force [N] (load cell).
+    pub fd: f64,
+    /// Measured damper displacement [m] (LVDT).
+    pub xm: f64,
+}
+
+/// Actuator in discrete form with outputs [x; ẋ] (ẋ = C A x + C B u).
+#[derive(Debug, Clone)]
+struct Actuator {
+    model: Discrete<4, 1, 2>,
+    state: SVector<f64, 4>,
+}
+
+/// The simulated physical substructure.
+#[derive(Debug, Clone)]
+pub struct SimPlant {
+    actuator: Option<Actuator>,
+    damper: Option<Spencer>,
+    noise: Option<(SensorNoise, Pcg64Mcg)>,
+    last: Option<Kinematics>,
+    dt: f64,
+}
+
+impl SimPlant {
+    pub fn new(
+        actuator: Option<&TransferFunction>,
+        damper: Option<Spencer>,
+        noise: Option<SensorNoise>,
+        dt: f64,
+    ) -> Result<Self> {
+        let actuator = match actuator {
+            None => None,
+            Some(tf) => {
+                let ss = tf.state_space()?;
+                if ss.states() != 4 {
+                    return Err(Error::invalid(
+                        "actuator.model",
+                        "the plant takes 4th-order actuator models (Eq. 6.1, 6.2)",
+                    ));
+                }
+                let c = DMatrix::from_rows(&[
+                    ss.c.row(0).into_owned(),
+                    (&ss.c * &ss.a).row(0).into_owned(),
+                ]);
+                let d = DMatrix::from_column_slice(2, 1, &[ss.d[(0, 0)], (&ss.c * &ss.b)[(0, 0)]]);
+                let two = StateSpace::new(ss.a.clone(), ss.b.clone(), c, d)?;
+                Some(Actuator {
+                    model: two.discretize(dt)?,
+                    state: SVector::zeros(),
+                })
+            }
+        };
+        if let Some(n) = &noise
+            && !(n.force_std >= 0.0
+                && n.displacement_std >= 0.0
+                && n.force_std.is_finite()
+                && n.displacement_std.is_finite())
+        {
+            return Err(Error::invalid(
+                "sensors",
+                "noise standard deviations must be finite and ≥ 0",
+            ));
+        }
+        Ok(Self {
+            actuator,
+            damper,
+            noise: noise.map(|n| (n, Pcg64Mcg::seed_from_u64(n.seed))),
+            last: None,
+            dt,
+        })
+    }
+
+    /// One plant step: the actuator receives `command` (held over the step),
+    /// the damper is advanced to this step's kinematics with the previous
+    /// step's voltage `v_prev`, and the sensors are read.
+    #[inline]
+    pub fn measure(&mut self, command: Kinematics, v_prev: f64) -> PlantMeasurement {
+        let kin = match self.actuator.as_mut() {
+            None => command,
+            Some(a) => {
+                let u = Vector1::new(command.x);
+                let y = a.model.output(&a.state, &u);
+                a.state = a.model.advance(&a.state, &u);
+                Kinematics { x: y[0], v: y[1] }
+            }
+        };
+        let fd = match self.damper.as_mut() {
+            None => 0.0,
+            Some(d) => {
+                if let Some(prev) = self.last {
+                    d.advance(prev, kin, v_prev, self.dt);
+                }
+                d.force(kin)
+            }
+        };
+        self.last = Some(kin);
+        let (mut fd_m, mut xm) = (fd, kin.x);
+        if let Some((n, rng)) = self.noise.as_mut() {
+            let e1: f64 = StandardNormal.sample(rng);
+            let e2: f64 = StandardNormal.sample(rng);
+            fd_m += n.force_std * e1;
+            xm += n.displacement_std * e2;
+        }
+        PlantMeasurement { fd: fd_m, xm }
+    }
+
+    /// Whether the damper model is present.
+    pub fn has_damper(&self) -> bool {
+        self.damper.is_some()
+    }
+}

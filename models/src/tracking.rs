@@ -1,0 +1,194 @@
+//! Actuator tracking compensation (the `actuator` node): turns the desired
+//! damper displacement into the actuator command.
+
+use serde::Deserialize;
+
+use crate::{Error, Result, damper::Kinematics};
+
+/// Tracking compensators, as a model file names them (`[tracking]`).
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
+pub enum TrackingSpec {
+    /// Command = desired.
+    None,
+    /// Polynomial extrapolation (Horiuchi et al. 1999): fit a polynomial of
+    /// `order` through the last order+1 desired samples spaced `spacing_steps`
+    /// apart and command its value `delay_s` ahead.
+    Polynomial {
+        order: usize,
+        delay_s: f64,
+        spacing_steps: usize,
+    },
+}
+
+/// A running compensator.
+#[derive(Debug, Clone)]
+pub enum Tracking {
+    None,
+    Polynomial(Polynomial),
+}
+
+impl Tracking {
+    pub fn new(spec: &TrackingSpec, dt: f64) -> Result<Self> {
+        Ok(match *spec {
+            TrackingSpec::None => Tracking::None,
+            TrackingSpec::Polynomial {
+                order,
+                delay_s,
+                spacing_steps,
+            } => Tracking::Polynomial(Polynomial::new(order, delay_s, spacing_steps, dt)?),
+        })
+    }
+
+    /// The command for this step's desired kinematics.
+    #[inline]
+    pub fn command(&mut self, desired: Kinematics) -> Kinematics {
+        match self {
+            Tracking::None => desired,
+            Tracking::Polynomial(p) => p.command(desired),
+        }
+    }
+}
+
+/// Lagrange extrapolation from equally spaced past samples.
+#[derive(Debug, Clone)]
+pub struct Polynomial {
+    /// Weights on x[k − i·spacing], i = 0..=order, for the value delay ahead.
+    weights: Vec<f64>,
+    /// Same for the velocity (derivative of the interpolant) delay ahead.
+    weights_v: Vec<f64>,
+    spacing: usize,
+    history: Vec<f64>,
+    head: usize,
+    seen: usize,
+}
+
+impl Polynomial {
+    pub fn new(order: usize, delay_s: f64, spacing: usize, dt: f64) -> Result<Self> {
+        if !(1..=4).contains(&order) {
+            return Err(Error::invalid(
+                "tracking.order",
+                format!("must be 1..=4, got {order}"),
+            ));
+        }
+        if !(delay_s.is_finite() && delay_s >= 0.0 && delay_s < 0.2) {
+            return Err(Error::invalid(
+                "tracking.delay_s",
+                format!("must be in [0, 0.2) s, got {delay_s}"),
+            ));
+        }
+        if spacing == 0 {
+            return Err(Error::invalid(
+                "tracking.spacing_steps",
+                "must be at least 1",
+            ));
+        }
+        // Nodes at τ_i = −i·h (h = spacing·dt), evaluate at τ = delay.
+        let h = spacing as f64 * dt;
+        let nodes: Vec<f64> = (0..=order).map(|i| -(i as f64) * h).collect();
+        let tau = delay_s;
+        let mut weights = vec![0.0; order + 1];
+        let mut weights_v = vec![0.0; order + 1];
+        for i in 0..=order {
+            let denom: f64 = (0..=order)
+                .filter(|&j| j != i)
+                .map(|j| nodes[i] - nodes[j])
+                .product();
+            let l: f64 = (0..=order)
+                .filter(|&j| j != i)
+                .map(|j| tau - nodes[j])
+                .product();
+            // d/dτ Π (τ − τ_j) = Σ_m Π_{j≠m} (τ − τ_j)
+            let dl: f64 = (0..=order)
+                .filter(|&m| m != i)
+                .map(|m| {
+                    (0..=order)
+                        .filter(|&j| j != i && j != m)
+                        .map(|j| tau - nodes[j])
+                        .product::<f64>()
+                })
+                .sum();
+            weights[i] = l / denom;
+            weights_v[i] = dl / denom;
+        }
+        Ok(Self {
+            weights,
+            weights_v,
+            spacing,
+            history: vec![0.0; order * spacing + 1],
+            head: 0,
+            seen: 0,
+        })
+    }
+
+    fn command(&mut self, desired: Kinematics) -> Kinematics {
+        let n = self.history.len();
+        self.head = (self.head + 1) % n;
+        self.history[self.head] = desired.x;
+        self.seen += 1;
+        if self.seen < n {
+            // Not enough history yet (the run starts at rest): pass through.
+            return desired;
+        }
+        let mut x = 0.0;
+        let mut v = 0.0;
+        for (i, (w, wv)) in self.weights.iter().zip(&self.weights_v).enumerate() {
+            let s = self.history[(self.head + n - i * self.spacing) % n];
+            x += w * s;
+            v += wv * s;
+        }
+        Kinematics { x, v }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn polynomial_extrapolation_is_exact_for_polynomials() {
+        // A cubic is predicted exactly by order-3 extrapolation.
+        let dt = 1e-3;
+        let mut p = Polynomial::new(3, 0.016, 4, dt).unwrap();
+        let f = |t: f64| 1.0 + 2.0 * t - 3.0 * t * t + 0.5 * t * t * t;
+        let df = |t: f64| 2.0 - 6.0 * t + 1.5 * t * t;
+        let mut last = Kinematics::default();
+        for k in 0..100 {
+            let t = k as f64 * dt;
+            last = p.command(Kinematics { x: f(t), v: df(t) });
+        }
+        let t_ahead = 99.0 * dt + 0.016;
+        assert!(
+            (last.x - f(t_ahead)).abs() < 1e-12,
+            "{} vs {}",
+            last.x,
+            f(t_ahead)
+        );
+        assert!((last.v - df(t_ahead)).abs() < 1e-9);
+    }
+
+    #[test]
+    fn compensates_a_pure_delay_on_a_sine() {
+        // 2.9 Hz sine, 16 ms delay: the uncompensated error is ~29 % of the
+        // amplitude; order-3 extrapolation brings it under 1 %.
+        let dt = 2e-4;
+        let w = 2.0 * std::f64::consts::PI * 2.9;
+        let delay_steps = 80;
+        let mut p = Polynomial::new(3, delay_steps as f64 * dt, 20, dt).unwrap();
+        let mut cmds = Vec::new();
+        for k in 0..5000 {
+            let t = k as f64 * dt;
+            cmds.push(
+                p.command(Kinematics {
+                    x: (w * t).sin(),
+                    v: w * (w * t).cos(),
+                })
+                .x,
+            );
+        }
+        let err = (1000..5000 - delay_steps)
+            .map(|k| (cmds[k] - (w * ((k + delay_steps) as f64) * dt).sin()).abs())
+            .fold(0.0, f64::max);
+        assert!(err < 0.01, "max error {err}");
+    }
+}
