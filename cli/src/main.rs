@@ -1,10 +1,11 @@
 //! `rths`: the real-time hybrid simulation command.
 
-mod exit;
-mod load;
+mod launch;
+mod log;
 mod simulate;
 
 use clap::{Parser, Subcommand};
+use rths_node_runtime::{NodeArgs, exit};
 
 /// Real-time hybrid simulation of a three-story frame with an MR damper
 /// (seed: HIT–Purdue RTHS verification). SI units throughout.
@@ -20,12 +21,34 @@ enum Command {
     /// Run a model in-process (no middleware): structure + damper + controller
     /// under a ground motion, written as a measurement table.
     Simulate(simulate::Args),
+    /// Run a node graph over Zenoh from a launch file (all sites, or one).
+    Launch(launch::Args),
+    /// Run one node by hand (what `rths launch` starts).
+    Node {
+        #[arg(value_parser = clap::builder::PossibleValuesParser::new(rths_node_runtime::launch::NODE_NAMES))]
+        name: String,
+        #[command(flatten)]
+        args: NodeArgs,
+    },
+    /// Inspect, export or recover a run's MCAP log.
+    #[command(subcommand)]
+    Log(log::Command),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
+        Command::Launch(args) => launch::run(&args),
+        Command::Log(cmd) => log::run(&cmd),
+        Command::Node { name, args } => std::process::exit(match name.as_str() {
+            "ground-motion" => rths_node_ground_motion::main(&args),
+            "numerical" => rths_node_numerical::main(&args),
+            "actuator" => rths_node_actuator::main(&args),
+            "damper" => rths_node_damper::main(&args),
+            "plant" => rths_node_plant::main(&args),
+            _ => rths_node_logger::main(&args),
+        }),
     };
     if let Err(e) = result {
         eprintln!("error: {}", exit::describe(&e));

@@ -13,7 +13,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use rths_models::sim::{Sample, Simulation};
 use rths_recording::table::{CsvWriter, McapTableWriter, SIMULATE_TOPIC};
 
-use crate::{
+use rths_node_runtime::{
     exit::{Fault, bad_input},
     load,
 };
@@ -254,6 +254,6 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(out) = &args.out {
         let _ = writeln!(text, "wrote {}", out.display());
     }
-    crate::exit::print_stdout(&text);
+    rths_node_runtime::exit::print_stdout(&text);
     Ok(())
 }

@@ -161,3 +161,28 @@ fn record_file(path: &Path, units: Option<&str>) -> Result<Record> {
     let unit = AccelUnit::parse(units, "ground_motion.units").map_err(bad_input)?;
     ground_motion::parse_two_column(&text, &source, unit).map_err(bad_input)
 }
+
+/// The record a model file names, with its scale, at the model's rate.
+pub fn model_record(m: &Model) -> Result<Record> {
+    let gm = &m.file.ground_motion;
+    record(
+        &RecordRequest {
+            record: &gm.record,
+            units: gm.units.as_deref(),
+            scale: gm.scale,
+            target_pga_g: gm.target_pga_g,
+            baseline_correction: gm.baseline_correction,
+        },
+        &m.path,
+        m.file.run.rate_hz,
+    )
+}
+
+/// Steps of a run: `duration_s` (launch file, else model file) at the
+/// model's rate, else the whole record.
+pub fn run_steps(m: &Model, record: &Record, launch_duration_s: Option<f64>) -> u64 {
+    match launch_duration_s.or(m.file.run.duration_s) {
+        Some(d) => (d * m.file.run.rate_hz).round() as u64 + 1,
+        None => record.accel.len() as u64,
+    }
+}

@@ -7,10 +7,7 @@ use std::fmt;
 #[error("{0}")]
 pub struct BadInput(pub String);
 
-/// Marks an error as a fault during a run (exit 3).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct Fault(pub String);
+pub use crate::RunFault as Fault;
 
 /// Wraps any displayable error as bad input.
 pub fn bad_input(e: impl fmt::Display) -> anyhow::Error {

@@ -1,0 +1,449 @@
+//! `rths launch`: starts a site's nodes as child processes, waits until every
+//! node of every site is ready, starts the run (coordinator site), supervises
+//! it (a failing node aborts the run and the others stop cleanly) and writes
+//! the run summary next to the MCAP log.
+
+use std::{
+    collections::BTreeMap,
+    fs::File,
+    path::{Path, PathBuf},
+    process::{Child, Command, Stdio},
+    sync::mpsc,
+    thread,
+    time::{Duration, Instant},
+};
+
+use anyhow::{Context, Result, anyhow};
+use rths_messages::{Body, Control, Envelope, Header, NodeState, Status, decode, encode, keys};
+use rths_models::sim::{Sample, Simulation};
+use rths_node_runtime::{
+    Launch,
+    exit::{Fault, bad_input, print_stdout},
+    launch::{ModeName, NODE_NAMES},
+    load, session, wall_ns,
+};
+use zenoh::Wait;
+
+use crate::log;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Launch file (e.g. launch/all-simulated.toml).
+    launch: PathBuf,
+    /// Start only this site's nodes (multi-host deployments).
+    #[arg(long)]
+    site: Option<String>,
+    /// Override the launch file's mode.
+    #[arg(long, value_enum)]
+    mode: Option<CliMode>,
+    /// Output folder (default: the launch file's out_dir).
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Run id; required with --site (every site must use the same).
+    #[arg(long)]
+    run: Option<String>,
+    /// Override the run length [s].
+    #[arg(long)]
+    duration: Option<f64>,
+}
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum CliMode {
+    Lockstep,
+    Realtime,
+}
+
+/// Writes the launch file as run: overrides applied, paths absolute.
+fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<PathBuf> {
+    let text = std::fs::read_to_string(&l.path)?;
+    let mut v: toml::Table = toml::from_str(&text).map_err(bad_input)?;
+    let abs = |p: PathBuf| std::path::absolute(&p).unwrap_or(p).display().to_string();
+    v.insert("model".into(), abs(l.model_path()).into());
+    v.insert("out_dir".into(), abs(out.to_path_buf()).into());
+    if let Some(m) = args.mode {
+        v.insert(
+            "mode".into(),
+            match m {
+                CliMode::Lockstep => "lockstep",
+                CliMode::Realtime => "realtime",
+            }
+            .into(),
+        );
+    }
+    if let Some(d) = args.duration {
+        v.insert("duration_s".into(), d.into());
+    }
+    let path = out.join(format!("{run}.launch.toml"));
+    std::fs::write(&path, toml::to_string(&v)?).with_context(|| format!("writing {}", path.display()))?;
+    Ok(path)
+}
+
+struct Children {
+    procs: Vec<(String, Child)>,
+}
+
+impl Children {
+    /// The first child that exited with a non-zero code.
+    fn failed(&mut self) -> Option<(String, i32)> {
+        for (n, c) in &mut self.procs {
+            if let Ok(Some(st)) = c.try_wait()
+                && !st.success()
+            {
+                return Some((n.clone(), st.code().unwrap_or(-1)));
+            }
+        }
+        None
+    }
+    fn all_exited(&mut self) -> bool {
+        self.procs.iter_mut().all(|(_, c)| matches!(c.try_wait(), Ok(Some(_))))
+    }
+    fn wait_all(&mut self, limit: Duration) {
+        let t = Instant::now();
+        while !self.all_exited() && t.elapsed() < limit {
+            thread::sleep(Duration::from_millis(20));
+        }
+        for (_, c) in &mut self.procs {
+            if matches!(c.try_wait(), Ok(None)) {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+impl Drop for Children {
+    fn drop(&mut self) {
+        for (_, c) in &mut self.procs {
+            if matches!(c.try_wait(), Ok(None)) {
+                let _ = c.kill();
+                let _ = c.wait();
+            }
+        }
+    }
+}
+
+fn control_envelope(run: &str, seq: u64, c: Control) -> Vec<u8> {
+    encode(&Envelope {
+        header: Header {
+            run: run.to_string(),
+            publisher: "launcher".into(),
+            seq,
+            k: 0,
+            t: 0.0,
+            wall_ns: wall_ns(),
+        },
+        body: Body::Control(c),
+    })
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let launch = Launch::load(&args.launch).map_err(bad_input)?;
+    let site = match &args.site {
+        Some(s) if !launch.file.sites.contains_key(s) => {
+            return Err(bad_input(format!("--site {s:?}: {} has no such site", launch.path.display())));
+        }
+        Some(s) => s.clone(),
+        None if launch.file.sites.len() == 1 => launch.coordinator_site().to_string(),
+        None => return Err(bad_input("this launch file has several sites: pass --site NAME on each host")),
+    };
+    let run = match (&args.run, &args.site) {
+        (Some(r), _) => r.clone(),
+        (None, Some(_)) => return Err(bad_input("--run ID is required with --site (the same id on every site)")),
+        (None, None) => format!(
+            "{}-{}-{}",
+            launch.file.name,
+            wall_ns() / 1_000_000_000,
+            std::process::id()
+        ),
+    };
+    if !keys::valid_run_id(&run) {
+        return Err(bad_input(format!("--run {run:?}: use letters, digits, '-', '_', '.'")));
+    }
+    let model = load::model(&launch.model_path())?;
+    let record = load::model_record(&model)?;
+    let duration = args.duration.or(launch.file.duration_s);
+    let steps = load::run_steps(&model, &record, duration);
+    let out = args.out.clone().unwrap_or_else(|| launch.out_dir());
+    std::fs::create_dir_all(&out).map_err(|e| bad_input(format!("out dir {}: {e}", out.display())))?;
+    let out = out.canonicalize().unwrap_or(out);
+    let eff_path = effective_launch(&launch, args, &out, &run)?;
+    let eff = Launch::load(&eff_path).map_err(bad_input)?;
+    let mode = eff.file.mode;
+    let coordinator = eff.coordinator_site() == site;
+    let local: Vec<String> = eff.file.nodes.iter().filter(|n| n.site == site).map(|n| n.name.clone()).collect();
+
+    // Children: `rths node <name> --launch <as-run file> --run <id>`.
+    let exe = std::env::current_exe().context("locating the rths binary")?;
+    let mut children = Children { procs: Vec::new() };
+    for name in &local {
+        let log_path = out.join(format!("{run}.{name}.log"));
+        let logf = File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
+        let child = Command::new(&exe)
+            .args(["node", name, "--launch"])
+            .arg(&eff_path)
+            .args(["--run", &run])
+            .stdin(Stdio::null())
+            .stdout(logf.try_clone()?)
+            .stderr(logf)
+            .spawn()
+            .with_context(|| format!("starting node {name}"))?;
+        children.procs.push((name.clone(), child));
+    }
+
+    // The launcher's own session, in the mesh like every node.
+    let me = eff.file.sites[&site].launcher.clone();
+    let others: Vec<String> = eff.all_endpoints().into_iter().filter(|e| *e != me).collect();
+    let (tx, rx) = mpsc::channel();
+    thread::spawn(move || {
+        let _ = tx.send(session::open(&[me], &others));
+    });
+    let startup = Duration::from_secs_f64(eff.file.startup_timeout_s);
+    let t_open = Instant::now();
+    let session = loop {
+        if let Ok(s) = rx.recv_timeout(Duration::from_millis(50)) {
+            break s?;
+        }
+        if let Some((n, code)) = children.failed() {
+            return Err(node_failed(&out, &run, &n, code));
+        }
+        if t_open.elapsed() > startup {
+            return Err(anyhow::Error::new(Fault(format!(
+                "not every process of the run answered within {} s (is every site started?)",
+                eff.file.startup_timeout_s
+            ))));
+        }
+    };
+    let status_sub = session
+        .declare_subscriber(keys::all_status(&run))
+        .with(zenoh::handlers::FifoChannel::new(4096))
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let control = session
+        .declare_publisher(keys::control(&run))
+        .congestion_control(zenoh::qos::CongestionControl::Block)
+        .wait()
+        .map_err(|e| anyhow!("{e}"))?;
+    let mut statuses: BTreeMap<String, Status> = BTreeMap::new();
+    let mut seq = 0u64;
+    let mut publish = |c: Control| {
+        for _ in 0..3 {
+            let _ = control.put(control_envelope(&run, seq, c.clone())).wait();
+            seq += 1;
+            thread::sleep(Duration::from_millis(30));
+        }
+    };
+
+    let mut drain = |statuses: &mut BTreeMap<String, Status>| {
+        while let Ok(Some(s)) = status_sub.try_recv() {
+            if let Ok(Envelope { body: Body::Status(st), .. }) = decode(&s.payload().to_bytes()) {
+                let keep = statuses
+                    .get(&st.node)
+                    .is_none_or(|old| !matches!(old.state, NodeState::Done | NodeState::Failed));
+                if keep {
+                    statuses.insert(st.node.clone(), st);
+                }
+            }
+        }
+    };
+
+    // Wait until every node of every site is Ready, then start.
+    let t_ready = Instant::now();
+    loop {
+        drain(&mut statuses);
+        if NODE_NAMES.iter().all(|n| statuses.contains_key(*n)) {
+            break;
+        }
+        if let Some((n, code)) = children.failed() {
+            publish(Control::Abort { reason: format!("node {n} exited with code {code} during start-up") });
+            return Err(node_failed(&out, &run, &n, code));
+        }
+        if t_ready.elapsed() > startup {
+            let missing: Vec<&str> = NODE_NAMES.iter().copied().filter(|n| !statuses.contains_key(*n)).collect();
+            publish(Control::Abort { reason: format!("nodes not ready: {missing:?}") });
+            return Err(anyhow::Error::new(Fault(format!("nodes not ready within start-up timeout: {missing:?}"))));
+        }
+        thread::sleep(Duration::from_millis(20));
+    }
+    let rate = model.file.run.rate_hz;
+    if coordinator {
+        // Declarations settle before the first sample (SPEC §3 Ready → Start).
+        thread::sleep(Duration::from_millis(300));
+        publish(Control::Start {
+            steps,
+            rate_hz: rate,
+            mode: mode.into(),
+            t0_wall_ns: wall_ns() + 500_000_000,
+        });
+    }
+    let started = Instant::now();
+    eprintln!(
+        "rths launch: run {run}, site {site}{}, {steps} steps at {rate} Hz, {:?}",
+        if coordinator { " (coordinator)" } else { "" },
+        mode
+    );
+
+    // Supervise.
+    let silent_limit = Duration::from_secs_f64(eff.file.input_timeout_s * 2.0 + 2.0);
+    let mut last_progress = (Instant::now(), 0u64);
+    let fault: Option<String> = loop {
+        drain(&mut statuses);
+        if let Some((n, st)) = statuses.iter().find(|(_, s)| s.state == NodeState::Failed) {
+            break Some(format!("node {n} failed: {}", st.detail));
+        }
+        if let Some((n, code)) = children.failed() {
+            break Some(format!("node {n} exited with code {code}"));
+        }
+        if NODE_NAMES.iter().all(|n| statuses.get(*n).is_some_and(|s| s.state == NodeState::Done)) {
+            break None;
+        }
+        let progress: u64 = statuses.values().map(|s| s.counters.steps).sum();
+        if progress != last_progress.1 {
+            last_progress = (Instant::now(), progress);
+        } else if last_progress.0.elapsed() > silent_limit {
+            let silent: Vec<&String> = statuses.keys().collect();
+            break Some(format!("no progress for {:.1} s (statuses from {silent:?})", silent_limit.as_secs_f64()));
+        }
+        thread::sleep(Duration::from_millis(10));
+    };
+    let elapsed = started.elapsed();
+    if let Some(reason) = &fault {
+        publish(Control::Abort { reason: reason.clone() });
+    }
+    children.wait_all(Duration::from_secs(10));
+    drain(&mut statuses);
+    drop(session);
+
+    let mcap = out.join(format!("{run}.mcap"));
+    let summary = if local.iter().any(|n| n == "logger") {
+        Some(write_summary(&out, &run, &mcap, &statuses, fault.as_deref(), elapsed, steps, rate, mode, &model, &record)?)
+    } else {
+        None
+    };
+    if let Some(text) = &summary {
+        print_stdout(text);
+    }
+    match fault {
+        Some(reason) => Err(anyhow::Error::new(Fault(format!("run {run} aborted: {reason}")))),
+        None => Ok(()),
+    }
+}
+
+fn node_failed(out: &Path, run: &str, node: &str, code: i32) -> anyhow::Error {
+    let log = out.join(format!("{run}.{node}.log"));
+    let tail = std::fs::read_to_string(&log).unwrap_or_default();
+    let last: Vec<&str> = tail.lines().rev().take(3).collect::<Vec<_>>().into_iter().rev().collect();
+    let msg = format!("node {node} exited with code {code}: {} (log: {})", last.join(" | "), log.display());
+    if code == 2 { bad_input(msg) } else { anyhow::Error::new(Fault(msg)) }
+}
+
+/// Per-topic counts and gaps from the MCAP, per-node counters and latency
+/// from the final statuses, and (lockstep) the comparison against the
+/// in-process run of the same model.
+#[allow(clippy::too_many_arguments)]
+fn write_summary(
+    out: &Path,
+    run: &str,
+    mcap: &Path,
+    statuses: &BTreeMap<String, Status>,
+    fault: Option<&str>,
+    elapsed: Duration,
+    steps: u64,
+    rate: f64,
+    mode: ModeName,
+    model: &load::Model,
+    record: &rths_models::ground_motion::Record,
+) -> Result<String> {
+    use std::fmt::Write as _;
+    let bytes = std::fs::read(mcap).with_context(|| format!("reading {}", mcap.display()))?;
+    let logged = log::read(&bytes, &mcap.display().to_string())?;
+    let mut topics = serde_json::Map::new();
+    let mut text = String::new();
+    let _ = writeln!(
+        text,
+        "run {run}: {} in {:.2} s ({:.0} steps/s), log {}",
+        fault.map_or("completed".to_string(), |f| format!("ABORTED ({f})")),
+        elapsed.as_secs_f64(),
+        steps as f64 / elapsed.as_secs_f64().max(1e-9),
+        mcap.display()
+    );
+    let _ = writeln!(text, "{:<36} {:>8} {:>5}", "topic", "samples", "gaps");
+    for (k, c) in &logged.channels {
+        let short = keys::strip_run(k, run).unwrap_or(k);
+        if keys::Topic::from_suffix(short).is_some() {
+            let gaps = log::seq_gaps(c);
+            topics.insert(k.clone(), serde_json::json!({"samples": c.messages.len(), "gaps": gaps}));
+            let _ = writeln!(text, "{short:<36} {:>8} {:>5}", c.messages.len(), gaps);
+        } else {
+            topics.insert(k.clone(), serde_json::json!({"samples": c.messages.len()}));
+            let _ = writeln!(text, "{short:<36} {:>8} {:>5}", c.messages.len(), "-");
+        }
+    }
+    let mut nodes = serde_json::Map::new();
+    let _ = writeln!(
+        text,
+        "{:<14} {:>7} {:>6} {:>6} {:>6} {:>6} {:>8}  input latency p50/p99/max [µs]",
+        "node", "steps", "late", "stale", "miss", "rej", "deadline"
+    );
+    for (n, s) in statuses {
+        let c = &s.counters;
+        let lat: Vec<String> = s
+            .latency
+            .iter()
+            .map(|l| format!("{} {:.0}/{:.0}/{:.0}", l.topic, l.p50_ns as f64 / 1e3, l.p99_ns as f64 / 1e3, l.max_ns as f64 / 1e3))
+            .collect();
+        let _ = writeln!(
+            text,
+            "{n:<14} {:>7} {:>6} {:>6} {:>6} {:>6} {:>8}  {}",
+            c.steps,
+            c.late,
+            c.stale,
+            c.missing,
+            c.rejected,
+            c.deadline_misses,
+            lat.join("; ")
+        );
+        nodes.insert(n.clone(), serde_json::to_value(s)?);
+    }
+    // The in-process run of the same model, for the comparison.
+    let mut comparison = serde_json::Map::new();
+    if let Ok(table) = log::table(&logged, "log") {
+        let mut sim = Simulation::from_model(&model.file, &model.structure).map_err(bad_input)?;
+        let n = table.rows();
+        let mut want = vec![Vec::with_capacity(n); Sample::COLUMNS.len()];
+        for k in 0..n {
+            let s = sim.step(record.accel.get(k).copied().unwrap_or(0.0));
+            for (c, v) in want.iter_mut().zip(s.values()) {
+                c.push(v);
+            }
+        }
+        let _ = writeln!(text, "RTHS run vs in-process `rths simulate` of the same model ({n} steps):");
+        let mut worst: f64 = 0.0;
+        for (j, name) in Sample::COLUMNS.iter().enumerate().skip(1) {
+            let peak = want[j].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let diff = want[j].iter().zip(&table.columns[j]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            let rel = if peak > 0.0 { diff / peak } else { diff };
+            worst = worst.max(rel);
+            comparison.insert(name.to_string(), rel.into());
+        }
+        let _ = writeln!(text, "  max |difference| / peak over all channels: {worst:.3e}");
+        comparison.insert("max_relative".into(), worst.into());
+    }
+    let summary = serde_json::json!({
+        "run": run,
+        "mode": format!("{mode:?}").to_lowercase(),
+        "steps": steps,
+        "rate_hz": rate,
+        "outcome": fault.map_or("completed".to_string(), |f| format!("aborted: {f}")),
+        "elapsed_s": elapsed.as_secs_f64(),
+        "steps_per_s": steps as f64 / elapsed.as_secs_f64().max(1e-9),
+        "log_complete": logged.complete,
+        "topics": topics,
+        "nodes": nodes,
+        "vs_in_process": comparison,
+        "pacing": "realtime: sleep until spin_us before each tick, then busy-wait; lockstep: spin spin_us, then block",
+    });
+    let path = out.join(format!("{run}.summary.json"));
+    std::fs::write(&path, serde_json::to_string_pretty(&summary)?)?;
+    let _ = writeln!(text, "summary: {}", path.display());
+    Ok(text)
+}

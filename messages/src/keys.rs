@@ -1,0 +1,111 @@
+//! Every key expression of the graph, defined once: `rths/<run>/<topic>`.
+
+/// The data topics, with the node that publishes each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Topic {
+    /// Ground acceleration, from `ground-motion`.
+    Ground,
+    /// Desired damper kinematics, from `numerical`.
+    Desired,
+    /// Floor responses, from `numerical`.
+    Response,
+    /// Actuator command, from `actuator`.
+    Command,
+    /// Measured force and displacement, from `plant`.
+    Measurement,
+    /// Damper voltage, from `damper`.
+    DamperCommand,
+}
+
+impl Topic {
+    pub const ALL: [Topic; 6] = [
+        Topic::Ground,
+        Topic::Desired,
+        Topic::Response,
+        Topic::Command,
+        Topic::Measurement,
+        Topic::DamperCommand,
+    ];
+
+    /// The key suffix after `rths/<run>/`.
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Topic::Ground => "ground/accel",
+            Topic::Desired => "numerical/desired",
+            Topic::Response => "numerical/response",
+            Topic::Command => "actuator/command",
+            Topic::Measurement => "plant/measurement",
+            Topic::DamperCommand => "damper/command",
+        }
+    }
+
+    /// The node name that publishes this topic.
+    pub fn publisher(self) -> &'static str {
+        match self {
+            Topic::Ground => "ground-motion",
+            Topic::Desired | Topic::Response => "numerical",
+            Topic::Command => "actuator",
+            Topic::Measurement => "plant",
+            Topic::DamperCommand => "damper",
+        }
+    }
+
+    pub fn from_suffix(s: &str) -> Option<Topic> {
+        Topic::ALL.into_iter().find(|t| t.suffix() == s)
+    }
+}
+
+/// Key of a data topic.
+pub fn topic(run: &str, t: Topic) -> String {
+    format!("rths/{run}/{}", t.suffix())
+}
+
+/// Key of a node's status (heartbeats and the final report).
+pub fn status(run: &str, node: &str) -> String {
+    format!("rths/{run}/status/{node}")
+}
+
+/// Every node's status.
+pub fn all_status(run: &str) -> String {
+    format!("rths/{run}/status/*")
+}
+
+/// Run control (start, abort) from the coordinating launcher.
+pub fn control(run: &str) -> String {
+    format!("rths/{run}/control")
+}
+
+/// Everything of a run (what the logger records).
+pub fn everything(run: &str) -> String {
+    format!("rths/{run}/**")
+}
+
+/// The part of `key` after `rths/<run>/`, if it belongs to `run`.
+pub fn strip_run<'a>(key: &'a str, run: &str) -> Option<&'a str> {
+    key.strip_prefix("rths/")?.strip_prefix(run)?.strip_prefix('/')
+}
+
+/// A run id is a key-expression chunk: no `/`, `*`, `$`, `?`, `#`, spaces.
+pub fn valid_run_id(run: &str) -> bool {
+    !run.is_empty()
+        && run.len() <= 64
+        && run
+            .chars()
+            .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn keys_round_trip() {
+        for t in Topic::ALL {
+            let k = topic("r-1", t);
+            assert_eq!(Topic::from_suffix(strip_run(&k, "r-1").unwrap()), Some(t));
+            assert!(strip_run(&k, "r-2").is_none());
+        }
+        assert!(valid_run_id("20261213-120000-ab"));
+        assert!(!valid_run_id("a/b") && !valid_run_id("*") && !valid_run_id(""));
+    }
+}

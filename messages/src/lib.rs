@@ -1,0 +1,314 @@
+//! Wire types, key expressions and codec of the rths node graph.
+//!
+//! Every sample on the wire is `MAGIC (2 bytes) | WIRE_VERSION (u16 LE) |
+//! bincode 2 (standard config, size-capped) of an [`Envelope`]`. A receiver
+//! checks magic and version before decoding, so a sample of another version is
+//! rejected (and counted) instead of being misread.
+//!
+//! ```
+//! use rths_messages::*;
+//! let env = Envelope {
+//!     header: Header { run: "r1".into(), publisher: "numerical".into(), seq: 7, k: 7, t: 7.0 / 5000.0, wall_ns: 0 },
+//!     body: Body::Desired(Desired { x: 1e-3, v: 0.0 }),
+//! };
+//! let bytes = encode(&env);
+//! assert_eq!(decode(&bytes).unwrap(), env);
+//! assert!(matches!(decode(&bytes[..3]), Err(DecodeError::TooShort(_))));
+//! ```
+
+use serde::{Deserialize, Serialize};
+
+pub mod keys;
+
+/// Two bytes that open every rths sample ("RT").
+pub const MAGIC: [u8; 2] = *b"RT";
+/// Wire version: bump on any change of [`Envelope`]'s encoding.
+pub const WIRE_VERSION: u16 = 1;
+/// Largest sample accepted from the wire [bytes]: a status message with its
+/// detail text is the largest legitimate one, far below this.
+pub const MAX_SAMPLE_BYTES: usize = 64 * 1024;
+
+const _: () = assert!(WIRE_VERSION >= 1, "version 0 is reserved for 'unversioned'");
+const HEADER_BYTES: usize = MAGIC.len() + 2;
+
+/// What every sample carries (SPEC §3).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Header {
+    /// Run identifier, the `<run>` of the key expressions.
+    pub run: String,
+    /// The publishing node's name.
+    pub publisher: String,
+    /// Per-publisher sequence number, from 0, +1 per sample on each topic.
+    pub seq: u64,
+    /// Step index k of the run.
+    pub k: u64,
+    /// Simulation time k·dt [s].
+    pub t: f64,
+    /// Publisher wall-clock time at publication [ns since the Unix epoch].
+    pub wall_ns: u64,
+}
+
+/// Ground acceleration for step k [m/s²] (`ground-motion` → `numerical`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct GroundSample {
+    pub ag: f64,
+}
+
+/// Desired damper (floor-1) displacement [m] and velocity [m/s] at step k
+/// (`numerical` → `actuator`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Desired {
+    pub x: f64,
+    pub v: f64,
+}
+
+/// Actuator command: displacement [m] and velocity [m/s] (`actuator` → `plant`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ActuatorCommand {
+    pub x: f64,
+    pub v: f64,
+}
+
+/// Measured damper force [N] and displacement [m] (`plant` → `numerical`, `damper`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PlantMeasurement {
+    pub fd: f64,
+    pub xm: f64,
+}
+
+/// Damper command voltage [V] and the desired force behind it [N]
+/// (`damper` → `plant`).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DamperCommand {
+    pub v: f64,
+    pub fc: f64,
+}
+
+/// Floor responses at step k (`numerical` → `damper`, logger): relative
+/// displacements [m] and velocities [m/s], absolute accelerations [m/s²], and
+/// the ground acceleration and damper force they were computed with.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Response {
+    pub x: [f64; 3],
+    pub v: [f64; 3],
+    pub a: [f64; 3],
+    pub ag: f64,
+    pub fd: f64,
+}
+
+/// Life cycle of a node.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum NodeState {
+    /// Session open, inputs declared; waiting for the start.
+    Ready,
+    Running,
+    /// Finished every step.
+    Done,
+    /// Stopped by a fault; `detail` says which.
+    Failed,
+}
+
+/// Counters a node reports in its status.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Counters {
+    pub steps: u64,
+    pub published: u64,
+    pub received: u64,
+    /// Samples rejected on decoding (unknown version, garbage, wrong run).
+    pub rejected: u64,
+    /// Realtime: inputs that arrived after the step that needed them.
+    pub late: u64,
+    /// Realtime: steps computed with an older input than that step's.
+    pub stale: u64,
+    /// Gaps in input sequence numbers.
+    pub missing: u64,
+    /// Realtime: steps whose work ended after the next period began.
+    pub deadline_misses: u64,
+}
+
+/// A node's heartbeat and final report.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Status {
+    pub node: String,
+    pub state: NodeState,
+    pub detail: String,
+    pub counters: Counters,
+    /// Latency samples summary of this node's inputs [ns]: p50, p99, max of
+    /// (receive wall time − publish wall time), per input topic.
+    pub latency: Vec<HopLatency>,
+}
+
+/// One hop's latency distribution, publisher → this node [ns].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HopLatency {
+    pub topic: String,
+    pub count: u64,
+    pub p50_ns: u64,
+    pub p99_ns: u64,
+    pub max_ns: u64,
+}
+
+/// Run mode (SPEC §3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Mode {
+    /// Every node waits for its step-k inputs: deterministic.
+    Lockstep,
+    /// Wall-clock paced at the rate; newest sample wins.
+    Realtime,
+}
+
+/// Run control from the coordinating launcher.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Control {
+    /// Begin: `steps` steps at `rate_hz`; in realtime, step 0 is due at
+    /// `t0_wall_ns`.
+    Start {
+        steps: u64,
+        rate_hz: f64,
+        mode: Mode,
+        t0_wall_ns: u64,
+    },
+    /// Stop now and go to a safe state.
+    Abort { reason: String },
+}
+
+/// The payload of a sample, one variant per topic.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Body {
+    Ground(GroundSample),
+    Desired(Desired),
+    Command(ActuatorCommand),
+    Measurement(PlantMeasurement),
+    DamperCommand(DamperCommand),
+    Response(Response),
+    Status(Status),
+    Control(Control),
+}
+
+/// A sample: header and body.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Envelope {
+    pub header: Header,
+    pub body: Body,
+}
+
+/// Why bytes from the wire were not a sample.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DecodeError {
+    #[error("{0} bytes: too short for a sample header")]
+    TooShort(usize),
+    #[error("{0} bytes: larger than the {MAX_SAMPLE_BYTES}-byte cap")]
+    TooLarge(usize),
+    #[error("not an rths sample (magic {0:02x?})")]
+    BadMagic([u8; 2]),
+    #[error("wire version {found}, this build speaks {WIRE_VERSION}")]
+    UnknownVersion { found: u16 },
+    #[error("malformed sample: {0}")]
+    Malformed(String),
+}
+
+fn config() -> impl bincode::config::Config {
+    bincode::config::standard().with_limit::<MAX_SAMPLE_BYTES>()
+}
+
+/// Encodes a sample with magic and version.
+pub fn encode(env: &Envelope) -> Vec<u8> {
+    let mut out = Vec::with_capacity(128);
+    encode_into(env, &mut out);
+    out
+}
+
+/// Encodes into `out` (cleared first), reusing its allocation.
+pub fn encode_into(env: &Envelope, out: &mut Vec<u8>) {
+    out.clear();
+    out.extend_from_slice(&MAGIC);
+    out.extend_from_slice(&WIRE_VERSION.to_le_bytes());
+    // Encoding plain data into a Vec cannot fail: no I/O, no size limit hit
+    // for the bounded types above.
+    if let Err(e) = bincode::serde::encode_into_std_write(env, out, config()) {
+        unreachable!("encoding an Envelope into a Vec failed: {e}");
+    }
+}
+
+/// Decodes a sample, checking magic, version, size and that every byte is used.
+pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
+    if bytes.len() < HEADER_BYTES {
+        return Err(DecodeError::TooShort(bytes.len()));
+    }
+    if bytes.len() > MAX_SAMPLE_BYTES + HEADER_BYTES {
+        return Err(DecodeError::TooLarge(bytes.len()));
+    }
+    let magic = [bytes[0], bytes[1]];
+    if magic != MAGIC {
+        return Err(DecodeError::BadMagic(magic));
+    }
+    let version = u16::from_le_bytes([bytes[2], bytes[3]]);
+    if version != WIRE_VERSION {
+        return Err(DecodeError::UnknownVersion { found: version });
+    }
+    let (env, used): (Envelope, usize) = bincode::serde::decode_from_slice(&bytes[HEADER_BYTES..], config())
+        .map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    if used != bytes.len() - HEADER_BYTES {
+        return Err(DecodeError::Malformed(format!(
+            "{} trailing bytes",
+            bytes.len() - HEADER_BYTES - used
+        )));
+    }
+    Ok(env)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample() -> Envelope {
+        Envelope {
+            header: Header {
+                run: "run-1".into(),
+                publisher: "plant".into(),
+                seq: 41,
+                k: 42,
+                t: 42.0 / 5000.0,
+                wall_ns: 1_765_000_000_000_000_000,
+            },
+            body: Body::Measurement(PlantMeasurement { fd: -123.25, xm: 0.0042 }),
+        }
+    }
+
+    #[test]
+    fn round_trip_is_exact() {
+        let e = sample();
+        assert_eq!(decode(&encode(&e)).unwrap(), e);
+    }
+
+    #[test]
+    fn other_version_is_rejected_not_misread() {
+        let mut b = encode(&sample());
+        b[2..4].copy_from_slice(&2u16.to_le_bytes());
+        assert_eq!(decode(&b), Err(DecodeError::UnknownVersion { found: 2 }));
+    }
+
+    #[test]
+    fn garbage_and_truncation_are_errors() {
+        let b = encode(&sample());
+        for cut in 0..b.len() {
+            assert!(decode(&b[..cut]).is_err(), "prefix of {cut} bytes decoded");
+        }
+        assert!(matches!(decode(b"XXXXXXXX"), Err(DecodeError::BadMagic(_))));
+        let mut long = b.clone();
+        long.push(0);
+        assert!(matches!(decode(&long), Err(DecodeError::Malformed(_))));
+        // Random bytes after a valid header never panic.
+        let mut x: u64 = 0x9E37_79B9_7F4A_7C15;
+        for _ in 0..2000 {
+            let mut v = vec![b'R', b'T', 1, 0];
+            for _ in 0..(x % 97) {
+                x ^= x << 13;
+                x ^= x >> 7;
+                x ^= x << 17;
+                v.push(x as u8);
+            }
+            let _ = decode(&v);
+        }
+    }
+}

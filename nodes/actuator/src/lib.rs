@@ -1,0 +1,51 @@
+//! The actuator (tracking) controller node: turns the desired damper
+//! displacement into the actuator command (pass-through or polynomial
+//! extrapolation, `[tracking]` in the model file).
+
+use rths_messages::{ActuatorCommand, Body, Mode, keys::Topic};
+use rths_models::{damper::Kinematics, sim::Parts};
+use rths_node_runtime::{NodeArgs, Pacer, expect_body, exit::bad_input, load, run_node};
+
+pub const ABOUT: &str = "rths actuator node: tracking compensation of the actuator command";
+
+pub fn main(args: &NodeArgs) -> i32 {
+    run_node(
+        "actuator",
+        args,
+        |launch| {
+            let m = load::model(&launch.model_path())?;
+            Parts::from_model(&m.file, &m.structure).map(|p| p.tracking).map_err(bad_input)
+        },
+        |ctx, mut tracking| {
+            let mut out = ctx.publisher(Topic::Command)?;
+            let mut desired = ctx.input(Topic::Desired)?;
+            let start = ctx.wait_start()?;
+            out.set_dt(1.0 / start.rate_hz);
+            let pacer = Pacer::new(&start, ctx.spin());
+            let max_age = ctx.launch.file.max_age_steps;
+            let mut last = Kinematics::default();
+            for k in 0..start.steps {
+                let d = match start.mode {
+                    Mode::Lockstep => {
+                        let d = expect_body!(desired.wait_step(k, ctx)?, Body::Desired, Topic::Desired)?;
+                        Kinematics { x: d.x, v: d.v }
+                    }
+                    Mode::Realtime => {
+                        pacer.wait(k);
+                        if let Some((_, Body::Desired(d))) = desired.newest(k, max_age) {
+                            last = Kinematics { x: d.x, v: d.v };
+                        }
+                        last
+                    }
+                };
+                let c = tracking.command(d);
+                out.publish(k, Body::Command(ActuatorCommand { x: c.x, v: c.v }))?;
+                ctx.step_done(start.mode == Mode::Realtime && pacer.missed(k));
+                if start.mode == Mode::Realtime && k % 256 == 0 {
+                    ctx.check_abort()?;
+                }
+            }
+            Ok(())
+        },
+    )
+}

@@ -1,0 +1,15 @@
+//! `rths-damper`: the thin binary of the damper node.
+
+use clap::Parser;
+
+#[derive(Parser)]
+#[command(name = "rths-damper", version, about = rths_node_damper::ABOUT)]
+struct Cli {
+    #[command(flatten)]
+    args: rths_node_runtime::NodeArgs,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    std::process::exit(rths_node_damper::main(&cli.args));
+}

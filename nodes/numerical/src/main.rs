@@ -1,0 +1,15 @@
+//! `rths-numerical`: the thin binary of the numerical node.
+
+use clap::Parser;
+
+#[derive(Parser)]
+#[command(name = "rths-numerical", version, about = rths_node_numerical::ABOUT)]
+struct Cli {
+    #[command(flatten)]
+    args: rths_node_runtime::NodeArgs,
+}
+
+fn main() {
+    let cli = Cli::parse();
+    std::process::exit(rths_node_numerical::main(&cli.args));
+}

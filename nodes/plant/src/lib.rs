@@ -1,0 +1,74 @@
+//! The plant node: the physical substructure. Backend `sim`: the actuator
+//! transfer function moving the Spencer damper, with seeded sensor noise
+//! (the same `SimPlant` the in-process simulation uses). On any stop the
+//! plant goes to its safe state: damper command 0 V, actuator held.
+
+use rths_messages::{Body, Mode, PlantMeasurement, keys::Topic};
+use rths_models::{damper::Kinematics, sim::Parts};
+use rths_node_runtime::{NodeArgs, Pacer, expect_body, exit::bad_input, load, run_node};
+
+pub const ABOUT: &str = "rths plant node: the physical substructure (backend: sim)";
+
+pub fn main(args: &NodeArgs) -> i32 {
+    run_node(
+        "plant",
+        args,
+        |launch| {
+            let m = load::model(&launch.model_path())?;
+            let parts = Parts::from_model(&m.file, &m.structure).map_err(bad_input)?;
+            Ok((parts.plant, parts.controller.initial_voltage()))
+        },
+        |ctx, (mut plant, v0)| {
+            let mut out = ctx.publisher(Topic::Measurement)?;
+            let mut command = ctx.input(Topic::Command)?;
+            let mut voltage = ctx.input(Topic::DamperCommand)?;
+            let start = ctx.wait_start()?;
+            out.set_dt(1.0 / start.rate_hz);
+            let pacer = Pacer::new(&start, ctx.spin());
+            let max_age = ctx.launch.file.max_age_steps;
+            let (mut c, mut v_prev) = (Kinematics::default(), v0);
+            let result = (|| {
+                for k in 0..start.steps {
+                    match start.mode {
+                        Mode::Lockstep => {
+                            let cmd = expect_body!(command.wait_step(k, ctx)?, Body::Command, Topic::Command)?;
+                            c = Kinematics { x: cmd.x, v: cmd.v };
+                            if k > 0 {
+                                let v = expect_body!(
+                                    voltage.wait_step(k - 1, ctx)?,
+                                    Body::DamperCommand,
+                                    Topic::DamperCommand
+                                )?;
+                                v_prev = v.v;
+                            }
+                        }
+                        Mode::Realtime => {
+                            pacer.wait(k);
+                            if let Some((_, Body::Command(cmd))) = command.newest(k, max_age) {
+                                c = Kinematics { x: cmd.x, v: cmd.v };
+                            }
+                            if let Some((_, Body::DamperCommand(v))) = voltage.newest(k, max_age) {
+                                v_prev = v.v;
+                            }
+                        }
+                    }
+                    let m = plant.measure(c, v_prev);
+                    out.publish(k, Body::Measurement(PlantMeasurement { fd: m.fd, xm: m.xm }))?;
+                    ctx.step_done(start.mode == Mode::Realtime && pacer.missed(k));
+                    if start.mode == Mode::Realtime && k % 256 == 0 {
+                        ctx.check_abort()?;
+                    }
+                }
+                Ok::<(), anyhow::Error>(())
+            })();
+            // Safe state: the simulated damper is switched off and the actuator
+            // holds its last position; a hardware backend does the same here.
+            ctx.set_detail(format!(
+                "safe state: damper 0 V, actuator held at {:.6} m after {} steps",
+                c.x,
+                ctx.counters().steps
+            ));
+            result
+        },
+    )
+}

@@ -1,0 +1,222 @@
+//! Launch files (`launch/*.toml`): which nodes run, on which site, with which
+//! Zenoh endpoints, in which mode. Both `rths launch` and every node read the
+//! same file, so it is the one source of truth of a deployment.
+//!
+//! ```toml
+//! name = "all-simulated"
+//! model = "../configs/models/rths-sa.toml"   # relative to this file
+//! mode = "lockstep"                          # or "realtime"
+//! duration_s = 10.0                          # absent: the whole record
+//! out_dir = "../out"                         # MCAP log and run summary
+//!
+//! [sites.local]
+//! launcher = "tcp/127.0.0.1:47400"           # the site launcher's endpoint
+//! coordinator = true                          # this site starts the run
+//!
+//! [[nodes]]
+//! name = "numerical"
+//! site = "local"
+//! listen = "tcp/127.0.0.1:47402"
+//! ```
+
+use std::{
+    collections::BTreeMap,
+    path::{Path, PathBuf},
+};
+
+use rths_messages::Mode;
+use serde::Deserialize;
+
+/// The six node kinds of the graph.
+pub const NODE_NAMES: [&str; 6] = ["ground-motion", "numerical", "actuator", "damper", "plant", "logger"];
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LaunchFile {
+    pub name: String,
+    /// Model file, relative to the launch file.
+    pub model: String,
+    pub mode: ModeName,
+    pub duration_s: Option<f64>,
+    /// Output folder for the MCAP log and run summary, relative to the launch file.
+    pub out_dir: String,
+    #[serde(default = "default_startup")]
+    pub startup_timeout_s: f64,
+    /// Lockstep: a node waiting longer than this for an input aborts the run.
+    #[serde(default = "default_watchdog")]
+    pub input_timeout_s: f64,
+    /// Realtime: an input older than this many steps is stale.
+    #[serde(default = "default_max_age")]
+    pub max_age_steps: u64,
+    /// Lockstep: how far the ground-motion player may run ahead of the loop.
+    #[serde(default = "default_window")]
+    pub ground_window: u64,
+    /// Busy-wait this long before blocking on an input or a tick [µs]
+    /// (SPEC §8: waking from idle costs ~100 µs; spinning avoids it).
+    #[serde(default = "default_spin")]
+    pub spin_us: u64,
+    pub sites: BTreeMap<String, Site>,
+    pub nodes: Vec<NodeEntry>,
+}
+
+fn default_startup() -> f64 {
+    30.0
+}
+fn default_watchdog() -> f64 {
+    5.0
+}
+fn default_max_age() -> u64 {
+    2
+}
+fn default_window() -> u64 {
+    64
+}
+fn default_spin() -> u64 {
+    50
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum ModeName {
+    Lockstep,
+    Realtime,
+}
+
+impl From<ModeName> for Mode {
+    fn from(m: ModeName) -> Mode {
+        match m {
+            ModeName::Lockstep => Mode::Lockstep,
+            ModeName::Realtime => Mode::Realtime,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Site {
+    /// Zenoh endpoint the site's launcher listens on.
+    pub launcher: String,
+    #[serde(default)]
+    pub coordinator: bool,
+}
+
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NodeEntry {
+    pub name: String,
+    pub site: String,
+    /// Zenoh endpoint this node listens on; every other process connects to it.
+    pub listen: String,
+    /// Plant backend: `sim` (default).
+    pub backend: Option<String>,
+}
+
+/// A launch file with its location (for relative paths).
+#[derive(Debug, Clone)]
+pub struct Launch {
+    pub path: PathBuf,
+    pub file: LaunchFile,
+}
+
+/// A launch-file problem, naming the file and field.
+#[derive(Debug, thiserror::Error)]
+#[error("{file}: {message}")]
+pub struct LaunchError {
+    pub file: String,
+    pub message: String,
+}
+
+impl Launch {
+    pub fn load(path: &Path) -> Result<Self, LaunchError> {
+        let file_name = path.display().to_string();
+        let err = |message: String| LaunchError {
+            file: file_name.clone(),
+            message,
+        };
+        let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read: {e}")))?;
+        let file: LaunchFile = toml::from_str(&text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
+        let l = Launch {
+            path: path.to_path_buf(),
+            file,
+        };
+        l.validate().map_err(err)?;
+        Ok(l)
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        let f = &self.file;
+        let coordinators = f.sites.values().filter(|s| s.coordinator).count();
+        if coordinators != 1 {
+            return Err(format!("sites: exactly one site must have coordinator = true, found {coordinators}"));
+        }
+        for name in NODE_NAMES {
+            let n = f.nodes.iter().filter(|n| n.name == name).count();
+            if n != 1 {
+                return Err(format!("nodes: the graph needs exactly one {name:?} node, found {n}"));
+            }
+        }
+        for (i, n) in f.nodes.iter().enumerate() {
+            if !NODE_NAMES.contains(&n.name.as_str()) {
+                return Err(format!("nodes[{i}].name: unknown node {:?}; expected one of {NODE_NAMES:?}", n.name));
+            }
+            if !f.sites.contains_key(&n.site) {
+                return Err(format!("nodes[{i}].site: no site {:?} in [sites]", n.site));
+            }
+            if !n.listen.contains('/') {
+                return Err(format!("nodes[{i}].listen: {:?} is not a Zenoh endpoint like tcp/127.0.0.1:47401", n.listen));
+            }
+            if let Some(b) = &n.backend
+                && b != "sim"
+            {
+                return Err(format!("nodes[{i}].backend: unknown backend {b:?}; expected \"sim\""));
+            }
+        }
+        if let Some(d) = f.duration_s
+            && !(d.is_finite() && d > 0.0)
+        {
+            return Err(format!("duration_s: must be a positive time in s, got {d}"));
+        }
+        for (field, v) in [("startup_timeout_s", f.startup_timeout_s), ("input_timeout_s", f.input_timeout_s)] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(format!("{field}: must be a positive time in s, got {v}"));
+            }
+        }
+        Ok(())
+    }
+
+    pub fn relative(&self, p: &str) -> PathBuf {
+        let p = Path::new(p);
+        if p.is_absolute() {
+            p.to_path_buf()
+        } else {
+            self.path.parent().unwrap_or(Path::new(".")).join(p)
+        }
+    }
+
+    pub fn model_path(&self) -> PathBuf {
+        self.relative(&self.file.model)
+    }
+
+    pub fn out_dir(&self) -> PathBuf {
+        self.relative(&self.file.out_dir)
+    }
+
+    pub fn node(&self, name: &str) -> Option<&NodeEntry> {
+        self.file.nodes.iter().find(|n| n.name == name)
+    }
+
+    pub fn coordinator_site(&self) -> &str {
+        self.file
+            .sites
+            .iter()
+            .find(|(_, s)| s.coordinator)
+            .map_or("", |(n, _)| n.as_str())
+    }
+
+    /// Every endpoint of the deployment: node listeners and site launchers.
+    pub fn all_endpoints(&self) -> Vec<String> {
+        let mut v: Vec<String> = self.file.nodes.iter().map(|n| n.listen.clone()).collect();
+        v.extend(self.file.sites.values().map(|s| s.launcher.clone()));
+        v
+    }
+}

@@ -1,0 +1,553 @@
+//! What every rths node shares, so that a node's own code is "load config →
+//! build the library object → loop over steps": the Zenoh session (peer mode,
+//! explicit endpoints, multicast scouting off), typed publishers with
+//! per-topic sequence numbers, inputs that wait for step k (lockstep) or give
+//! the newest sample (realtime), wall-clock pacing, status heartbeats with
+//! counters and latency, and abort handling.
+
+pub mod exit;
+pub mod launch;
+pub mod load;
+pub mod node_main;
+pub mod session;
+pub mod stats;
+
+use std::{
+    collections::BTreeMap,
+    sync::{
+        Arc, Mutex,
+        atomic::{AtomicBool, Ordering},
+    },
+    thread,
+    time::{Duration, Instant, SystemTime, UNIX_EPOCH},
+};
+
+use anyhow::{Context as _, Result, anyhow, bail};
+use rths_messages::{
+    Body, Control, Counters, Envelope, Header, Mode, NodeState, Status, decode, encode_into,
+    keys::{self, Topic},
+};
+use zenoh::{
+    Session, Wait,
+    handlers::FifoChannelHandler,
+    pubsub::{Publisher, Subscriber},
+    qos::{CongestionControl, Priority},
+    sample::Sample,
+};
+
+pub use launch::Launch;
+pub use node_main::{NodeArgs, run_node};
+use stats::Latency;
+
+/// Wall-clock time [ns since the Unix epoch].
+pub fn wall_ns() -> u64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos() as u64)
+}
+
+/// Why a node stopped before its last step: exit code 3.
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct RunFault(pub String);
+
+/// The start command as a node sees it.
+#[derive(Debug, Clone, Copy)]
+pub struct Start {
+    pub steps: u64,
+    pub rate_hz: f64,
+    pub mode: Mode,
+    pub t0_wall_ns: u64,
+}
+
+/// Shared counters, updated by inputs and publishers, reported in status.
+#[derive(Debug, Default)]
+struct Shared {
+    counters: Counters,
+    latency: BTreeMap<String, Latency>,
+    detail: String,
+}
+
+/// A node's connection to the run.
+pub struct NodeContext {
+    pub name: String,
+    pub run: String,
+    pub launch: Launch,
+    session: Session,
+    status: Publisher<'static>,
+    control: Subscriber<FifoChannelHandler<Sample>>,
+    shared: Arc<Mutex<Shared>>,
+    state: Arc<Mutex<NodeState>>,
+    heartbeat_stop: Arc<AtomicBool>,
+    heartbeat: Option<thread::JoinHandle<()>>,
+    spin: Duration,
+}
+
+fn status_envelope(name: &str, run: &str, state: NodeState, shared: &Shared, seq: u64) -> Envelope {
+    Envelope {
+        header: Header {
+            run: run.to_string(),
+            publisher: name.to_string(),
+            seq,
+            k: shared.counters.steps,
+            t: 0.0,
+            wall_ns: wall_ns(),
+        },
+        body: Body::Status(Status {
+            node: name.to_string(),
+            state,
+            detail: shared.detail.clone(),
+            counters: shared.counters,
+            latency: shared.latency.iter().map(|(t, l)| l.summary(t)).collect(),
+        }),
+    }
+}
+
+impl NodeContext {
+    /// Opens the session of node `name` as the launch file describes it and
+    /// starts the Ready heartbeat.
+    pub fn open(name: &str, launch: Launch, run: &str) -> Result<Self> {
+        if !keys::valid_run_id(run) {
+            bail!("--run {run:?}: a run id is 1–64 letters, digits, '-', '_' or '.'");
+        }
+        let entry = launch
+            .node(name)
+            .ok_or_else(|| anyhow!("{}: no node {name:?} in [[nodes]]", launch.path.display()))?
+            .clone();
+        let connect: Vec<String> = launch.all_endpoints().into_iter().filter(|e| *e != entry.listen).collect();
+        let session = session::open(std::slice::from_ref(&entry.listen), &connect)
+            .with_context(|| format!("node {name}: opening the Zenoh session"))?;
+        let status = session
+            .declare_publisher(keys::status(run, name))
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::DataHigh)
+            .wait()
+            .map_err(|e| anyhow!("declaring the status publisher: {e}"))?;
+        let control = session
+            .declare_subscriber(keys::control(run))
+            .with(zenoh::handlers::FifoChannel::new(64))
+            .wait()
+            .map_err(|e| anyhow!("declaring the control subscriber: {e}"))?;
+        let spin = Duration::from_micros(launch.file.spin_us);
+        let ctx = Self {
+            name: name.to_string(),
+            run: run.to_string(),
+            launch,
+            session,
+            status,
+            control,
+            shared: Arc::new(Mutex::new(Shared::default())),
+            state: Arc::new(Mutex::new(NodeState::Ready)),
+            heartbeat_stop: Arc::new(AtomicBool::new(false)),
+            heartbeat: None,
+            spin,
+        };
+        Ok(ctx)
+    }
+
+    fn start_heartbeat(&mut self) -> Result<()> {
+        // A second publisher on the status key for the heartbeat thread; the
+        // final report goes through `self.status`.
+        let hb = self
+            .session
+            .declare_publisher(keys::status(&self.run, &self.name))
+            .congestion_control(CongestionControl::Drop)
+            .priority(Priority::DataHigh)
+            .wait()
+            .map_err(|e| anyhow!("declaring the heartbeat publisher: {e}"))?;
+        let (stop, shared, state) = (self.heartbeat_stop.clone(), self.shared.clone(), self.state.clone());
+        let (name, run) = (self.name.clone(), self.run.clone());
+        self.heartbeat = Some(thread::spawn(move || {
+            let mut buf = Vec::new();
+            let mut seq = 0;
+            while !stop.load(Ordering::Relaxed) {
+                let st = *state.lock().unwrap_or_else(|p| p.into_inner());
+                let env = {
+                    let sh = shared.lock().unwrap_or_else(|p| p.into_inner());
+                    status_envelope(&name, &run, st, &sh, seq)
+                };
+                seq += 1;
+                encode_into(&env, &mut buf);
+                let _ = hb.put(buf.clone()).wait();
+                thread::sleep(Duration::from_millis(200));
+            }
+        }));
+        Ok(())
+    }
+
+    /// A publisher for one of this node's topics.
+    pub fn publisher(&self, topic: Topic) -> Result<TopicPublisher> {
+        let p = self
+            .session
+            .declare_publisher(keys::topic(&self.run, topic))
+            .congestion_control(CongestionControl::Block)
+            .priority(Priority::RealTime)
+            .express(true)
+            .wait()
+            .map_err(|e| anyhow!("declaring publisher {}: {e}", topic.suffix()))?;
+        Ok(TopicPublisher {
+            publisher: p,
+            header: Header {
+                run: self.run.clone(),
+                publisher: self.name.clone(),
+                seq: 0,
+                k: 0,
+                t: 0.0,
+                wall_ns: 0,
+            },
+            buf: Vec::with_capacity(256),
+            shared: self.shared.clone(),
+            dt: 0.0,
+        })
+    }
+
+    /// An input on one topic, buffered without loss (the publisher blocks
+    /// when the buffer is full).
+    pub fn input(&self, topic: Topic) -> Result<Input> {
+        let sub = self
+            .session
+            .declare_subscriber(keys::topic(&self.run, topic))
+            .with(zenoh::handlers::FifoChannel::new(16_384))
+            .wait()
+            .map_err(|e| anyhow!("declaring subscriber {}: {e}", topic.suffix()))?;
+        Ok(Input {
+            topic,
+            sub,
+            run: self.run.clone(),
+            shared: self.shared.clone(),
+            next_seq: 0,
+            newest: None,
+        })
+    }
+
+    /// Announces Ready (heartbeats start) and blocks until the coordinator's
+    /// start, an abort, or the startup timeout. Declare every input before:
+    /// samples flow as soon as the run starts.
+    pub fn wait_start(&mut self) -> Result<Start> {
+        if self.heartbeat.is_none() {
+            self.start_heartbeat()?;
+        }
+        let deadline = Instant::now() + Duration::from_secs_f64(self.launch.file.startup_timeout_s);
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return Err(RunFault(format!(
+                    "node {}: no start within {} s (startup_timeout_s)",
+                    self.name, self.launch.file.startup_timeout_s
+                ))
+                .into());
+            }
+            if let Ok(Some(s)) = self.control.recv_timeout(left.min(Duration::from_millis(100))) {
+                match decode(&s.payload().to_bytes()) {
+                    Ok(Envelope {
+                        body:
+                            Body::Control(Control::Start {
+                                steps,
+                                rate_hz,
+                                mode,
+                                t0_wall_ns,
+                            }),
+                        ..
+                    }) => {
+                        self.set_state(NodeState::Running);
+                        return Ok(Start {
+                            steps,
+                            rate_hz,
+                            mode,
+                            t0_wall_ns,
+                        });
+                    }
+                    Ok(Envelope {
+                        body: Body::Control(Control::Abort { reason }),
+                        ..
+                    }) => return Err(RunFault(format!("aborted before start: {reason}")).into()),
+                    Ok(_) | Err(_) => self.shared().counters.rejected += 1,
+                }
+            }
+        }
+    }
+
+    /// Fails with the coordinator's reason if the run was aborted.
+    pub fn check_abort(&self) -> Result<()> {
+        while let Ok(Some(s)) = self.control.try_recv() {
+            if let Ok(Envelope {
+                body: Body::Control(Control::Abort { reason }),
+                ..
+            }) = decode(&s.payload().to_bytes())
+            {
+                return Err(RunFault(format!("run aborted: {reason}")).into());
+            }
+        }
+        Ok(())
+    }
+
+    fn shared(&self) -> std::sync::MutexGuard<'_, Shared> {
+        self.shared.lock().unwrap_or_else(|p| p.into_inner())
+    }
+
+    fn set_state(&self, s: NodeState) {
+        *self.state.lock().unwrap_or_else(|p| p.into_inner()) = s;
+    }
+
+    /// Counts a finished step (and a deadline miss in realtime).
+    pub fn step_done(&self, deadline_missed: bool) {
+        let mut s = self.shared();
+        s.counters.steps += 1;
+        if deadline_missed {
+            s.counters.deadline_misses += 1;
+        }
+    }
+
+    /// A copy of the counters so far.
+    pub fn counters(&self) -> Counters {
+        self.shared().counters
+    }
+
+    pub fn spin(&self) -> Duration {
+        self.spin
+    }
+
+    /// Publishes the final status (Done, or Failed with the reason) and
+    /// closes the session.
+    pub fn finish(mut self, outcome: &Result<()>) {
+        let state = match outcome {
+            Ok(()) => NodeState::Done,
+            Err(e) => {
+                self.shared().detail = format!("{e:#}");
+                NodeState::Failed
+            }
+        };
+        self.set_state(state);
+        self.heartbeat_stop.store(true, Ordering::Relaxed);
+        if let Some(h) = self.heartbeat.take() {
+            let _ = h.join();
+        }
+        let env = status_envelope(&self.name, &self.run, state, &self.shared(), u64::MAX);
+        let mut buf = Vec::new();
+        encode_into(&env, &mut buf);
+        // Repeat the final report: a launcher that missed one still gets it.
+        for _ in 0..3 {
+            let _ = self.status.put(buf.clone()).wait();
+            thread::sleep(Duration::from_millis(20));
+        }
+        let _ = self.session.close().wait();
+    }
+
+    /// The raw session (the logger subscribes to everything).
+    pub fn session(&self) -> &Session {
+        &self.session
+    }
+
+    /// Counts a rejected sample (wrong version, garbage, wrong run).
+    pub fn count_rejected(&self) {
+        self.shared().counters.rejected += 1;
+    }
+
+    pub fn count_received(&self) {
+        self.shared().counters.received += 1;
+    }
+
+    pub fn set_detail(&self, d: String) {
+        self.shared().detail = d;
+    }
+}
+
+/// A topic publisher that stamps headers.
+pub struct TopicPublisher {
+    publisher: Publisher<'static>,
+    header: Header,
+    buf: Vec<u8>,
+    shared: Arc<Mutex<Shared>>,
+    dt: f64,
+}
+
+impl TopicPublisher {
+    /// Sets the step period used for the header's simulation time.
+    pub fn set_dt(&mut self, dt: f64) {
+        self.dt = dt;
+    }
+
+    /// Publishes `body` as the sample of step `k`.
+    pub fn publish(&mut self, k: u64, body: Body) -> Result<()> {
+        self.header.k = k;
+        self.header.t = k as f64 * self.dt;
+        self.header.wall_ns = wall_ns();
+        let env = Envelope {
+            header: self.header.clone(),
+            body,
+        };
+        encode_into(&env, &mut self.buf);
+        self.publisher
+            .put(self.buf.clone())
+            .wait()
+            .map_err(|e| anyhow!("publishing {}: {e}", self.publisher.key_expr()))?;
+        self.header.seq += 1;
+        self.shared.lock().unwrap_or_else(|p| p.into_inner()).counters.published += 1;
+        Ok(())
+    }
+}
+
+/// One input topic.
+pub struct Input {
+    pub topic: Topic,
+    sub: Subscriber<FifoChannelHandler<Sample>>,
+    run: String,
+    shared: Arc<Mutex<Shared>>,
+    next_seq: u64,
+    newest: Option<(u64, Body)>,
+}
+
+impl Input {
+    /// Decodes and accounts one raw sample; `None` when rejected.
+    fn accept(&mut self, s: &Sample) -> Option<(u64, Body)> {
+        let now = wall_ns();
+        let mut sh = self.shared.lock().unwrap_or_else(|p| p.into_inner());
+        match decode(&s.payload().to_bytes()) {
+            Ok(env) if env.header.run == self.run => {
+                sh.counters.received += 1;
+                if env.header.seq > self.next_seq {
+                    sh.counters.missing += env.header.seq - self.next_seq;
+                }
+                self.next_seq = env.header.seq + 1;
+                sh.latency
+                    .entry(self.topic.suffix().to_string())
+                    .or_default()
+                    .record(now.saturating_sub(env.header.wall_ns));
+                Some((env.header.k, env.body))
+            }
+            Ok(_) | Err(_) => {
+                sh.counters.rejected += 1;
+                None
+            }
+        }
+    }
+
+    /// Lockstep: the sample of step `k`. Waits (spinning `ctx.spin()`, then
+    /// blocking) up to the launch file's input timeout; checks for aborts.
+    pub fn wait_step(&mut self, k: u64, ctx: &NodeContext) -> Result<Body> {
+        let timeout = Duration::from_secs_f64(ctx.launch.file.input_timeout_s);
+        let start = Instant::now();
+        loop {
+            let got = if start.elapsed() < ctx.spin {
+                self.sub.try_recv().ok().flatten()
+            } else {
+                self.sub.recv_timeout(Duration::from_millis(20)).ok().flatten()
+            };
+            match got {
+                Some(s) => {
+                    if let Some((sk, body)) = self.accept(&s) {
+                        match sk.cmp(&k) {
+                            std::cmp::Ordering::Equal => return Ok(body),
+                            std::cmp::Ordering::Less => continue, // a duplicate of an older step
+                            std::cmp::Ordering::Greater => {
+                                bail!(RunFault(format!(
+                                    "node {}: input {} jumped from step {k} to {sk} (samples lost)",
+                                    ctx.name,
+                                    self.topic.suffix()
+                                )));
+                            }
+                        }
+                    }
+                }
+                None => {
+                    if start.elapsed() > timeout {
+                        return Err(RunFault(format!(
+                            "node {}: no {} sample for step {k} within {:.1} s (publisher {} silent)",
+                            ctx.name,
+                            self.topic.suffix(),
+                            timeout.as_secs_f64(),
+                            self.topic.publisher()
+                        ))
+                        .into());
+                    }
+                    if start.elapsed() >= ctx.spin {
+                        ctx.check_abort()?;
+                    } else {
+                        std::hint::spin_loop();
+                    }
+                }
+            }
+        }
+    }
+
+    /// Realtime: drains the queue and returns the newest sample and its step,
+    /// counting stale use (newest older than `k − max_age`) and late arrivals.
+    pub fn newest(&mut self, k: u64, max_age: u64) -> Option<(u64, &Body)> {
+        while let Ok(Some(s)) = self.sub.try_recv() {
+            if let Some((sk, body)) = self.accept(&s) {
+                if sk + max_age < k {
+                    self.shared.lock().unwrap_or_else(|p| p.into_inner()).counters.late += 1;
+                }
+                if self.newest.as_ref().is_none_or(|(nk, _)| sk >= *nk) {
+                    self.newest = Some((sk, body));
+                }
+            }
+        }
+        if let Some((nk, _)) = &self.newest
+            && nk + max_age < k
+        {
+            self.shared.lock().unwrap_or_else(|p| p.into_inner()).counters.stale += 1;
+        }
+        self.newest.as_ref().map(|(nk, b)| (*nk, b))
+    }
+}
+
+/// Wall-clock pacing for realtime mode: step k is due at t0 + k/rate.
+/// Sleeps until `spin` before the tick, then busy-waits (SPEC §8).
+pub struct Pacer {
+    t0_ns: u64,
+    period_ns: f64,
+    spin: Duration,
+}
+
+impl Pacer {
+    pub fn new(start: &Start, spin: Duration) -> Self {
+        Self {
+            t0_ns: start.t0_wall_ns,
+            period_ns: 1e9 / start.rate_hz,
+            spin,
+        }
+    }
+
+    fn due(&self, k: u64) -> u64 {
+        self.t0_ns + (k as f64 * self.period_ns) as u64
+    }
+
+    /// Waits for tick k.
+    pub fn wait(&self, k: u64) {
+        let due = self.due(k);
+        loop {
+            let now = wall_ns();
+            if now >= due {
+                return;
+            }
+            let left = Duration::from_nanos(due - now);
+            if left > self.spin {
+                thread::sleep(left - self.spin);
+            } else {
+                std::hint::spin_loop();
+            }
+        }
+    }
+
+    /// Whether the work of step k ended after step k+1 was due.
+    pub fn missed(&self, k: u64) -> bool {
+        wall_ns() > self.due(k + 1)
+    }
+}
+
+/// Reads a decoded body as the expected variant, or a fault naming the topic.
+#[macro_export]
+macro_rules! expect_body {
+    ($body:expr, $variant:path, $topic:expr) => {
+        match $body {
+            $variant(v) => Ok(v),
+            other => Err($crate::RunFault(format!(
+                "topic {} carried {:?} instead of {}",
+                $topic.suffix(),
+                std::mem::discriminant(&other),
+                stringify!($variant)
+            ))),
+        }
+    };
+}
