@@ -233,7 +233,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
     };
 
-    let mut drain = |statuses: &mut BTreeMap<String, Status>| {
+    let drain = |statuses: &mut BTreeMap<String, Status>| {
         while let Ok(Some(s)) = status_sub.try_recv() {
             if let Ok(Envelope { body: Body::Status(st), .. }) = decode(&s.payload().to_bytes()) {
                 let keep = statuses

@@ -1,0 +1,107 @@
+//! Helpers for the graph tests: locate the `rths` binary, write launch files
+//! with free ports, run commands with a deadline.
+
+use std::{
+    net::TcpListener,
+    path::{Path, PathBuf},
+    process::{Command, Output},
+};
+
+/// The workspace root.
+pub fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").canonicalize().expect("workspace root")
+}
+
+/// The `rths` binary cargo built beside this test (target/<profile>/rths).
+pub fn rths_bin() -> PathBuf {
+    let exe = std::env::current_exe().expect("test exe");
+    let dir = exe.parent().and_then(Path::parent).expect("target dir");
+    let bin = dir.join("rths");
+    assert!(bin.exists(), "{} not built: run the workspace tests (cargo test --workspace)", bin.display());
+    bin
+}
+
+pub fn rths(args: &[&str]) -> Output {
+    Command::new(rths_bin()).args(args).current_dir(root()).output().expect("run rths")
+}
+
+/// A fresh temporary folder for one test.
+pub fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rths-it-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("tmp dir");
+    d
+}
+
+/// A TCP port nobody listens on right now.
+pub fn free_port() -> u16 {
+    TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("free port")
+}
+
+/// `launch/all-simulated.toml` with fresh ports, absolute paths and `model`
+/// (absolute path) in `dir`; extra top-level `key = value` lines replace the
+/// file's own.
+pub fn launch_file(dir: &Path, model: &Path, overrides: &[(&str, &str)]) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("launch/all-simulated.toml")).expect("launch file");
+    let mut out = String::new();
+    for line in text.lines() {
+        let key = line.split('=').next().unwrap_or("").trim();
+        let line = if (key == "launcher" || key == "listen") && line.contains("tcp/127.0.0.1:") {
+            format!("{key} = \"tcp/127.0.0.1:{}\"", free_port())
+        } else if key == "model" {
+            format!("model = {:?}", model.display().to_string())
+        } else if key == "out_dir" {
+            format!("out_dir = {:?}", dir.join("out").display().to_string())
+        } else if let Some((_, v)) = overrides.iter().find(|(k, _)| *k == key) {
+            format!("{key} = {v}")
+        } else {
+            line.to_string()
+        };
+        out.push_str(&line);
+        out.push('\n');
+    }
+    let p = dir.join("launch.toml");
+    std::fs::write(&p, out).expect("write launch file");
+    p
+}
+
+/// The only `*.summary.json` in `out`.
+pub fn summary(out: &Path) -> serde_json::Value {
+    let p = std::fs::read_dir(out)
+        .expect("out dir")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.to_string_lossy().ends_with(".summary.json"))
+        .unwrap_or_else(|| panic!("no summary in {}", out.display()));
+    serde_json::from_str(&std::fs::read_to_string(p).expect("summary")).expect("summary JSON")
+}
+
+/// The only `*.mcap` in `out`.
+pub fn mcap_file(out: &Path) -> PathBuf {
+    std::fs::read_dir(out)
+        .expect("out dir")
+        .filter_map(Result::ok)
+        .map(|e| e.path())
+        .find(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .unwrap_or_else(|| panic!("no mcap in {}", out.display()))
+}
+
+/// Max |a − b| / peak|a| per column of two CSV tables with the same columns.
+pub fn max_relative_difference(a: &Path, b: &Path) -> Vec<(String, f64)> {
+    let read = |p: &Path| {
+        let text = std::fs::read_to_string(p).expect("csv");
+        rths_recording::table::read_csv(&text, &p.display().to_string()).expect("csv table")
+    };
+    let (ta, tb) = (read(a), read(b));
+    assert_eq!(ta.names, tb.names);
+    assert_eq!(ta.rows(), tb.rows(), "row counts differ");
+    ta.names
+        .iter()
+        .zip(ta.columns.iter().zip(&tb.columns))
+        .map(|(n, (ca, cb))| {
+            let peak = ca.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let diff = ca.iter().zip(cb).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            (n.clone(), if peak > 0.0 { diff / peak } else { diff })
+        })
+        .collect()
+}
