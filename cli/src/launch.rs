@@ -74,7 +74,8 @@ fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<Pa
         v.insert("duration_s".into(), d.into());
     }
     let path = out.join(format!("{run}.launch.toml"));
-    std::fs::write(&path, toml::to_string(&v)?).with_context(|| format!("writing {}", path.display()))?;
+    std::fs::write(&path, toml::to_string(&v)?)
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
 }
 
@@ -95,7 +96,9 @@ impl Children {
         None
     }
     fn all_exited(&mut self) -> bool {
-        self.procs.iter_mut().all(|(_, c)| matches!(c.try_wait(), Ok(Some(_))))
+        self.procs
+            .iter_mut()
+            .all(|(_, c)| matches!(c.try_wait(), Ok(Some(_))))
     }
     fn wait_all(&mut self, limit: Duration) {
         let t = Instant::now();
@@ -140,15 +143,26 @@ pub fn run(args: &Args) -> Result<()> {
     let launch = Launch::load(&args.launch).map_err(bad_input)?;
     let site = match &args.site {
         Some(s) if !launch.file.sites.contains_key(s) => {
-            return Err(bad_input(format!("--site {s:?}: {} has no such site", launch.path.display())));
+            return Err(bad_input(format!(
+                "--site {s:?}: {} has no such site",
+                launch.path.display()
+            )));
         }
         Some(s) => s.clone(),
         None if launch.file.sites.len() == 1 => launch.coordinator_site().to_string(),
-        None => return Err(bad_input("this launch file has several sites: pass --site NAME on each host")),
+        None => {
+            return Err(bad_input(
+                "this launch file has several sites: pass --site NAME on each host",
+            ));
+        }
     };
     let run = match (&args.run, &args.site) {
         (Some(r), _) => r.clone(),
-        (None, Some(_)) => return Err(bad_input("--run ID is required with --site (the same id on every site)")),
+        (None, Some(_)) => {
+            return Err(bad_input(
+                "--run ID is required with --site (the same id on every site)",
+            ));
+        }
         (None, None) => format!(
             "{}-{}-{}",
             launch.file.name,
@@ -157,27 +171,37 @@ pub fn run(args: &Args) -> Result<()> {
         ),
     };
     if !keys::valid_run_id(&run) {
-        return Err(bad_input(format!("--run {run:?}: use letters, digits, '-', '_', '.'")));
+        return Err(bad_input(format!(
+            "--run {run:?}: use letters, digits, '-', '_', '.'"
+        )));
     }
     let model = load::model(&launch.model_path())?;
     let record = load::model_record(&model)?;
     let duration = args.duration.or(launch.file.duration_s);
     let steps = load::run_steps(&model, &record, duration);
     let out = args.out.clone().unwrap_or_else(|| launch.out_dir());
-    std::fs::create_dir_all(&out).map_err(|e| bad_input(format!("out dir {}: {e}", out.display())))?;
+    std::fs::create_dir_all(&out)
+        .map_err(|e| bad_input(format!("out dir {}: {e}", out.display())))?;
     let out = out.canonicalize().unwrap_or(out);
     let eff_path = effective_launch(&launch, args, &out, &run)?;
     let eff = Launch::load(&eff_path).map_err(bad_input)?;
     let mode = eff.file.mode;
     let coordinator = eff.coordinator_site() == site;
-    let local: Vec<String> = eff.file.nodes.iter().filter(|n| n.site == site).map(|n| n.name.clone()).collect();
+    let local: Vec<String> = eff
+        .file
+        .nodes
+        .iter()
+        .filter(|n| n.site == site)
+        .map(|n| n.name.clone())
+        .collect();
 
     // Children: `rths node <name> --launch <as-run file> --run <id>`.
     let exe = std::env::current_exe().context("locating the rths binary")?;
     let mut children = Children { procs: Vec::new() };
     for name in &local {
         let log_path = out.join(format!("{run}.{name}.log"));
-        let logf = File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
+        let logf =
+            File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
         let child = Command::new(&exe)
             .args(["node", name, "--launch"])
             .arg(&eff_path)
@@ -192,7 +216,11 @@ pub fn run(args: &Args) -> Result<()> {
 
     // The launcher's own session, in the mesh like every node.
     let me = eff.file.sites[&site].launcher.clone();
-    let others: Vec<String> = eff.all_endpoints().into_iter().filter(|e| *e != me).collect();
+    let others: Vec<String> = eff
+        .all_endpoints()
+        .into_iter()
+        .filter(|e| *e != me)
+        .collect();
     let (tx, rx) = mpsc::channel();
     thread::spawn(move || {
         let _ = tx.send(session::open(&[me], &others));
@@ -235,7 +263,11 @@ pub fn run(args: &Args) -> Result<()> {
 
     let drain = |statuses: &mut BTreeMap<String, Status>| {
         while let Ok(Some(s)) = status_sub.try_recv() {
-            if let Ok(Envelope { body: Body::Status(st), .. }) = decode(&s.payload().to_bytes()) {
+            if let Ok(Envelope {
+                body: Body::Status(st),
+                ..
+            }) = decode(&s.payload().to_bytes())
+            {
                 let keep = statuses
                     .get(&st.node)
                     .is_none_or(|old| !matches!(old.state, NodeState::Done | NodeState::Failed));
@@ -254,13 +286,23 @@ pub fn run(args: &Args) -> Result<()> {
             break;
         }
         if let Some((n, code)) = children.failed() {
-            publish(Control::Abort { reason: format!("node {n} exited with code {code} during start-up") });
+            publish(Control::Abort {
+                reason: format!("node {n} exited with code {code} during start-up"),
+            });
             return Err(node_failed(&out, &run, &n, code));
         }
         if t_ready.elapsed() > startup {
-            let missing: Vec<&str> = NODE_NAMES.iter().copied().filter(|n| !statuses.contains_key(*n)).collect();
-            publish(Control::Abort { reason: format!("nodes not ready: {missing:?}") });
-            return Err(anyhow::Error::new(Fault(format!("nodes not ready within start-up timeout: {missing:?}"))));
+            let missing: Vec<&str> = NODE_NAMES
+                .iter()
+                .copied()
+                .filter(|n| !statuses.contains_key(*n))
+                .collect();
+            publish(Control::Abort {
+                reason: format!("nodes not ready: {missing:?}"),
+            });
+            return Err(anyhow::Error::new(Fault(format!(
+                "nodes not ready within start-up timeout: {missing:?}"
+            ))));
         }
         thread::sleep(Duration::from_millis(20));
     }
@@ -293,7 +335,10 @@ pub fn run(args: &Args) -> Result<()> {
         if let Some((n, code)) = children.failed() {
             break Some(format!("node {n} exited with code {code}"));
         }
-        if NODE_NAMES.iter().all(|n| statuses.get(*n).is_some_and(|s| s.state == NodeState::Done)) {
+        if NODE_NAMES
+            .iter()
+            .all(|n| statuses.get(*n).is_some_and(|s| s.state == NodeState::Done))
+        {
             break None;
         }
         let progress: u64 = statuses.values().map(|s| s.counters.steps).sum();
@@ -301,13 +346,18 @@ pub fn run(args: &Args) -> Result<()> {
             last_progress = (Instant::now(), progress);
         } else if last_progress.0.elapsed() > silent_limit {
             let silent: Vec<&String> = statuses.keys().collect();
-            break Some(format!("no progress for {:.1} s (statuses from {silent:?})", silent_limit.as_secs_f64()));
+            break Some(format!(
+                "no progress for {:.1} s (statuses from {silent:?})",
+                silent_limit.as_secs_f64()
+            ));
         }
         thread::sleep(Duration::from_millis(10));
     };
     let elapsed = started.elapsed();
     if let Some(reason) = &fault {
-        publish(Control::Abort { reason: reason.clone() });
+        publish(Control::Abort {
+            reason: reason.clone(),
+        });
     }
     children.wait_all(Duration::from_secs(10));
     drain(&mut statuses);
@@ -315,7 +365,19 @@ pub fn run(args: &Args) -> Result<()> {
 
     let mcap = out.join(format!("{run}.mcap"));
     let summary = if local.iter().any(|n| n == "logger") {
-        Some(write_summary(&out, &run, &mcap, &statuses, fault.as_deref(), elapsed, steps, rate, mode, &model, &record)?)
+        Some(write_summary(
+            &out,
+            &run,
+            &mcap,
+            &statuses,
+            fault.as_deref(),
+            elapsed,
+            steps,
+            rate,
+            mode,
+            &model,
+            &record,
+        )?)
     } else {
         None
     };
@@ -323,7 +385,9 @@ pub fn run(args: &Args) -> Result<()> {
         print_stdout(text);
     }
     match fault {
-        Some(reason) => Err(anyhow::Error::new(Fault(format!("run {run} aborted: {reason}")))),
+        Some(reason) => Err(anyhow::Error::new(Fault(format!(
+            "run {run} aborted: {reason}"
+        )))),
         None => Ok(()),
     }
 }
@@ -331,9 +395,24 @@ pub fn run(args: &Args) -> Result<()> {
 fn node_failed(out: &Path, run: &str, node: &str, code: i32) -> anyhow::Error {
     let log = out.join(format!("{run}.{node}.log"));
     let tail = std::fs::read_to_string(&log).unwrap_or_default();
-    let last: Vec<&str> = tail.lines().rev().take(3).collect::<Vec<_>>().into_iter().rev().collect();
-    let msg = format!("node {node} exited with code {code}: {} (log: {})", last.join(" | "), log.display());
-    if code == 2 { bad_input(msg) } else { anyhow::Error::new(Fault(msg)) }
+    let last: Vec<&str> = tail
+        .lines()
+        .rev()
+        .take(3)
+        .collect::<Vec<_>>()
+        .into_iter()
+        .rev()
+        .collect();
+    let msg = format!(
+        "node {node} exited with code {code}: {} (log: {})",
+        last.join(" | "),
+        log.display()
+    );
+    if code == 2 {
+        bad_input(msg)
+    } else {
+        anyhow::Error::new(Fault(msg))
+    }
 }
 
 /// Per-topic counts and gaps from the MCAP, per-node counters and latency
@@ -371,7 +450,10 @@ fn write_summary(
         let short = keys::strip_run(k, run).unwrap_or(k);
         if keys::Topic::from_suffix(short).is_some() {
             let gaps = log::seq_gaps(c);
-            topics.insert(k.clone(), serde_json::json!({"samples": c.messages.len(), "gaps": gaps}));
+            topics.insert(
+                k.clone(),
+                serde_json::json!({"samples": c.messages.len(), "gaps": gaps}),
+            );
             let _ = writeln!(text, "{short:<36} {:>8} {:>5}", c.messages.len(), gaps);
         } else {
             topics.insert(k.clone(), serde_json::json!({"samples": c.messages.len()}));
@@ -389,7 +471,15 @@ fn write_summary(
         let lat: Vec<String> = s
             .latency
             .iter()
-            .map(|l| format!("{} {:.0}/{:.0}/{:.0}", l.topic, l.p50_ns as f64 / 1e3, l.p99_ns as f64 / 1e3, l.max_ns as f64 / 1e3))
+            .map(|l| {
+                format!(
+                    "{} {:.0}/{:.0}/{:.0}",
+                    l.topic,
+                    l.p50_ns as f64 / 1e3,
+                    l.p99_ns as f64 / 1e3,
+                    l.max_ns as f64 / 1e3
+                )
+            })
             .collect();
         let _ = writeln!(
             text,
@@ -416,16 +506,25 @@ fn write_summary(
                 c.push(v);
             }
         }
-        let _ = writeln!(text, "RTHS run vs in-process `rths simulate` of the same model ({n} steps):");
+        let _ = writeln!(
+            text,
+            "RTHS run vs in-process `rths simulate` of the same model ({n} steps):"
+        );
         let mut worst: f64 = 0.0;
         for (j, name) in Sample::COLUMNS.iter().enumerate().skip(1) {
             let peak = want[j].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let diff = want[j].iter().zip(&table.columns[j]).fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+            let diff = want[j]
+                .iter()
+                .zip(&table.columns[j])
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
             let rel = if peak > 0.0 { diff / peak } else { diff };
             worst = worst.max(rel);
             comparison.insert(name.to_string(), rel.into());
         }
-        let _ = writeln!(text, "  max |difference| / peak over all channels: {worst:.3e}");
+        let _ = writeln!(
+            text,
+            "  max |difference| / peak over all channels: {worst:.3e}"
+        );
         comparison.insert("max_relative".into(), worst.into());
     }
     let summary = serde_json::json!({

@@ -60,10 +60,14 @@ pub fn read(bytes: &[u8], source: &str) -> Result<Log> {
                 break;
             }
         };
-        let obj: serde_json::Map<String, serde_json::Value> = match serde_json::from_slice(&m.data) {
+        let obj: serde_json::Map<String, serde_json::Value> = match serde_json::from_slice(&m.data)
+        {
             Ok(o) => o,
             Err(e) => {
-                problem = Some(format!("{}: message {} is not JSON: {e}", m.channel.topic, m.sequence));
+                problem = Some(format!(
+                    "{}: message {} is not JSON: {e}",
+                    m.channel.topic, m.sequence
+                ));
                 break;
             }
         };
@@ -103,7 +107,11 @@ pub fn seq_gaps(c: &Channel) -> u64 {
     gaps
 }
 
-fn num(m: &serde_json::Map<String, serde_json::Value>, key: &str, idx: Option<usize>) -> Option<f64> {
+fn num(
+    m: &serde_json::Map<String, serde_json::Value>,
+    key: &str,
+    idx: Option<usize>,
+) -> Option<f64> {
     let v = m.get(key)?;
     match idx {
         Some(i) => v.as_array()?.get(i)?.as_f64(),
@@ -128,12 +136,20 @@ pub fn table(log: &Log, source: &str) -> Result<Table> {
             .filter_map(|(i, m)| m.get("k").and_then(|v| v.as_u64()).map(|k| (k, i)))
             .collect()
     };
-    let (resp, meas, volt) = (channel(Topic::Response)?, channel(Topic::Measurement)?, channel(Topic::DamperCommand)?);
+    let (resp, meas, volt) = (
+        channel(Topic::Response)?,
+        channel(Topic::Measurement)?,
+        channel(Topic::DamperCommand)?,
+    );
     let (mk, vk) = (by_k(meas), by_k(volt));
     let mut columns = vec![Vec::new(); Sample::COLUMNS.len()];
     for r in &resp.messages {
-        let Some(k) = r.get("k").and_then(|v| v.as_u64()) else { continue };
-        let (Some(&mi), Some(&vi)) = (mk.get(&k), vk.get(&k)) else { continue };
+        let Some(k) = r.get("k").and_then(|v| v.as_u64()) else {
+            continue;
+        };
+        let (Some(&mi), Some(&vi)) = (mk.get(&k), vk.get(&k)) else {
+            continue;
+        };
         let (m, v) = (&meas.messages[mi], &volt.messages[vi]);
         let row = [
             num(r, "t", None),
@@ -152,7 +168,11 @@ pub fn table(log: &Log, source: &str) -> Result<Table> {
             num(v, "v", None),
         ];
         let row: Option<Vec<f64>> = row.into_iter().collect();
-        let row = row.ok_or_else(|| bad_input(format!("{source}: step {k} lacks a field of the measurement table")))?;
+        let row = row.ok_or_else(|| {
+            bad_input(format!(
+                "{source}: step {k} lacks a field of the measurement table"
+            ))
+        })?;
         for (c, x) in columns.iter_mut().zip(row) {
             c.push(x);
         }
@@ -165,7 +185,8 @@ pub fn table(log: &Log, source: &str) -> Result<Table> {
 
 fn load(path: &PathBuf) -> Result<(Vec<u8>, String)> {
     let source = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| bad_input(format!("{source}: cannot read: {e}")))?;
+    let bytes =
+        std::fs::read(path).map_err(|e| bad_input(format!("{source}: cannot read: {e}")))?;
     Ok((bytes, source))
 }
 
@@ -176,13 +197,32 @@ pub fn run(cmd: &Command) -> Result<()> {
             let (bytes, source) = load(mcap)?;
             let log = read(&bytes, &source)?;
             let mut t = String::new();
-            let _ = writeln!(t, "{source}: {} channels{}", log.channels.len(), if log.complete { "" } else { " (file ends early: run `rths log recover`)" });
+            let _ = writeln!(
+                t,
+                "{source}: {} channels{}",
+                log.channels.len(),
+                if log.complete {
+                    ""
+                } else {
+                    " (file ends early: run `rths log recover`)"
+                }
+            );
             if let Some(p) = &log.problem {
                 let _ = writeln!(t, "  stopped reading at: {p}");
             }
-            let _ = writeln!(t, "{:<40} {:>9} {:>6} {:>10}", "topic", "messages", "gaps", "duration s");
+            let _ = writeln!(
+                t,
+                "{:<40} {:>9} {:>6} {:>10}",
+                "topic", "messages", "gaps", "duration s"
+            );
             for (k, c) in &log.channels {
-                let _ = writeln!(t, "{k:<40} {:>9} {:>6} {:>10.3}", c.messages.len(), seq_gaps(c), (c.last_ns - c.first_ns) as f64 * 1e-9);
+                let _ = writeln!(
+                    t,
+                    "{k:<40} {:>9} {:>6} {:>10.3}",
+                    c.messages.len(),
+                    seq_gaps(c),
+                    (c.last_ns - c.first_ns) as f64 * 1e-9
+                );
             }
             print_stdout(&t);
             Ok(())
@@ -199,7 +239,8 @@ pub fn run(cmd: &Command) -> Result<()> {
             }
             let text = w.finish()?;
             match out {
-                Some(p) => std::fs::write(p, text).map_err(|e| bad_input(format!("--out {}: {e}", p.display())))?,
+                Some(p) => std::fs::write(p, text)
+                    .map_err(|e| bad_input(format!("--out {}: {e}", p.display())))?,
                 None => print_stdout(&String::from_utf8_lossy(&text)),
             }
             Ok(())
@@ -207,7 +248,10 @@ pub fn run(cmd: &Command) -> Result<()> {
         Command::Recover { mcap, out } => {
             let (bytes, source) = load(mcap)?;
             let n = recover(&bytes, &source, out)?;
-            print_stdout(&format!("recovered {n} messages from {source} into {}\n", out.display()));
+            print_stdout(&format!(
+                "recovered {n} messages from {source} into {}\n",
+                out.display()
+            ));
             Ok(())
         }
     }
@@ -215,8 +259,10 @@ pub fn run(cmd: &Command) -> Result<()> {
 
 /// Copies every readable message into a new, complete MCAP file.
 pub fn recover(bytes: &[u8], source: &str, out: &PathBuf) -> Result<u64> {
-    let stream = mcap::MessageStream::new(bytes).map_err(|e| bad_input(format!("{source}: not an MCAP file: {e}")))?;
-    let file = std::fs::File::create(out).map_err(|e| bad_input(format!("--out {}: {e}", out.display())))?;
+    let stream = mcap::MessageStream::new(bytes)
+        .map_err(|e| bad_input(format!("{source}: not an MCAP file: {e}")))?;
+    let file = std::fs::File::create(out)
+        .map_err(|e| bad_input(format!("--out {}: {e}", out.display())))?;
     let mut w = mcap::WriteOptions::new()
         .compression(Some(mcap::Compression::Zstd))
         .create(std::io::BufWriter::new(file))?;

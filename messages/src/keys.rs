@@ -82,7 +82,9 @@ pub fn everything(run: &str) -> String {
 
 /// The part of `key` after `rths/<run>/`, if it belongs to `run`.
 pub fn strip_run<'a>(key: &'a str, run: &str) -> Option<&'a str> {
-    key.strip_prefix("rths/")?.strip_prefix(run)?.strip_prefix('/')
+    key.strip_prefix("rths/")?
+        .strip_prefix(run)?
+        .strip_prefix('/')
 }
 
 /// A run id is a key-expression chunk: no `/`, `*`, `$`, `?`, `#`, spaces.

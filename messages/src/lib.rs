@@ -246,8 +246,9 @@ pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
     if version != WIRE_VERSION {
         return Err(DecodeError::UnknownVersion { found: version });
     }
-    let (env, used): (Envelope, usize) = bincode::serde::decode_from_slice(&bytes[HEADER_BYTES..], config())
-        .map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    let (env, used): (Envelope, usize) =
+        bincode::serde::decode_from_slice(&bytes[HEADER_BYTES..], config())
+            .map_err(|e| DecodeError::Malformed(e.to_string()))?;
     if used != bytes.len() - HEADER_BYTES {
         return Err(DecodeError::Malformed(format!(
             "{} trailing bytes",
@@ -271,7 +272,10 @@ mod tests {
                 t: 42.0 / 5000.0,
                 wall_ns: 1_765_000_000_000_000_000,
             },
-            body: Body::Measurement(PlantMeasurement { fd: -123.25, xm: 0.0042 }),
+            body: Body::Measurement(PlantMeasurement {
+                fd: -123.25,
+                xm: 0.0042,
+            }),
         }
     }
 

@@ -33,7 +33,8 @@ fn bench(c: &mut Criterion) {
             controller,
         })
     };
-    let cases: [(&str, Box<dyn Fn() -> Simulation>); 2] = [
+    type Setup<'a> = Box<dyn Fn() -> Simulation + 'a>;
+    let cases: [(&str, Setup); 2] = [
         (
             "sa_clipped_optimal",
             Box::new(|| {

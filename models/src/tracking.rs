@@ -71,7 +71,7 @@ impl Polynomial {
                 format!("must be 1..=4, got {order}"),
             ));
         }
-        if !(delay_s.is_finite() && delay_s >= 0.0 && delay_s < 0.2) {
+        if !(0.0..0.2).contains(&delay_s) {
             return Err(Error::invalid(
                 "tracking.delay_s",
                 format!("must be in [0, 0.2) s, got {delay_s}"),

@@ -9,7 +9,10 @@ use std::{
 
 /// The workspace root.
 pub fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..").canonicalize().expect("workspace root")
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("..")
+        .canonicalize()
+        .expect("workspace root")
 }
 
 /// The `rths` binary cargo built beside this test (target/<profile>/rths).
@@ -17,12 +20,20 @@ pub fn rths_bin() -> PathBuf {
     let exe = std::env::current_exe().expect("test exe");
     let dir = exe.parent().and_then(Path::parent).expect("target dir");
     let bin = dir.join("rths");
-    assert!(bin.exists(), "{} not built: run the workspace tests (cargo test --workspace)", bin.display());
+    assert!(
+        bin.exists(),
+        "{} not built: run the workspace tests (cargo test --workspace)",
+        bin.display()
+    );
     bin
 }
 
 pub fn rths(args: &[&str]) -> Output {
-    Command::new(rths_bin()).args(args).current_dir(root()).output().expect("run rths")
+    Command::new(rths_bin())
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run rths")
 }
 
 /// A fresh temporary folder for one test.
@@ -35,14 +46,18 @@ pub fn tmp(name: &str) -> PathBuf {
 
 /// A TCP port nobody listens on right now.
 pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0").and_then(|l| l.local_addr()).map(|a| a.port()).expect("free port")
+    TcpListener::bind("127.0.0.1:0")
+        .and_then(|l| l.local_addr())
+        .map(|a| a.port())
+        .expect("free port")
 }
 
 /// `launch/all-simulated.toml` with fresh ports, absolute paths and `model`
 /// (absolute path) in `dir`; extra top-level `key = value` lines replace the
 /// file's own.
 pub fn launch_file(dir: &Path, model: &Path, overrides: &[(&str, &str)]) -> PathBuf {
-    let text = std::fs::read_to_string(root().join("launch/all-simulated.toml")).expect("launch file");
+    let text =
+        std::fs::read_to_string(root().join("launch/all-simulated.toml")).expect("launch file");
     let mut out = String::new();
     for line in text.lines() {
         let key = line.split('=').next().unwrap_or("").trim();
@@ -100,7 +115,10 @@ pub fn max_relative_difference(a: &Path, b: &Path) -> Vec<(String, f64)> {
         .zip(ta.columns.iter().zip(&tb.columns))
         .map(|(n, (ca, cb))| {
             let peak = ca.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let diff = ca.iter().zip(cb).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+            let diff = ca
+                .iter()
+                .zip(cb)
+                .fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
             (n.clone(), if peak > 0.0 { diff / peak } else { diff })
         })
         .collect()

@@ -24,17 +24,28 @@ fn model() -> std::path::PathBuf {
 fn lockstep_graph_equals_in_process_simulation() {
     let _serial = serial();
     let dir = tmp("lockstep");
-    let launch = launch_file(&dir, &model(), &[("duration_s", "10.0"), ("mode", "\"lockstep\"")]);
+    let launch = launch_file(
+        &dir,
+        &model(),
+        &[("duration_s", "10.0"), ("mode", "\"lockstep\"")],
+    );
     let o = rths(&["launch", launch.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&o.stdout);
     println!("{stdout}");
-    assert!(o.status.success(), "{}\n{stdout}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{}\n{stdout}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let out = dir.join("out");
     let s = summary(&out);
     assert_eq!(s["steps"], 50_001);
     // Every data topic: one sample per step, no sequence gaps.
     let topics = s["topics"].as_object().unwrap();
-    let data: Vec<_> = topics.iter().filter(|(_, v)| v.get("gaps").is_some()).collect();
+    let data: Vec<_> = topics
+        .iter()
+        .filter(|(_, v)| v.get("gaps").is_some())
+        .collect();
     assert_eq!(data.len(), 6, "{topics:?}");
     for (k, v) in data {
         assert_eq!(v["samples"], 50_001, "{k}");
@@ -44,10 +55,25 @@ fn lockstep_graph_equals_in_process_simulation() {
     // compare it with `rths simulate` of the same model, channel by channel.
     let mcap = mcap_file(&out);
     let exported = dir.join("rths.csv");
-    let o = rths(&["log", "export", mcap.to_str().unwrap(), "--csv", "--out", exported.to_str().unwrap()]);
+    let o = rths(&[
+        "log",
+        "export",
+        mcap.to_str().unwrap(),
+        "--csv",
+        "--out",
+        exported.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let simulated = dir.join("sim.csv");
-    let o = rths(&["simulate", "--model", model().to_str().unwrap(), "--duration", "10", "--out", simulated.to_str().unwrap()]);
+    let o = rths(&[
+        "simulate",
+        "--model",
+        model().to_str().unwrap(),
+        "--duration",
+        "10",
+        "--out",
+        simulated.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     for (name, rel) in max_relative_difference(&simulated, &exported) {
         assert!(rel <= 1e-9, "channel {name}: relative difference {rel:e}");
@@ -57,9 +83,15 @@ fn lockstep_graph_equals_in_process_simulation() {
     // The MCAP reads back with the mcap crate: summary, statistics and
     // chunk indexes present and consistent with the messages.
     let bytes = std::fs::read(&mcap).unwrap();
-    let summary = mcap::Summary::read(&bytes).unwrap().expect("summary section");
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("summary section");
     let stats = summary.stats.expect("statistics");
-    let n = mcap::MessageStream::new(&bytes).unwrap().map(|m| m.unwrap()).count() as u64;
+    let n = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .collect::<Result<Vec<_>, _>>()
+        .expect("every message reads back")
+        .len() as u64;
     assert_eq!(stats.message_count, n);
     assert!(!summary.chunk_indexes.is_empty());
     assert!(n >= 6 * 50_001);
@@ -70,22 +102,43 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     let _serial = serial();
     let dir = tmp("realtime");
     // The RTHS model at a 1 kHz run rate.
-    let text = std::fs::read_to_string(model()).unwrap().replace("rate_hz = 5000.0", "rate_hz = 1000.0").replace(
-        "file = \"../structures/mck-eq-3.41.toml\"",
-        &format!("file = {:?}", root().join("configs/structures/mck-eq-3.41.toml").display().to_string()),
-    );
+    let text = std::fs::read_to_string(model())
+        .unwrap()
+        .replace("rate_hz = 5000.0", "rate_hz = 1000.0")
+        .replace(
+            "file = \"../structures/mck-eq-3.41.toml\"",
+            &format!(
+                "file = {:?}",
+                root()
+                    .join("configs/structures/mck-eq-3.41.toml")
+                    .display()
+                    .to_string()
+            ),
+        );
     let m = dir.join("rths-sa-1khz.toml");
     std::fs::write(&m, text).unwrap();
-    let launch = launch_file(&dir, &m, &[("duration_s", "10.0"), ("mode", "\"realtime\"")]);
+    let launch = launch_file(
+        &dir,
+        &m,
+        &[("duration_s", "10.0"), ("mode", "\"realtime\"")],
+    );
     let o = rths(&["launch", launch.to_str().unwrap()]);
     let stdout = String::from_utf8_lossy(&o.stdout);
     println!("{stdout}");
-    assert!(o.status.success(), "{}\n{stdout}", String::from_utf8_lossy(&o.stderr));
+    assert!(
+        o.status.success(),
+        "{}\n{stdout}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     let s = summary(&dir.join("out"));
     assert_eq!(s["mode"], "realtime");
     assert_eq!(s["steps"], 10_001);
     // Wall-clock paced: 10 s of simulated time take at least 10 s.
-    assert!(s["elapsed_s"].as_f64().unwrap() >= 9.9, "{}", s["elapsed_s"]);
+    assert!(
+        s["elapsed_s"].as_f64().unwrap() >= 9.9,
+        "{}",
+        s["elapsed_s"]
+    );
     for node in ["ground-motion", "numerical", "actuator", "damper", "plant"] {
         let c = &s["nodes"][node]["counters"];
         assert_eq!(c["steps"], 10_001, "{node}");
@@ -96,14 +149,21 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     }
     // The loop really ran: the structure responded to the ground motion.
     let lat = s["nodes"]["numerical"]["latency"].as_array().unwrap();
-    assert!(lat.iter().any(|l| l["topic"] == "plant/measurement" && l["count"].as_u64().unwrap() > 9000));
+    assert!(
+        lat.iter()
+            .any(|l| l["topic"] == "plant/measurement" && l["count"].as_u64().unwrap() > 9000)
+    );
 }
 
 #[test]
 fn killed_logger_leaves_a_recoverable_log() {
     let _serial = serial();
     let dir = tmp("kill-logger");
-    let launch = launch_file(&dir, &model(), &[("duration_s", "30.0"), ("mode", "\"lockstep\"")]);
+    let launch = launch_file(
+        &dir,
+        &model(),
+        &[("duration_s", "30.0"), ("mode", "\"lockstep\"")],
+    );
     let child = Command::new(rths_bin())
         .args(["launch", launch.to_str().unwrap(), "--run", "killtest"])
         .current_dir(root())
@@ -120,19 +180,39 @@ fn killed_logger_leaves_a_recoverable_log() {
         std::thread::sleep(Duration::from_millis(100));
     }
     std::thread::sleep(Duration::from_millis(1500));
-    let pattern = format!("node logger --launch {}", out.join("killtest.launch.toml").display());
-    let kill_wall_ns = std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).unwrap().as_nanos() as u64;
-    let k = Command::new("pkill").args(["-KILL", "-f", &pattern]).status().unwrap();
+    let pattern = format!(
+        "node logger --launch {}",
+        out.join("killtest.launch.toml").display()
+    );
+    let kill_wall_ns = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .unwrap()
+        .as_nanos() as u64;
+    let k = Command::new("pkill")
+        .args(["-KILL", "-f", &pattern])
+        .status()
+        .unwrap();
     assert!(k.success(), "no logger process matched {pattern}");
     let killed_at = Instant::now();
     let o = child.wait_with_output().unwrap();
     // The launcher notices, aborts the run and exits with the fault code.
-    assert_eq!(o.status.code(), Some(3), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
     assert!(killed_at.elapsed() < Duration::from_secs(15));
     assert!(String::from_utf8_lossy(&o.stderr).contains("logger"));
 
     let recovered = dir.join("recovered.mcap");
-    let o = rths(&["log", "recover", mcap.to_str().unwrap(), "--out", recovered.to_str().unwrap()]);
+    let o = rths(&[
+        "log",
+        "recover",
+        mcap.to_str().unwrap(),
+        "--out",
+        recovered.to_str().unwrap(),
+    ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let bytes = std::fs::read(&recovered).unwrap();
     let responses: Vec<serde_json::Value> = mcap::MessageStream::new(&bytes)
@@ -145,12 +225,22 @@ fn killed_logger_leaves_a_recoverable_log() {
     // Everything up to the last flush (every second): the newest recovered
     // sample was published at most flush period + one write before the kill,
     // and every step from 0 is there without a hole.
-    let newest = responses.iter().map(|r| r["wall_ns"].as_u64().unwrap()).max().unwrap();
+    let newest = responses
+        .iter()
+        .map(|r| r["wall_ns"].as_u64().unwrap())
+        .max()
+        .unwrap();
     let lost_s = kill_wall_ns.saturating_sub(newest) as f64 * 1e-9;
-    println!("recovered {} responses; newest published {lost_s:.3} s before the kill", ks.len());
+    println!(
+        "recovered {} responses; newest published {lost_s:.3} s before the kill",
+        ks.len()
+    );
     assert!(lost_s <= 1.5, "lost {lost_s} s of data");
     assert!(ks.len() > 1000, "only {} responses recovered", ks.len());
     ks.dedup();
-    assert!(ks.iter().enumerate().all(|(i, k)| *k == i as u64), "recovered steps are not contiguous from 0");
+    assert!(
+        ks.iter().enumerate().all(|(i, k)| *k == i as u64),
+        "recovered steps are not contiguous from 0"
+    );
     assert!(mcap::Summary::read(&bytes).unwrap().is_some());
 }

@@ -14,15 +14,25 @@ struct Hosts {
 }
 
 fn ip(args: &[&str]) {
-    let o = Command::new("ip").args(args).output().expect("ip (iproute2) is needed: .ci/run installs it");
-    assert!(o.status.success(), "ip {args:?}: {}", String::from_utf8_lossy(&o.stderr));
+    let o = Command::new("ip")
+        .args(args)
+        .output()
+        .expect("ip (iproute2) is needed: .ci/run installs it");
+    assert!(
+        o.status.success(),
+        "ip {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 }
 
 impl Hosts {
     fn new() -> Self {
         let id = std::process::id() % 100_000;
         let (a, b) = (format!("rths-num-{id}"), format!("rths-phy-{id}"));
-        let h = Hosts { a: a.clone(), b: b.clone() };
+        let h = Hosts {
+            a: a.clone(),
+            b: b.clone(),
+        };
         ip(&["netns", "add", &a]);
         ip(&["netns", "add", &b]);
         let (va, vb) = (format!("vn{id}"), format!("vp{id}"));
@@ -56,7 +66,17 @@ fn two_site_lockstep_over_veth_equals_in_process() {
         Command::new("ip")
             .args(["netns", "exec", ns])
             .arg(&bin)
-            .args(["launch", launch.to_str().unwrap(), "--site", name, "--run", "twosite", "--duration", "4", "--out"])
+            .args([
+                "launch",
+                launch.to_str().unwrap(),
+                "--site",
+                name,
+                "--run",
+                "twosite",
+                "--duration",
+                "4",
+                "--out",
+            ])
             .arg(out)
             .current_dir(root())
             .stdout(Stdio::piped())
@@ -67,11 +87,22 @@ fn two_site_lockstep_over_veth_equals_in_process() {
     let (out_a, out_b) = (dir.join("numerical"), dir.join("physical"));
     let physical = site(&hosts.b, "physical", &out_b);
     let numerical = site(&hosts.a, "numerical", &out_a);
-    let (on, op) = (numerical.wait_with_output().unwrap(), physical.wait_with_output().unwrap());
+    let (on, op) = (
+        numerical.wait_with_output().unwrap(),
+        physical.wait_with_output().unwrap(),
+    );
     let text = String::from_utf8_lossy(&on.stdout);
     println!("{text}");
-    assert!(on.status.success(), "numerical site: {}", String::from_utf8_lossy(&on.stderr));
-    assert!(op.status.success(), "physical site: {}", String::from_utf8_lossy(&op.stderr));
+    assert!(
+        on.status.success(),
+        "numerical site: {}",
+        String::from_utf8_lossy(&on.stderr)
+    );
+    assert!(
+        op.status.success(),
+        "physical site: {}",
+        String::from_utf8_lossy(&op.stderr)
+    );
     let s = summary(&out_a);
     assert_eq!(s["steps"], 20_001);
     for (k, v) in s["topics"].as_object().unwrap() {
@@ -81,7 +112,10 @@ fn two_site_lockstep_over_veth_equals_in_process() {
         }
     }
     let rel = s["vs_in_process"]["max_relative"].as_f64().unwrap();
-    assert!(rel <= 1e-9, "two-site run differs from the in-process run by {rel:e}");
+    assert!(
+        rel <= 1e-9,
+        "two-site run differs from the in-process run by {rel:e}"
+    );
     // The plant really ran on the other host: its measurements crossed the veth.
     let plant = &s["nodes"]["plant"]["counters"];
     assert_eq!(plant["steps"], 20_001);

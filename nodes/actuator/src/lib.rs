@@ -4,7 +4,7 @@
 
 use rths_messages::{ActuatorCommand, Body, Mode, keys::Topic};
 use rths_models::{damper::Kinematics, sim::Parts};
-use rths_node_runtime::{NodeArgs, Pacer, expect_body, exit::bad_input, load, run_node};
+use rths_node_runtime::{NodeArgs, Pacer, exit::bad_input, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths actuator node: tracking compensation of the actuator command";
 
@@ -14,7 +14,9 @@ pub fn main(args: &NodeArgs) -> i32 {
         args,
         |launch| {
             let m = load::model(&launch.model_path())?;
-            Parts::from_model(&m.file, &m.structure).map(|p| p.tracking).map_err(bad_input)
+            Parts::from_model(&m.file, &m.structure)
+                .map(|p| p.tracking)
+                .map_err(bad_input)
         },
         |ctx, mut tracking| {
             let mut out = ctx.publisher(Topic::Command)?;
@@ -27,7 +29,11 @@ pub fn main(args: &NodeArgs) -> i32 {
             for k in 0..start.steps {
                 let d = match start.mode {
                     Mode::Lockstep => {
-                        let d = expect_body!(desired.wait_step(k, ctx)?, Body::Desired, Topic::Desired)?;
+                        let d = expect_body!(
+                            desired.wait_step(k, ctx)?,
+                            Body::Desired,
+                            Topic::Desired
+                        )?;
                         Kinematics { x: d.x, v: d.v }
                     }
                     Mode::Realtime => {

@@ -6,7 +6,7 @@ use rths_models::{
     control::{DamperController, Measurement},
     sim::Parts,
 };
-use rths_node_runtime::{NodeArgs, Pacer, expect_body, exit::bad_input, load, run_node};
+use rths_node_runtime::{NodeArgs, Pacer, exit::bad_input, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths damper node: semi-active damper control (Eq. 4.4)";
 
@@ -16,7 +16,9 @@ pub fn main(args: &NodeArgs) -> i32 {
         args,
         |launch| {
             let m = load::model(&launch.model_path())?;
-            Parts::from_model(&m.file, &m.structure).map(|p| p.controller).map_err(bad_input)
+            Parts::from_model(&m.file, &m.structure)
+                .map(|p| p.controller)
+                .map_err(bad_input)
         },
         |ctx, mut controller: DamperController| {
             let mut out = ctx.publisher(Topic::DamperCommand)?;
@@ -30,9 +32,21 @@ pub fn main(args: &NodeArgs) -> i32 {
             for k in 0..start.steps {
                 match start.mode {
                     Mode::Lockstep => {
-                        let r = expect_body!(response.wait_step(k, ctx)?, Body::Response, Topic::Response)?;
-                        let p = expect_body!(meas.wait_step(k, ctx)?, Body::Measurement, Topic::Measurement)?;
-                        m = Measurement { accel: r.a, xd: p.xm, fd: p.fd };
+                        let r = expect_body!(
+                            response.wait_step(k, ctx)?,
+                            Body::Response,
+                            Topic::Response
+                        )?;
+                        let p = expect_body!(
+                            meas.wait_step(k, ctx)?,
+                            Body::Measurement,
+                            Topic::Measurement
+                        )?;
+                        m = Measurement {
+                            accel: r.a,
+                            xd: p.xm,
+                            fd: p.fd,
+                        };
                     }
                     Mode::Realtime => {
                         pacer.wait(k);

@@ -16,7 +16,9 @@ pub fn main(args: &NodeArgs) -> i32 {
             let model = load::model(&launch.model_path())?;
             let record = load::model_record(&model)?;
             if (1.0 / record.dt - model.file.run.rate_hz).abs() > 1e-6 * model.file.run.rate_hz {
-                return Err(bad_input("record rate differs from run.rate_hz after resampling"));
+                return Err(bad_input(
+                    "record rate differs from run.rate_hz after resampling",
+                ));
             }
             Ok(record.accel)
         },

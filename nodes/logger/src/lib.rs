@@ -55,7 +55,9 @@ fn schema_of(title: &str, sample: &serde_json::Map<String, serde_json::Value>) -
             let ty = match v {
                 serde_json::Value::Number(_) => serde_json::json!({"type": "number"}),
                 serde_json::Value::String(_) => serde_json::json!({"type": "string"}),
-                serde_json::Value::Array(_) => serde_json::json!({"type": "array", "items": {"type": "number"}}),
+                serde_json::Value::Array(_) => {
+                    serde_json::json!({"type": "array", "items": {"type": "number"}})
+                }
                 _ => serde_json::json!({}),
             };
             (k.clone(), ty)
@@ -77,9 +79,18 @@ impl Recorder {
         let channel = match self.channels.get(key) {
             Some(c) => *c,
             None => {
-                let title = format!("rths.{}", key.rsplit('/').take(2).collect::<Vec<_>>().join("."));
-                let schema = self.writer.add_schema(&title, "jsonschema", schema_of(&title, &obj).as_bytes())?;
-                let c = self.writer.add_channel(schema, key, "json", &BTreeMap::new())?;
+                let title = format!(
+                    "rths.{}",
+                    key.rsplit('/').take(2).collect::<Vec<_>>().join(".")
+                );
+                let schema = self.writer.add_schema(
+                    &title,
+                    "jsonschema",
+                    schema_of(&title, &obj).as_bytes(),
+                )?;
+                let c = self
+                    .writer
+                    .add_channel(schema, key, "json", &BTreeMap::new())?;
                 self.channels.insert(key.to_string(), c);
                 c
             }
@@ -112,13 +123,15 @@ pub fn main(args: &NodeArgs) -> i32 {
         args,
         |launch| {
             let dir = launch.out_dir();
-            std::fs::create_dir_all(&dir)
-                .map_err(|e| rths_node_runtime::exit::bad_input(format!("out_dir {}: {e}", dir.display())))?;
+            std::fs::create_dir_all(&dir).map_err(|e| {
+                rths_node_runtime::exit::bad_input(format!("out_dir {}: {e}", dir.display()))
+            })?;
             Ok(dir)
         },
         |ctx, dir| {
             let path = mcap_path(&dir, &ctx.run);
-            let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+            let file =
+                File::create(&path).with_context(|| format!("creating {}", path.display()))?;
             let writer = mcap::WriteOptions::new()
                 .compression(Some(mcap::Compression::Zstd))
                 .library(concat!("rths-logger ", env!("CARGO_PKG_VERSION")))
@@ -136,12 +149,20 @@ pub fn main(args: &NodeArgs) -> i32 {
                 .session()
                 .declare_subscriber(keys::everything(&ctx.run))
                 .callback(move |s| {
-                    let _ = tx.send((s.key_expr().to_string(), s.payload().to_bytes().into_owned(), rths_node_runtime::wall_ns()));
+                    let _ = tx.send((
+                        s.key_expr().to_string(),
+                        s.payload().to_bytes().into_owned(),
+                        rths_node_runtime::wall_ns(),
+                    ));
                 })
                 .wait()
                 .map_err(|e| anyhow!("subscribing to the run: {e}"))?;
             ctx.wait_start()?;
-            let others: BTreeSet<&str> = NODE_NAMES.iter().copied().filter(|n| *n != "logger").collect();
+            let others: BTreeSet<&str> = NODE_NAMES
+                .iter()
+                .copied()
+                .filter(|n| *n != "logger")
+                .collect();
             let mut finished: BTreeSet<String> = BTreeSet::new();
             let mut last_flush = Instant::now();
             let mut stop_at: Option<Instant> = None;

@@ -4,7 +4,7 @@
 
 use rths_messages::{Body, Desired, Mode, Response, keys::Topic};
 use rths_models::sim::Parts;
-use rths_node_runtime::{NodeArgs, Pacer, RunFault, expect_body, exit::bad_input, load, run_node};
+use rths_node_runtime::{NodeArgs, Pacer, RunFault, exit::bad_input, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths numerical node: the structure model (numerical substructure)";
 
@@ -14,7 +14,9 @@ pub fn main(args: &NodeArgs) -> i32 {
         args,
         |launch| {
             let m = load::model(&launch.model_path())?;
-            Parts::from_model(&m.file, &m.structure).map(|p| p.numerical).map_err(bad_input)
+            Parts::from_model(&m.file, &m.structure)
+                .map(|p| p.numerical)
+                .map_err(bad_input)
         },
         |ctx, mut structure| {
             let mut desired_out = ctx.publisher(Topic::Desired)?;
@@ -34,8 +36,13 @@ pub fn main(args: &NodeArgs) -> i32 {
                 desired_out.publish(k, Body::Desired(Desired { x: d.x, v: d.v }))?;
                 let (ag, fd) = match start.mode {
                     Mode::Lockstep => {
-                        let g = expect_body!(ground.wait_step(k, ctx)?, Body::Ground, Topic::Ground)?;
-                        let m = expect_body!(meas.wait_step(k, ctx)?, Body::Measurement, Topic::Measurement)?;
+                        let g =
+                            expect_body!(ground.wait_step(k, ctx)?, Body::Ground, Topic::Ground)?;
+                        let m = expect_body!(
+                            meas.wait_step(k, ctx)?,
+                            Body::Measurement,
+                            Topic::Measurement
+                        )?;
                         (g.ag, m.fd)
                     }
                     Mode::Realtime => {
@@ -52,9 +59,20 @@ pub fn main(args: &NodeArgs) -> i32 {
                 };
                 let r = structure.respond(fd, ag);
                 if r.x.iter().chain(&r.a).any(|v| !v.is_finite()) {
-                    return Err(RunFault(format!("numerical: the structure diverged at step {k}")).into());
+                    return Err(
+                        RunFault(format!("numerical: the structure diverged at step {k}")).into(),
+                    );
                 }
-                response_out.publish(k, Body::Response(Response { x: r.x, v: r.v, a: r.a, ag, fd }))?;
+                response_out.publish(
+                    k,
+                    Body::Response(Response {
+                        x: r.x,
+                        v: r.v,
+                        a: r.a,
+                        ag,
+                        fd,
+                    }),
+                )?;
                 ctx.step_done(start.mode == Mode::Realtime && pacer.missed(k));
                 if start.mode == Mode::Realtime && k % 256 == 0 {
                     ctx.check_abort()?;

@@ -5,7 +5,7 @@
 
 use rths_messages::{Body, Mode, PlantMeasurement, keys::Topic};
 use rths_models::{damper::Kinematics, sim::Parts};
-use rths_node_runtime::{NodeArgs, Pacer, expect_body, exit::bad_input, load, run_node};
+use rths_node_runtime::{NodeArgs, Pacer, exit::bad_input, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths plant node: the physical substructure (backend: sim)";
 
@@ -31,7 +31,11 @@ pub fn main(args: &NodeArgs) -> i32 {
                 for k in 0..start.steps {
                     match start.mode {
                         Mode::Lockstep => {
-                            let cmd = expect_body!(command.wait_step(k, ctx)?, Body::Command, Topic::Command)?;
+                            let cmd = expect_body!(
+                                command.wait_step(k, ctx)?,
+                                Body::Command,
+                                Topic::Command
+                            )?;
                             c = Kinematics { x: cmd.x, v: cmd.v };
                             if k > 0 {
                                 let v = expect_body!(
@@ -53,7 +57,10 @@ pub fn main(args: &NodeArgs) -> i32 {
                         }
                     }
                     let m = plant.measure(c, v_prev);
-                    out.publish(k, Body::Measurement(PlantMeasurement { fd: m.fd, xm: m.xm }))?;
+                    out.publish(
+                        k,
+                        Body::Measurement(PlantMeasurement { fd: m.fd, xm: m.xm }),
+                    )?;
                     ctx.step_done(start.mode == Mode::Realtime && pacer.missed(k));
                     if start.mode == Mode::Realtime && k % 256 == 0 {
                         ctx.check_abort()?;

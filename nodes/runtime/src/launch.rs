@@ -28,7 +28,14 @@ use rths_messages::Mode;
 use serde::Deserialize;
 
 /// The six node kinds of the graph.
-pub const NODE_NAMES: [&str; 6] = ["ground-motion", "numerical", "actuator", "damper", "plant", "logger"];
+pub const NODE_NAMES: [&str; 6] = [
+    "ground-motion",
+    "numerical",
+    "actuator",
+    "damper",
+    "plant",
+    "logger",
+];
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -134,7 +141,8 @@ impl Launch {
             message,
         };
         let text = std::fs::read_to_string(path).map_err(|e| err(format!("cannot read: {e}")))?;
-        let file: LaunchFile = toml::from_str(&text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
+        let file: LaunchFile =
+            toml::from_str(&text).map_err(|e| err(e.to_string().trim_end().to_string()))?;
         let l = Launch {
             path: path.to_path_buf(),
             file,
@@ -147,28 +155,40 @@ impl Launch {
         let f = &self.file;
         let coordinators = f.sites.values().filter(|s| s.coordinator).count();
         if coordinators != 1 {
-            return Err(format!("sites: exactly one site must have coordinator = true, found {coordinators}"));
+            return Err(format!(
+                "sites: exactly one site must have coordinator = true, found {coordinators}"
+            ));
         }
         for name in NODE_NAMES {
             let n = f.nodes.iter().filter(|n| n.name == name).count();
             if n != 1 {
-                return Err(format!("nodes: the graph needs exactly one {name:?} node, found {n}"));
+                return Err(format!(
+                    "nodes: the graph needs exactly one {name:?} node, found {n}"
+                ));
             }
         }
         for (i, n) in f.nodes.iter().enumerate() {
             if !NODE_NAMES.contains(&n.name.as_str()) {
-                return Err(format!("nodes[{i}].name: unknown node {:?}; expected one of {NODE_NAMES:?}", n.name));
+                return Err(format!(
+                    "nodes[{i}].name: unknown node {:?}; expected one of {NODE_NAMES:?}",
+                    n.name
+                ));
             }
             if !f.sites.contains_key(&n.site) {
                 return Err(format!("nodes[{i}].site: no site {:?} in [sites]", n.site));
             }
             if !n.listen.contains('/') {
-                return Err(format!("nodes[{i}].listen: {:?} is not a Zenoh endpoint like tcp/127.0.0.1:47401", n.listen));
+                return Err(format!(
+                    "nodes[{i}].listen: {:?} is not a Zenoh endpoint like tcp/127.0.0.1:47401",
+                    n.listen
+                ));
             }
             if let Some(b) = &n.backend
                 && b != "sim"
             {
-                return Err(format!("nodes[{i}].backend: unknown backend {b:?}; expected \"sim\""));
+                return Err(format!(
+                    "nodes[{i}].backend: unknown backend {b:?}; expected \"sim\""
+                ));
             }
         }
         if let Some(d) = f.duration_s
@@ -176,7 +196,10 @@ impl Launch {
         {
             return Err(format!("duration_s: must be a positive time in s, got {d}"));
         }
-        for (field, v) in [("startup_timeout_s", f.startup_timeout_s), ("input_timeout_s", f.input_timeout_s)] {
+        for (field, v) in [
+            ("startup_timeout_s", f.startup_timeout_s),
+            ("input_timeout_s", f.input_timeout_s),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{field}: must be a positive time in s, got {v}"));
             }

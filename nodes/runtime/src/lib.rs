@@ -114,7 +114,11 @@ impl NodeContext {
             .node(name)
             .ok_or_else(|| anyhow!("{}: no node {name:?} in [[nodes]]", launch.path.display()))?
             .clone();
-        let connect: Vec<String> = launch.all_endpoints().into_iter().filter(|e| *e != entry.listen).collect();
+        let connect: Vec<String> = launch
+            .all_endpoints()
+            .into_iter()
+            .filter(|e| *e != entry.listen)
+            .collect();
         let session = session::open(std::slice::from_ref(&entry.listen), &connect)
             .with_context(|| format!("node {name}: opening the Zenoh session"))?;
         let status = session
@@ -155,7 +159,11 @@ impl NodeContext {
             .priority(Priority::DataHigh)
             .wait()
             .map_err(|e| anyhow!("declaring the heartbeat publisher: {e}"))?;
-        let (stop, shared, state) = (self.heartbeat_stop.clone(), self.shared.clone(), self.state.clone());
+        let (stop, shared, state) = (
+            self.heartbeat_stop.clone(),
+            self.shared.clone(),
+            self.state.clone(),
+        );
         let (name, run) = (self.name.clone(), self.run.clone());
         self.heartbeat = Some(thread::spawn(move || {
             let mut buf = Vec::new();
@@ -237,7 +245,10 @@ impl NodeContext {
                 ))
                 .into());
             }
-            if let Ok(Some(s)) = self.control.recv_timeout(left.min(Duration::from_millis(100))) {
+            if let Ok(Some(s)) = self
+                .control
+                .recv_timeout(left.min(Duration::from_millis(100)))
+            {
                 match decode(&s.payload().to_bytes()) {
                     Ok(Envelope {
                         body:
@@ -382,7 +393,11 @@ impl TopicPublisher {
             .wait()
             .map_err(|e| anyhow!("publishing {}: {e}", self.publisher.key_expr()))?;
         self.header.seq += 1;
-        self.shared.lock().unwrap_or_else(|p| p.into_inner()).counters.published += 1;
+        self.shared
+            .lock()
+            .unwrap_or_else(|p| p.into_inner())
+            .counters
+            .published += 1;
         Ok(())
     }
 }
@@ -431,7 +446,10 @@ impl Input {
             let got = if start.elapsed() < ctx.spin {
                 self.sub.try_recv().ok().flatten()
             } else {
-                self.sub.recv_timeout(Duration::from_millis(20)).ok().flatten()
+                self.sub
+                    .recv_timeout(Duration::from_millis(20))
+                    .ok()
+                    .flatten()
             };
             match got {
                 Some(s) => {
@@ -476,7 +494,11 @@ impl Input {
         while let Ok(Some(s)) = self.sub.try_recv() {
             if let Some((sk, body)) = self.accept(&s) {
                 if sk + max_age < k {
-                    self.shared.lock().unwrap_or_else(|p| p.into_inner()).counters.late += 1;
+                    self.shared
+                        .lock()
+                        .unwrap_or_else(|p| p.into_inner())
+                        .counters
+                        .late += 1;
                 }
                 if self.newest.as_ref().is_none_or(|(nk, _)| sk >= *nk) {
                     self.newest = Some((sk, body));
@@ -486,7 +508,11 @@ impl Input {
         if let Some((nk, _)) = &self.newest
             && nk + max_age < k
         {
-            self.shared.lock().unwrap_or_else(|p| p.into_inner()).counters.stale += 1;
+            self.shared
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .counters
+                .stale += 1;
         }
         self.newest.as_ref().map(|(nk, b)| (*nk, b))
     }

@@ -10,14 +10,21 @@ use zenoh::{Config, Session, Wait};
 pub fn config(listen: &[String], connect: &[String]) -> Result<Config> {
     let mut c = Config::default();
     let json = |v: &[String]| serde_json_array(v);
-    let set = |c: &mut Config, k: &str, v: &str| c.insert_json5(k, v).map_err(|e| anyhow!("zenoh config {k} = {v}: {e}"));
+    let set = |c: &mut Config, k: &str, v: &str| {
+        c.insert_json5(k, v)
+            .map_err(|e| anyhow!("zenoh config {k} = {v}: {e}"))
+    };
     set(&mut c, "mode", "\"peer\"")?;
     set(&mut c, "listen/endpoints", &json(listen))?;
     set(&mut c, "connect/endpoints", &json(connect))?;
     // Block in open() until every endpoint is connected: a node is ready only
     // when it reaches every other process of the run.
     set(&mut c, "connect/timeout_ms", "-1")?;
-    set(&mut c, "connect/retry", "{period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2}")?;
+    set(
+        &mut c,
+        "connect/retry",
+        "{period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2}",
+    )?;
     set(&mut c, "scouting/multicast/enabled", "false")?;
     set(&mut c, "scouting/gossip/enabled", "false")?;
     Ok(c)

@@ -22,7 +22,10 @@ impl Latency {
         if self.samples.len() < CAP {
             self.samples.push(ns);
         } else {
-            self.lcg = self.lcg.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            self.lcg = self
+                .lcg
+                .wrapping_mul(6364136223846793005)
+                .wrapping_add(1442695040888963407);
             let j = (self.lcg >> 11) % self.count;
             if (j as usize) < CAP {
                 self.samples[j as usize] = ns;
@@ -61,6 +64,9 @@ mod tests {
             l.record(i);
         }
         let s = l.summary("x");
-        assert_eq!((s.p50_ns, s.p99_ns, s.max_ns, s.count), (500, 990, 1000, 1001));
+        assert_eq!(
+            (s.p50_ns, s.p99_ns, s.max_ns, s.count),
+            (500, 990, 1000, 1001)
+        );
     }
 }
