@@ -244,3 +244,57 @@ fn killed_logger_leaves_a_recoverable_log() {
     );
     assert!(mcap::Summary::read(&bytes).unwrap().is_some());
 }
+
+#[test]
+fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
+    use rths_messages::{Body, Envelope, Header, PlantMeasurement, encode, keys};
+    use zenoh::Wait;
+    let _serial = serial();
+    let dir = tmp("garbage");
+    let launch = launch_file(&dir, &model(), &[("duration_s", "4.0"), ("mode", "\"lockstep\"")]);
+    let child = Command::new(rths_bin())
+        .args(["launch", launch.to_str().unwrap(), "--run", "garbage"])
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    // A rogue session in the mesh publishing on the plant's measurement key:
+    // bytes that are not a sample, a sample of wire version 2, and a sample
+    // of another run.
+    let endpoints: Vec<String> = std::fs::read_to_string(&launch)
+        .unwrap()
+        .lines()
+        .filter_map(|l| l.split_once(" = ").filter(|(k, _)| *k == "listen").map(|(_, v)| v.trim_matches('"').to_string()))
+        .collect();
+    let session = rths_node_runtime::session::open(&[format!("tcp/127.0.0.1:{}", free_port())], &endpoints).unwrap();
+    let key = keys::topic("garbage", keys::Topic::Measurement);
+    let mut other_version = encode(&Envelope {
+        header: Header { run: "garbage".into(), publisher: "rogue".into(), seq: 0, k: 0, t: 0.0, wall_ns: 0 },
+        body: Body::Measurement(PlantMeasurement { fd: 1e6, xm: 1.0 }),
+    });
+    other_version[2..4].copy_from_slice(&2u16.to_le_bytes());
+    let other_run = encode(&Envelope {
+        header: Header { run: "other".into(), publisher: "rogue".into(), seq: 0, k: 1, t: 0.0, wall_ns: 0 },
+        body: Body::Measurement(PlantMeasurement { fd: 1e6, xm: 1.0 }),
+    });
+    let payloads = [b"\x00garbage\xff".to_vec(), other_version, other_run];
+    let t = Instant::now();
+    let mut sent = 0;
+    while t.elapsed() < Duration::from_secs(3) {
+        for p in &payloads {
+            session.put(&key, p.clone()).wait().unwrap();
+            sent += 1;
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    drop(session);
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&dir.join("out"));
+    let rejected = s["nodes"]["numerical"]["counters"]["rejected"].as_u64().unwrap();
+    println!("sent {sent} foreign samples; numerical rejected {rejected}");
+    assert!(rejected > 0, "the numerical node counted no rejected samples");
+    // Nothing foreign was used: the run still equals the in-process one.
+    assert!(s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9);
+}

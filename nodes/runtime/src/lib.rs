@@ -481,7 +481,9 @@ impl Input {
                     if start.elapsed() >= ctx.spin {
                         ctx.check_abort()?;
                     } else {
-                        std::hint::spin_loop();
+                        // Stay runnable but let the process that owes us the
+                        // sample have the core (2 cores, 7 processes).
+                        thread::yield_now();
                     }
                 }
             }

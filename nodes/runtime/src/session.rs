@@ -26,6 +26,11 @@ pub fn config(listen: &[String], connect: &[String]) -> Result<Config> {
         "{period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2}",
     )?;
     set(&mut c, "scouting/multicast/enabled", "false")?;
+    // Low-latency transport: a put writes to the socket from the calling
+    // thread instead of waking a batching task (samples are < 1 kB). It
+    // cannot carry QoS priorities, so those are off.
+    set(&mut c, "transport/unicast/lowlatency", "true")?;
+    set(&mut c, "transport/unicast/qos/enabled", "false")?;
     set(&mut c, "scouting/gossip/enabled", "false")?;
     Ok(c)
 }
