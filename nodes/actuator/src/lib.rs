@@ -25,26 +25,42 @@ pub fn main(args: &NodeArgs) -> i32 {
             out.set_dt(1.0 / start.rate_hz);
             let pacer = Pacer::new(&start, ctx.spin());
             let max_age = ctx.launch.file.max_age_steps;
-            let mut last = Kinematics::default();
+            // Realtime: the compensator's history must be the desired signal
+            // itself, one entry per desired step: a repeated or skipped sample
+            // would look like a staircase to the extrapolation and be amplified.
+            let mut fed: Option<(u64, Kinematics)> = None;
+            let mut c = Kinematics::default();
             for k in 0..start.steps {
-                let d = match start.mode {
+                match start.mode {
                     Mode::Lockstep => {
-                        let d = expect_body!(
-                            desired.wait_step(k, ctx)?,
-                            Body::Desired,
-                            Topic::Desired
-                        )?;
-                        Kinematics { x: d.x, v: d.v }
+                        let d = expect_body!(desired.wait_step(k, ctx)?, Body::Desired, Topic::Desired)?;
+                        c = tracking.command(Kinematics { x: d.x, v: d.v });
                     }
                     Mode::Realtime => {
                         pacer.wait(k);
-                        if let Some((_, Body::Desired(d))) = desired.newest(k, max_age) {
-                            last = Kinematics { x: d.x, v: d.v };
+                        if let Some((dk, Body::Desired(d))) = desired.newest(k, max_age) {
+                            let now = Kinematics { x: d.x, v: d.v };
+                            match fed {
+                                Some((lk, prev)) if dk > lk => {
+                                    for j in lk + 1..dk {
+                                        let f = (j - lk) as f64 / (dk - lk) as f64;
+                                        tracking.command(Kinematics {
+                                            x: prev.x + f * (now.x - prev.x),
+                                            v: prev.v + f * (now.v - prev.v),
+                                        });
+                                    }
+                                    c = tracking.command(now);
+                                    fed = Some((dk, now));
+                                }
+                                None => {
+                                    c = tracking.command(now);
+                                    fed = Some((dk, now));
+                                }
+                                Some(_) => {} // nothing new: hold the last command
+                            }
                         }
-                        last
                     }
-                };
-                let c = tracking.command(d);
+                }
                 out.publish(k, Body::Command(ActuatorCommand { x: c.x, v: c.v }))?;
                 ctx.step_done(start.mode == Mode::Realtime && pacer.missed(k));
                 if start.mode == Mode::Realtime && k % 256 == 0 {
