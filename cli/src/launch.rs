@@ -494,6 +494,20 @@ fn write_summary(
         );
         nodes.insert(n.clone(), serde_json::to_value(s)?);
     }
+    // Loop latencies from the publishers' wall clocks in the log:
+    // desired(k) → measurement(k) is the physical side's answer (two hops),
+    // desired(k) → desired(k+1) the whole step round trip (lockstep period).
+    let loops = loop_latencies(&logged);
+    for (name, l) in &loops {
+        let _ = writeln!(
+            text,
+            "loop {name}: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs ({} steps)",
+            l.p50_ns as f64 / 1e3,
+            l.p99_ns as f64 / 1e3,
+            l.max_ns as f64 / 1e3,
+            l.count
+        );
+    }
     // The in-process run of the same model, for the comparison.
     let mut comparison = serde_json::Map::new();
     if let Ok(table) = log::table(&logged, "log") {
@@ -539,10 +553,44 @@ fn write_summary(
         "topics": topics,
         "nodes": nodes,
         "vs_in_process": comparison,
+        "loops": loops.iter().map(|(n, l)| (n.clone(), serde_json::to_value(l).unwrap_or_default())).collect::<serde_json::Map<_, _>>(),
         "pacing": "realtime: sleep until spin_us before each tick, then busy-wait; lockstep: spin spin_us, then block",
     });
     let path = out.join(format!("{run}.summary.json"));
     std::fs::write(&path, serde_json::to_string_pretty(&summary)?)?;
     let _ = writeln!(text, "summary: {}", path.display());
     Ok(text)
+}
+
+/// Per-loop latency distributions from the logged publish wall times.
+fn loop_latencies(logged: &log::Log) -> Vec<(String, rths_messages::HopLatency)> {
+    let wall_by_k = |suffix: &str| -> BTreeMap<u64, u64> {
+        logged
+            .channels
+            .iter()
+            .find(|(k, _)| k.ends_with(suffix))
+            .map(|(_, c)| {
+                c.messages
+                    .iter()
+                    .filter_map(|m| Some((m.get("k")?.as_u64()?, m.get("wall_ns")?.as_u64()?)))
+                    .collect()
+            })
+            .unwrap_or_default()
+    };
+    let desired = wall_by_k(keys::Topic::Desired.suffix());
+    let measured = wall_by_k(keys::Topic::Measurement.suffix());
+    let mut answer = rths_node_runtime::stats::Latency::default();
+    let mut step = rths_node_runtime::stats::Latency::default();
+    for (k, t) in &desired {
+        if let Some(m) = measured.get(k) {
+            answer.record(m.saturating_sub(*t));
+        }
+        if let Some(n) = desired.get(&(k + 1)) {
+            step.record(n.saturating_sub(*t));
+        }
+    }
+    vec![
+        ("desired→measurement".to_string(), answer.summary("desired→measurement")),
+        ("step round trip".to_string(), step.summary("step round trip")),
+    ]
 }
