@@ -590,7 +590,13 @@ fn loop_latencies(logged: &log::Log) -> Vec<(String, rths_messages::HopLatency)>
         }
     }
     vec![
-        ("desired→measurement".to_string(), answer.summary("desired→measurement")),
-        ("step round trip".to_string(), step.summary("step round trip")),
+        (
+            "desired→measurement".to_string(),
+            answer.summary("desired→measurement"),
+        ),
+        (
+            "step round trip".to_string(),
+            step.summary("step round trip"),
+        ),
     ]
 }

@@ -48,6 +48,11 @@ pub struct Log {
 }
 
 pub fn read(bytes: &[u8], source: &str) -> Result<Log> {
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(bad_input(format!(
+            "{source}: not an MCAP file (it does not start with the MCAP magic)"
+        )));
+    }
     let stream = mcap::MessageStream::new(bytes)
         .map_err(|e| bad_input(format!("{source}: not an MCAP file: {e}")))?;
     let mut channels: BTreeMap<String, Channel> = BTreeMap::new();
@@ -259,6 +264,11 @@ pub fn run(cmd: &Command) -> Result<()> {
 
 /// Copies every readable message into a new, complete MCAP file.
 pub fn recover(bytes: &[u8], source: &str, out: &PathBuf) -> Result<u64> {
+    if !bytes.starts_with(mcap::MAGIC) {
+        return Err(bad_input(format!(
+            "{source}: not an MCAP file (it does not start with the MCAP magic)"
+        )));
+    }
     let stream = mcap::MessageStream::new(bytes)
         .map_err(|e| bad_input(format!("{source}: not an MCAP file: {e}")))?;
     let file = std::fs::File::create(out)

@@ -84,7 +84,10 @@ fn main() {
     let (p50b, p99b) = udp_floor(20_000);
     let s = launch(&tmp("bench-realtime"), "realtime", rt_s);
     println!("realtime outcome: {}", s["outcome"]);
-    let steps = s["nodes"]["numerical"]["counters"]["steps"].as_f64().unwrap_or(1.0).max(1.0);
+    let steps = s["nodes"]["numerical"]["counters"]["steps"]
+        .as_f64()
+        .unwrap_or(1.0)
+        .max(1.0);
     for (node, v) in s["nodes"].as_object().expect("nodes") {
         let misses = v["counters"]["deadline_misses"].as_f64().unwrap_or(0.0);
         println!(

@@ -251,7 +251,11 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
     use zenoh::Wait;
     let _serial = serial();
     let dir = tmp("garbage");
-    let launch = launch_file(&dir, &model(), &[("duration_s", "4.0"), ("mode", "\"lockstep\"")]);
+    let launch = launch_file(
+        &dir,
+        &model(),
+        &[("duration_s", "4.0"), ("mode", "\"lockstep\"")],
+    );
     let child = Command::new(rths_bin())
         .args(["launch", launch.to_str().unwrap(), "--run", "garbage"])
         .current_dir(root())
@@ -265,17 +269,37 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
     let endpoints: Vec<String> = std::fs::read_to_string(&launch)
         .unwrap()
         .lines()
-        .filter_map(|l| l.split_once(" = ").filter(|(k, _)| *k == "listen").map(|(_, v)| v.trim_matches('"').to_string()))
+        .filter_map(|l| {
+            l.split_once(" = ")
+                .filter(|(k, _)| *k == "listen")
+                .map(|(_, v)| v.trim_matches('"').to_string())
+        })
         .collect();
-    let session = rths_node_runtime::session::open(&[format!("tcp/127.0.0.1:{}", free_port())], &endpoints).unwrap();
+    let session =
+        rths_node_runtime::session::open(&[format!("tcp/127.0.0.1:{}", free_port())], &endpoints)
+            .unwrap();
     let key = keys::topic("garbage", keys::Topic::Measurement);
     let mut other_version = encode(&Envelope {
-        header: Header { run: "garbage".into(), publisher: "rogue".into(), seq: 0, k: 0, t: 0.0, wall_ns: 0 },
+        header: Header {
+            run: "garbage".into(),
+            publisher: "rogue".into(),
+            seq: 0,
+            k: 0,
+            t: 0.0,
+            wall_ns: 0,
+        },
         body: Body::Measurement(PlantMeasurement { fd: 1e6, xm: 1.0 }),
     });
     other_version[2..4].copy_from_slice(&2u16.to_le_bytes());
     let other_run = encode(&Envelope {
-        header: Header { run: "other".into(), publisher: "rogue".into(), seq: 0, k: 1, t: 0.0, wall_ns: 0 },
+        header: Header {
+            run: "other".into(),
+            publisher: "rogue".into(),
+            seq: 0,
+            k: 1,
+            t: 0.0,
+            wall_ns: 0,
+        },
         body: Body::Measurement(PlantMeasurement { fd: 1e6, xm: 1.0 }),
     });
     let payloads = [b"\x00garbage\xff".to_vec(), other_version, other_run];
@@ -292,9 +316,14 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = summary(&dir.join("out"));
-    let rejected = s["nodes"]["numerical"]["counters"]["rejected"].as_u64().unwrap();
+    let rejected = s["nodes"]["numerical"]["counters"]["rejected"]
+        .as_u64()
+        .unwrap();
     println!("sent {sent} foreign samples; numerical rejected {rejected}");
-    assert!(rejected > 0, "the numerical node counted no rejected samples");
+    assert!(
+        rejected > 0,
+        "the numerical node counted no rejected samples"
+    );
     // Nothing foreign was used: the run still equals the in-process one.
     assert!(s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9);
 }

@@ -33,7 +33,11 @@ pub fn main(args: &NodeArgs) -> i32 {
             for k in 0..start.steps {
                 match start.mode {
                     Mode::Lockstep => {
-                        let d = expect_body!(desired.wait_step(k, ctx)?, Body::Desired, Topic::Desired)?;
+                        let d = expect_body!(
+                            desired.wait_step(k, ctx)?,
+                            Body::Desired,
+                            Topic::Desired
+                        )?;
                         c = tracking.command(Kinematics { x: d.x, v: d.v });
                     }
                     Mode::Realtime => {
