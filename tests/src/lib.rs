@@ -123,3 +123,14 @@ pub fn max_relative_difference(a: &Path, b: &Path) -> Vec<(String, f64)> {
         })
         .collect()
 }
+
+/// Starts `rths launch <launch> --run <run>` in the background, output piped.
+pub fn spawn_launch(launch: &Path, run: &str) -> std::process::Child {
+    Command::new(rths_bin())
+        .args(["launch", &launch.display().to_string(), "--run", run])
+        .current_dir(root())
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start rths launch")
+}

@@ -3,7 +3,7 @@
 //! and a killed logger leaves a recoverable file.
 
 use std::{
-    process::{Command, Stdio},
+    process::Command,
     time::{Duration, Instant},
 };
 
@@ -164,13 +164,7 @@ fn killed_logger_leaves_a_recoverable_log() {
         &model(),
         &[("duration_s", "30.0"), ("mode", "\"lockstep\"")],
     );
-    let child = Command::new(rths_bin())
-        .args(["launch", launch.to_str().unwrap(), "--run", "killtest"])
-        .current_dir(root())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_launch(&launch, "killtest");
     let out = dir.join("out");
     let mcap = out.join("killtest.mcap");
     // Wait until the logger has flushed a few seconds of data.
@@ -256,13 +250,7 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
         &model(),
         &[("duration_s", "4.0"), ("mode", "\"lockstep\"")],
     );
-    let child = Command::new(rths_bin())
-        .args(["launch", launch.to_str().unwrap(), "--run", "garbage"])
-        .current_dir(root())
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
+    let child = spawn_launch(&launch, "garbage");
     // A rogue session in the mesh publishing on the plant's measurement key:
     // bytes that are not a sample, a sample of wire version 2, and a sample
     // of another run.

@@ -3,8 +3,8 @@
 //! extrapolation, `[tracking]` in the model file).
 
 use rths_messages::{ActuatorCommand, Body, Mode, keys::Topic};
-use rths_models::{damper::Kinematics, sim::Parts};
-use rths_node_runtime::{NodeArgs, Pacer, exit::bad_input, expect_body, load, run_node};
+use rths_models::damper::Kinematics;
+use rths_node_runtime::{NodeArgs, Pacer, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths actuator node: tracking compensation of the actuator command";
 
@@ -12,12 +12,7 @@ pub fn main(args: &NodeArgs) -> i32 {
     run_node(
         "actuator",
         args,
-        |launch| {
-            let m = load::model(&launch.model_path())?;
-            Parts::from_model(&m.file, &m.structure)
-                .map(|p| p.tracking)
-                .map_err(bad_input)
-        },
+        |launch| load::parts(launch).map(|p| p.tracking),
         |ctx, mut tracking| {
             let mut out = ctx.publisher(Topic::Command)?;
             let mut desired = ctx.input(Topic::Desired)?;
@@ -66,10 +61,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                     }
                 }
                 out.publish(k, Body::Command(ActuatorCommand { x: c.x, v: c.v }))?;
-                ctx.step_done(start.mode == Mode::Realtime && pacer.missed(k));
-                if start.mode == Mode::Realtime && k % 256 == 0 {
-                    ctx.check_abort()?;
-                }
+                ctx.end_step(k, start.mode, &pacer)?;
             }
             Ok(())
         },

@@ -2,11 +2,8 @@
 //! clipped-optimal with the LQG estimator; publishes the command voltage.
 
 use rths_messages::{Body, DamperCommand, Mode, keys::Topic};
-use rths_models::{
-    control::{DamperController, Measurement},
-    sim::Parts,
-};
-use rths_node_runtime::{NodeArgs, Pacer, exit::bad_input, expect_body, load, run_node};
+use rths_models::control::{DamperController, Measurement};
+use rths_node_runtime::{NodeArgs, Pacer, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths damper node: semi-active damper control (Eq. 4.4)";
 
@@ -14,12 +11,7 @@ pub fn main(args: &NodeArgs) -> i32 {
     run_node(
         "damper",
         args,
-        |launch| {
-            let m = load::model(&launch.model_path())?;
-            Parts::from_model(&m.file, &m.structure)
-                .map(|p| p.controller)
-                .map_err(bad_input)
-        },
+        |launch| load::parts(launch).map(|p| p.controller),
         |ctx, mut controller: DamperController| {
             let mut out = ctx.publisher(Topic::DamperCommand)?;
             let mut response = ctx.input(Topic::Response)?;
@@ -65,10 +57,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                     DamperController::Passive(_) => 0.0,
                 };
                 out.publish(k, Body::DamperCommand(DamperCommand { v, fc }))?;
-                ctx.step_done(start.mode == Mode::Realtime && pacer.missed(k));
-                if start.mode == Mode::Realtime && k % 256 == 0 {
-                    ctx.check_abort()?;
-                }
+                ctx.end_step(k, start.mode, &pacer)?;
             }
             Ok(())
         },

@@ -3,8 +3,7 @@
 //! floor responses.
 
 use rths_messages::{Body, Desired, Mode, Response, keys::Topic};
-use rths_models::sim::Parts;
-use rths_node_runtime::{NodeArgs, Pacer, RunFault, exit::bad_input, expect_body, load, run_node};
+use rths_node_runtime::{NodeArgs, Pacer, RunFault, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths numerical node: the structure model (numerical substructure)";
 
@@ -12,12 +11,7 @@ pub fn main(args: &NodeArgs) -> i32 {
     run_node(
         "numerical",
         args,
-        |launch| {
-            let m = load::model(&launch.model_path())?;
-            Parts::from_model(&m.file, &m.structure)
-                .map(|p| p.numerical)
-                .map_err(bad_input)
-        },
+        |launch| load::parts(launch).map(|p| p.numerical),
         |ctx, mut structure| {
             let mut desired_out = ctx.publisher(Topic::Desired)?;
             let mut response_out = ctx.publisher(Topic::Response)?;
@@ -73,10 +67,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                         fd,
                     }),
                 )?;
-                ctx.step_done(start.mode == Mode::Realtime && pacer.missed(k));
-                if start.mode == Mode::Realtime && k % 256 == 0 {
-                    ctx.check_abort()?;
-                }
+                ctx.end_step(k, start.mode, &pacer)?;
             }
             Ok::<(), anyhow::Error>(())
         },

@@ -4,8 +4,8 @@
 //! plant goes to its safe state: damper command 0 V, actuator held.
 
 use rths_messages::{Body, Mode, PlantMeasurement, keys::Topic};
-use rths_models::{damper::Kinematics, sim::Parts};
-use rths_node_runtime::{NodeArgs, Pacer, exit::bad_input, expect_body, load, run_node};
+use rths_models::damper::Kinematics;
+use rths_node_runtime::{NodeArgs, Pacer, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths plant node: the physical substructure (backend: sim)";
 
@@ -14,8 +14,7 @@ pub fn main(args: &NodeArgs) -> i32 {
         "plant",
         args,
         |launch| {
-            let m = load::model(&launch.model_path())?;
-            let parts = Parts::from_model(&m.file, &m.structure).map_err(bad_input)?;
+            let parts = load::parts(launch)?;
             Ok((parts.plant, parts.controller.initial_voltage()))
         },
         |ctx, (mut plant, v0)| {
@@ -61,10 +60,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                         k,
                         Body::Measurement(PlantMeasurement { fd: m.fd, xm: m.xm }),
                     )?;
-                    ctx.step_done(start.mode == Mode::Realtime && pacer.missed(k));
-                    if start.mode == Mode::Realtime && k % 256 == 0 {
-                        ctx.check_abort()?;
-                    }
+                    ctx.end_step(k, start.mode, &pacer)?;
                 }
                 Ok::<(), anyhow::Error>(())
             })();

@@ -309,6 +309,18 @@ impl NodeContext {
         }
     }
 
+    /// Ends step k: counts it (and, in realtime, a deadline miss when the
+    /// work ran past the next tick) and looks for an abort every 256 steps
+    /// (lockstep inputs check while they wait).
+    pub fn end_step(&self, k: u64, mode: Mode, pacer: &Pacer) -> Result<()> {
+        let realtime = mode == Mode::Realtime;
+        self.step_done(realtime && pacer.missed(k));
+        if realtime && k % 256 == 0 {
+            self.check_abort()?;
+        }
+        Ok(())
+    }
+
     /// A copy of the counters so far.
     pub fn counters(&self) -> Counters {
         self.shared().counters
