@@ -194,7 +194,7 @@ pub fn run(args: &Args) -> Result<()> {
         {
             write_error = Some(e);
         }
-        if k % 10_000 == 0 {
+        if k.is_multiple_of(10_000) {
             bar.set_position(k as u64);
         }
     }

@@ -51,7 +51,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                         pacer.wait(k);
                         out.publish(k, Body::Ground(GroundSample { ag: ag(k) }))?;
                         ctx.step_done(pacer.missed(k));
-                        if k % 256 == 0 {
+                        if k.is_multiple_of(256) {
                             ctx.check_abort()?;
                         }
                     }

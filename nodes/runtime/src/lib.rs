@@ -315,7 +315,7 @@ impl NodeContext {
     pub fn end_step(&self, k: u64, mode: Mode, pacer: &Pacer) -> Result<()> {
         let realtime = mode == Mode::Realtime;
         self.step_done(realtime && pacer.missed(k));
-        if realtime && k % 256 == 0 {
+        if realtime && k.is_multiple_of(256) {
             self.check_abort()?;
         }
         Ok(())
