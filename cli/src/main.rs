@@ -1,5 +1,6 @@
 //! `rths`: the real-time hybrid simulation command.
 
+mod compare;
 mod launch;
 mod log;
 mod simulate;
@@ -21,6 +22,8 @@ enum Command {
     /// Run a model in-process (no middleware): structure + damper + controller
     /// under a ground motion, written as a measurement table.
     Simulate(simulate::Args),
+    /// Compare two responses with the seed's criteria (Table 3.1, J1–J8).
+    Compare(compare::Args),
     /// Run a node graph over Zenoh from a launch file (all sites, or one).
     Launch(launch::Args),
     /// Run one node by hand (what `rths launch` starts).
@@ -40,6 +43,7 @@ fn main() {
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(&args),
         Command::Launch(args) => launch::run(&args),
+        Command::Compare(args) => compare::run(&args),
         Command::Log(cmd) => log::run(&cmd),
         Command::Node { name, args } => std::process::exit(match name.as_str() {
             "ground-motion" => rths_node_ground_motion::main(&args),

@@ -1,0 +1,293 @@
+//! `rths compare <reference> <candidate>`: the seed's evaluation criteria
+//! (Table 3.1) per floor after its post-processing (Sec. 5.2), between any two
+//! of a measurement table (CSV), an `rths simulate` output and a run log.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Result;
+use rths_analysis::{
+    criteria::{FloorCriteria, moving_normalized_rms_error},
+    filter::Butterworth,
+};
+use rths_node_runtime::exit::{bad_input, print_stdout};
+use rths_recording::table::{SIMULATE_TOPIC, Table, read_csv, read_mcap};
+
+use crate::log;
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Reference (e.g. the shake-table measurement): .csv or .mcap.
+    reference: PathBuf,
+    /// Candidate (e.g. the model or the RTHS run): .csv or .mcap.
+    candidate: PathBuf,
+    /// Time window [s] "START,END" on the reference's time axis (the seed
+    /// uses the strong motion: 2–5 s for El Centro). Default: the overlap.
+    #[arg(long, value_parser = parse_window)]
+    window: Option<(f64, f64)>,
+    /// Low-pass cutoff [Hz] of the zero-phase Butterworth filter applied to
+    /// both signals (seed: 50 Hz, 5th order).
+    #[arg(long, default_value_t = 50.0)]
+    cutoff: f64,
+    /// Filter order.
+    #[arg(long, default_value_t = 5)]
+    order: usize,
+    /// Compare the raw signals.
+    #[arg(long)]
+    no_filter: bool,
+    /// Window τ of the moving RMS error J7/J8 [s].
+    #[arg(long, default_value_t = 1.0)]
+    tau: f64,
+    /// Write the criteria as JSON.
+    #[arg(long)]
+    json: Option<PathBuf>,
+}
+
+fn parse_window(s: &str) -> Result<(f64, f64), String> {
+    let (a, b) = s.split_once(',').ok_or("expected START,END in seconds")?;
+    let (a, b): (f64, f64) = (
+        a.trim().parse().map_err(|_| "START is not a number")?,
+        b.trim().parse().map_err(|_| "END is not a number")?,
+    );
+    if !(a.is_finite() && b.is_finite() && b > a) {
+        return Err("END must be after START".into());
+    }
+    Ok((a, b))
+}
+
+/// Reads a table from CSV, an `rths simulate` MCAP, or a run log MCAP.
+pub fn read_table(path: &Path) -> Result<Table> {
+    let source = path.display().to_string();
+    let bytes =
+        std::fs::read(path).map_err(|e| bad_input(format!("{source}: cannot read: {e}")))?;
+    let is_mcap = bytes.starts_with(mcap::MAGIC);
+    let table = if is_mcap {
+        match read_mcap(&bytes, Some(SIMULATE_TOPIC), &source) {
+            Ok(t) => t,
+            Err(_) => log::table(&log::read(&bytes, &source)?, &source)?,
+        }
+    } else {
+        let text = std::str::from_utf8(&bytes)
+            .map_err(|_| bad_input(format!("{source}: neither MCAP nor UTF-8 text")))?;
+        read_csv(text, &source).map_err(bad_input)?
+    };
+    let t = table
+        .column("t")
+        .ok_or_else(|| bad_input(format!("{source}: no time column \"t\"")))?;
+    if t.len() < 2 {
+        return Err(bad_input(format!("{source}: fewer than two samples")));
+    }
+    let dt = t[1] - t[0];
+    if let Some(i) = t
+        .windows(2)
+        .position(|w| ((w[1] - w[0]) - dt).abs() > 1e-6 * dt.abs().max(1e-12))
+    {
+        return Err(bad_input(format!(
+            "{source}: non-uniform time at row {} (t = {} s; dt = {dt} s)",
+            i + 2,
+            t[i + 1]
+        )));
+    }
+    Ok(table)
+}
+
+/// Linear interpolation of `y(t)` at `at`.
+fn resample(t: &[f64], y: &[f64], at: &[f64]) -> Vec<f64> {
+    let dt = t[1] - t[0];
+    at.iter()
+        .map(|&x| {
+            let pos = ((x - t[0]) / dt).max(0.0);
+            let i = (pos.floor() as usize).min(t.len() - 2);
+            let f = (pos - i as f64).min(1.0);
+            y[i] + f * (y[i + 1] - y[i])
+        })
+        .collect()
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    use std::fmt::Write as _;
+    let (rt, ct) = (read_table(&args.reference)?, read_table(&args.candidate)?);
+    let (rtime, ctime) = (
+        rt.column("t").unwrap_or_default(),
+        ct.column("t").unwrap_or_default(),
+    );
+    let fs = 1.0 / (rtime[1] - rtime[0]);
+    let lo = rtime[0].max(ctime[0]);
+    let hi = rtime[rtime.len() - 1].min(ctime[ctime.len() - 1]);
+    let (w0, w1) = args.window.unwrap_or((lo, hi));
+    if w0 < lo - 1e-9 || w1 > hi + 1e-9 {
+        return Err(bad_input(format!(
+            "--window {w0},{w1}: outside the overlap of the two records ({lo:.3}–{hi:.3} s)"
+        )));
+    }
+    let idx: Vec<usize> = (0..rtime.len())
+        .filter(|&i| rtime[i] >= w0 - 1e-9 && rtime[i] <= w1 + 1e-9)
+        .collect();
+    if idx.len() < 16 {
+        return Err(bad_input(
+            "the compared window has fewer than 16 samples".to_string(),
+        ));
+    }
+    let filter = if args.no_filter {
+        None
+    } else {
+        Some(
+            Butterworth::low_pass(args.order, args.cutoff, fs)
+                .map_err(|e| bad_input(format!("--cutoff/--order: {e}")))?,
+        )
+    };
+    // Filter on the full overlap, then window (keeps edge transients out).
+    let same_grid = rtime.len() == ctime.len()
+        && rtime
+            .iter()
+            .zip(ctime)
+            .all(|(a, b)| (a - b).abs() <= 1e-12 * a.abs().max(1.0));
+    let prepare = |r: &[f64], c: &[f64]| -> (Vec<f64>, Vec<f64>) {
+        let c = if same_grid {
+            c.to_vec()
+        } else {
+            resample(ctime, c, rtime)
+        };
+        let (r, c) = match &filter {
+            Some(f) => (f.filtfilt(r), f.filtfilt(&c)),
+            None => (r.to_vec(), c),
+        };
+        (
+            idx.iter().map(|&i| r[i]).collect(),
+            idx.iter().map(|&i| c[i]).collect(),
+        )
+    };
+    let pair = |name: &str| match (rt.column(name), ct.column(name)) {
+        (Some(r), Some(c)) => Some(prepare(r, c)),
+        _ => None,
+    };
+    let tau_n = ((args.tau * fs).round() as usize).max(1);
+    let mut floors = Vec::new();
+    let mut supported = Vec::new();
+    for f in 1..=3 {
+        let d = pair(&format!("x{f}"));
+        let a = pair(&format!("a{f}"));
+        if d.is_some() {
+            supported.push(format!("x{f}"));
+        }
+        if a.is_some() {
+            supported.push(format!("a{f}"));
+        }
+        if d.is_none() && a.is_none() {
+            continue;
+        }
+        let c = FloorCriteria::new(
+            d.as_ref().map(|(r, c)| (c.as_slice(), r.as_slice())),
+            a.as_ref().map(|(r, c)| (c.as_slice(), r.as_slice())),
+        );
+        let max_of = |p: &Option<(Vec<f64>, Vec<f64>)>| {
+            p.as_ref().map_or(f64::NAN, |(r, c)| {
+                moving_normalized_rms_error(c, r, tau_n)
+                    .into_iter()
+                    .filter(|v| v.is_finite())
+                    .fold(0.0, f64::max)
+            })
+        };
+        floors.push((f, c, max_of(&d), max_of(&a)));
+    }
+    if floors.is_empty() {
+        return Err(bad_input(format!(
+            "{} and {} share no floor channel (x1..x3, a1..a3): nothing to compare",
+            args.reference.display(),
+            args.candidate.display()
+        )));
+    }
+    let pct = |v: f64| {
+        if v.is_finite() {
+            format!("{:8.2}", 100.0 * v)
+        } else {
+            format!("{:>8}", "-")
+        }
+    };
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "rths compare: reference {} vs candidate {}\nwindow {w0:.3}–{w1:.3} s ({} samples at {fs:.0} Hz), {}; J7/J8 over τ = {} s",
+        args.reference.display(),
+        args.candidate.display(),
+        idx.len(),
+        filter
+            .as_ref()
+            .map_or("unfiltered".to_string(), |_| format!(
+                "{}th-order Butterworth {} Hz, zero-phase",
+                args.order, args.cutoff
+            )),
+        args.tau
+    );
+    let _ = writeln!(t, "channels compared: {}", supported.join(", "));
+    let header: String = floors
+        .iter()
+        .map(|(f, ..)| format!("  floor {f}"))
+        .collect();
+    let _ = writeln!(t, "{:<14}{header}", "criterion [%]");
+    let names = [
+        "J1 rms disp",
+        "J2 peak disp",
+        "J3 rms accel",
+        "J4 peak accel",
+        "J5 disp/range",
+        "J6 accel/range",
+    ];
+    for (j, name) in names.iter().enumerate() {
+        let row: String = floors
+            .iter()
+            .map(|(_, c, ..)| format!(" {}", pct(c.j[j])))
+            .collect();
+        let _ = writeln!(t, "{name:<14}{row}");
+    }
+    let row: String = floors
+        .iter()
+        .map(|(_, _, d, _)| format!(" {}", pct(*d)))
+        .collect();
+    let _ = writeln!(t, "{:<14}{row}", "J7 max");
+    let row: String = floors
+        .iter()
+        .map(|(_, _, _, a)| format!(" {}", pct(*a)))
+        .collect();
+    let _ = writeln!(t, "{:<14}{row}", "J8 max");
+    let row: String = floors
+        .iter()
+        .map(|(_, c, ..)| format!(" {}", pct(c.average())))
+        .collect();
+    let _ = writeln!(t, "{:<14}{row}", "average");
+    let overall: Vec<f64> = floors
+        .iter()
+        .map(|(_, c, ..)| c.average())
+        .filter(|v| v.is_finite())
+        .collect();
+    let overall = overall.iter().sum::<f64>() / overall.len().max(1) as f64;
+    let _ = writeln!(t, "criteria average over floors: {:.2} %", 100.0 * overall);
+    print_stdout(&t);
+    if let Some(p) = &args.json {
+        let num = |v: f64| {
+            if v.is_finite() {
+                serde_json::json!(100.0 * v)
+            } else {
+                serde_json::Value::Null
+            }
+        };
+        let json = serde_json::json!({
+            "reference": args.reference.display().to_string(),
+            "candidate": args.candidate.display().to_string(),
+            "window_s": [w0, w1],
+            "filter": filter.as_ref().map(|_| serde_json::json!({"kind": "butterworth", "order": args.order, "cutoff_hz": args.cutoff, "zero_phase": true})),
+            "tau_s": args.tau,
+            "channels": supported,
+            "floors": floors.iter().map(|(f, c, d, a)| serde_json::json!({
+                "floor": f,
+                "J1": num(c.j[0]), "J2": num(c.j[1]), "J3": num(c.j[2]),
+                "J4": num(c.j[3]), "J5": num(c.j[4]), "J6": num(c.j[5]),
+                "J7_max": num(*d), "J8_max": num(*a),
+                "average": num(c.average()),
+            })).collect::<Vec<_>>(),
+            "error": num(overall),
+        });
+        std::fs::write(p, serde_json::to_string_pretty(&json)?)
+            .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
+    }
+    Ok(())
+}
