@@ -515,7 +515,10 @@ fn write_summary(
         let n = table.rows();
         let mut want = vec![Vec::with_capacity(n); Sample::COLUMNS.len()];
         for k in 0..n {
-            let s = sim.step(record.accel.get(k).copied().unwrap_or(0.0));
+            // An interlock ends the in-process run where it ended the RTHS run.
+            let Ok(s) = sim.step(record.accel.get(k).copied().unwrap_or(0.0)) else {
+                break;
+            };
             for (c, v) in want.iter_mut().zip(s.values()) {
                 c.push(v);
             }

@@ -176,8 +176,15 @@ pub fn run(args: &Args) -> Result<()> {
     let mut channels: Vec<Vec<f64>> = vec![Vec::with_capacity(steps); Sample::COLUMNS.len()];
     let started = Instant::now();
     let mut write_error = None;
+    let mut tripped = None;
     for (k, &ag) in ground.iter().enumerate() {
-        let s = sim.step(ag);
+        let s = match sim.step(ag) {
+            Ok(s) => s,
+            Err(e) => {
+                tripped = Some(format!("{e} at t = {:.4} s", k as f64 / rate));
+                break;
+            }
+        };
         let values = s.values();
         if values.iter().any(|v| !v.is_finite()) {
             return Err(anyhow::Error::new(Fault(format!(
@@ -202,6 +209,24 @@ pub fn run(args: &Args) -> Result<()> {
     bar.finish_and_clear();
     if let Some(e) = write_error {
         return Err(e.context("writing the output table"));
+    }
+    if let Some(reason) = tripped {
+        // Keep every sample before the trip, under the .partial name: the
+        // table is not presented as a complete run.
+        let kept = channels[0].len();
+        let where_ = match sink {
+            Some((w, partial)) => {
+                w.finish().context("finishing the partial table")?;
+                format!(
+                    "; the {kept} samples before it are in {}",
+                    partial.display()
+                )
+            }
+            None => String::new(),
+        };
+        return Err(anyhow::Error::new(Fault(format!(
+            "run aborted by the {reason}{where_}"
+        ))));
     }
     if let (Some((w, partial)), Some(out)) = (sink, &args.out) {
         w.finish().context("finishing the output table")?;

@@ -119,7 +119,7 @@ fn in_process(model: &str, seconds: f64) -> Vec<[f64; 14]> {
     let n = (seconds * 5000.0).round() as usize + 1;
     rec.accel[..n]
         .iter()
-        .map(|&a| sim.step(a).values())
+        .map(|&a| sim.step(a).unwrap().values())
         .collect()
 }
 

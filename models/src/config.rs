@@ -30,7 +30,7 @@ use crate::{
     Error, Result,
     control::LqgWeights,
     damper::{DEFAULT_SUBSTEPS, SpencerParams},
-    plant::SensorNoise,
+    plant::{Limits, SensorNoise},
     structure::Structure,
     tracking::TrackingSpec,
 };
@@ -61,6 +61,8 @@ pub struct ModelFile {
     pub tracking: Option<TrackingSpec>,
     /// Sensor noise of the physical side; absent: noise-free.
     pub sensors: Option<SensorNoise>,
+    /// Interlock limits of the physical side; absent: none.
+    pub limits: Option<Limits>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -217,6 +219,9 @@ impl ModelFile {
         }
         if let Some(a) = &self.actuator {
             crate::plant::actuator_by_name(&a.model)?;
+        }
+        if let Some(l) = &self.limits {
+            l.validate()?;
         }
         if let Some(t) = &self.tracking {
             crate::tracking::Tracking::new(t, 1.0 / r.rate_hz)?;

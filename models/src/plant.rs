@@ -29,6 +29,70 @@ pub struct SensorNoise {
     pub seed: u64,
 }
 
+/// Interlock limits of the physical side (`[limits]` in a model file). A
+/// command beyond them is not applied: the plant holds its last position,
+/// switches the damper off and the run aborts. SPEC §4 gives the seed's
+/// hardware: shake-table stroke ±75 mm with the damper fixture, Purdue
+/// actuator ±5000 N, load cell ±9000 N, HIT load frame ±90 mm/s.
+#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Limits {
+    /// Largest commanded |displacement| [m].
+    pub stroke_m: f64,
+    /// Largest commanded |velocity| [m/s].
+    pub velocity_m_s: f64,
+    /// Largest measured |damper force| [N] (load cell / actuator capacity).
+    #[serde(rename = "force_N")]
+    pub force: f64,
+}
+
+/// A tripped interlock: what exceeded which limit.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("interlock: {quantity} {value:.6} exceeds the limit ±{limit} ({field})")]
+pub struct Interlock {
+    pub quantity: &'static str,
+    pub field: &'static str,
+    pub value: f64,
+    pub limit: f64,
+}
+
+impl Limits {
+    pub fn validate(&self) -> Result<()> {
+        for (f, v) in [
+            ("limits.stroke_m", self.stroke_m),
+            ("limits.velocity_m_s", self.velocity_m_s),
+            ("limits.force_N", self.force),
+        ] {
+            if !(v.is_finite() && v > 0.0) {
+                return Err(Error::invalid(
+                    f,
+                    format!("must be a positive limit, got {v}"),
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    fn check(
+        &self,
+        quantity: &'static str,
+        field: &'static str,
+        value: f64,
+        limit: f64,
+    ) -> Result<(), Interlock> {
+        if value.is_finite() && value.abs() <= limit {
+            Ok(())
+        } else {
+            Err(Interlock {
+                quantity,
+                field,
+                value,
+                limit,
+            })
+        }
+    }
+}
+
 /// Actuator models by name (`[actuator] model = …`).
 pub fn actuator_by_name(name: &str) -> Result<Option<TransferFunction>> {
     Ok(match name {
@@ -70,6 +134,7 @@ pub struct SimPlant {
     actuator: Option<Actuator>,
     damper: Option<Spencer>,
     noise: Option<(SensorNoise, Pcg64Mcg)>,
+    limits: Option<Limits>,
     last: Option<Kinematics>,
     dt: f64,
 }
@@ -118,16 +183,45 @@ impl SimPlant {
             actuator,
             damper,
             noise: noise.map(|n| (n, Pcg64Mcg::seed_from_u64(n.seed))),
+            limits: None,
             last: None,
             dt,
         })
     }
 
+    /// Sets the interlock limits.
+    pub fn with_limits(mut self, limits: Option<Limits>) -> Result<Self> {
+        if let Some(l) = &limits {
+            l.validate()?;
+        }
+        self.limits = limits;
+        Ok(self)
+    }
+
     /// One plant step: the actuator receives `command` (held over the step),
     /// the damper is advanced to this step's kinematics with the previous
-    /// step's voltage `v_prev`, and the sensors are read.
+    /// step's voltage `v_prev`, and the sensors are read. A command or force
+    /// beyond the limits trips the interlock: the command is not applied.
     #[inline]
-    pub fn measure(&mut self, command: Kinematics, v_prev: f64) -> PlantMeasurement {
+    pub fn measure(
+        &mut self,
+        command: Kinematics,
+        v_prev: f64,
+    ) -> Result<PlantMeasurement, Interlock> {
+        if let Some(l) = &self.limits {
+            l.check(
+                "commanded displacement [m]",
+                "limits.stroke_m",
+                command.x,
+                l.stroke_m,
+            )?;
+            l.check(
+                "commanded velocity [m/s]",
+                "limits.velocity_m_s",
+                command.v,
+                l.velocity_m_s,
+            )?;
+        }
         let kin = match self.actuator.as_mut() {
             None => command,
             Some(a) => {
@@ -154,11 +248,60 @@ impl SimPlant {
             fd_m += n.force_std * e1;
             xm += n.displacement_std * e2;
         }
-        PlantMeasurement { fd: fd_m, xm }
+        if let Some(l) = &self.limits {
+            l.check("damper force [N]", "limits.force_N", fd_m, l.force)?;
+        }
+        Ok(PlantMeasurement { fd: fd_m, xm })
     }
 
     /// Whether the damper model is present.
     pub fn has_damper(&self) -> bool {
         self.damper.is_some()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn interlock_trips_on_stroke_velocity_and_force() {
+        let limits = Limits {
+            stroke_m: 0.002,
+            velocity_m_s: 0.05,
+            force: 100.0,
+        };
+        let damper =
+            crate::damper::Spencer::new(crate::damper::SpencerParams::hit_table_4_1(), 2, 1.7)
+                .unwrap();
+        let mut p = SimPlant::new(None, Some(damper), None, 2e-4)
+            .unwrap()
+            .with_limits(Some(limits))
+            .unwrap();
+        assert!(p.measure(Kinematics { x: 0.001, v: 0.01 }, 1.7).is_ok());
+        let e = p.measure(Kinematics { x: 0.003, v: 0.0 }, 1.7).unwrap_err();
+        assert_eq!(e.field, "limits.stroke_m");
+        let e = p.measure(Kinematics { x: 0.0, v: -0.06 }, 1.7).unwrap_err();
+        assert_eq!(e.field, "limits.velocity_m_s");
+        // 1.7 V at 0.049 m/s: c0 alone gives ~150 N > 100 N.
+        let e = p
+            .measure(
+                Kinematics {
+                    x: 0.0015,
+                    v: 0.049,
+                },
+                1.7,
+            )
+            .unwrap_err();
+        assert_eq!(e.field, "limits.force_N");
+        assert!(
+            SimPlant::new(None, None, None, 1e-3)
+                .unwrap()
+                .with_limits(Some(Limits {
+                    stroke_m: -1.0,
+                    ..limits
+                }))
+                .is_err()
+        );
     }
 }

@@ -18,7 +18,7 @@ use crate::{
     control::{ClippedOptimal, DamperController, LqgDesign, Measurement, Passive},
     damper::Spencer,
     numerical::NumericalSubstructure,
-    plant::{self, SimPlant},
+    plant::{self, Interlock, SimPlant},
     structure::Structure,
     tracking::{Tracking, TrackingSpec},
 };
@@ -98,7 +98,8 @@ impl Parts {
         Ok(Self {
             numerical: NumericalSubstructure::new(structure, dt)?,
             tracking,
-            plant: SimPlant::new(actuator.as_ref(), damper, model.sensors, dt)?,
+            plant: SimPlant::new(actuator.as_ref(), damper, model.sensors, dt)?
+                .with_limits(model.limits)?,
             controller,
         })
     }
@@ -133,13 +134,14 @@ impl Simulation {
     }
 
     /// Advances one step under the ground acceleration `ag` [m/s²] held over
-    /// the step; returns the sample at the start of the step.
+    /// the step; returns the sample at the start of the step, or the
+    /// interlock that stopped the plant.
     #[inline]
-    pub fn step(&mut self, ag: f64) -> Sample {
+    pub fn step(&mut self, ag: f64) -> Result<Sample, Interlock> {
         let p = &mut self.parts;
         let desired = p.numerical.desired();
         let command = p.tracking.command(desired);
-        let m = p.plant.measure(command, self.v_prev);
+        let m = p.plant.measure(command, self.v_prev)?;
         let r = p.numerical.respond(m.fd, ag);
         let v_cmd = p.controller.command(&Measurement {
             accel: r.a,
@@ -158,14 +160,20 @@ impl Simulation {
             v_cmd,
         };
         self.k += 1;
-        sample
+        Ok(sample)
     }
 
-    /// Runs the whole record, calling `each` with every sample.
-    pub fn run(&mut self, ground_accel: &[f64], mut each: impl FnMut(&Sample)) {
+    /// Runs the whole record, calling `each` with every sample, until the
+    /// end or an interlock.
+    pub fn run(
+        &mut self,
+        ground_accel: &[f64],
+        mut each: impl FnMut(&Sample),
+    ) -> Result<(), Interlock> {
         for &ag in ground_accel {
-            let s = self.step(ag);
+            let s = self.step(ag)?;
             each(&s);
         }
+        Ok(())
     }
 }

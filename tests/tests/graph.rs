@@ -315,3 +315,86 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
     // Nothing foreign was used: the run still equals the in-process one.
     assert!(s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9);
 }
+
+#[test]
+fn interlock_aborts_the_run_keeps_the_log_and_names_the_limit() {
+    let _serial = serial();
+    let dir = tmp("interlock");
+    // The RTHS model with a 2 mm stroke limit: El Centro at 50 % needs ~7 mm.
+    let text = std::fs::read_to_string(model())
+        .unwrap()
+        .replace("stroke_m = 0.075", "stroke_m = 0.002")
+        .replace(
+            "file = \"../structures/mck-eq-3.41.toml\"",
+            &format!(
+                "file = {:?}",
+                root()
+                    .join("configs/structures/mck-eq-3.41.toml")
+                    .display()
+                    .to_string()
+            ),
+        );
+    let m = dir.join("rths-sa-2mm.toml");
+    std::fs::write(&m, text).unwrap();
+    let launch = launch_file(
+        &dir,
+        &m,
+        &[("duration_s", "10.0"), ("mode", "\"lockstep\"")],
+    );
+    let o = rths(&["launch", launch.to_str().unwrap(), "--run", "interlock"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(err.contains("limits.stroke_m"), "{err}");
+    let s = summary(&dir.join("out"));
+    assert!(
+        s["outcome"].as_str().unwrap().contains("limits.stroke_m"),
+        "{}",
+        s["outcome"]
+    );
+    let plant = &s["nodes"]["plant"];
+    assert_eq!(plant["state"], "Failed");
+    // The plant's report says what tripped and where it left the actuator.
+    let detail = plant["detail"].as_str().unwrap();
+    println!("plant: {detail}");
+    assert!(detail.contains("safe state: damper 0 V"), "{detail}");
+    // Every sample up to the trip is in the log, without a hole.
+    let bytes = std::fs::read(mcap_file(&dir.join("out"))).unwrap();
+    let ks: Vec<u64> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("plant/measurement"))
+        .map(|m| {
+            serde_json::from_slice::<serde_json::Value>(&m.data).unwrap()["k"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert!(
+        !ks.is_empty() && ks.len() < 50_001,
+        "{} measurements",
+        ks.len()
+    );
+    assert!(ks.iter().enumerate().all(|(i, k)| *k == i as u64));
+    // The same model in process trips at the same step.
+    let csv = dir.join("sim.csv");
+    let o = rths(&[
+        "simulate",
+        "--model",
+        m.to_str().unwrap(),
+        "--duration",
+        "10",
+        "--out",
+        csv.to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("limits.stroke_m")
+            && err.contains(&format!("the {} samples before it", ks.len())),
+        "{err}"
+    );
+    assert!(
+        !csv.exists(),
+        "an aborted run must not leave a table under the final name"
+    );
+}

@@ -5,7 +5,7 @@
 
 use rths_messages::{Body, Mode, PlantMeasurement, keys::Topic};
 use rths_models::damper::Kinematics;
-use rths_node_runtime::{NodeArgs, Pacer, expect_body, load, run_node};
+use rths_node_runtime::{NodeArgs, Pacer, RunFault, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths plant node: the physical substructure (backend: sim)";
 
@@ -26,6 +26,7 @@ pub fn main(args: &NodeArgs) -> i32 {
             let pacer = Pacer::new(&start, ctx.spin());
             let max_age = ctx.launch.file.max_age_steps;
             let (mut c, mut v_prev) = (Kinematics::default(), v0);
+            let mut held = Kinematics::default(); // the last command applied
             let result = (|| {
                 for k in 0..start.steps {
                     match start.mode {
@@ -55,7 +56,13 @@ pub fn main(args: &NodeArgs) -> i32 {
                             }
                         }
                     }
-                    let m = plant.measure(c, v_prev);
+                    let m = plant.measure(c, v_prev).map_err(|e| {
+                        RunFault(format!(
+                            "plant at step {k} (t = {:.4} s): {e}",
+                            k as f64 / start.rate_hz
+                        ))
+                    })?;
+                    held = c;
                     out.publish(
                         k,
                         Body::Measurement(PlantMeasurement { fd: m.fd, xm: m.xm }),
@@ -68,7 +75,7 @@ pub fn main(args: &NodeArgs) -> i32 {
             // holds its last position; a hardware backend does the same here.
             ctx.set_detail(format!(
                 "safe state: damper 0 V, actuator held at {:.6} m after {} steps",
-                c.x,
+                held.x,
                 ctx.counters().steps
             ));
             result

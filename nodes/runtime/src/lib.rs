@@ -336,7 +336,12 @@ impl NodeContext {
         let state = match outcome {
             Ok(()) => NodeState::Done,
             Err(e) => {
-                self.shared().detail = format!("{e:#}");
+                let mut sh = self.shared();
+                sh.detail = if sh.detail.is_empty() {
+                    format!("{e:#}")
+                } else {
+                    format!("{e:#}; {}", sh.detail)
+                };
                 NodeState::Failed
             }
         };
