@@ -269,8 +269,25 @@ mod tests {
         let limits = Limits {
             stroke_m: 0.002,
             velocity_m_s: 0.05,
-            force: 100.0,
+            force: 50.0,
         };
+        let bare = || {
+            SimPlant::new(None, None, None, 2e-4)
+                .unwrap()
+                .with_limits(Some(limits))
+                .unwrap()
+        };
+        let kin = |x, v| Kinematics { x, v };
+        assert!(bare().measure(kin(0.001, 0.01), 0.0).is_ok());
+        assert_eq!(
+            bare().measure(kin(0.003, 0.0), 0.0).unwrap_err().field,
+            "limits.stroke_m"
+        );
+        assert_eq!(
+            bare().measure(kin(0.0, -0.06), 0.0).unwrap_err().field,
+            "limits.velocity_m_s"
+        );
+        // The damper at 1.7 V moving at 0.049 m/s pushes back with ~90 N > 50 N.
         let damper =
             crate::damper::Spencer::new(crate::damper::SpencerParams::hit_table_4_1(), 2, 1.7)
                 .unwrap();
@@ -278,29 +295,18 @@ mod tests {
             .unwrap()
             .with_limits(Some(limits))
             .unwrap();
-        assert!(p.measure(Kinematics { x: 0.001, v: 0.01 }, 1.7).is_ok());
-        let e = p.measure(Kinematics { x: 0.003, v: 0.0 }, 1.7).unwrap_err();
-        assert_eq!(e.field, "limits.stroke_m");
-        let e = p.measure(Kinematics { x: 0.0, v: -0.06 }, 1.7).unwrap_err();
-        assert_eq!(e.field, "limits.velocity_m_s");
-        // 1.7 V at 0.049 m/s: c0 alone gives ~150 N > 100 N.
-        let e = p
-            .measure(
-                Kinematics {
-                    x: 0.0015,
-                    v: 0.049,
-                },
-                1.7,
-            )
-            .unwrap_err();
-        assert_eq!(e.field, "limits.force_N");
+        assert_eq!(
+            p.measure(kin(0.0015, 0.049), 1.7).unwrap_err().field,
+            "limits.force_N"
+        );
+        let negative = Limits {
+            stroke_m: -1.0,
+            ..limits
+        };
         assert!(
             SimPlant::new(None, None, None, 1e-3)
                 .unwrap()
-                .with_limits(Some(Limits {
-                    stroke_m: -1.0,
-                    ..limits
-                }))
+                .with_limits(Some(negative))
                 .is_err()
         );
     }
