@@ -185,6 +185,22 @@ pub enum Body {
     Control(Control),
 }
 
+impl Body {
+    /// The variant's name, for messages.
+    pub fn kind(&self) -> &'static str {
+        match self {
+            Body::Ground(_) => "Ground",
+            Body::Desired(_) => "Desired",
+            Body::Command(_) => "Command",
+            Body::Measurement(_) => "Measurement",
+            Body::DamperCommand(_) => "DamperCommand",
+            Body::Response(_) => "Response",
+            Body::Status(_) => "Status",
+            Body::Control(_) => "Control",
+        }
+    }
+}
+
 /// A sample: header and body.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Envelope {

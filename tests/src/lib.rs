@@ -134,3 +134,22 @@ pub fn spawn_launch(launch: &Path, run: &str) -> std::process::Child {
         .spawn()
         .expect("start rths launch")
 }
+
+/// `configs/models/rths-sa.toml` with `(from, to)` text replacements, written
+/// to `dir/name` with its structure reference made absolute.
+pub fn model_variant(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf {
+    let structure = root().join("configs/structures/mck-eq-3.41.toml");
+    let mut text = std::fs::read_to_string(root().join("configs/models/rths-sa.toml"))
+        .expect("model file")
+        .replace(
+            "file = \"../structures/mck-eq-3.41.toml\"",
+            &format!("file = {:?}", structure.display().to_string()),
+        );
+    for (from, to) in edits {
+        assert!(text.contains(from), "model file has no {from:?}");
+        text = text.replace(from, to);
+    }
+    let p = dir.join(name);
+    std::fs::write(&p, text).expect("write model variant");
+    p
+}

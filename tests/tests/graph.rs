@@ -102,21 +102,11 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     let _serial = serial();
     let dir = tmp("realtime");
     // The RTHS model at a 1 kHz run rate.
-    let text = std::fs::read_to_string(model())
-        .unwrap()
-        .replace("rate_hz = 5000.0", "rate_hz = 1000.0")
-        .replace(
-            "file = \"../structures/mck-eq-3.41.toml\"",
-            &format!(
-                "file = {:?}",
-                root()
-                    .join("configs/structures/mck-eq-3.41.toml")
-                    .display()
-                    .to_string()
-            ),
-        );
-    let m = dir.join("rths-sa-1khz.toml");
-    std::fs::write(&m, text).unwrap();
+    let m = model_variant(
+        &dir,
+        "rths-sa-1khz.toml",
+        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
+    );
     let launch = launch_file(
         &dir,
         &m,
@@ -321,21 +311,11 @@ fn interlock_aborts_the_run_keeps_the_log_and_names_the_limit() {
     let _serial = serial();
     let dir = tmp("interlock");
     // The RTHS model with a 2 mm stroke limit: El Centro at 50 % needs ~7 mm.
-    let text = std::fs::read_to_string(model())
-        .unwrap()
-        .replace("stroke_m = 0.075", "stroke_m = 0.002")
-        .replace(
-            "file = \"../structures/mck-eq-3.41.toml\"",
-            &format!(
-                "file = {:?}",
-                root()
-                    .join("configs/structures/mck-eq-3.41.toml")
-                    .display()
-                    .to_string()
-            ),
-        );
-    let m = dir.join("rths-sa-2mm.toml");
-    std::fs::write(&m, text).unwrap();
+    let m = model_variant(
+        &dir,
+        "rths-sa-2mm.toml",
+        &[("stroke_m = 0.075", "stroke_m = 0.002")],
+    );
     let launch = launch_file(
         &dir,
         &m,

@@ -460,6 +460,18 @@ impl Input {
         let timeout = Duration::from_secs_f64(ctx.launch.file.input_timeout_s);
         let start = Instant::now();
         loop {
+            // Checked on every pass, so a flood of rejected samples cannot
+            // keep a node waiting past the watchdog.
+            if start.elapsed() > timeout {
+                return Err(RunFault(format!(
+                    "node {}: no {} sample for step {k} within {:.1} s (publisher {} silent)",
+                    ctx.name,
+                    self.topic.suffix(),
+                    timeout.as_secs_f64(),
+                    self.topic.publisher()
+                ))
+                .into());
+            }
             let got = if start.elapsed() < ctx.spin {
                 self.sub.try_recv().ok().flatten()
             } else {
@@ -485,16 +497,6 @@ impl Input {
                     }
                 }
                 None => {
-                    if start.elapsed() > timeout {
-                        return Err(RunFault(format!(
-                            "node {}: no {} sample for step {k} within {:.1} s (publisher {} silent)",
-                            ctx.name,
-                            self.topic.suffix(),
-                            timeout.as_secs_f64(),
-                            self.topic.publisher()
-                        ))
-                        .into());
-                    }
                     if start.elapsed() >= ctx.spin {
                         ctx.check_abort()?;
                     } else {
@@ -588,9 +590,9 @@ macro_rules! expect_body {
         match $body {
             $variant(v) => Ok(v),
             other => Err($crate::RunFault(format!(
-                "topic {} carried {:?} instead of {}",
+                "topic {} carried a {} sample instead of {}",
                 $topic.suffix(),
-                std::mem::discriminant(&other),
+                other.kind(),
                 stringify!($variant)
             ))),
         }
