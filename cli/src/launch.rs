@@ -261,13 +261,16 @@ pub fn run(args: &Args) -> Result<()> {
         }
     };
 
-    let drain = |statuses: &mut BTreeMap<String, Status>| {
+    let mut last_seen: BTreeMap<String, Instant> = BTreeMap::new();
+    let drain = |statuses: &mut BTreeMap<String, Status>,
+                 last_seen: &mut BTreeMap<String, Instant>| {
         while let Ok(Some(s)) = status_sub.try_recv() {
             if let Ok(Envelope {
                 body: Body::Status(st),
                 ..
             }) = decode(&s.payload().to_bytes())
             {
+                last_seen.insert(st.node.clone(), Instant::now());
                 let keep = statuses
                     .get(&st.node)
                     .is_none_or(|old| !matches!(old.state, NodeState::Done | NodeState::Failed));
@@ -281,7 +284,7 @@ pub fn run(args: &Args) -> Result<()> {
     // Wait until every node of every site is Ready, then start.
     let t_ready = Instant::now();
     loop {
-        drain(&mut statuses);
+        drain(&mut statuses, &mut last_seen);
         if NODE_NAMES.iter().all(|n| statuses.contains_key(*n)) {
             break;
         }
@@ -324,11 +327,13 @@ pub fn run(args: &Args) -> Result<()> {
         mode
     );
 
-    // Supervise.
+    // Supervise. A node whose heartbeat (every 200 ms) stops for half the
+    // input watchdog is named as the cause before its peers' watchdogs fire.
     let silent_limit = Duration::from_secs_f64(eff.file.input_timeout_s * 2.0 + 2.0);
+    let heartbeat_limit = Duration::from_secs_f64((eff.file.input_timeout_s * 0.5).max(1.0));
     let mut last_progress = (Instant::now(), 0u64);
     let fault: Option<String> = loop {
-        drain(&mut statuses);
+        drain(&mut statuses, &mut last_seen);
         if let Some((n, st)) = statuses.iter().find(|(_, s)| s.state == NodeState::Failed) {
             break Some(format!("node {n} failed: {}", st.detail));
         }
@@ -340,6 +345,20 @@ pub fn run(args: &Args) -> Result<()> {
             .all(|n| statuses.get(*n).is_some_and(|s| s.state == NodeState::Done))
         {
             break None;
+        }
+        if let Some(n) = NODE_NAMES.iter().find(|n| {
+            let finished = statuses
+                .get(**n)
+                .is_some_and(|s| matches!(s.state, NodeState::Done | NodeState::Failed));
+            !finished
+                && last_seen
+                    .get(**n)
+                    .is_some_and(|t| t.elapsed() > heartbeat_limit)
+        }) {
+            break Some(format!(
+                "node {n} is silent: no heartbeat for {:.1} s (stopped, hung or cut off)",
+                heartbeat_limit.as_secs_f64()
+            ));
         }
         let progress: u64 = statuses.values().map(|s| s.counters.steps).sum();
         if progress != last_progress.1 {
@@ -359,8 +378,10 @@ pub fn run(args: &Args) -> Result<()> {
             reason: reason.clone(),
         });
     }
-    children.wait_all(Duration::from_secs(10));
-    drain(&mut statuses);
+    // A clean finish lets the logger close its file; after a fault, nodes
+    // get 3 s to reach their safe state before they are killed.
+    children.wait_all(Duration::from_secs(if fault.is_some() { 3 } else { 10 }));
+    drain(&mut statuses, &mut last_seen);
     drop(session);
 
     let mcap = out.join(format!("{run}.mcap"));

@@ -378,3 +378,62 @@ fn interlock_aborts_the_run_keeps_the_log_and_names_the_limit() {
         "an aborted run must not leave a table under the final name"
     );
 }
+
+#[test]
+fn stopped_node_is_detected_and_the_run_aborts_cleanly() {
+    let _serial = serial();
+    let dir = tmp("sigstop");
+    let launch = launch_file(
+        &dir,
+        &model(),
+        &[
+            ("duration_s", "30.0"),
+            ("mode", "\"lockstep\""),
+            ("input_timeout_s", "2.0"),
+        ],
+    );
+    let child = spawn_launch(&launch, "sigstop");
+    let mcap = dir.join("out/sigstop.mcap");
+    let t = Instant::now();
+    while std::fs::metadata(&mcap).map_or(0, |m| m.len()) < 100_000 {
+        assert!(t.elapsed() < Duration::from_secs(60), "the log never grew");
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    // Freeze the actuator controller: its peers stop receiving commands.
+    let pattern = format!(
+        "node actuator --launch {}",
+        dir.join("out/sigstop.launch.toml").display()
+    );
+    assert!(
+        Command::new("pkill")
+            .args(["-STOP", "-f", &pattern])
+            .status()
+            .unwrap()
+            .success()
+    );
+    let stopped_at = Instant::now();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let took = stopped_at.elapsed();
+    println!("aborted {:.1} s after SIGSTOP: {err}", took.as_secs_f64());
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    // The plant's watchdog names the silent publisher within its timeout
+    // (2 s) plus the launcher's clean-up.
+    assert!(err.contains("actuator"), "{err}");
+    assert!(took < Duration::from_secs(20), "took {took:?}");
+    let s = summary(&dir.join("out"));
+    assert!(s["outcome"].as_str().unwrap().starts_with("aborted"));
+    // The log holds the run up to the fault, contiguous from step 0.
+    let bytes = std::fs::read(&mcap).unwrap();
+    let ks: Vec<u64> = mcap::MessageStream::new(&bytes)
+        .unwrap()
+        .map(|m| m.unwrap())
+        .filter(|m| m.channel.topic.ends_with("numerical/response"))
+        .map(|m| {
+            serde_json::from_slice::<serde_json::Value>(&m.data).unwrap()["k"]
+                .as_u64()
+                .unwrap()
+        })
+        .collect();
+    assert!(ks.len() > 100 && ks.iter().enumerate().all(|(i, k)| *k == i as u64));
+}

@@ -155,7 +155,7 @@ impl NodeContext {
         let hb = self
             .session
             .declare_publisher(keys::status(&self.run, &self.name))
-            .congestion_control(CongestionControl::Drop)
+            .congestion_control(CongestionControl::Block)
             .priority(Priority::DataHigh)
             .wait()
             .map_err(|e| anyhow!("declaring the heartbeat publisher: {e}"))?;
