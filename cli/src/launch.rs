@@ -105,6 +105,9 @@ impl Children {
         while !self.all_exited() && t.elapsed() < limit {
             thread::sleep(Duration::from_millis(20));
         }
+        self.kill_remaining();
+    }
+    fn kill_remaining(&mut self) {
         for (_, c) in &mut self.procs {
             if matches!(c.try_wait(), Ok(None)) {
                 let _ = c.kill();
@@ -116,12 +119,7 @@ impl Children {
 
 impl Drop for Children {
     fn drop(&mut self) {
-        for (_, c) in &mut self.procs {
-            if matches!(c.try_wait(), Ok(None)) {
-                let _ = c.kill();
-                let _ = c.wait();
-            }
-        }
+        self.kill_remaining();
     }
 }
 

@@ -153,3 +153,27 @@ pub fn model_variant(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf 
     std::fs::write(&p, text).expect("write model variant");
     p
 }
+
+/// Every message of the channel whose topic ends with `suffix`, as JSON.
+pub fn logged(mcap_path: &Path, suffix: &str) -> Vec<serde_json::Value> {
+    let bytes = std::fs::read(mcap_path).expect("read mcap");
+    mcap::MessageStream::new(&bytes)
+        .expect("mcap stream")
+        .map(|m| m.expect("readable message"))
+        .filter(|m| m.channel.topic.ends_with(suffix))
+        .map(|m| serde_json::from_slice(&m.data).expect("JSON message"))
+        .collect()
+}
+
+/// The step indices `k` of logged messages.
+pub fn steps(messages: &[serde_json::Value]) -> Vec<u64> {
+    messages
+        .iter()
+        .map(|m| m["k"].as_u64().expect("k"))
+        .collect()
+}
+
+/// Whether `ks` is 0, 1, 2, … without a hole.
+pub fn contiguous_from_zero(ks: &[u64]) -> bool {
+    ks.iter().enumerate().all(|(i, k)| *k == i as u64)
+}

@@ -198,14 +198,8 @@ fn killed_logger_leaves_a_recoverable_log() {
         recovered.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let bytes = std::fs::read(&recovered).unwrap();
-    let responses: Vec<serde_json::Value> = mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic.ends_with("numerical/response"))
-        .map(|m| serde_json::from_slice::<serde_json::Value>(&m.data).unwrap())
-        .collect();
-    let mut ks: Vec<u64> = responses.iter().map(|r| r["k"].as_u64().unwrap()).collect();
+    let responses = logged(&recovered, "numerical/response");
+    let mut ks = steps(&responses);
     // Everything up to the last flush (every second): the newest recovered
     // sample was published at most flush period + one write before the kill,
     // and every step from 0 is there without a hole.
@@ -223,10 +217,14 @@ fn killed_logger_leaves_a_recoverable_log() {
     assert!(ks.len() > 1000, "only {} responses recovered", ks.len());
     ks.dedup();
     assert!(
-        ks.iter().enumerate().all(|(i, k)| *k == i as u64),
+        contiguous_from_zero(&ks),
         "recovered steps are not contiguous from 0"
     );
-    assert!(mcap::Summary::read(&bytes).unwrap().is_some());
+    assert!(
+        mcap::Summary::read(&std::fs::read(&recovered).unwrap())
+            .unwrap()
+            .is_some()
+    );
 }
 
 #[test]
@@ -338,23 +336,13 @@ fn interlock_aborts_the_run_keeps_the_log_and_names_the_limit() {
     println!("plant: {detail}");
     assert!(detail.contains("safe state: damper 0 V"), "{detail}");
     // Every sample up to the trip is in the log, without a hole.
-    let bytes = std::fs::read(mcap_file(&dir.join("out"))).unwrap();
-    let ks: Vec<u64> = mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic.ends_with("plant/measurement"))
-        .map(|m| {
-            serde_json::from_slice::<serde_json::Value>(&m.data).unwrap()["k"]
-                .as_u64()
-                .unwrap()
-        })
-        .collect();
+    let ks = steps(&logged(&mcap_file(&dir.join("out")), "plant/measurement"));
     assert!(
         !ks.is_empty() && ks.len() < 50_001,
         "{} measurements",
         ks.len()
     );
-    assert!(ks.iter().enumerate().all(|(i, k)| *k == i as u64));
+    assert!(contiguous_from_zero(&ks));
     // The same model in process trips at the same step.
     let csv = dir.join("sim.csv");
     let o = rths(&[
@@ -424,16 +412,6 @@ fn stopped_node_is_detected_and_the_run_aborts_cleanly() {
     let s = summary(&dir.join("out"));
     assert!(s["outcome"].as_str().unwrap().starts_with("aborted"));
     // The log holds the run up to the fault, contiguous from step 0.
-    let bytes = std::fs::read(&mcap).unwrap();
-    let ks: Vec<u64> = mcap::MessageStream::new(&bytes)
-        .unwrap()
-        .map(|m| m.unwrap())
-        .filter(|m| m.channel.topic.ends_with("numerical/response"))
-        .map(|m| {
-            serde_json::from_slice::<serde_json::Value>(&m.data).unwrap()["k"]
-                .as_u64()
-                .unwrap()
-        })
-        .collect();
-    assert!(ks.len() > 100 && ks.iter().enumerate().all(|(i, k)| *k == i as u64));
+    let ks = steps(&logged(&mcap, "numerical/response"));
+    assert!(ks.len() > 100 && contiguous_from_zero(&ks));
 }
