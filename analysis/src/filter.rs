@@ -1,6 +1,7 @@
-//! Butterworth low-pass filters (Sec. 5.2: 5th order, 50 Hz) as cascaded
-//! second-order sections from the bilinear transform with pre-warping, and
-//! zero-phase forward–backward filtering.
+//! Butterworth low-pass (Sec. 5.2: 5th order, 50 Hz) and high-pass (an
+//! AC-coupled sensor) filters as cascaded second-order sections from the
+//! bilinear transform with pre-warping, and zero-phase forward–backward
+//! filtering.
 
 use std::f64::consts::PI;
 
@@ -20,7 +21,7 @@ pub struct Section {
     pub a: [f64; 2],
 }
 
-/// A digital Butterworth low-pass as cascaded sections.
+/// A digital Butterworth filter as cascaded sections.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Butterworth {
     pub sections: Vec<Section>,
@@ -29,6 +30,15 @@ pub struct Butterworth {
 impl Butterworth {
     /// Low-pass of `order` with −3 dB at `cutoff_hz` for samples at `fs_hz`.
     pub fn low_pass(order: usize, cutoff_hz: f64, fs_hz: f64) -> Result<Self, FilterError> {
+        Self::design(order, cutoff_hz, fs_hz, false)
+    }
+
+    /// High-pass of `order` with −3 dB at `cutoff_hz` for samples at `fs_hz`.
+    pub fn high_pass(order: usize, cutoff_hz: f64, fs_hz: f64) -> Result<Self, FilterError> {
+        Self::design(order, cutoff_hz, fs_hz, true)
+    }
+
+    fn design(order: usize, cutoff_hz: f64, fs_hz: f64, high: bool) -> Result<Self, FilterError> {
         if !(1..=12).contains(&order) {
             return Err(FilterError::Order(order));
         }
@@ -39,29 +49,40 @@ impl Butterworth {
             });
         }
         // Pre-warped analog cutoff; analog poles wa·exp(iπ(2k+n+1)/(2n)).
+        // Low-pass sections |p|²/(s² − 2 re s + |p|²), high-pass s²/(…); the
+        // bilinear s = k2 (z − 1)/(z + 1) gives the same denominators.
         let k2 = 2.0 * fs_hz;
         let wa = k2 * (PI * cutoff_hz / fs_hz).tan();
         let mut sections = Vec::new();
         for k in 0..order / 2 {
             let theta = PI * (2 * k + order + 1) as f64 / (2 * order) as f64;
             let (re, im) = (wa * theta.cos(), wa * theta.sin());
-            // s² − 2 re s + |p|²  →  bilinear s = k2 (z − 1)/(z + 1).
             let p2 = re * re + im * im;
             let a0 = k2 * k2 - 2.0 * re * k2 + p2;
             let a1 = 2.0 * (p2 - k2 * k2);
             let a2 = k2 * k2 + 2.0 * re * k2 + p2;
-            let g = p2 / a0;
+            let b = if high {
+                let g = k2 * k2 / a0;
+                [g, -2.0 * g, g]
+            } else {
+                let g = p2 / a0;
+                [g, 2.0 * g, g]
+            };
             sections.push(Section {
-                b: [g, 2.0 * g, g],
+                b,
                 a: [a1 / a0, a2 / a0],
             });
         }
         if order % 2 == 1 {
-            // Real pole −wa: wa/(s + wa).
+            // Real pole −wa: wa/(s + wa) or s/(s + wa).
             let a0 = k2 + wa;
-            let g = wa / a0;
+            let b = if high {
+                [k2 / a0, -k2 / a0, 0.0]
+            } else {
+                [wa / a0, wa / a0, 0.0]
+            };
             sections.push(Section {
-                b: [g, g, 0.0],
+                b,
                 a: [(wa - k2) / a0, 0.0],
             });
         }
@@ -160,6 +181,28 @@ mod tests {
             .zip(&low[200..n - 200])
             .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
         assert!(err < 2e-3, "max error {err}");
+    }
+
+    #[test]
+    fn high_pass_has_butterworth_response_and_blocks_dc() {
+        // |H|² = (f/fc)^2n / (1 + (f/fc)^2n) for the analog prototype; the
+        // pre-warped bilinear map keeps −3 dB at fc exactly.
+        for order in 1..=4 {
+            let f = Butterworth::high_pass(order, 0.5, 1000.0).unwrap();
+            assert!((f.gain(0.5, 1000.0) - 0.5f64.sqrt()).abs() < 1e-9);
+            let r: f64 = 4.0;
+            let expected = (r.powi(2 * order as i32) / (1.0 + r.powi(2 * order as i32))).sqrt();
+            assert!(
+                (f.gain(2.0, 1000.0) - expected).abs() < 1e-4,
+                "order {order}"
+            );
+            let y = f.filter(&vec![1.0; 20000]);
+            assert!(
+                y[19999].abs() < 1e-6,
+                "order {order}: DC passes {}",
+                y[19999]
+            );
+        }
     }
 
     #[test]

@@ -1,7 +1,9 @@
 //! Comparing a response with a reference the way the seed does (Ch. 3.5,
 //! Sec. 5.2): the evaluation criteria of Table 3.1 and the post-processing
 //! (strong-motion window, 5th-order Butterworth low-pass applied forward and
-//! backward). Pure functions on slices; no I/O.
+//! backward), Welch spectra and delay estimates. Pure functions on slices;
+//! no I/O.
 
 pub mod criteria;
 pub mod filter;
+pub mod spectral;

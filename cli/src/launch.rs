@@ -174,6 +174,19 @@ pub fn run(args: &Args) -> Result<()> {
         )));
     }
     let model = load::model(&launch.model_path())?;
+    if let Some(e) = model
+        .file
+        .effects
+        .iter()
+        .find(|e| e.place() == rths_models::effects::Place::Sensors)
+    {
+        return Err(bad_input(format!(
+            "{}: effect {:?} acts on the recorded channels, which the graph logs as measured; \
+             apply it offline (rths simulate / rths synth) or remove it for a graph run",
+            model.path.display(),
+            e.name()
+        )));
+    }
     let record = load::model_record(&model)?;
     let duration = args.duration.or(launch.file.duration_s);
     let steps = load::run_steps(&model, &record, duration);

@@ -173,7 +173,16 @@ pub fn run(args: &Args) -> Result<()> {
         ProgressStyle::with_template("{spinner} simulating {bar:40} {pos}/{len} steps ({eta})")
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
-    let mut channels: Vec<Vec<f64>> = vec![Vec::with_capacity(steps); Sample::COLUMNS.len()];
+    // Measurement-chain effects need the whole run (a time offset may shift
+    // responses earlier): buffer, apply, then write.
+    let sensors: Vec<_> = model
+        .file
+        .effects
+        .iter()
+        .filter(|e| e.place() == rths_models::effects::Place::Sensors)
+        .cloned()
+        .collect();
+    let mut samples: Vec<Sample> = Vec::with_capacity(steps);
     let started = Instant::now();
     let mut write_error = None;
     let mut tripped = None;
@@ -192,10 +201,9 @@ pub fn run(args: &Args) -> Result<()> {
                 s.t
             ))));
         }
-        for (c, v) in channels.iter_mut().zip(values) {
-            c.push(v);
-        }
+        samples.push(s);
         if let Some((w, _)) = sink.as_mut()
+            && sensors.is_empty()
             && write_error.is_none()
             && let Err(e) = w.write(&values)
         {
@@ -207,13 +215,25 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let elapsed = started.elapsed();
     bar.finish_and_clear();
+    if !sensors.is_empty() {
+        rths_models::effects::apply_sensors(&sensors, 1.0 / rate, &mut samples)
+            .map_err(|e| bad_input(format!("{}: {e}", model.path.display())))?;
+        if let Some((w, _)) = sink.as_mut() {
+            for s in &samples {
+                if let Err(e) = w.write(&s.values()) {
+                    write_error = Some(e);
+                    break;
+                }
+            }
+        }
+    }
     if let Some(e) = write_error {
         return Err(e.context("writing the output table"));
     }
     if let Some(reason) = tripped {
         // Keep every sample before the trip, under the .partial name: the
         // table is not presented as a complete run.
-        let kept = channels[0].len();
+        let kept = samples.len();
         let where_ = match sink {
             Some((w, partial)) => {
                 w.finish().context("finishing the partial table")?;
@@ -234,9 +254,9 @@ pub fn run(args: &Args) -> Result<()> {
             .with_context(|| format!("renaming {} to {}", partial.display(), out.display()))?;
     }
 
-    let col = |name: &str| {
+    let col = |name: &str| -> Vec<f64> {
         let j = Sample::COLUMNS.iter().position(|c| *c == name).unwrap_or(0);
-        &channels[j]
+        samples.iter().map(|s| s.values()[j]).collect()
     };
     let sim_time = steps.saturating_sub(1) as f64 / rate;
     use std::fmt::Write as _;
@@ -259,8 +279,8 @@ pub fn run(args: &Args) -> Result<()> {
         "floor  peak|x| [mm]  rms x [mm]  peak|a| [m/s²]  rms a [m/s²]"
     );
     for f in 1..=3 {
-        let (xp, xr) = peak_rms(col(&format!("x{f}")));
-        let (ap, ar) = peak_rms(col(&format!("a{f}")));
+        let (xp, xr) = peak_rms(&col(&format!("x{f}")));
+        let (ap, ar) = peak_rms(&col(&format!("a{f}")));
         let _ = writeln!(
             text,
             "{f:>5}  {:>13.3}  {:>10.3}  {:>14.3}  {:>12.3}",
@@ -270,8 +290,8 @@ pub fn run(args: &Args) -> Result<()> {
             ar
         );
     }
-    let (fp, fr) = peak_rms(col("fd"));
-    let (gp, _) = peak_rms(col("ag"));
+    let (fp, fr) = peak_rms(&col("fd"));
+    let (gp, _) = peak_rms(&col("ag"));
     let _ = writeln!(
         text,
         "peak |ag| {gp:.3} m/s²; damper force peak {fp:.1} N, rms {fr:.1} N"

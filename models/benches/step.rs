@@ -4,7 +4,7 @@
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use rths_models::{
     control::{ClippedOptimal, DamperController, LqgDesign, LqgWeights, Passive},
-    damper::{DEFAULT_SUBSTEPS, Spencer, SpencerParams},
+    damper::{DEFAULT_SUBSTEPS, DamperModel, Spencer, SpencerParams},
     ground_motion,
     numerical::NumericalSubstructure,
     plant::SimPlant,
@@ -29,7 +29,7 @@ fn bench(c: &mut Criterion) {
         Simulation::new(Parts {
             numerical: NumericalSubstructure::new(&s, dt).expect("structure"),
             tracking: Tracking::None,
-            plant: SimPlant::new(None, Some(d), None, dt).expect("plant"),
+            plant: SimPlant::new(None, Some(DamperModel::Spencer(d)), None, dt).expect("plant"),
             controller,
         })
     };

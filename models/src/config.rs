@@ -29,7 +29,8 @@ use serde::Deserialize;
 use crate::{
     Error, Result,
     control::LqgWeights,
-    damper::{DEFAULT_SUBSTEPS, SpencerParams},
+    damper::{DEFAULT_SUBSTEPS, SpencerParams, ViscousParams},
+    effects::Effect,
     plant::{Limits, SensorNoise},
     structure::Structure,
     tracking::TrackingSpec,
@@ -63,6 +64,9 @@ pub struct ModelFile {
     pub sensors: Option<SensorNoise>,
     /// Interlock limits of the physical side; absent: none.
     pub limits: Option<Limits>,
+    /// Effects (SPEC §5) added to the nominal model, in order.
+    #[serde(default)]
+    pub effects: Vec<Effect>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -111,11 +115,14 @@ pub struct StructureRef {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct DamperSection {
-    /// `spencer` (Eq. 4.1–4.2) or `none` (bare structure).
+    /// `spencer` (Eq. 4.1–4.2), `viscous` or `none` (bare structure).
     pub model: String,
     #[serde(default = "default_substeps")]
     pub substeps: u32,
+    /// The Spencer model's parameters (Table 4.1).
     pub parameters: Option<SpencerParams>,
+    /// The viscous model's parameters.
+    pub viscous: Option<ViscousParams>,
 }
 
 fn default_substeps() -> u32 {
@@ -203,13 +210,27 @@ impl ModelFile {
                     "the spencer model needs its [damper.parameters] table (Table 4.1)",
                 ));
             }
+            ("viscous", _) => match &d.viscous {
+                Some(v) => v.validate("damper.viscous.")?,
+                None => {
+                    return Err(Error::invalid(
+                        "damper.viscous",
+                        "the viscous model needs its [damper.viscous] table (c_a, c_b, eta)",
+                    ));
+                }
+            },
             ("none", _) => {}
             (other, _) => {
                 return Err(Error::invalid(
                     "damper.model",
-                    format!("unknown model {other:?}; expected \"spencer\" or \"none\""),
+                    format!(
+                        "unknown model {other:?}; expected \"spencer\", \"viscous\" or \"none\""
+                    ),
                 ));
             }
+        }
+        for (i, e) in self.effects.iter().enumerate() {
+            e.validate(&format!("effects[{i}] ({})", e.name()))?;
         }
         if d.substeps == 0 || d.substeps > 1000 {
             return Err(Error::invalid(
@@ -245,7 +266,7 @@ impl ModelFile {
             }
             ControllerSection::ClippedOptimal { .. } if d.model == "none" => Err(Error::invalid(
                 "controller.kind",
-                "clipped-optimal needs a damper (damper.model = \"spencer\")",
+                "clipped-optimal needs a damper (damper.model = \"spencer\" or \"viscous\")",
             )),
             _ => Ok(()),
         }

@@ -230,6 +230,86 @@ impl Damper for Spencer {
 
 /// Default RK4 sub-steps per run step; `sine_force_converges` shows one is
 /// within 1 % of a 100 kHz reference at 5 kHz, two leave margin at lower rates.
+/// A linear viscous damper with voltage-dependent damping, F = (c_a + c_b·u)·ẋ
+/// with the current-driver lag u̇ = −η(u − v) (Eq. 4.2d): the model a lab
+/// starts from before it knows the device is hysteretic.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ViscousParams {
+    /// Damping at 0 V [N·s/m].
+    pub c_a: f64,
+    /// Damping per volt [N·s/m/V].
+    pub c_b: f64,
+    /// Voltage lag rate [1/s].
+    pub eta: f64,
+}
+
+impl ViscousParams {
+    pub fn validate(&self, prefix: &str) -> Result<()> {
+        for (name, v, strict) in [
+            ("c_a", self.c_a, false),
+            ("c_b", self.c_b, false),
+            ("eta", self.eta, true),
+        ] {
+            if !(v.is_finite() && if strict { v > 0.0 } else { v >= 0.0 }) {
+                return Err(Error::invalid(
+                    format!("{prefix}{name}"),
+                    format!(
+                        "must be a finite {} number, got {v}",
+                        if strict { "positive" } else { "non-negative" }
+                    ),
+                ));
+            }
+        }
+        Ok(())
+    }
+}
+
+/// The viscous damper with its filtered voltage state.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Viscous {
+    pub params: ViscousParams,
+    /// Filtered voltage u [V].
+    pub u: f64,
+}
+
+impl Damper for Viscous {
+    #[inline]
+    fn force(&self, k: Kinematics) -> f64 {
+        (self.params.c_a + self.params.c_b * self.u) * k.v
+    }
+
+    fn advance(&mut self, _from: Kinematics, _to: Kinematics, command_v: f64, dt: f64) {
+        // Exact for a held command.
+        self.u = command_v + (self.u - command_v) * (-self.params.eta * dt).exp();
+    }
+}
+
+/// The damper models a model file can name (`damper.model`).
+#[derive(Debug, Clone, PartialEq)]
+pub enum DamperModel {
+    Spencer(Spencer),
+    Viscous(Viscous),
+}
+
+impl Damper for DamperModel {
+    #[inline]
+    fn force(&self, k: Kinematics) -> f64 {
+        match self {
+            DamperModel::Spencer(d) => d.force(k),
+            DamperModel::Viscous(d) => d.force(k),
+        }
+    }
+
+    #[inline]
+    fn advance(&mut self, from: Kinematics, to: Kinematics, command_v: f64, dt: f64) {
+        match self {
+            DamperModel::Spencer(d) => d.advance(from, to, command_v, dt),
+            DamperModel::Viscous(d) => d.advance(from, to, command_v, dt),
+        }
+    }
+}
+
 pub const DEFAULT_SUBSTEPS: u32 = 2;
 
 #[cfg(test)]

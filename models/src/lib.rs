@@ -22,6 +22,7 @@ pub mod actuator;
 pub mod config;
 pub mod control;
 pub mod damper;
+pub mod effects;
 pub mod error;
 pub mod ground_motion;
 pub mod linalg;

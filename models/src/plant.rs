@@ -11,7 +11,7 @@ use serde::Deserialize;
 use crate::{
     Error, Result,
     actuator::TransferFunction,
-    damper::{Damper, Kinematics, Spencer},
+    damper::{Damper, DamperModel, Kinematics},
     state_space::{Discrete, StateSpace},
 };
 
@@ -128,11 +128,38 @@ struct Actuator {
     state: SVector<f64, 4>,
 }
 
+/// A pure delay and gain after the actuator, linear interpolation between
+/// samples for a fractional delay; at rest before the first sample.
+#[derive(Debug, Clone)]
+struct ActuatorLag {
+    /// Delay in samples.
+    steps: f64,
+    gain: f64,
+    /// Newest first.
+    history: std::collections::VecDeque<Kinematics>,
+}
+
+impl ActuatorLag {
+    fn push(&mut self, k: Kinematics) -> Kinematics {
+        let n = self.steps.floor() as usize;
+        self.history.push_front(k);
+        self.history.truncate(n + 2);
+        let at = |i: usize| self.history.get(i).copied().unwrap_or_default();
+        let f = self.steps - n as f64;
+        let (a, b) = (at(n), at(n + 1));
+        Kinematics {
+            x: self.gain * (a.x + f * (b.x - a.x)),
+            v: self.gain * (a.v + f * (b.v - a.v)),
+        }
+    }
+}
+
 /// The simulated physical substructure.
 #[derive(Debug, Clone)]
 pub struct SimPlant {
     actuator: Option<Actuator>,
-    damper: Option<Spencer>,
+    damper: Option<DamperModel>,
+    lag: Option<ActuatorLag>,
     noise: Option<(SensorNoise, Pcg64Mcg)>,
     limits: Option<Limits>,
     last: Option<Kinematics>,
@@ -142,7 +169,7 @@ pub struct SimPlant {
 impl SimPlant {
     pub fn new(
         actuator: Option<&TransferFunction>,
-        damper: Option<Spencer>,
+        damper: Option<DamperModel>,
         noise: Option<SensorNoise>,
         dt: f64,
     ) -> Result<Self> {
@@ -182,11 +209,30 @@ impl SimPlant {
         Ok(Self {
             actuator,
             damper,
+            lag: None,
             noise: noise.map(|n| (n, Pcg64Mcg::seed_from_u64(n.seed))),
             limits: None,
             last: None,
             dt,
         })
+    }
+
+    /// Adds the `actuator_dynamics` effect: the achieved motion is `gain` ×
+    /// the actuator output `delay_s` late.
+    pub fn with_actuator_lag(mut self, delay_s: f64, gain: f64) -> Result<Self> {
+        if !(delay_s.is_finite() && delay_s >= 0.0 && gain.is_finite() && gain > 0.0) {
+            return Err(Error::invalid(
+                "actuator_dynamics",
+                format!("needs delay_s ≥ 0 and gain > 0, got {delay_s} s, {gain}"),
+            ));
+        }
+        let steps = delay_s / self.dt;
+        self.lag = Some(ActuatorLag {
+            steps,
+            gain,
+            history: std::collections::VecDeque::with_capacity(steps.ceil() as usize + 2),
+        });
+        Ok(self)
     }
 
     /// Sets the interlock limits.
@@ -230,6 +276,10 @@ impl SimPlant {
                 a.state = a.model.advance(&a.state, &u);
                 Kinematics { x: y[0], v: y[1] }
             }
+        };
+        let kin = match self.lag.as_mut() {
+            None => kin,
+            Some(l) => l.push(kin),
         };
         let fd = match self.damper.as_mut() {
             None => 0.0,
@@ -291,7 +341,7 @@ mod tests {
         let damper =
             crate::damper::Spencer::new(crate::damper::SpencerParams::hit_table_4_1(), 2, 1.7)
                 .unwrap();
-        let mut p = SimPlant::new(None, Some(damper), None, 2e-4)
+        let mut p = SimPlant::new(None, Some(DamperModel::Spencer(damper)), None, 2e-4)
             .unwrap()
             .with_limits(Some(limits))
             .unwrap();

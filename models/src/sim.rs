@@ -16,7 +16,8 @@ use crate::{
     Result,
     config::{ControllerSection, ModelFile},
     control::{ClippedOptimal, DamperController, LqgDesign, Measurement, Passive},
-    damper::Spencer,
+    damper::{DamperModel, Spencer, Viscous},
+    effects::{self, Effect},
     numerical::NumericalSubstructure,
     plant::{self, Interlock, SimPlant},
     structure::Structure,
@@ -49,6 +50,27 @@ impl Sample {
     pub const COLUMNS: [&'static str; 14] = [
         "t", "ag", "x1", "x2", "x3", "v1", "v2", "v3", "a1", "a2", "a3", "fd", "xd", "v_cmd",
     ];
+
+    /// A recorded channel by its measurement-table name (`x1`…`a3`, `fd`, `xd`).
+    pub fn channel(&self, name: &str) -> Option<f64> {
+        let mut copy = *self;
+        copy.channel_mut(name).map(|v| *v)
+    }
+
+    /// The recorded channel `name`, writable.
+    pub fn channel_mut(&mut self, name: &str) -> Option<&mut f64> {
+        Some(match name {
+            "x1" => &mut self.x[0],
+            "x2" => &mut self.x[1],
+            "x3" => &mut self.x[2],
+            "a1" => &mut self.a[0],
+            "a2" => &mut self.a[1],
+            "a3" => &mut self.a[2],
+            "fd" => &mut self.fd,
+            "xd" => &mut self.xd,
+            _ => return None,
+        })
+    }
 
     pub fn values(&self) -> [f64; 14] {
         [
@@ -84,22 +106,60 @@ impl Parts {
                 )?))
             }
         };
-        let damper = match (model.damper.model.as_str(), model.damper.parameters) {
-            ("spencer", Some(p)) => Some(Spencer::new(
-                p,
-                model.damper.substeps,
-                controller.initial_voltage(),
-            )?),
+        let structure = &effects::apply_structure(structure, &model.effects)?;
+        let u0 = controller.initial_voltage();
+        let d = &model.damper;
+        let mut damper = match (d.model.as_str(), d.parameters, d.viscous) {
+            ("spencer", Some(p), _) => Some(DamperModel::Spencer(Spencer::new(p, d.substeps, u0)?)),
+            ("viscous", _, Some(p)) => Some(DamperModel::Viscous(Viscous { params: p, u: u0 })),
             _ => None,
         };
-        let actuator =
-            plant::actuator_by_name(model.actuator.as_ref().map_or("none", |a| a.model.as_str()))?;
+        let mut actuator = model.actuator.as_ref().map_or("none", |a| a.model.as_str());
+        let mut lag = None;
+        for e in &model.effects {
+            match e {
+                Effect::DamperHysteresis { parameters } => {
+                    damper = Some(DamperModel::Spencer(Spencer::new(
+                        *parameters,
+                        d.substeps,
+                        u0,
+                    )?));
+                }
+                Effect::DamperVoltageLag { eta } => match damper.as_mut() {
+                    Some(DamperModel::Spencer(s)) => s.params.eta = *eta,
+                    Some(DamperModel::Viscous(v)) => v.params.eta = *eta,
+                    None => {
+                        return Err(crate::Error::invalid(
+                            "damper_voltage_lag",
+                            "the model has no damper (damper.model = \"none\")",
+                        ));
+                    }
+                },
+                Effect::ActuatorDynamics {
+                    delay_s,
+                    gain,
+                    transfer_function,
+                } => {
+                    if let Some(tf) = transfer_function {
+                        actuator = tf.as_str();
+                    }
+                    lag = Some((*delay_s, *gain));
+                }
+                _ => {}
+            }
+        }
+        let actuator = plant::actuator_by_name(actuator)?;
         let tracking = Tracking::new(model.tracking.as_ref().unwrap_or(&TrackingSpec::None), dt)?;
+        let mut plant = SimPlant::new(actuator.as_ref(), damper, model.sensors, dt)?
+            .with_limits(model.limits)?;
+        if let Some((delay, gain)) = lag {
+            plant = plant.with_actuator_lag(delay, gain)?;
+        }
         Ok(Self {
-            numerical: NumericalSubstructure::new(structure, dt)?,
+            numerical: NumericalSubstructure::new(structure, dt)?
+                .with_friction(structure, &model.effects)?,
             tracking,
-            plant: SimPlant::new(actuator.as_ref(), damper, model.sensors, dt)?
-                .with_limits(model.limits)?,
+            plant,
             controller,
         })
     }

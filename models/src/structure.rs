@@ -138,7 +138,19 @@ impl Structure {
     /// outputs y = [q; q̇; q̈ + ẍg]: displacements and velocities relative to
     /// the ground and absolute accelerations.
     pub fn state_space(&self) -> Result<StateSpace> {
+        self.state_space_with_force_at(0)
+    }
+
+    /// As [`Structure::state_space`] with the force input on floor
+    /// `floor` (0-based; P = e_floor) instead of floor 1.
+    pub fn state_space_with_force_at(&self, floor: usize) -> Result<StateSpace> {
         let n = self.dofs();
+        if floor >= n {
+            return Err(Error::invalid(
+                "floor",
+                format!("the structure has {n} floors, no floor {}", floor + 1),
+            ));
+        }
         let m_inv = self
             .m
             .clone()
@@ -147,7 +159,7 @@ impl Structure {
         let mk = -(&m_inv * &self.k);
         let mc = -(&m_inv * &self.c);
         let mut p = DVector::zeros(n);
-        p[0] = 1.0;
+        p[floor] = 1.0;
         let mp = &m_inv * p;
 
         let mut a = DMatrix::zeros(2 * n, 2 * n);
