@@ -42,7 +42,7 @@ pub struct Args {
     json: Option<PathBuf>,
 }
 
-fn parse_window(s: &str) -> Result<(f64, f64), String> {
+pub fn parse_window(s: &str) -> Result<(f64, f64), String> {
     let (a, b) = s.split_once(',').ok_or("expected START,END in seconds")?;
     let (a, b): (f64, f64) = (
         a.trim().parse().map_err(|_| "START is not a number")?,

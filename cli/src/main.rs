@@ -1,9 +1,13 @@
 //! `rths`: the real-time hybrid simulation command.
 
 mod compare;
+mod diagnose;
+mod history;
 mod launch;
 mod log;
 mod simulate;
+mod svg;
+mod synth;
 
 use clap::{Parser, Subcommand};
 use rths_node_runtime::{NodeArgs, exit};
@@ -24,6 +28,12 @@ enum Command {
     Simulate(simulate::Args),
     /// Compare two responses with the seed's criteria (Table 3.1, J1–J8).
     Compare(compare::Args),
+    /// Which physical effect is the model missing? Fit, rank, explain (SPEC §5).
+    Diagnose(diagnose::Args),
+    /// The virtual lab: a model plus effects plus sensor noise as a measurement table.
+    Synth(synth::Args),
+    /// The error across model revisions (the ledger diagnose and compare write).
+    History(history::Args),
     /// Run a node graph over Zenoh from a launch file (all sites, or one).
     Launch(launch::Args),
     /// Run one node by hand (what `rths launch` starts).
@@ -44,6 +54,9 @@ fn main() {
         Command::Simulate(args) => simulate::run(&args),
         Command::Launch(args) => launch::run(&args),
         Command::Compare(args) => compare::run(&args),
+        Command::Diagnose(args) => diagnose::run(&args),
+        Command::Synth(args) => synth::run(&args),
+        Command::History(args) => history::run(&args),
         Command::Log(cmd) => log::run(&cmd),
         Command::Node { name, args } => std::process::exit(match name.as_str() {
             "ground-motion" => rths_node_ground_motion::main(&args),

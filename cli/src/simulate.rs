@@ -106,29 +106,43 @@ fn peak_rms(v: &[f64]) -> (f64, f64) {
     (peak, rms)
 }
 
-pub fn run(args: &Args) -> Result<()> {
-    let model = load::model(&args.model)?;
+/// The excitation of a run: the model's record or `record`, scaled, at
+/// `rate` Hz, `duration` s long (the record's length when `None`; zeros past
+/// its end).
+pub struct Excitation {
+    pub record: rths_models::ground_motion::Record,
+    pub scale: Option<f64>,
+    pub ground: Vec<f64>,
+}
+
+pub fn excitation(
+    model: &load::Model,
+    record: Option<&str>,
+    scale: Option<f64>,
+    units: Option<&str>,
+    rate: f64,
+    duration: Option<f64>,
+) -> Result<Excitation> {
     let gm = &model.file.ground_motion;
-    let (record_name, scale, target) = match &args.record {
+    let (record_name, scale, target) = match record {
         Some(r) => {
             let seed = rths_models::ground_motion::known(r).map(|k| k.seed_scale);
-            (r.as_str(), args.scale.or(seed), None)
+            (r, scale.or(seed), None)
         }
         None => (
             gm.record.as_str(),
-            args.scale.or(gm.scale),
-            if args.scale.is_some() {
+            scale.or(gm.scale),
+            if scale.is_some() {
                 None
             } else {
                 gm.target_pga_g
             },
         ),
     };
-    let rate = model.file.run.rate_hz;
     let record = load::record(
         &load::RecordRequest {
             record: record_name,
-            units: args.units.as_deref().or(gm.units.as_deref()),
+            units: units.or(gm.units.as_deref()),
             scale,
             target_pga_g: target,
             baseline_correction: gm.baseline_correction,
@@ -136,7 +150,7 @@ pub fn run(args: &Args) -> Result<()> {
         &model.path,
         rate,
     )?;
-    let duration = args.duration.or(model.file.run.duration_s);
+    let duration = duration.or(model.file.run.duration_s);
     if let Some(d) = duration
         && !(d.is_finite() && d > 0.0)
     {
@@ -150,6 +164,29 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let mut ground = record.accel.clone();
     ground.resize(steps, 0.0);
+    Ok(Excitation {
+        record,
+        scale,
+        ground,
+    })
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let model = load::model(&args.model)?;
+    let rate = model.file.run.rate_hz;
+    let Excitation {
+        record,
+        scale,
+        ground,
+    } = excitation(
+        &model,
+        args.record.as_deref(),
+        args.scale,
+        args.units.as_deref(),
+        rate,
+        args.duration,
+    )?;
+    let steps = ground.len();
 
     let mut sim = Simulation::from_model(&model.file, &model.structure)
         .map_err(|e| bad_input(format!("{}: {e}", model.path.display())))?;

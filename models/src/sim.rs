@@ -107,45 +107,20 @@ impl Parts {
             }
         };
         let structure = &effects::apply_structure(structure, &model.effects)?;
-        let u0 = controller.initial_voltage();
-        let d = &model.damper;
-        let mut damper = match (d.model.as_str(), d.parameters, d.viscous) {
-            ("spencer", Some(p), _) => Some(DamperModel::Spencer(Spencer::new(p, d.substeps, u0)?)),
-            ("viscous", _, Some(p)) => Some(DamperModel::Viscous(Viscous { params: p, u: u0 })),
-            _ => None,
-        };
+        let damper = damper_from_model(model, controller.initial_voltage())?;
         let mut actuator = model.actuator.as_ref().map_or("none", |a| a.model.as_str());
         let mut lag = None;
         for e in &model.effects {
-            match e {
-                Effect::DamperHysteresis { parameters } => {
-                    damper = Some(DamperModel::Spencer(Spencer::new(
-                        *parameters,
-                        d.substeps,
-                        u0,
-                    )?));
+            if let Effect::ActuatorDynamics {
+                delay_s,
+                gain,
+                transfer_function,
+            } = e
+            {
+                if let Some(tf) = transfer_function {
+                    actuator = tf.as_str();
                 }
-                Effect::DamperVoltageLag { eta } => match damper.as_mut() {
-                    Some(DamperModel::Spencer(s)) => s.params.eta = *eta,
-                    Some(DamperModel::Viscous(v)) => v.params.eta = *eta,
-                    None => {
-                        return Err(crate::Error::invalid(
-                            "damper_voltage_lag",
-                            "the model has no damper (damper.model = \"none\")",
-                        ));
-                    }
-                },
-                Effect::ActuatorDynamics {
-                    delay_s,
-                    gain,
-                    transfer_function,
-                } => {
-                    if let Some(tf) = transfer_function {
-                        actuator = tf.as_str();
-                    }
-                    lag = Some((*delay_s, *gain));
-                }
-                _ => {}
+                lag = Some((*delay_s, *gain));
             }
         }
         let actuator = plant::actuator_by_name(actuator)?;
@@ -163,6 +138,41 @@ impl Parts {
             controller,
         })
     }
+}
+
+/// The damper a model file describes, with its damper effects
+/// (`damper_hysteresis`, `damper_voltage_lag`) applied; `None` for a bare
+/// structure. `u0` is the initial (filtered) voltage.
+pub fn damper_from_model(model: &ModelFile, u0: f64) -> Result<Option<DamperModel>> {
+    let d = &model.damper;
+    let mut damper = match (d.model.as_str(), d.parameters, d.viscous) {
+        ("spencer", Some(p), _) => Some(DamperModel::Spencer(Spencer::new(p, d.substeps, u0)?)),
+        ("viscous", _, Some(p)) => Some(DamperModel::Viscous(Viscous { params: p, u: u0 })),
+        _ => None,
+    };
+    for e in &model.effects {
+        match e {
+            Effect::DamperHysteresis { parameters } => {
+                damper = Some(DamperModel::Spencer(Spencer::new(
+                    *parameters,
+                    d.substeps,
+                    u0,
+                )?));
+            }
+            Effect::DamperVoltageLag { eta } => match damper.as_mut() {
+                Some(DamperModel::Spencer(s)) => s.params.eta = *eta,
+                Some(DamperModel::Viscous(v)) => v.params.eta = *eta,
+                None => {
+                    return Err(crate::Error::invalid(
+                        "damper_voltage_lag",
+                        "the model has no damper (damper.model = \"none\")",
+                    ));
+                }
+            },
+            _ => {}
+        }
+    }
+    Ok(damper)
 }
 
 /// The whole loop in one process, in the order the distributed graph runs it.

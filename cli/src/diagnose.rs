@@ -1,0 +1,239 @@
+//! `rths diagnose <measured> --model M`: which physical effect is the model
+//! missing (SPEC §5, §6)? The work is in `rths_validation::diagnose`; this
+//! reads the files, prints the explanation, writes the JSON, the fitted
+//! model (`--apply`) and the history ledger.
+
+use std::{
+    collections::BTreeMap,
+    path::{Component, Path, PathBuf},
+};
+
+use anyhow::Result;
+use rths_node_runtime::{
+    exit::{bad_input, print_stdout},
+    load,
+};
+use rths_validation::{
+    diagnose::{Diagnosis, Options, diagnose},
+    measured::Measured,
+};
+
+use crate::{compare::read_table, history};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Measured record: a measurement table (.csv, SPEC §5) or a run log (.mcap).
+    measured: PathBuf,
+    /// The model to diagnose.
+    #[arg(long)]
+    model: PathBuf,
+    /// Write the diagnosis as JSON (SPEC §6).
+    #[arg(long)]
+    json: Option<PathBuf>,
+    /// Write the model with the winning effect (fitted) added.
+    #[arg(long)]
+    apply: Option<PathBuf>,
+    /// Time window [s] "START,END" (default: the whole record).
+    #[arg(long, value_parser = crate::compare::parse_window)]
+    window: Option<(f64, f64)>,
+    /// Zero-phase low-pass cutoff [Hz] on data and model (seed: 50 Hz).
+    #[arg(long, default_value_t = 50.0)]
+    cutoff: f64,
+    /// Low-pass order (seed: 5).
+    #[arg(long, default_value_t = 5)]
+    order: usize,
+    /// Compare raw signals.
+    #[arg(long)]
+    no_filter: bool,
+    /// Only these candidate effects (comma-separated names).
+    #[arg(long, value_delimiter = ',')]
+    only: Vec<String>,
+    /// Do not append to the history ledger beside the model.
+    #[arg(long)]
+    no_history: bool,
+}
+
+/// A measurement table as the diagnosis reads it.
+pub fn measured(path: &Path) -> Result<Measured> {
+    let table = read_table(path)?;
+    let t = table.column("t").unwrap_or_default();
+    let fs = 1.0 / (t[1] - t[0]);
+    let channels: BTreeMap<String, Vec<f64>> = table
+        .names
+        .iter()
+        .zip(&table.columns)
+        .filter(|(n, _)| n.as_str() != "t")
+        .map(|(n, c)| (n.clone(), c.clone()))
+        .collect();
+    Measured::new(fs, channels, &path.display().to_string()).map_err(bad_input)
+}
+
+/// `target` written relative to directory `base` (both absolute).
+fn relative(target: &Path, base: &Path) -> PathBuf {
+    let t: Vec<Component> = target.components().collect();
+    let b: Vec<Component> = base.components().collect();
+    let common = t.iter().zip(&b).take_while(|(x, y)| x == y).count();
+    let mut out = PathBuf::new();
+    for _ in common..b.len() {
+        out.push("..");
+    }
+    for c in &t[common..] {
+        out.push(c);
+    }
+    out
+}
+
+fn absolute(p: &Path) -> PathBuf {
+    std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
+}
+
+/// The model file's text with `effect` appended as an `[[effects]]` table
+/// and its file references rewritten for the new location.
+pub fn applied_model_text(
+    model_path: &Path,
+    out: &Path,
+    effect: &rths_models::effects::Effect,
+    note: &str,
+) -> Result<String> {
+    let text = std::fs::read_to_string(model_path)
+        .map_err(|e| bad_input(format!("{}: cannot read: {e}", model_path.display())))?;
+    let mut doc: toml_edit::DocumentMut = text
+        .parse()
+        .map_err(|e| bad_input(format!("{}: {e}", model_path.display())))?;
+    let from = absolute(model_path.parent().unwrap_or(Path::new(".")));
+    let to = absolute(out.parent().unwrap_or(Path::new(".")));
+    let rebase = |v: &str| -> Option<String> {
+        let p = Path::new(v);
+        if p.is_absolute() || rths_models::ground_motion::known(v).is_some() {
+            return None;
+        }
+        Some(relative(&from.join(p), &to).display().to_string())
+    };
+    if let Some(f) = doc
+        .get("structure")
+        .and_then(|s| s.get("file"))
+        .and_then(|f| f.as_str())
+        .and_then(rebase)
+    {
+        doc["structure"]["file"] = toml_edit::value(f);
+    }
+    if let Some(r) = doc
+        .get("ground_motion")
+        .and_then(|s| s.get("record"))
+        .and_then(|f| f.as_str())
+        .and_then(rebase)
+    {
+        doc["ground_motion"]["record"] = toml_edit::value(r);
+    }
+    #[derive(serde::Serialize)]
+    struct One<'a> {
+        effects: [&'a rths_models::effects::Effect; 1],
+    }
+    let table = toml::to_string(&One { effects: [effect] })?;
+    let mut s = doc.to_string();
+    if !s.ends_with('\n') {
+        s.push('\n');
+    }
+    s.push_str(&format!("\n# {note}\n{table}"));
+    Ok(s)
+}
+
+fn print(d: &Diagnosis, args: &Args) {
+    use std::fmt::Write as _;
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "rths diagnose: {} against model {} ({} mode, {} model runs)",
+        args.measured.display(),
+        args.model.display(),
+        d.mode,
+        d.simulations
+    );
+    for line in &d.explanation {
+        let _ = writeln!(t, "- {line}");
+    }
+    let _ = writeln!(
+        t,
+        "\nrank  effect               error [%]   ΔBIC  fitted parameters"
+    );
+    let _ = writeln!(
+        t,
+        "   -  (nominal model)     {:9.3}      -",
+        d.baseline_error
+    );
+    for (i, c) in d.candidates.iter().enumerate() {
+        let _ = writeln!(
+            t,
+            "{:>4}  {:<20} {:9.3} {:6.0}  {}",
+            i + 1,
+            c.effect,
+            c.error,
+            c.score,
+            c.params
+        );
+    }
+    let _ = writeln!(t, "verdict: {}", d.verdict);
+    print_stdout(&t);
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let model = load::model(&args.model)?;
+    let data = measured(&args.measured)?;
+    for name in &args.only {
+        if !rths_models::effects::NAMES.contains(&name.as_str()) {
+            return Err(bad_input(format!(
+                "--only {name}: unknown effect; expected {}",
+                rths_models::effects::NAMES.join(", ")
+            )));
+        }
+    }
+    let opts = Options {
+        lowpass: (!args.no_filter).then_some((args.order, args.cutoff)),
+        window_s: args.window,
+        only: args.only.clone(),
+    };
+    let d = diagnose(&model.file, &model.structure, &data, &opts).map_err(|e| match e {
+        rths_validation::Error::Run(m) => anyhow::Error::new(rths_node_runtime::exit::Fault(m)),
+        other => bad_input(other),
+    })?;
+    print(&d, args);
+    if let Some(p) = &args.json {
+        std::fs::write(p, serde_json::to_string_pretty(&d)?)
+            .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
+    }
+    if let Some(out) = &args.apply {
+        match d.winner() {
+            Some(w) => {
+                let text = applied_model_text(
+                    &args.model,
+                    out,
+                    &w.fitted,
+                    &format!(
+                        "added by rths diagnose from {}: error {:.3} % -> {:.3} %",
+                        args.measured.display(),
+                        d.baseline_error,
+                        w.error
+                    ),
+                )?;
+                std::fs::write(out, text)
+                    .map_err(|e| bad_input(format!("--apply {}: {e}", out.display())))?;
+                print_stdout(&format!("wrote {} (with {})\n", out.display(), w.effect));
+            }
+            None => print_stdout(&format!(
+                "verdict none: {} not written (nothing to add)\n",
+                out.display()
+            )),
+        }
+    }
+    if !args.no_history {
+        history::append(
+            &args.model,
+            &model.file,
+            &args.measured,
+            "diagnose",
+            d.baseline_error,
+            Some(&d.verdict),
+        )?;
+    }
+    Ok(())
+}

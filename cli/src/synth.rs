@@ -1,0 +1,183 @@
+//! `rths synth`: the virtual lab. A model plus effects plus seeded sensor
+//! noise, written as a measurement table (SPEC §5), to plan tests and to
+//! test the diagnosis on data with a known hidden effect.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use rths_models::effects::Effect;
+use rths_node_runtime::{
+    exit::{bad_input, print_stdout},
+    load,
+};
+use rths_recording::table::CsvWriter;
+use rths_validation::lab;
+
+use crate::simulate::{Excitation, excitation};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Model file: the "true" lab (its [[effects]] included).
+    #[arg(long)]
+    model: PathBuf,
+    /// An effect to add, `NAME:KEY=VALUE,…` with the model-file keys, e.g.
+    /// `time_offset:seconds=0.006` or
+    /// `sensor_highpass:channels=a1+a2+a3,cutoff_hz=0.5,order=2`. Repeatable.
+    #[arg(long = "effect")]
+    effects: Vec<String>,
+    /// Output measurement table (.csv).
+    #[arg(long)]
+    out: PathBuf,
+    /// Sensor noise: white, this fraction of each channel's RMS (ag, x, a,
+    /// fd, xd; the command is exact).
+    #[arg(long, default_value_t = 0.01)]
+    noise: f64,
+    /// Seed of the noise.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+    /// Sample rate [Hz] (default: the model's run.rate_hz).
+    #[arg(long)]
+    rate: Option<f64>,
+    /// Length [s] (default: the model's, else the record's).
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Ground motion (as for `rths simulate`).
+    #[arg(long)]
+    record: Option<String>,
+    #[arg(long)]
+    scale: Option<f64>,
+    /// A displacement-controlled damper test instead of a shake-table run:
+    /// columns t, xd, fd, v_cmd; one segment per command level.
+    #[arg(long)]
+    damper_test: bool,
+    /// Command levels of the damper test [V].
+    #[arg(long, value_delimiter = ',', default_value = "0,0.5,1.0,1.5")]
+    levels: Vec<f64>,
+    /// Seconds per damper-test level.
+    #[arg(long, default_value_t = 4.0)]
+    segment: f64,
+}
+
+/// `NAME:KEY=VALUE,…` → an effect, through the model file's TOML keys.
+pub fn parse_effect(spec: &str) -> Result<Effect> {
+    let (name, rest) = spec.split_once(':').unwrap_or((spec, ""));
+    let mut text = format!("effect = {:?}\n", name.trim());
+    for kv in rest.split(',').filter(|s| !s.trim().is_empty()) {
+        let (k, v) = kv
+            .split_once('=')
+            .ok_or_else(|| bad_input(format!("--effect {spec}: {kv:?} is not KEY=VALUE")))?;
+        let (k, v) = (k.trim(), v.trim());
+        let value = if k == "channels" {
+            let items: Vec<String> = v.split('+').map(|c| format!("{:?}", c.trim())).collect();
+            format!("[{}]", items.join(", "))
+        } else if v.parse::<f64>().is_ok() {
+            v.to_string()
+        } else {
+            format!("{v:?}")
+        };
+        text.push_str(&format!("{k} = {value}\n"));
+    }
+    let e: Effect = toml::from_str(&text).map_err(|e| {
+        bad_input(format!(
+            "--effect {spec}: {}; effects are {}",
+            e.message().trim(),
+            rths_models::effects::NAMES.join(", ")
+        ))
+    })?;
+    e.validate(&format!("--effect {name}")).map_err(bad_input)?;
+    Ok(e)
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let mut model = load::model(&args.model)?;
+    for spec in &args.effects {
+        model.file.effects.push(parse_effect(spec)?);
+    }
+    if !(args.noise.is_finite() && (0.0..1.0).contains(&args.noise)) {
+        return Err(bad_input(format!(
+            "--noise: must be a fraction in [0, 1), got {}",
+            args.noise
+        )));
+    }
+    let rate = args.rate.unwrap_or(model.file.run.rate_hz);
+    if !(rate.is_finite() && rate > 0.0) {
+        return Err(bad_input(format!("--rate: must be positive, got {rate}")));
+    }
+    let wrap = |e: rths_validation::Error| match e {
+        rths_validation::Error::Run(m) => anyhow::Error::new(rths_node_runtime::exit::Fault(m)),
+        other => bad_input(format!("{}: {other}", args.model.display())),
+    };
+    let (mut samples, columns, what): (_, Vec<&str>, String) = if args.damper_test {
+        if args.levels.is_empty() || args.levels.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
+            return Err(bad_input(
+                "--levels: give non-negative voltages, e.g. 0,0.5,1.0",
+            ));
+        }
+        if !(args.segment.is_finite() && args.segment >= 1.0) {
+            return Err(bad_input(format!(
+                "--segment: must be at least 1 s, got {}",
+                args.segment
+            )));
+        }
+        (
+            lab::damper_test(&model.file, rate, &args.levels, args.segment).map_err(wrap)?,
+            vec!["t", "xd", "fd", "v_cmd"],
+            format!(
+                "damper test, levels {:?} V, {} s each",
+                args.levels, args.segment
+            ),
+        )
+    } else {
+        let Excitation {
+            record,
+            scale,
+            ground,
+        } = excitation(
+            &model,
+            args.record.as_deref(),
+            args.scale,
+            None,
+            rate,
+            args.duration,
+        )?;
+        (
+            lab::run(&model.file, &model.structure, &ground, rate).map_err(wrap)?,
+            lab::COLUMNS.to_vec(),
+            format!("{} scaled {}", record.name, scale.unwrap_or(1.0)),
+        )
+    };
+    lab::add_noise(&mut samples, args.noise, args.seed);
+    let file = std::fs::File::create(&args.out)
+        .map_err(|e| bad_input(format!("--out {}: cannot create: {e}", args.out.display())))?;
+    let mut w = CsvWriter::new(std::io::BufWriter::new(file), &columns)?;
+    for s in &samples {
+        let row = lab::row(s);
+        let values: Vec<f64> = columns
+            .iter()
+            .map(|c| row[lab::COLUMNS.iter().position(|x| x == c).unwrap_or(0)])
+            .collect();
+        w.write_row(&values)?;
+    }
+    use std::io::Write as _;
+    w.finish()?.flush()?;
+    let effects: Vec<String> = model
+        .file
+        .effects
+        .iter()
+        .map(|e| format!("{} {}", e.name(), rths_validation::diagnose::params_json(e)))
+        .collect();
+    print_stdout(&format!(
+        "rths synth: {} ({what}), {} samples at {rate} Hz, noise {} % RMS (seed {}), effects: {}\nwrote {}\n",
+        model.file.name,
+        samples.len(),
+        100.0 * args.noise,
+        args.seed,
+        if effects.is_empty() {
+            "none".to_string()
+        } else {
+            effects.join("; ")
+        },
+        args.out.display()
+    ));
+    Ok(())
+}

@@ -1,0 +1,137 @@
+//! Derivative-free minimizers for the effect parameters: a grid scan that
+//! finds the basin (objectives such as a stiffness factor have several local
+//! minima once the phase drifts by a cycle), then golden-section refinement;
+//! and Nelder–Mead for two or three parameters.
+
+/// Minimizes `f` over [lo, hi]: `grid` evenly spaced points, then golden
+/// section on the bracket around the best of them for `iters` steps.
+/// Returns (x, f(x)). Non-finite values count as +∞.
+pub fn scan_then_golden(
+    mut f: impl FnMut(f64) -> f64,
+    lo: f64,
+    hi: f64,
+    grid: usize,
+    iters: usize,
+) -> (f64, f64) {
+    let grid = grid.max(3);
+    let mut g = |x: f64| {
+        let v = f(x);
+        if v.is_finite() { v } else { f64::INFINITY }
+    };
+    let step = (hi - lo) / (grid - 1) as f64;
+    let values: Vec<(f64, f64)> = (0..grid)
+        .map(|i| {
+            let x = lo + step * i as f64;
+            (x, g(x))
+        })
+        .collect();
+    let (ib, best) =
+        values.iter().enumerate().fold(
+            (0, values[0]),
+            |b, (i, v)| if v.1 < b.1.1 { (i, *v) } else { b },
+        );
+    let (mut a, mut b) = (
+        values[ib.saturating_sub(1)].0,
+        values[(ib + 1).min(grid - 1)].0,
+    );
+    let r = (5f64.sqrt() - 1.0) / 2.0;
+    let (mut c, mut d) = (b - r * (b - a), a + r * (b - a));
+    let (mut fc, mut fd) = (g(c), g(d));
+    for _ in 0..iters {
+        if fc < fd {
+            b = d;
+            d = c;
+            fd = fc;
+            c = b - r * (b - a);
+            fc = g(c);
+        } else {
+            a = c;
+            c = d;
+            fc = fd;
+            d = a + r * (b - a);
+            fd = g(d);
+        }
+    }
+    let (x, v) = if fc < fd { (c, fc) } else { (d, fd) };
+    if v < best.1 { (x, v) } else { best }
+}
+
+/// Nelder–Mead from `x0` with initial steps `step`, for `iters` iterations.
+/// Returns (x, f(x)).
+pub fn nelder_mead(
+    mut f: impl FnMut(&[f64]) -> f64,
+    x0: &[f64],
+    step: &[f64],
+    iters: usize,
+) -> (Vec<f64>, f64) {
+    let n = x0.len();
+    let mut g = |x: &[f64]| {
+        let v = f(x);
+        if v.is_finite() { v } else { f64::INFINITY }
+    };
+    let mut simplex: Vec<(Vec<f64>, f64)> = vec![(x0.to_vec(), g(x0))];
+    for i in 0..n {
+        let mut x = x0.to_vec();
+        x[i] += step[i];
+        let v = g(&x);
+        simplex.push((x, v));
+    }
+    for _ in 0..iters {
+        simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+        let centroid: Vec<f64> = (0..n)
+            .map(|j| simplex[..n].iter().map(|p| p.0[j]).sum::<f64>() / n as f64)
+            .collect();
+        let worst = simplex[n].clone();
+        let along = |t: f64| -> Vec<f64> {
+            (0..n)
+                .map(|j| centroid[j] + t * (worst.0[j] - centroid[j]))
+                .collect()
+        };
+        let xr = along(-1.0);
+        let fr = g(&xr);
+        if fr < simplex[0].1 {
+            let xe = along(-2.0);
+            let fe = g(&xe);
+            simplex[n] = if fe < fr { (xe, fe) } else { (xr, fr) };
+        } else if fr < simplex[n - 1].1 {
+            simplex[n] = (xr, fr);
+        } else {
+            let xc = along(if fr < worst.1 { -0.5 } else { 0.5 });
+            let fc = g(&xc);
+            if fc < worst.1.min(fr) {
+                simplex[n] = (xc, fc);
+            } else {
+                let best = simplex[0].0.clone();
+                for p in simplex.iter_mut().skip(1) {
+                    let x: Vec<f64> = (0..n).map(|j| best[j] + 0.5 * (p.0[j] - best[j])).collect();
+                    *p = (x.clone(), g(&x));
+                }
+            }
+        }
+    }
+    simplex.sort_by(|a, b| a.1.total_cmp(&b.1));
+    simplex.swap_remove(0)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn golden_finds_the_global_minimum_of_a_multimodal_function() {
+        // Local minima every 0.1; the global one at 0.7312.
+        let f = |x: f64| {
+            (x - 0.7312).powi(2)
+                + 0.001 * (1.0 - (2.0 * std::f64::consts::PI * (x - 0.7312) / 0.1).cos())
+        };
+        let (x, _) = scan_then_golden(f, 0.0, 2.0, 81, 40);
+        assert!((x - 0.7312).abs() < 1e-6, "{x}");
+    }
+
+    #[test]
+    fn nelder_mead_minimizes_rosenbrock() {
+        let f = |x: &[f64]| (1.0 - x[0]).powi(2) + 100.0 * (x[1] - x[0] * x[0]).powi(2);
+        let (x, v) = nelder_mead(f, &[-1.2, 1.0], &[0.5, 0.5], 400);
+        assert!(v < 1e-10 && (x[0] - 1.0).abs() < 1e-4, "{x:?} {v}");
+    }
+}

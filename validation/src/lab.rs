@@ -1,0 +1,166 @@
+//! The virtual lab: a model (with its effects) run under a given excitation,
+//! and seeded sensor noise, giving a measurement table (SPEC §5). The same
+//! code runs the model inside the diagnosis, so a synthesized record and its
+//! diagnosis can differ only by what the data says.
+
+use rand_core::SeedableRng;
+use rand_distr::{Distribution, StandardNormal};
+use rand_pcg::Pcg64Mcg;
+use rths_models::{
+    config::ModelFile,
+    effects::{self, Effect, Place},
+    sim::{Sample, Simulation},
+    structure::Structure,
+};
+
+use crate::Error;
+
+/// Measurement-table columns (SPEC §5) a simulated run fills.
+pub const COLUMNS: [&str; 11] = [
+    "t", "ag", "x1", "x2", "x3", "a1", "a2", "a3", "fd", "xd", "v_cmd",
+];
+
+/// Channels the virtual lab's sensors read (and add noise to).
+pub const NOISY: [&str; 9] = ["ag", "x1", "x2", "x3", "a1", "a2", "a3", "fd", "xd"];
+
+/// One table row in [`COLUMNS`] order.
+pub fn row(s: &Sample) -> [f64; 11] {
+    [
+        s.t, s.ag, s.x[0], s.x[1], s.x[2], s.a[0], s.a[1], s.a[2], s.fd, s.xd, s.v_cmd,
+    ]
+}
+
+/// The model's run at `rate_hz` under the ground acceleration `ag` (one
+/// value per step, held over the step), before the measurement chain.
+pub fn run_raw(
+    model: &ModelFile,
+    structure: &Structure,
+    ag: &[f64],
+    rate_hz: f64,
+) -> Result<Vec<Sample>, Error> {
+    let mut m = model.clone();
+    m.run.rate_hz = rate_hz;
+    let mut sim = Simulation::from_model(&m, structure)?;
+    let mut out = Vec::with_capacity(ag.len());
+    for (k, &g) in ag.iter().enumerate() {
+        let s = sim
+            .step(g)
+            .map_err(|e| Error::Run(format!("{e} at step {k}")))?;
+        if !s.values().iter().all(|v| v.is_finite()) {
+            return Err(Error::Run(format!(
+                "the model diverged at t = {:.4} s",
+                k as f64 / rate_hz
+            )));
+        }
+        out.push(s);
+    }
+    Ok(out)
+}
+
+/// The measurement-chain effects of a list.
+pub fn sensor_effects(effects: &[Effect]) -> Vec<Effect> {
+    effects
+        .iter()
+        .filter(|e| e.place() == Place::Sensors)
+        .cloned()
+        .collect()
+}
+
+/// The model's run as its sensors record it.
+pub fn run(
+    model: &ModelFile,
+    structure: &Structure,
+    ag: &[f64],
+    rate_hz: f64,
+) -> Result<Vec<Sample>, Error> {
+    let mut s = run_raw(model, structure, ag, rate_hz)?;
+    effects::apply_sensors(&sensor_effects(&model.effects), 1.0 / rate_hz, &mut s)?;
+    Ok(s)
+}
+
+/// Adds white Gaussian noise of `fraction` × each channel's RMS to the
+/// sensor channels ([`NOISY`]); the command `v_cmd` is known exactly.
+pub fn add_noise(samples: &mut [Sample], fraction: f64, seed: u64) {
+    if fraction <= 0.0 || samples.is_empty() {
+        return;
+    }
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let n = samples.len() as f64;
+    for name in NOISY {
+        let rms = if name == "ag" {
+            (samples.iter().map(|s| s.ag * s.ag).sum::<f64>() / n).sqrt()
+        } else {
+            let c = effects::column(samples, name).unwrap_or_default();
+            (c.iter().map(|v| v * v).sum::<f64>() / n).sqrt()
+        };
+        let std = fraction * rms;
+        for s in samples.iter_mut() {
+            let e: f64 = StandardNormal.sample(&mut rng);
+            let v = if name == "ag" {
+                &mut s.ag
+            } else if let Some(v) = s.channel_mut(name) {
+                v
+            } else {
+                continue;
+            };
+            *v += std * e;
+        }
+    }
+}
+
+/// A displacement-controlled damper test (damper-only data, Sec. 4.2.2): for
+/// each command level in `levels_v`, `segment_s` seconds of a three-sine
+/// displacement (1.0 Hz 4 mm, 2.5 Hz 2 mm, 4.1 Hz 1 mm) at `rate_hz`,
+/// applied to the model's damper (with its damper effects). Fills `t`,
+/// `xd`, `fd` and `v_cmd`.
+pub fn damper_test(
+    model: &ModelFile,
+    rate_hz: f64,
+    levels_v: &[f64],
+    segment_s: f64,
+) -> Result<Vec<Sample>, Error> {
+    use rths_models::damper::{Damper, Kinematics};
+    let dt = 1.0 / rate_hz;
+    let per = (segment_s * rate_hz).round() as usize;
+    let u0 = levels_v.first().copied().unwrap_or(0.0);
+    let mut damper = rths_models::sim::damper_from_model(model, u0)?
+        .ok_or_else(|| Error::Data("the model has no damper (damper.model = \"none\")".into()))?;
+    let sines = [(1.0, 4e-3), (2.5, 2e-3), (4.1, 1e-3)];
+    let kin = |t: f64| {
+        let (mut x, mut v) = (0.0, 0.0);
+        for (f, a) in sines {
+            let w = 2.0 * std::f64::consts::PI * f;
+            x += a * (w * t).sin();
+            v += a * w * (w * t).cos();
+        }
+        Kinematics { x, v }
+    };
+    let mut out = Vec::with_capacity(per * levels_v.len());
+    let mut prev: Option<(Kinematics, f64)> = None;
+    for (k, u) in levels_v
+        .iter()
+        .flat_map(|u| std::iter::repeat_n(*u, per))
+        .enumerate()
+    {
+        let t = k as f64 * dt;
+        let now = kin(t);
+        if let Some((p, pu)) = prev {
+            damper.advance(p, now, pu, dt);
+        }
+        let fd = damper.force(now);
+        if !fd.is_finite() {
+            return Err(Error::Run(format!(
+                "the damper model diverged at t = {t:.4} s"
+            )));
+        }
+        out.push(Sample {
+            t,
+            fd,
+            xd: now.x,
+            v_cmd: u,
+            ..Sample::default()
+        });
+        prev = Some((now, u));
+    }
+    Ok(out)
+}

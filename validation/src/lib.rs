@@ -1,0 +1,25 @@
+//! The model validation loop of SPEC §5 as pure functions: the virtual lab
+//! ([`lab`]) that turns a model plus effects into a measurement table, and
+//! the diagnosis ([`diagnose`]) that runs a model under a record's measured
+//! excitation, localizes its error, fits each candidate effect and ranks
+//! them. The seed does this by hand (Ch. 3.5, 5.3, 6.3); here it is a tool.
+//! No I/O: the `rths` binary reads and writes the files.
+
+pub mod damper_fit;
+pub mod diagnose;
+pub mod fit;
+pub mod lab;
+pub mod measured;
+
+/// What can stop a diagnosis or a virtual-lab run.
+#[derive(Debug, thiserror::Error)]
+pub enum Error {
+    #[error(transparent)]
+    Model(#[from] rths_models::Error),
+    /// The model could not be run (an interlock, divergence).
+    #[error("{0}")]
+    Run(String),
+    /// The data does not support what was asked.
+    #[error("{0}")]
+    Data(String),
+}
