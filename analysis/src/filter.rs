@@ -123,15 +123,39 @@ impl Butterworth {
         y
     }
 
+    /// Samples for the slowest pole to decay by e⁻⁸: |p|ⁿ = e⁻⁸.
+    fn settling_samples(&self) -> usize {
+        self.sections
+            .iter()
+            .map(|s| {
+                // |p|² = a2 for a complex pair; |p| = |a1| for a real pole.
+                let r = if s.a[1] > 0.0 {
+                    s.a[1].sqrt()
+                } else {
+                    s.a[0].abs()
+                };
+                if r > 0.0 && r < 1.0 {
+                    (-8.0 / r.ln()).ceil() as usize
+                } else {
+                    0
+                }
+            })
+            .max()
+            .unwrap_or(0)
+    }
+
     /// Zero-phase filtering: forward, then backward (squared magnitude, no
-    /// delay). The ends are padded by odd reflection over 3·(sections·2)
-    /// samples to keep start-up transients out of the result.
+    /// delay). The ends are padded by odd reflection over the filter's
+    /// settling time (at least 6 samples per section) so start-up
+    /// transients decay before the signal begins.
     pub fn filtfilt(&self, x: &[f64]) -> Vec<f64> {
         let n = x.len();
         if n == 0 {
             return Vec::new();
         }
-        let pad = (6 * self.sections.len()).min(n - 1);
+        let pad = (6 * self.sections.len())
+            .max(self.settling_samples())
+            .min(n - 1);
         let mut ext = Vec::with_capacity(n + 2 * pad);
         ext.extend((1..=pad).rev().map(|i| 2.0 * x[0] - x[i]));
         ext.extend_from_slice(x);

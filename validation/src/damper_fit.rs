@@ -16,8 +16,8 @@ use rths_models::{
 use crate::{
     Error,
     diagnose::{
-        Attribution, Candidate, Diagnosis, EVIDENCE_THRESHOLD, Localization, Options,
-        channel_report, command_of, damper_replay, kinematics, params_json,
+        Attribution, Candidate, Diagnosis, EVIDENCE_THRESHOLD, Localization, MIN_IMPROVEMENT,
+        Options, channel_report, command_of, damper_replay, kinematics, params_json,
     },
     fit,
     measured::Measured,
@@ -90,9 +90,12 @@ pub fn fit_spencer(
                 eta,
                 ..nominal
             };
-            let Ok(s) = Spencer::new(params, 2, u) else {
+            let Ok(mut s) = Spencer::new(params, 2, u) else {
                 return f64::INFINITY;
             };
+            // The internal dashpot displacement y relaxes with (c0 + c1)/k0
+            // ≈ 2 s: start it at the piston's position, not at 0.
+            s.state.y = kin[a].x;
             let mut d = DamperModel::Spencer(s);
             let f = damper_replay(&mut d, &kin[a..b], &cmd[a..b], dt);
             let from = settle.min((b - a) / 2);
@@ -103,7 +106,7 @@ pub fn fit_spencer(
             (nominal.c0a + nominal.c0b * u).ln(),
             (nominal.c1a + nominal.c1b * u).ln(),
         ];
-        let (p, _) = fit::nelder_mead(run, &start, &[0.3, 0.3, 0.3], 150);
+        let (p, _) = fit::nelder_mead(run, &start, &[0.3, 0.3, 0.3], 250);
         per_level.push((u, p[0].exp(), p[1].exp(), p[2].exp()));
     }
     // Linear in the command by least squares (a constant for one level).
@@ -176,7 +179,7 @@ pub fn diagnose_damper(
     };
     let band_fraction = opts.lowpass.map_or(1.0, |(_, fc)| (2.0 * fc / fs).min(1.0));
     let n_eff = data.len() as f64 * band_fraction;
-    let kin = kinematics(xd, filter.as_ref(), dt);
+    let kin = kinematics(xd, fs, opts.lowpass.map(|(_, fc)| fc));
     let fm = filter.as_ref().map_or(fd.to_vec(), |f| f.filtfilt(fd));
     let u0 = cmd[0];
     let mut damper = damper_from_model(model, u0)?.ok_or_else(|| {
@@ -257,7 +260,7 @@ pub fn diagnose_damper(
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
     let verdict = candidates
         .first()
-        .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < 100.0 * e0)
+        .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * 100.0 * e0)
         .map_or("none".to_string(), |c| c.effect.clone());
     let statement = format!(
         "Damper-only data: the model's {} damper driven by the measured displacement and command is off by {:.2} % in force.",

@@ -39,6 +39,12 @@ use crate::{Error, damper_fit, fit, lab, measured::Measured};
 /// Raftery: > 10 is very strong evidence).
 pub const EVIDENCE_THRESHOLD: f64 = 10.0;
 
+/// Relative cut of the criteria-average error a verdict also needs. Noise
+/// on the measured excitation drives the model with a coloured error that a
+/// tiny parameter change can partly absorb, so ΔBIC alone over-trusts
+/// noise-level gains (seen: 4.6 % gains from 1 % input noise).
+pub const MIN_IMPROVEMENT: f64 = 0.10;
+
 /// Post-processing and search settings.
 #[derive(Debug, Clone)]
 pub struct Options {
@@ -549,7 +555,7 @@ pub fn diagnose(
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
     let verdict = candidates
         .first()
-        .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < e0)
+        .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * e0)
         .map_or("none".to_string(), |c| c.effect.clone());
 
     let mut explanation = summary(&ev, &loc, &attribution, e0);
@@ -563,11 +569,12 @@ pub fn diagnose(
             c.evidence
         )),
         Some(c) => explanation.push(format!(
-            "Verdict: none. No effect explains the residual beyond noise: the best, {} ({}), moves the error from {e0:.2} % to {:.2} % with ΔBIC {:.1} (needs > {EVIDENCE_THRESHOLD}).",
+            "Verdict: none. No effect explains the residual beyond noise: the best, {} ({}), moves the error from {e0:.2} % to {:.2} % with ΔBIC {:.1} (needs ΔBIC > {EVIDENCE_THRESHOLD} and a {:.0} % cut).",
             c.effect,
             describe(&c.fitted),
             c.error,
-            c.score
+            c.score,
+            100.0 * MIN_IMPROVEMENT
         )),
         None => explanation.push("Verdict: none. No candidate could be fitted.".into()),
     }
@@ -724,11 +731,25 @@ pub(crate) fn channel_report(
 }
 
 /// The damper displacement and velocity from a measured (noisy) LVDT
-/// signal: low-passed, then central differences.
-pub(crate) fn kinematics(x: &[f64], filter: Option<&Butterworth>, dt: f64) -> Vec<Kinematics> {
-    let xf = match filter {
-        Some(f) => f.filtfilt(x),
-        None => x.to_vec(),
+/// signal. Differentiating amplifies noise as f^1.5 over the kept band, so
+/// the velocity comes from a zero-phase low-pass at five times the
+/// displacement's dominant frequency (at least 10 Hz, at most `cutoff_hz`),
+/// then central differences.
+pub(crate) fn kinematics(x: &[f64], fs: f64, cutoff_hz: Option<f64>) -> Vec<Kinematics> {
+    let dt = 1.0 / fs;
+    let spec = welch(x, x, fs, 8192.min(x.len() / 2).max(64));
+    let (k, _) = spec
+        .pxx
+        .iter()
+        .enumerate()
+        .skip(1)
+        .fold((1, -1.0), |b, (k, v)| if *v > b.1 { (k, *v) } else { b });
+    let fc = (5.0 * spec.f[k])
+        .max(10.0)
+        .min(cutoff_hz.unwrap_or(f64::INFINITY));
+    let xf = match Butterworth::low_pass(4, fc, fs) {
+        Ok(f) if fc < 0.45 * fs => f.filtfilt(x),
+        _ => x.to_vec(),
     };
     let n = xf.len();
     (0..n)
@@ -801,7 +822,13 @@ fn attribute(ev: &Evaluator, model: &ModelFile, structure: &Structure) -> Attrib
         (data.get("xd"), data.get("fd"), command_of(model, data))
         && let Ok(Some(mut d)) = damper_from_model(model, cmd[0])
     {
-        let kin = kinematics(xd, ev.filter.as_ref(), dt);
+        let kin = kinematics(
+            xd,
+            data.fs_hz,
+            ev.filter
+                .as_ref()
+                .map(|_| ev.band_fraction * data.fs_hz / 2.0),
+        );
         let f = damper_replay(&mut d, &kin, &cmd, dt);
         let (m, y) = (ev.prepare(fd), ev.prepare(&f));
         damper_force_error = Some(
@@ -1244,11 +1271,63 @@ fn fit_hysteresis_structural(ev: &Evaluator) -> Option<(Effect, usize)> {
     let data = ev.data;
     let (xd, fd) = (data.get("xd")?, data.get("fd")?);
     let cmd = command_of(ev.model, data)?;
-    let kin = kinematics(xd, ev.filter.as_ref(), ev.dt);
+    let kin = kinematics(
+        xd,
+        data.fs_hz,
+        ev.filter
+            .as_ref()
+            .map(|_| ev.band_fraction * data.fs_hz / 2.0),
+    );
     let eta = ev.model.damper.viscous.map_or(60.0, |v| v.eta);
     let (p, _) = damper_fit::fit_spencer(&kin, fd, &cmd, ev.dt, eta, ev.filter.as_ref());
     Some((
         Effect::DamperHysteresis { parameters: p },
         damper_fit::FITTED,
     ))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn kinematics_of_a_smooth_displacement_are_accurate() {
+        let fs = 1000.0;
+        let x: Vec<f64> = (0..16000)
+            .map(|k| {
+                let t = k as f64 / fs;
+                4e-3 * (2.0 * std::f64::consts::PI * t).sin()
+                    + 1e-3 * (2.0 * std::f64::consts::PI * 4.1 * t).sin()
+            })
+            .collect();
+        let kin = kinematics(&x, fs, Some(50.0));
+        for k in [2000usize, 8000, 12000] {
+            let t = k as f64 / fs;
+            let w1 = 2.0 * std::f64::consts::PI;
+            let w2 = w1 * 4.1;
+            let v = 4e-3 * w1 * (w1 * t).cos() + 1e-3 * w2 * (w2 * t).cos();
+            assert!(
+                (kin[k].v - v).abs() < 1e-3 * 0.05,
+                "{k}: {} vs {v}",
+                kin[k].v
+            );
+            assert!((kin[k].x - x[k]).abs() < 1e-6);
+        }
+    }
+
+    #[test]
+    fn damper_replay_of_the_true_model_reproduces_a_damper_test() {
+        let text = include_str!("../../configs/models/shake-table-poff.toml");
+        let model = ModelFile::from_toml(text, "poff").unwrap();
+        let fs = 1000.0;
+        let s = lab::damper_test(&model, fs, &[0.0, 1.0], 4.0).unwrap();
+        let xd: Vec<f64> = s.iter().map(|s| s.xd).collect();
+        let fd: Vec<f64> = s.iter().map(|s| s.fd).collect();
+        let cmd: Vec<f64> = s.iter().map(|s| s.v_cmd).collect();
+        let kin = kinematics(&xd, fs, Some(50.0));
+        let mut d = damper_from_model(&model, 0.0).unwrap().unwrap();
+        let f = damper_replay(&mut d, &kin, &cmd, 1.0 / fs);
+        let e = rms(&fd.iter().zip(&f).map(|(a, b)| a - b).collect::<Vec<_>>()) / rms(&fd);
+        assert!(e < 0.005, "replay error {e}");
+    }
 }

@@ -110,7 +110,8 @@ pub fn add_noise(samples: &mut [Sample], fraction: f64, seed: u64) {
 
 /// A displacement-controlled damper test (damper-only data, Sec. 4.2.2): for
 /// each command level in `levels_v`, `segment_s` seconds of a three-sine
-/// displacement (1.0 Hz 4 mm, 2.5 Hz 2 mm, 4.1 Hz 1 mm) at `rate_hz`,
+/// displacement (1.0 Hz 4 mm, 2.5 Hz 2 mm, 4.1 Hz 1 mm; ramped in over the
+/// first second and out over the last) at `rate_hz`,
 /// applied to the model's damper (with its damper effects). Fills `t`,
 /// `xd`, `fd` and `v_cmd`.
 pub fn damper_test(
@@ -126,6 +127,8 @@ pub fn damper_test(
     let mut damper = rths_models::sim::damper_from_model(model, u0)?
         .ok_or_else(|| Error::Data("the model has no damper (damper.model = \"none\")".into()))?;
     let sines = [(1.0, 4e-3), (2.5, 2e-3), (4.1, 1e-3)];
+    // 1-s cosine ramps in and out, as a test rig runs: no step in velocity.
+    let total = (per * levels_v.len()) as f64 * dt;
     let kin = |t: f64| {
         let (mut x, mut v) = (0.0, 0.0);
         for (f, a) in sines {
@@ -133,7 +136,22 @@ pub fn damper_test(
             x += a * (w * t).sin();
             v += a * w * (w * t).cos();
         }
-        Kinematics { x, v }
+        let pi = std::f64::consts::PI;
+        let left = total - dt - t;
+        let (r, dr) = if t < 1.0 {
+            (0.5 * (1.0 - (pi * t).cos()), 0.5 * pi * (pi * t).sin())
+        } else if left < 1.0 {
+            (
+                0.5 * (1.0 - (pi * left).cos()),
+                -0.5 * pi * (pi * left).sin(),
+            )
+        } else {
+            (1.0, 0.0)
+        };
+        Kinematics {
+            x: r * x,
+            v: r * v + dr * x,
+        }
     };
     let mut out = Vec::with_capacity(per * levels_v.len());
     let mut prev: Option<(Kinematics, f64)> = None;
