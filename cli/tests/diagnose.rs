@@ -340,3 +340,254 @@ fn two_effects_fixed_one_at_a_time_show_falling_error_in_history() {
     let svg = std::fs::read_to_string(d.join("history.svg")).unwrap();
     assert!(svg.contains("<svg") && svg.matches("<circle").count() >= 3);
 }
+
+// ---------------------------------------------------------------------------
+// A differently written generator: the structure integrated by classical RK4
+// at 5 kHz with the ground acceleration linearly interpolated inside each
+// step (not the project's exact ZOH), effects written in other forms, then
+// sampled at 1 kHz like a DAQ, with its own noise generator.
+
+struct Frame {
+    m_inv: [[f64; 3]; 3],
+    c: [[f64; 3]; 3],
+    k: [[f64; 3]; 3],
+    m: [[f64; 3]; 3],
+}
+
+fn matrix(t: &toml::Table, key: &str, factor: f64) -> [[f64; 3]; 3] {
+    let rows = t[key].as_array().unwrap();
+    let mut m = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            let v = |r: usize, c: usize| rows[r].as_array().unwrap()[c].as_float().unwrap();
+            m[i][j] = 0.5 * (v(i, j) + v(j, i)) * factor; // symmetrized, as the file asks
+        }
+    }
+    m
+}
+
+fn inverse(a: &[[f64; 3]; 3]) -> [[f64; 3]; 3] {
+    let det = a[0][0] * (a[1][1] * a[2][2] - a[1][2] * a[2][1])
+        - a[0][1] * (a[1][0] * a[2][2] - a[1][2] * a[2][0])
+        + a[0][2] * (a[1][0] * a[2][1] - a[1][1] * a[2][0]);
+    let mut r = [[0.0; 3]; 3];
+    for i in 0..3 {
+        for j in 0..3 {
+            let (i1, i2) = ((j + 1) % 3, (j + 2) % 3);
+            let (j1, j2) = ((i + 1) % 3, (i + 2) % 3);
+            r[i][j] = (a[i1][j1] * a[i2][j2] - a[i1][j2] * a[i2][j1]) / det;
+        }
+    }
+    r
+}
+
+fn frame() -> Frame {
+    let t: toml::Table = toml::from_str(
+        &std::fs::read_to_string(root().join("configs/structures/mck-eq-3.41.toml")).unwrap(),
+    )
+    .unwrap();
+    let m = matrix(&t, "mass", 1.0);
+    Frame {
+        m_inv: inverse(&m),
+        c: matrix(&t, "damping", 1.0),
+        k: matrix(&t, "stiffness", 1e3),
+        m,
+    }
+}
+
+/// Floor displacements and absolute accelerations at 5 kHz under `ag`
+/// (5 kHz samples, linear between them), with an optional smooth friction
+/// F = −Fc·(2/π)·atan(v/v0) at a floor.
+fn independent_run(ag: &[f64], friction: Option<(usize, f64, f64)>) -> Vec<[f64; 6]> {
+    let f = frame();
+    let h = 1.0 / 5000.0;
+    let accel = |q: &[f64; 3], v: &[f64; 3], g: f64| -> [f64; 3] {
+        let mut force = [0.0; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                force[i] -= f.c[i][j] * v[j] + f.k[i][j] * q[j] + f.m[i][j] * g;
+            }
+        }
+        if let Some((floor, fc, v0)) = friction {
+            force[floor - 1] -= fc * 2.0 / std::f64::consts::PI * (v[floor - 1] / v0).atan();
+        }
+        let mut a = [0.0; 3];
+        for i in 0..3 {
+            for j in 0..3 {
+                a[i] += f.m_inv[i][j] * force[j];
+            }
+        }
+        a
+    };
+    let (mut q, mut v) = ([0.0; 3], [0.0; 3]);
+    let mut out = Vec::with_capacity(ag.len());
+    let add =
+        |a: &[f64; 3], b: &[f64; 3], s: f64| [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]];
+    for n in 0..ag.len() {
+        let g0 = ag[n];
+        let g1 = ag.get(n + 1).copied().unwrap_or(g0);
+        let a0 = accel(&q, &v, g0);
+        out.push([q[0], q[1], q[2], a0[0] + g0, a0[1] + g0, a0[2] + g0]);
+        let gm = 0.5 * (g0 + g1);
+        let (k1q, k1v) = (v, a0);
+        let (q2, v2) = (add(&q, &k1q, h / 2.0), add(&v, &k1v, h / 2.0));
+        let (k2q, k2v) = (v2, accel(&q2, &v2, gm));
+        let (q3, v3) = (add(&q, &k2q, h / 2.0), add(&v, &k2v, h / 2.0));
+        let (k3q, k3v) = (v3, accel(&q3, &v3, gm));
+        let (q4, v4) = (add(&q, &k3q, h), add(&v, &k3v, h));
+        let (k4q, k4v) = (v4, accel(&q4, &v4, g1));
+        for i in 0..3 {
+            q[i] += h / 6.0 * (k1q[i] + 2.0 * k2q[i] + 2.0 * k3q[i] + k4q[i]);
+            v[i] += h / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i]);
+        }
+    }
+    out
+}
+
+/// El Centro at 50 %, 10 s at 5 kHz (the bundled record, through the loader).
+fn ground_5khz(d: &Path) -> Vec<f64> {
+    let p = d.join("ground.csv");
+    rths(&[
+        "synth",
+        "--model",
+        "configs/models/uncontrolled.toml",
+        "--rate",
+        "5000",
+        "--duration",
+        "10",
+        "--noise",
+        "0",
+        "--out",
+        s(&p),
+    ]);
+    let text = std::fs::read_to_string(&p).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let j = header.iter().position(|h| *h == "ag").unwrap();
+    lines
+        .map(|l| l.split(',').nth(j).unwrap().parse().unwrap())
+        .collect()
+}
+
+/// Writes every 5th sample (a 1 kHz DAQ) as a measurement table, with 1 %
+/// Gaussian noise (xorshift + Box–Muller) when `noisy`.
+fn write_daq(path: &Path, ag: &[f64], resp: &[[f64; 6]], noisy: bool) {
+    let picks: Vec<usize> = (0..ag.len()).step_by(5).collect();
+    let mut cols: Vec<Vec<f64>> = vec![picks.iter().map(|&i| ag[i]).collect()];
+    for c in 0..6 {
+        cols.push(picks.iter().map(|&i| resp[i][c]).collect());
+    }
+    let mut state: u64 = 0x9E37_79B9_7F4A_7C15;
+    let mut uniform = || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        (state >> 11) as f64 / (1u64 << 53) as f64
+    };
+    if noisy {
+        for col in cols.iter_mut() {
+            let rms = (col.iter().map(|v| v * v).sum::<f64>() / col.len() as f64).sqrt();
+            for v in col.iter_mut() {
+                let (u1, u2) = (uniform().max(1e-300), uniform());
+                *v +=
+                    0.01 * rms * (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos();
+            }
+        }
+    }
+    let mut text = String::from("t,ag,x1,x2,x3,a1,a2,a3\n");
+    for (r, _) in picks.iter().enumerate() {
+        let row: Vec<String> = cols.iter().map(|c| format!("{:e}", c[r])).collect();
+        text.push_str(&format!("{},{}\n", r as f64 / 1000.0, row.join(",")));
+    }
+    std::fs::write(path, text).unwrap();
+}
+
+/// Criteria-average error [%] between two tables (`rths compare --json`).
+fn compare(a: &Path, b: &Path) -> f64 {
+    let json = a.with_extension("compare.json");
+    rths(&["compare", s(a), s(b), "--json", s(&json)]);
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    v["error"].as_f64().unwrap()
+}
+
+/// Diagnoses independent data from the uncontrolled model: the true effect
+/// must rank first and the applied fit cut the error at least fivefold. (The
+/// effect's form differs from the model's, so the fit cannot reach the noise
+/// floor — the clean vs noisy data of the generator — in general; the
+/// printed numbers show how close it gets.)
+fn check_independent(name: &str, resp: Vec<[f64; 6]>, ag: &[f64], d: &Path) -> Value {
+    let (clean, data) = (d.join("clean.csv"), d.join("measured.csv"));
+    write_daq(&clean, ag, &resp, false);
+    write_daq(&data, ag, &resp, true);
+    let nominal = model_copy("uncontrolled.toml", d, "nominal.toml", "");
+    let applied = d.join("applied.toml");
+    let diag = diagnose(&data, &nominal, &["--apply", s(&applied), "--no-history"]);
+    assert_eq!(diag["verdict"], name, "{}", diag["explanation"]);
+    let floor = compare(&clean, &data);
+    let before = diag["baseline_error"].as_f64().unwrap();
+    let after = error_of(&data, &applied);
+    eprintln!("{name}: {before:.3} % → {after:.3} %; noise floor {floor:.3} %");
+    assert!(
+        after < before / 5.0 && after > 0.5 * floor,
+        "{name}: {before:.3} % → {after:.3} %; noise floor {floor:.3} %"
+    );
+    diag["candidates"][0]["params"].clone()
+}
+
+#[test]
+fn independent_fractional_delay_is_found() {
+    // 27 samples at 5 kHz: 5.4 ms, a fractional 5.4 samples at 1 kHz.
+    let d = dir("ind-delay");
+    let ag = ground_5khz(&d);
+    let r = independent_run(&ag, None);
+    let delayed: Vec<[f64; 6]> = (0..r.len())
+        .map(|i| if i >= 27 { r[i - 27] } else { [0.0; 6] })
+        .collect();
+    let p = check_independent("time_offset", delayed, &ag, &d);
+    let got = p["seconds"].as_f64().unwrap();
+    assert!((got - 0.0054).abs() < 0.1 * 0.0054, "delay {got}");
+}
+
+#[test]
+fn independent_smooth_friction_is_found() {
+    // Friction of 40 N on floor 2 with an arctangent law, v0 = 2 mm/s.
+    let d = dir("ind-friction");
+    let ag = ground_5khz(&d);
+    let r = independent_run(&ag, Some((2, 40.0, 2e-3)));
+    let p = check_independent("friction", r, &ag, &d);
+    assert_eq!(p["floor"], 2);
+    let f = p["force_N"].as_f64().unwrap();
+    assert!((f - 40.0).abs() < 0.15 * 40.0, "friction {f} N");
+}
+
+#[test]
+fn independent_high_pass_of_another_shape_is_found() {
+    // Accelerometers AC-coupled by two identical RC stages (τ for 0.4 Hz),
+    // backward Euler at 5 kHz: a critically damped 2nd-order high-pass, not
+    // a Butterworth.
+    let d = dir("ind-filter");
+    let ag = ground_5khz(&d);
+    let mut r = independent_run(&ag, None);
+    let h = 1.0 / 5000.0;
+    let tau = 1.0 / (2.0 * std::f64::consts::PI * 0.4);
+    let alpha = tau / (tau + h);
+    for c in 3..6 {
+        for _stage in 0..2 {
+            let (mut y, mut x_prev) = (0.0, 0.0);
+            for row in r.iter_mut() {
+                let x = row[c];
+                y = alpha * (y + x - x_prev);
+                x_prev = x;
+                row[c] = y;
+            }
+        }
+    }
+    let p = check_independent("sensor_highpass", r, &ag, &d);
+    let channels: Vec<&str> = p["channels"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|c| c.as_str().unwrap())
+        .collect();
+    assert_eq!(channels, ["a1", "a2", "a3"]);
+}

@@ -1154,7 +1154,7 @@ fn fit_structural(ev: &Evaluator, name: &str) -> Option<(Effect, usize)> {
             },
         }
     };
-    (1..=3)
+    let (_, best) = (1..=3)
         .map(|i| {
             let (lo, hi, grid) = match name {
                 "story_stiffness" => (0.6, 1.4, 41),
@@ -1172,8 +1172,30 @@ fn fit_structural(ev: &Evaluator, name: &str) -> Option<(Effect, usize)> {
             let (p, j) = fit::scan_then_golden(|p| ev.eval(&[make(i, p)]), lo, hi, grid, 14);
             (j, make(i, p))
         })
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, e)| (e, 1))
+        .min_by(|a, b| a.0.total_cmp(&b.0))?;
+    // Friction: refine the force with the smoothing velocity (the law's
+    // shape near zero velocity differs between real joints).
+    if let Effect::Friction { floor, force_n, .. } = best {
+        let dt = ev.dt;
+        let m = ev.structure.m[(floor - 1, floor - 1)];
+        // Stable explicit update needs v_s > dt·F/m.
+        let make2 = |p: &[f64]| {
+            let f = p[0].max(0.0);
+            Effect::Friction {
+                floor,
+                force_n: f,
+                smoothing_m_s: p[1].exp().max(1.5 * dt * f / m),
+            }
+        };
+        let (x, _) = fit::nelder_mead(
+            |p| ev.eval(&[make2(p)]),
+            &[force_n, 1e-3f64.ln()],
+            &[0.1 * force_n.max(1.0), 0.7],
+            30,
+        );
+        return Some((make2(&x), 2));
+    }
+    Some((best, 1))
 }
 
 fn fit_extra_mode(ev: &Evaluator) -> Option<(Effect, usize)> {

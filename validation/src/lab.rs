@@ -30,8 +30,18 @@ pub fn row(s: &Sample) -> [f64; 11] {
     ]
 }
 
-/// The model's run at `rate_hz` under the ground acceleration `ag` (one
-/// value per step, held over the step), before the measurement chain.
+/// The excitation held over each step: the mean of the linear interpolation
+/// of the samples over [k, k+1], (ag[k] + ag[k+1])/2. A measured record is a
+/// sampled continuous signal; holding ag[k] itself would delay the model by
+/// half a sample (0.5 ms at 1 kHz), a bias the delay estimate would absorb.
+pub fn held(ag: &[f64]) -> Vec<f64> {
+    (0..ag.len())
+        .map(|k| 0.5 * (ag[k] + ag.get(k + 1).copied().unwrap_or(ag[k])))
+        .collect()
+}
+
+/// The model's run at `rate_hz` under the ground acceleration `ag` (samples,
+/// held as [`held`]), before the measurement chain.
 pub fn run_raw(
     model: &ModelFile,
     structure: &Structure,
