@@ -40,6 +40,13 @@ pub struct Args {
     /// Write the criteria as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Write an HTML report with SVG plots into this directory.
+    #[arg(long)]
+    report: Option<PathBuf>,
+    /// The model that produced the candidate: record the error in the
+    /// history ledger beside it.
+    #[arg(long)]
+    model: Option<PathBuf>,
 }
 
 pub fn parse_window(s: &str) -> Result<(f64, f64), String> {
@@ -288,6 +295,64 @@ pub fn run(args: &Args) -> Result<()> {
         });
         std::fs::write(p, serde_json::to_string_pretty(&json)?)
             .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
+    }
+    if let Some(dir) = &args.report {
+        let prepared: Vec<(&str, (Vec<f64>, Vec<f64>))> = crate::report::FLOOR_CHANNELS
+            .iter()
+            .filter_map(|n| pair(n).map(|p| (*n, p)))
+            .collect();
+        let (xd, fd) = (pair("xd"), pair("fd"));
+        let mut damper = Vec::new();
+        if let (Some((xr, xc)), Some((fr, fc))) = (&xd, &fd) {
+            damper.push(("reference", xr.as_slice(), fr.as_slice()));
+            damper.push(("candidate", xc.as_slice(), fc.as_slice()));
+        }
+        let plots = crate::report::write(
+            dir,
+            &crate::report::Report {
+                title: &format!(
+                    "rths compare: {} vs {}",
+                    args.reference.display(),
+                    args.candidate.display()
+                ),
+                reference_label: "reference",
+                text: Vec::new(),
+                table: t.clone(),
+                fs_hz: fs,
+                f_max_hz: if args.no_filter {
+                    fs / 2.0
+                } else {
+                    args.cutoff.min(fs / 2.0)
+                },
+                t0_s: rtime[idx[0]],
+                channels: prepared
+                    .iter()
+                    .map(|(n, (r, c))| crate::report::Channel {
+                        name: n,
+                        unit: crate::report::unit(n),
+                        reference: r,
+                        candidates: vec![("candidate", c.as_slice())],
+                    })
+                    .collect(),
+                damper,
+                velocity: None,
+            },
+        )?;
+        print_stdout(&format!(
+            "report: {} ({plots} plots)\n",
+            dir.join("index.html").display()
+        ));
+    }
+    if let Some(m) = &args.model {
+        let model = rths_node_runtime::load::model(m)?;
+        crate::history::append(
+            m,
+            &model.file,
+            &args.reference,
+            "compare",
+            100.0 * overall,
+            None,
+        )?;
     }
     Ok(())
 }

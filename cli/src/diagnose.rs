@@ -30,6 +30,10 @@ pub struct Args {
     /// Write the diagnosis as JSON (SPEC §6).
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Write an HTML report with SVG plots (measured, nominal model, model
+    /// with the winning effect) into this directory.
+    #[arg(long)]
+    report: Option<PathBuf>,
     /// Write the model with the winning effect (fitted) added.
     #[arg(long)]
     apply: Option<PathBuf>,
@@ -176,6 +180,105 @@ fn print(d: &Diagnosis, args: &Args) {
     print_stdout(&t);
 }
 
+fn report(dir: &Path, d: &Diagnosis, data: &Measured, args: &Args) -> Result<()> {
+    let filter = if args.no_filter {
+        None
+    } else {
+        rths_analysis::filter::Butterworth::low_pass(args.order, args.cutoff, data.fs_hz).ok()
+    };
+    let prep = |x: &[f64]| filter.as_ref().map_or(x.to_vec(), |f| f.filtfilt(x));
+    let model_col = |runs: &[rths_models::sim::Sample], c: &str| -> Vec<f64> {
+        prep(&runs.iter().filter_map(|s| s.channel(c)).collect::<Vec<_>>())
+    };
+    let names: Vec<&str> = if d.mode == "damper" {
+        vec!["fd"]
+    } else {
+        data.floor_channels()
+    };
+    let winner_label = format!("with {}", d.verdict);
+    let cols: Vec<(&str, Vec<f64>, Vec<f64>, Option<Vec<f64>>)> = names
+        .iter()
+        .map(|c| {
+            (
+                *c,
+                prep(data.get(c).unwrap_or_default()),
+                model_col(&d.nominal, c),
+                d.best.as_ref().map(|b| model_col(b, c)),
+            )
+        })
+        .collect();
+    let damper_cols = match (data.get("xd"), data.get("fd")) {
+        (Some(x), Some(f)) => Some((
+            (prep(x), prep(f)),
+            (model_col(&d.nominal, "xd"), model_col(&d.nominal, "fd")),
+        )),
+        _ => None,
+    };
+    let mut damper = Vec::new();
+    if let Some(((xm, fm), (xn, fnom))) = &damper_cols {
+        damper.push(("measured", xm.as_slice(), fm.as_slice()));
+        damper.push(("model", xn.as_slice(), fnom.as_slice()));
+    }
+    let v1: Vec<f64> = d.nominal.iter().map(|s| s.v[0]).collect();
+    let mut table = String::from("rank  effect               error [%]   ΔBIC\n");
+    table.push_str(&format!(
+        "   -  (nominal model)     {:9.3}      -\n",
+        d.baseline_error
+    ));
+    for (i, c) in d.candidates.iter().enumerate() {
+        table.push_str(&format!(
+            "{:>4}  {:<20} {:9.3} {:6.0}  {}\n",
+            i + 1,
+            c.effect,
+            c.error,
+            c.score,
+            c.params
+        ));
+    }
+    let plots = crate::report::write(
+        dir,
+        &crate::report::Report {
+            title: &format!(
+                "rths diagnose: {} against {}",
+                args.measured.display(),
+                args.model.display()
+            ),
+            reference_label: "measured",
+            text: d.explanation.clone(),
+            table,
+            fs_hz: data.fs_hz,
+            f_max_hz: if args.no_filter {
+                data.fs_hz / 2.0
+            } else {
+                args.cutoff.min(data.fs_hz / 2.0)
+            },
+            t0_s: 0.0,
+            channels: cols
+                .iter()
+                .map(|(n, m, y, b)| {
+                    let mut candidates = vec![("model", y.as_slice())];
+                    if let Some(b) = b {
+                        candidates.push((winner_label.as_str(), b.as_slice()));
+                    }
+                    crate::report::Channel {
+                        name: n,
+                        unit: crate::report::unit(n),
+                        reference: m,
+                        candidates,
+                    }
+                })
+                .collect(),
+            damper,
+            velocity: (d.mode != "damper").then_some(v1.as_slice()),
+        },
+    )?;
+    print_stdout(&format!(
+        "report: {} ({plots} plots)\n",
+        dir.join("index.html").display()
+    ));
+    Ok(())
+}
+
 pub fn run(args: &Args) -> Result<()> {
     let model = load::model(&args.model)?;
     let data = measured(&args.measured)?;
@@ -200,6 +303,9 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(p) = &args.json {
         std::fs::write(p, serde_json::to_string_pretty(&d)?)
             .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
+    }
+    if let Some(dir) = &args.report {
+        report(dir, &d, &data, args)?;
     }
     if let Some(out) = &args.apply {
         match d.winner() {

@@ -5,6 +5,7 @@ mod diagnose;
 mod history;
 mod launch;
 mod log;
+mod report;
 mod simulate;
 mod svg;
 mod synth;

@@ -45,6 +45,19 @@ fn decimate(s: &Series, max: usize) -> Vec<(f64, f64)> {
         .collect()
 }
 
+/// A tick label: plain for 0.01 ≤ |v| < 10⁴, else scientific.
+fn tick(v: f64) -> String {
+    let a = v.abs();
+    if a == 0.0 {
+        "0".into()
+    } else if (1e-2..1e4).contains(&a) {
+        let s = format!("{v:.3}");
+        s.trim_end_matches('0').trim_end_matches('.').to_string()
+    } else {
+        format!("{v:.2e}")
+    }
+}
+
 /// Renders the plot as an SVG document.
 pub fn render(p: &Plot) -> String {
     let mut out = String::new();
@@ -76,6 +89,10 @@ pub fn render(p: &Plot) -> String {
     if y1 <= y0 {
         y1 = y0 + y0.abs().max(1e-12);
     }
+    if p.log_y {
+        // Nine decades: below that a PSD shows only the filter's floor.
+        y0 = y0.max(y1 * 1e-9);
+    }
     let pad = if p.log_y { 0.0 } else { 0.05 * (y1 - y0) };
     {
         let root = SVGBackend::with_string(&mut out, (760, 380)).into_drawing_area();
@@ -93,12 +110,14 @@ pub fn render(p: &Plot) -> String {
                     .configure_mesh()
                     .x_desc(p.x_label)
                     .y_desc(p.y_label)
+                    .y_label_formatter(&|v| tick(*v))
+                    .x_label_formatter(&|v| tick(*v))
                     .light_line_style(RGBColor(235, 235, 235))
                     .draw();
                 for (i, (s, pts)) in p.series.iter().zip(&data).enumerate() {
                     let color = COLORS[i % COLORS.len()];
                     let pts: Vec<(f64, f64)> = if p.log_y {
-                        pts.iter().copied().filter(|(_, y)| *y > 0.0).collect()
+                        pts.iter().copied().filter(|(_, y)| *y >= y0).collect()
                     } else {
                         pts.clone()
                     };

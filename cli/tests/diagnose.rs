@@ -591,3 +591,93 @@ fn independent_high_pass_of_another_shape_is_found() {
         .collect();
     assert_eq!(channels, ["a1", "a2", "a3"]);
 }
+
+/// Headless Chromium's DOM after the page's scripts ran.
+fn rendered_dom(page: &Path) -> String {
+    let out = Command::new("chromium")
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--no-first-run",
+            "--disable-background-networking",
+            "--virtual-time-budget=20000",
+            "--dump-dom",
+        ])
+        .arg(format!("file://{}", page.canonicalize().unwrap().display()))
+        .output()
+        .expect("chromium (Debian's package; .ci/run installs it)");
+    String::from_utf8_lossy(&out.stdout).into_owned()
+}
+
+fn check_report(dir: &Path, min_plots: usize) {
+    let page = dir.join("index.html");
+    let svgs: Vec<_> = std::fs::read_dir(dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().extension().is_some_and(|x| x == "svg"))
+        .collect();
+    assert!(
+        svgs.len() >= min_plots,
+        "{} plots in {}",
+        svgs.len(),
+        dir.display()
+    );
+    for e in &svgs {
+        let text = std::fs::read_to_string(e.path()).unwrap();
+        // Non-trivial: axes, a legend and drawn data.
+        assert!(
+            text.len() > 4000 && (text.contains("<polyline") || text.contains("<circle")),
+            "{} looks empty ({} bytes)",
+            e.path().display(),
+            text.len()
+        );
+    }
+    let dom = rendered_dom(&page);
+    let status = format!("plots loaded: {n} of {n}", n = svgs.len());
+    assert!(
+        dom.contains(&status),
+        "{}: expected '{status}' in the rendered page",
+        page.display()
+    );
+}
+
+#[test]
+fn reports_render_and_every_plot_loads_in_chromium() {
+    let d = dir("report");
+    let nominal = model_copy(POFF, &d, "nominal.toml", "");
+    let data = d.join("measured.csv");
+    synth(&nominal, &data, "time_offset:seconds=0.006", 41);
+    let rep = d.join("diagnose-report");
+    rths(&[
+        "diagnose",
+        s(&data),
+        "--model",
+        s(&nominal),
+        "--report",
+        s(&rep),
+        "--no-history",
+    ]);
+    // 6 floor channels × 6 plots each.
+    check_report(&rep, 36);
+    let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
+    assert!(html.contains("Verdict: time_offset"));
+    // compare: the same data against the model's own run, with damper loops.
+    let model_run = d.join("model.csv");
+    rths(&[
+        "synth",
+        "--model",
+        s(&nominal),
+        "--rate",
+        "1000",
+        "--duration",
+        "10",
+        "--noise",
+        "0",
+        "--out",
+        s(&model_run),
+    ]);
+    let rep = d.join("compare-report");
+    rths(&["compare", s(&data), s(&model_run), "--report", s(&rep)]);
+    check_report(&rep, 6 * 5 + 2);
+}

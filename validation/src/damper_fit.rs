@@ -149,6 +149,20 @@ pub fn fit_spencer(
     (params, err)
 }
 
+/// Damper-test rows (t, xd, fd, v_cmd) of a replay, for plots.
+fn as_samples(kin: &[Kinematics], f: &[f64], cmd: &[f64]) -> Vec<rths_models::sim::Sample> {
+    kin.iter()
+        .zip(f)
+        .zip(cmd)
+        .map(|((k, f), u)| rths_models::sim::Sample {
+            xd: k.x,
+            fd: *f,
+            v_cmd: *u,
+            ..Default::default()
+        })
+        .collect()
+}
+
 /// Diagnosis of damper-only data: the force of the model's damper driven by
 /// the measured displacement and command against the measured force.
 pub fn diagnose_damper(
@@ -262,6 +276,17 @@ pub fn diagnose_damper(
         .first()
         .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * 100.0 * e0)
         .map_or("none".to_string(), |c| c.effect.clone());
+    let best = candidates
+        .iter()
+        .find(|c| c.effect == verdict)
+        .and_then(|c| {
+            let mut d = damper_from_model(&with(&c.fitted), u0).ok()??;
+            Some(as_samples(
+                &kin,
+                &damper_replay(&mut d, &kin, &cmd, dt),
+                &cmd,
+            ))
+        });
     let statement = format!(
         "Damper-only data: the model's {} damper driven by the measured displacement and command is off by {:.2} % in force.",
         model.damper.model,
@@ -298,5 +323,7 @@ pub fn diagnose_damper(
         },
         explanation,
         simulations: 0,
+        nominal: as_samples(&kin, &f0, &cmd),
+        best,
     })
 }

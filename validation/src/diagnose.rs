@@ -156,6 +156,12 @@ pub struct Diagnosis {
     pub explanation: Vec<String>,
     /// Model runs the search took.
     pub simulations: usize,
+    /// The nominal model's recorded run (for plots).
+    #[serde(skip)]
+    pub nominal: Vec<Sample>,
+    /// The run with the winning effect, when there is one.
+    #[serde(skip)]
+    pub best: Option<Vec<Sample>>,
 }
 
 impl Diagnosis {
@@ -558,6 +564,10 @@ pub fn diagnose(
         .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * e0)
         .map_or("none".to_string(), |c| c.effect.clone());
 
+    let candidates_best = candidates
+        .iter()
+        .find(|c| c.effect == verdict)
+        .and_then(|c| ev.sensed(std::slice::from_ref(&c.fitted)));
     let mut explanation = summary(&ev, &loc, &attribution, e0);
     match candidates.first() {
         Some(c) if verdict != "none" => explanation.push(format!(
@@ -588,6 +598,8 @@ pub fn diagnose(
         attribution,
         explanation,
         simulations: ev.sims.load(std::sync::atomic::Ordering::Relaxed),
+        best: candidates_best,
+        nominal,
     })
 }
 
