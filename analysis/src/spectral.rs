@@ -80,7 +80,7 @@ pub fn welch(x: &[f64], y: &[f64], fs_hz: f64, segment: usize) -> Spectra {
     let scale = 1.0 / (fs_hz * wpow * count.max(1) as f64);
     for k in 0..bins {
         // One-sided: double all but DC and Nyquist.
-        let s = if k == 0 || (seg % 2 == 0 && k == bins - 1) {
+        let s = if k == 0 || (seg.is_multiple_of(2) && k == bins - 1) {
             scale
         } else {
             2.0 * scale
@@ -104,14 +104,16 @@ pub fn xcorr_delay(x: &[f64], y: &[f64], fs_hz: f64, max_lag_s: f64) -> f64 {
     let n = x.len().min(y.len());
     let max_lag = ((max_lag_s * fs_hz).ceil() as usize).min(n / 2).max(1);
     let r = |lag: isize| -> f64 {
-        let (mut s, mut c) = (0.0, 0usize);
-        for i in 0..n {
-            let j = i as isize + lag;
-            if j >= 0 && (j as usize) < n {
-                s += x[i] * y[j as usize];
-                c += 1;
-            }
-        }
+        // Overlap of x[i] with y[i + lag].
+        let (i0, i1) = if lag >= 0 {
+            (0, n - lag as usize)
+        } else {
+            ((-lag) as usize, n)
+        };
+        let s: f64 = (i0..i1)
+            .map(|i| x[i] * y[(i as isize + lag) as usize])
+            .sum();
+        let c = i1.saturating_sub(i0);
         if c > 0 { s / c as f64 } else { 0.0 }
     };
     let lags: Vec<isize> = (-(max_lag as isize)..=max_lag as isize).collect();
@@ -140,14 +142,13 @@ pub fn xcorr_delay(x: &[f64], y: &[f64], fs_hz: f64, max_lag_s: f64) -> f64 {
 pub fn phase_slope_delay(s: &Spectra, band_hz: (f64, f64)) -> Option<f64> {
     let coh = s.coherence();
     let (mut sw, mut swx) = (0.0, 0.0);
-    for k in 0..s.f.len() {
-        let f = s.f[k];
-        if f < band_hz.0 || f > band_hz.1 || coh[k] < 0.5 {
+    for (k, (&f, &c)) in s.f.iter().zip(&coh).enumerate() {
+        if f < band_hz.0 || f > band_hz.1 || c < 0.5 {
             continue;
         }
         let w = 2.0 * PI * f;
         let phi = s.pxy[k].arg();
-        let weight = coh[k] * (s.pxx[k] * s.pyy[k]).sqrt();
+        let weight = c * (s.pxx[k] * s.pyy[k]).sqrt();
         sw += weight * w * w;
         swx += weight * w * phi;
     }

@@ -97,6 +97,9 @@ pub fn read_table(path: &Path) -> Result<Table> {
     Ok(table)
 }
 
+/// A channel of the reference and the candidate, post-processed.
+type Pair = (Vec<f64>, Vec<f64>);
+
 /// Linear interpolation of `y(t)` at `at`.
 fn resample(t: &[f64], y: &[f64], at: &[f64]) -> Vec<f64> {
     let dt = t[1] - t[0];
@@ -297,7 +300,7 @@ pub fn run(args: &Args) -> Result<()> {
             .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
     }
     if let Some(dir) = &args.report {
-        let prepared: Vec<(&str, (Vec<f64>, Vec<f64>))> = crate::report::FLOOR_CHANNELS
+        let prepared: Vec<(&str, Pair)> = crate::report::FLOOR_CHANNELS
             .iter()
             .filter_map(|n| pair(n).map(|p| (*n, p)))
             .collect();

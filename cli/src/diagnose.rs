@@ -180,6 +180,9 @@ fn print(d: &Diagnosis, args: &Args) {
     print_stdout(&t);
 }
 
+/// A channel: measured, nominal model, model with the winning effect.
+type Columns<'a> = (&'a str, Vec<f64>, Vec<f64>, Option<Vec<f64>>);
+
 fn report(dir: &Path, d: &Diagnosis, data: &Measured, args: &Args) -> Result<()> {
     let filter = if args.no_filter {
         None
@@ -196,7 +199,7 @@ fn report(dir: &Path, d: &Diagnosis, data: &Measured, args: &Args) -> Result<()>
         data.floor_channels()
     };
     let winner_label = format!("with {}", d.verdict);
-    let cols: Vec<(&str, Vec<f64>, Vec<f64>, Option<Vec<f64>>)> = names
+    let cols: Vec<Columns> = names
         .iter()
         .map(|c| {
             (

@@ -74,7 +74,7 @@ fn binned(key: &[f64], err: &[f64]) -> (Vec<f64>, Vec<f64>) {
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
             (a.min(*v), b.max(*v))
         });
-    if !(hi > lo) {
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return (Vec::new(), Vec::new());
     }
     let bins = 10;

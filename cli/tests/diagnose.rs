@@ -7,6 +7,9 @@
 //! and data from a differently written generator (fractional delay, smooth
 //! friction, a filter of another shape and order).
 
+// The independent generator's 3×3 algebra reads best with indices.
+#![allow(clippy::needless_range_loop)]
+
 use std::{
     path::{Path, PathBuf},
     process::{Command, Output},
