@@ -97,6 +97,78 @@ fn lockstep_graph_equals_in_process_simulation() {
     assert!(n >= 6 * 50_001);
 }
 
+/// Structure effects act in the numerical node and plant effects in the plant
+/// node, through the same library code as `rths simulate`: the graph with
+/// effects equals the in-process run with them, and differs from the
+/// nominal one. Recorded-channel effects are refused (exit 2).
+#[test]
+fn lockstep_graph_applies_structure_and_plant_effects() {
+    let _serial = serial();
+    let dir = tmp("effects");
+    let effects = "[[effects]]\neffect = \"story_stiffness\"\nstory = 2\nfactor = 0.9\n\n\
+                   [[effects]]\neffect = \"friction\"\nfloor = 1\nforce_N = 20.0\n\n\
+                   [[effects]]\neffect = \"actuator_dynamics\"\ndelay_s = 0.0013\ngain = 0.98\n\n\
+                   [[effects]]\neffect = \"damper_voltage_lag\"\neta = 40.0\n\n[controller]";
+    let m = model_variant(&dir, "rths-sa-effects.toml", &[("[controller]", effects)]);
+    let launch = launch_file(&dir, &m, &[("duration_s", "3.0"), ("mode", "\"lockstep\"")]);
+    let o = rths(&["launch", launch.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{}\n{stdout}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let out = dir.join("out");
+    let s = summary(&out);
+    assert!(s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9);
+    let exported = dir.join("rths.csv");
+    let mcap = mcap_file(&out);
+    let o = rths(&[
+        "log",
+        "export",
+        mcap.to_str().unwrap(),
+        "--csv",
+        "--out",
+        exported.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (with, nominal) = (dir.join("with.csv"), dir.join("nominal.csv"));
+    for (model, out) in [(m.clone(), &with), (model(), &nominal)] {
+        let o = rths(&[
+            "simulate",
+            "--model",
+            model.to_str().unwrap(),
+            "--duration",
+            "3",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    for (name, rel) in max_relative_difference(&with, &exported) {
+        assert!(rel <= 1e-9, "channel {name}: relative difference {rel:e}");
+    }
+    let moved = max_relative_difference(&nominal, &exported)
+        .into_iter()
+        .filter(|(n, _)| n.starts_with('x'))
+        .map(|(_, r)| r)
+        .fold(0.0, f64::max);
+    assert!(moved > 0.01, "the effects changed x by only {moved:e}");
+
+    let sensor = model_variant(
+        &dir,
+        "rths-sa-sensor.toml",
+        &[(
+            "[controller]",
+            "[[effects]]\neffect = \"time_offset\"\nseconds = 0.005\n\n[controller]",
+        )],
+    );
+    let launch = launch_file(&dir, &sensor, &[("duration_s", "1.0")]);
+    let o = rths(&["launch", launch.to_str().unwrap()]);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&o.stderr).contains("time_offset"));
+}
+
 #[test]
 fn realtime_graph_at_1_khz_completes_with_counts() {
     let _serial = serial();
