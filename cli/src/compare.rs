@@ -305,6 +305,8 @@ pub fn run(args: &Args) -> Result<()> {
             .filter_map(|n| pair(n).map(|p| (*n, p)))
             .collect();
         let (xd, fd) = (pair("xd"), pair("fd"));
+        // Floor-1 velocity of the candidate (an `rths simulate` table has it).
+        let v1 = ct.column("v1").map(|c| prepare(rtime, c));
         let mut damper = Vec::new();
         if let (Some((xr, xc)), Some((fr, fc))) = (&xd, &fd) {
             damper.push(("reference", xr.as_slice(), fr.as_slice()));
@@ -338,7 +340,7 @@ pub fn run(args: &Args) -> Result<()> {
                     })
                     .collect(),
                 damper,
-                velocity: None,
+                velocity: v1.as_ref().map(|v| v.1.as_slice()),
             },
         )?;
         print_stdout(&format!(

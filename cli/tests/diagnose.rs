@@ -248,6 +248,36 @@ effect_test!(
     21
 );
 
+/// `damper_hysteresis` (viscous → Spencer) on shake-table data: the lab's
+/// damper is the Spencer device of `shake-table-poff.toml`; the model under
+/// diagnosis has the viscous damper of `damper-viscous.toml`.
+#[test]
+fn damper_hysteresis_on_shake_table_data() {
+    let d = dir("hysteresis");
+    let lab = model_copy(POFF, &d, "lab.toml", "");
+    let viscous = model_copy("damper-viscous.toml", &d, "viscous.toml", "");
+    let data = d.join("measured.csv");
+    synth(&lab, &data, "", 51);
+    let applied = d.join("applied.toml");
+    let diag = diagnose(&data, &viscous, &["--apply", s(&applied), "--no-history"]);
+    assert_eq!(
+        diag["verdict"], "damper_hysteresis",
+        "{}",
+        diag["explanation"]
+    );
+    let alpha = diag["candidates"][0]["params"]["parameters"]["alpha_a"]
+        .as_f64()
+        .unwrap();
+    // Table 4.1: α_a = 2740.734 N/m (at 0 V only α_a is observable).
+    assert!((alpha / 2740.734 - 1.0).abs() < 0.10, "alpha_a {alpha}");
+    let noise_only = error_of(&data, &lab);
+    let after = error_of(&data, &applied);
+    assert!(
+        after <= 1.5 * noise_only,
+        "{after} vs noise-only {noise_only}"
+    );
+}
+
 #[test]
 fn noise_only_data_gives_verdict_none() {
     let d = dir("null");
@@ -286,6 +316,122 @@ fn damper_only_data_from_the_viscous_model_finds_hysteresis() {
     let after = diag["candidates"][0]["error"].as_f64().unwrap();
     assert!(before > 15.0, "viscous force error {before} %");
     assert!(after < 5.0, "force NRMSE after fit {after} %");
+    // A current-driven damper's data (i_cmd instead of v_cmd) works the same.
+    let text = std::fs::read_to_string(&data)
+        .unwrap()
+        .replacen("v_cmd", "i_cmd", 1);
+    let current = d.join("damper-current.csv");
+    std::fs::write(&current, text).unwrap();
+    let diag = diagnose(&current, &viscous, &["--no-history"]);
+    assert_eq!(diag["verdict"], "damper_hysteresis");
+    assert!(diag["candidates"][0]["error"].as_f64().unwrap() < 5.0);
+}
+
+/// Bad input exits 2 with a message naming the file, field or flag.
+#[test]
+fn bad_input_to_synth_and_diagnose_is_named() {
+    let d = dir("bad");
+    let nominal = model_copy(POFF, &d, "nominal.toml", "");
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_rths"))
+            .args(args)
+            .current_dir(root())
+            .output()
+            .unwrap()
+    };
+    let fails = |args: &[&str], needle: &str| {
+        let o = run(args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{args:?}: {err}");
+        assert!(err.contains(needle), "{args:?}: {err:?} lacks {needle:?}");
+        assert!(!err.contains("panicked"), "{err}");
+    };
+    let out = d.join("x.csv");
+    fails(
+        &[
+            "synth",
+            "--model",
+            s(&nominal),
+            "--effect",
+            "wobble:x=1",
+            "--out",
+            s(&out),
+        ],
+        "wobble",
+    );
+    fails(
+        &[
+            "synth",
+            "--model",
+            s(&nominal),
+            "--effect",
+            "story_stiffness:story=7,factor=0.9",
+            "--out",
+            s(&out),
+        ],
+        "story",
+    );
+    fails(
+        &[
+            "synth",
+            "--model",
+            s(&nominal),
+            "--effect",
+            "modal_damping:mode=1,ratio=2",
+            "--out",
+            s(&out),
+        ],
+        "ratio",
+    );
+    fails(
+        &[
+            "synth",
+            "--model",
+            s(&nominal),
+            "--noise=1.5",
+            "--out",
+            s(&out),
+        ],
+        "--noise",
+    );
+    let no_ag = d.join("no-ag.csv");
+    std::fs::write(&no_ag, "t,x1\n0,0\n0.001,1e-3\n0.002,2e-3\n").unwrap();
+    fails(
+        &["diagnose", s(&no_ag), "--model", s(&nominal)],
+        "no-ag.csv",
+    );
+    let nan = d.join("nan.csv");
+    let mut text = String::from("t,ag,x1\n");
+    for k in 0..200 {
+        text.push_str(&format!(
+            "{},{},{}\n",
+            k as f64 / 1000.0,
+            if k == 50 {
+                "nan".to_string()
+            } else {
+                "0.1".into()
+            },
+            0.0
+        ));
+    }
+    std::fs::write(&nan, text).unwrap();
+    fails(&["diagnose", s(&nan), "--model", s(&nominal)], "nan.csv");
+    let good = d.join("good.csv");
+    synth(&nominal, &good, "", 3);
+    fails(
+        &[
+            "diagnose",
+            s(&good),
+            "--model",
+            s(&nominal),
+            "--only",
+            "wobble",
+        ],
+        "--only wobble",
+    );
+    let ledger = d.join("rths-history.jsonl");
+    std::fs::write(&ledger, "{not json}\n").unwrap();
+    fails(&["history", s(&d)], "rths-history.jsonl:1");
 }
 
 #[test]

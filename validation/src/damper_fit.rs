@@ -1,4 +1,4 @@
-//! Damper-only data (`t, xd, fd` and `v_cmd`): the damper model driven by the
+//! Damper-only data (`t, xd, fd` and `v_cmd` or `i_cmd`): the damper model driven by the
 //! measured displacement, and the `damper_hysteresis` candidate — the Spencer
 //! model (Eq. 4.1–4.2) fitted per command level, then made linear in the
 //! command (α = α_a + α_b·u, c0, c1 likewise, Eq. 4.2a–c), the way Spencer
@@ -178,7 +178,7 @@ pub fn diagnose_damper(
     };
     let cmd = command_of(model, data).ok_or_else(|| {
         Error::Data(format!(
-            "{}: damper-only data needs the command column v_cmd (the model's controller is not passive)",
+            "{}: damper-only data needs a command column, v_cmd or i_cmd (the model's controller is not passive)",
             data.source
         ))
     })?;

@@ -792,9 +792,11 @@ pub fn damper_replay(
     out
 }
 
-/// The command the damper saw: measured `v_cmd`, else the model's constant.
+/// The command the damper saw: measured `v_cmd` [V], else `i_cmd` [A] (a
+/// current-driven damper: the Spencer parameters are then linear in the
+/// current), else the model's constant voltage.
 pub fn command_of(model: &ModelFile, data: &Measured) -> Option<Vec<f64>> {
-    match (data.get("v_cmd"), &model.controller) {
+    match (data.get("v_cmd").or(data.get("i_cmd")), &model.controller) {
         (Some(v), _) => Some(v.to_vec()),
         (None, ControllerSection::Passive { voltage_v }) => Some(vec![*voltage_v; data.len()]),
         _ => None,
