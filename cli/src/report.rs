@@ -98,6 +98,21 @@ fn binned(key: &[f64], err: &[f64]) -> (Vec<f64>, Vec<f64>) {
         .unzip()
 }
 
+fn residual(reference: &[f64], y: &[f64]) -> Vec<f64> {
+    reference.iter().zip(y).map(|(a, b)| a - b).collect()
+}
+
+/// Mean |error| of each candidate in bins of `key`.
+fn error_by(key: &[f64], c: &Channel) -> Vec<Series> {
+    c.candidates
+        .iter()
+        .map(|(l, y)| {
+            let (x, m) = binned(key, &residual(c.reference, y));
+            series(l, x, m)
+        })
+        .collect()
+}
+
 /// Writes `index.html` and its SVG plots into `dir`; returns the plot count.
 pub fn write(dir: &Path, r: &Report) -> Result<usize> {
     std::fs::create_dir_all(dir)
@@ -168,13 +183,7 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
         let mut psd = vec![band(r.reference_label, c.reference)];
         for (l, y) in &c.candidates {
             psd.push(band(l, y));
-            let e: Vec<f64> = c
-                .reference
-                .iter()
-                .zip(y.iter())
-                .map(|(a, b)| a - b)
-                .collect();
-            psd.push(band(&format!("error ({l})"), &e));
+            psd.push(band(&format!("error ({l})"), &residual(c.reference, y)));
         }
         let psd_label = format!("PSD [{}²/Hz]", c.unit);
         add(
@@ -191,20 +200,7 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
             },
         )?;
         let amp: Vec<f64> = c.reference.iter().map(|v| v.abs()).collect();
-        let by_amp: Vec<Series> = c
-            .candidates
-            .iter()
-            .map(|(l, y)| {
-                let e: Vec<f64> = c
-                    .reference
-                    .iter()
-                    .zip(y.iter())
-                    .map(|(a, b)| a - b)
-                    .collect();
-                let (x, m) = binned(&amp, &e);
-                series(l, x, m)
-            })
-            .collect();
+        let by_amp = error_by(&amp, c);
         let amp_label = format!("|{}| [{}]", c.name, c.unit);
         let err_label = format!("mean |error| [{}]", c.unit);
         add(
@@ -222,20 +218,7 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
         )?;
         if let Some(v) = r.velocity {
             let speed: Vec<f64> = v.iter().map(|x| x.abs()).collect();
-            let by_v: Vec<Series> = c
-                .candidates
-                .iter()
-                .map(|(l, y)| {
-                    let e: Vec<f64> = c
-                        .reference
-                        .iter()
-                        .zip(y.iter())
-                        .map(|(a, b)| a - b)
-                        .collect();
-                    let (x, m) = binned(&speed, &e);
-                    series(l, x, m)
-                })
-                .collect();
+            let by_v = error_by(&speed, c);
             add(
                 format!("{}-error-vs-velocity.svg", c.name),
                 format!("{}: error against floor-1 speed", c.name),

@@ -16,6 +16,33 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// `rths log export --csv` of a run log.
+fn export_csv(mcap: &std::path::Path, out: &std::path::Path) {
+    let o = rths(&[
+        "log",
+        "export",
+        mcap.to_str().unwrap(),
+        "--csv",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+/// `rths simulate` of `model` for `seconds` into a CSV table.
+fn simulate_csv(model: &std::path::Path, seconds: f64, out: &std::path::Path) {
+    let o = rths(&[
+        "simulate",
+        "--model",
+        model.to_str().unwrap(),
+        "--duration",
+        &seconds.to_string(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
 fn model() -> std::path::PathBuf {
     root().join("configs/models/rths-sa.toml")
 }
@@ -55,26 +82,9 @@ fn lockstep_graph_equals_in_process_simulation() {
     // compare it with `rths simulate` of the same model, channel by channel.
     let mcap = mcap_file(&out);
     let exported = dir.join("rths.csv");
-    let o = rths(&[
-        "log",
-        "export",
-        mcap.to_str().unwrap(),
-        "--csv",
-        "--out",
-        exported.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    export_csv(&mcap, &exported);
     let simulated = dir.join("sim.csv");
-    let o = rths(&[
-        "simulate",
-        "--model",
-        model().to_str().unwrap(),
-        "--duration",
-        "10",
-        "--out",
-        simulated.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    simulate_csv(&model(), 10.0, &simulated);
     for (name, rel) in max_relative_difference(&simulated, &exported) {
         assert!(rel <= 1e-9, "channel {name}: relative difference {rel:e}");
     }
@@ -123,28 +133,10 @@ fn lockstep_graph_applies_structure_and_plant_effects() {
     assert!(s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9);
     let exported = dir.join("rths.csv");
     let mcap = mcap_file(&out);
-    let o = rths(&[
-        "log",
-        "export",
-        mcap.to_str().unwrap(),
-        "--csv",
-        "--out",
-        exported.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    export_csv(&mcap, &exported);
     let (with, nominal) = (dir.join("with.csv"), dir.join("nominal.csv"));
-    for (model, out) in [(m.clone(), &with), (model(), &nominal)] {
-        let o = rths(&[
-            "simulate",
-            "--model",
-            model.to_str().unwrap(),
-            "--duration",
-            "3",
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    }
+    simulate_csv(&m, 3.0, &with);
+    simulate_csv(&model(), 3.0, &nominal);
     for (name, rel) in max_relative_difference(&with, &exported) {
         assert!(rel <= 1e-9, "channel {name}: relative difference {rel:e}");
     }
