@@ -694,7 +694,7 @@ fn independent_fractional_delay_is_found() {
         .collect();
     let p = check_independent("time_offset", delayed, &ag, &d);
     let got = p["seconds"].as_f64().unwrap();
-    assert!((got - 0.0054).abs() < 0.1 * 0.0054, "delay {got}");
+    assert!((got - 0.0054).abs() < 0.03 * 0.0054, "delay {got}");
 }
 
 #[test]

@@ -52,10 +52,11 @@ pub fn run_raw(
     m.run.rate_hz = rate_hz;
     let mut sim = Simulation::from_model(&m, structure)?;
     let mut out = Vec::with_capacity(ag.len());
-    for (k, &g) in ag.iter().enumerate() {
-        let s = sim
+    for (k, &g) in held(ag).iter().enumerate() {
+        let mut s = sim
             .step(g)
             .map_err(|e| Error::Run(format!("{e} at step {k}")))?;
+        s.ag = ag[k];
         if !s.values().iter().all(|v| v.is_finite()) {
             return Err(Error::Run(format!(
                 "the model diverged at t = {:.4} s",
