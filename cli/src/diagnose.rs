@@ -91,12 +91,14 @@ fn absolute(p: &Path) -> PathBuf {
     std::path::absolute(p).unwrap_or_else(|_| p.to_path_buf())
 }
 
-/// The model file's text with `effect` appended as an `[[effects]]` table
-/// and its file references rewritten for the new location.
+/// The model file's text with `effects` appended as `[[effects]]` tables
+/// (replacing the model's own when `replace`) and its file references
+/// rewritten for the new location.
 pub fn applied_model_text(
     model_path: &Path,
     out: &Path,
-    effect: &rths_models::effects::Effect,
+    effects: &[rths_models::effects::Effect],
+    replace: bool,
     note: &str,
 ) -> Result<String> {
     let text = std::fs::read_to_string(model_path)
@@ -129,11 +131,14 @@ pub fn applied_model_text(
     {
         doc["ground_motion"]["record"] = toml_edit::value(r);
     }
-    #[derive(serde::Serialize)]
-    struct One<'a> {
-        effects: [&'a rths_models::effects::Effect; 1],
+    if replace {
+        doc.remove("effects");
     }
-    let table = toml::to_string(&One { effects: [effect] })?;
+    #[derive(serde::Serialize)]
+    struct List<'a> {
+        effects: &'a [rths_models::effects::Effect],
+    }
+    let table = toml::to_string(&List { effects })?;
     let mut s = doc.to_string();
     if !s.ends_with('\n') {
         s.push('\n');
@@ -313,15 +318,25 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(out) = &args.apply {
         match d.winner() {
             Some(w) => {
+                let (effects, replace, error) = match &d.refined {
+                    Some(r) => (r.fitted.clone(), true, r.error),
+                    None => (vec![w.fitted.clone()], false, w.error),
+                };
                 let text = applied_model_text(
                     &args.model,
                     out,
-                    &w.fitted,
+                    &effects,
+                    replace,
                     &format!(
-                        "added by rths diagnose from {}: error {:.3} % -> {:.3} %",
+                        "{} by rths diagnose from {}: error {:.3} % -> {:.3} %",
+                        if replace {
+                            "effects refitted with the new one"
+                        } else {
+                            "added"
+                        },
                         args.measured.display(),
                         d.baseline_error,
-                        w.error
+                        error
                     ),
                 )?;
                 std::fs::write(out, text)

@@ -473,6 +473,20 @@ fn two_effects_fixed_one_at_a_time_show_falling_error_in_history() {
         .map(|d| d["baseline_error"].as_f64().unwrap())
         .collect();
     assert!(errors[0] > errors[1] && errors[1] > errors[2], "{errors:?}");
+    // The second fix refits the first with it: the last revision is at the
+    // noise floor (the true model's error).
+    let truth = model_copy(
+        POFF,
+        &d,
+        "truth.toml",
+        "[[effects]]\neffect = \"story_stiffness\"\nstory = 1\nfactor = 0.92\n\n\
+         [[effects]]\neffect = \"time_offset\"\nseconds = 0.005",
+    );
+    let noise_only = error_of(&data, &truth);
+    assert!(
+        errors[2] <= 1.5 * noise_only,
+        "{errors:?}, noise-only {noise_only}"
+    );
     let out = rths(&["history", s(&d), "--plot", s(&d.join("history.svg"))]);
     let text = String::from_utf8_lossy(&out.stdout);
     let revs: Vec<f64> = text

@@ -168,6 +168,75 @@ impl Effect {
         }
     }
 
+    /// The continuous parameters (what a fit adjusts), in a fixed order.
+    pub fn continuous(&self) -> Vec<f64> {
+        match self {
+            Effect::TimeOffset { seconds } => vec![*seconds],
+            Effect::SensorBacklash { width, .. } => vec![*width],
+            Effect::SensorHighpass { cutoff_hz, .. } => vec![*cutoff_hz],
+            Effect::SensorGain { gain, .. } => vec![*gain],
+            Effect::StoryStiffness { factor, .. } | Effect::FloorMass { factor, .. } => {
+                vec![*factor]
+            }
+            Effect::ModalDamping { ratio, .. } => vec![*ratio],
+            Effect::Friction {
+                force_n,
+                smoothing_m_s,
+                ..
+            } => vec![*force_n, *smoothing_m_s],
+            Effect::ExtraMode {
+                frequency_hz,
+                damping,
+                participation,
+                ..
+            } => vec![*frequency_hz, *damping, *participation],
+            Effect::DamperHysteresis { .. } => Vec::new(),
+            Effect::DamperVoltageLag { eta } => vec![*eta],
+            Effect::ActuatorDynamics { delay_s, gain, .. } => vec![*delay_s, *gain],
+        }
+    }
+
+    /// The effect with its continuous parameters replaced by `v` (the order
+    /// of [`Effect::continuous`]); extra or missing values are ignored.
+    pub fn with_continuous(&self, v: &[f64]) -> Effect {
+        let mut e = self.clone();
+        let at = |i: usize, old: f64| v.get(i).copied().unwrap_or(old);
+        match &mut e {
+            Effect::TimeOffset { seconds: a }
+            | Effect::SensorBacklash { width: a, .. }
+            | Effect::SensorHighpass { cutoff_hz: a, .. }
+            | Effect::SensorGain { gain: a, .. }
+            | Effect::StoryStiffness { factor: a, .. }
+            | Effect::FloorMass { factor: a, .. }
+            | Effect::ModalDamping { ratio: a, .. }
+            | Effect::DamperVoltageLag { eta: a } => *a = at(0, *a),
+            Effect::Friction {
+                force_n,
+                smoothing_m_s,
+                ..
+            } => {
+                *force_n = at(0, *force_n);
+                *smoothing_m_s = at(1, *smoothing_m_s);
+            }
+            Effect::ExtraMode {
+                frequency_hz,
+                damping,
+                participation,
+                ..
+            } => {
+                *frequency_hz = at(0, *frequency_hz);
+                *damping = at(1, *damping);
+                *participation = at(2, *participation);
+            }
+            Effect::ActuatorDynamics { delay_s, gain, .. } => {
+                *delay_s = at(0, *delay_s);
+                *gain = at(1, *gain);
+            }
+            Effect::DamperHysteresis { .. } => {}
+        }
+        e
+    }
+
     pub fn place(&self) -> Place {
         match self {
             Effect::StoryStiffness { .. }

@@ -323,6 +323,7 @@ pub fn diagnose_damper(
         },
         explanation,
         simulations: 0,
+        refined: None,
         nominal: as_samples(&kin, &f0, &cmd),
         best,
     })

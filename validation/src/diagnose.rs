@@ -86,6 +86,16 @@ pub struct Candidate {
     pub fitted: Effect,
 }
 
+/// The model's effects and the winner, refitted together.
+#[derive(Debug, Clone, Serialize)]
+pub struct Refined {
+    /// Criteria-average error with all of them [%].
+    pub error: f64,
+    pub effects: Vec<serde_json::Value>,
+    #[serde(skip)]
+    pub fitted: Vec<Effect>,
+}
+
 /// Per-channel localization of the baseline error.
 #[derive(Debug, Clone, Serialize)]
 pub struct ChannelReport {
@@ -156,6 +166,9 @@ pub struct Diagnosis {
     pub explanation: Vec<String>,
     /// Model runs the search took.
     pub simulations: usize,
+    /// When the model already had effects: all of them refitted jointly with
+    /// the winner (an effect fitted alone absorbs part of one still missing).
+    pub refined: Option<Refined>,
     /// The nominal model's recorded run (for plots).
     #[serde(skip)]
     pub nominal: Vec<Sample>,
@@ -564,6 +577,10 @@ pub fn diagnose(
         .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * e0)
         .map_or("none".to_string(), |c| c.effect.clone());
 
+    let refined = candidates
+        .iter()
+        .find(|c| c.effect == verdict)
+        .and_then(|c| refine(model, structure, data, opts, &floors, &c.fitted, c.error));
     let candidates_best = candidates
         .iter()
         .find(|c| c.effect == verdict)
@@ -588,6 +605,13 @@ pub fn diagnose(
         )),
         None => explanation.push("Verdict: none. No candidate could be fitted.".into()),
     }
+    if let Some(r) = &refined {
+        explanation.push(format!(
+            "Refitting the model's own effects together with {verdict} lowers the error further to {:.2} % ({}).",
+            r.error,
+            r.fitted.iter().map(|e| format!("{} {}", e.name(), describe(e))).collect::<Vec<_>>().join("; ")
+        ));
+    }
     Ok(Diagnosis {
         mode: "structure".into(),
         channels: floors.iter().map(|c| c.to_string()).collect(),
@@ -598,8 +622,63 @@ pub fn diagnose(
         attribution,
         explanation,
         simulations: ev.sims.load(std::sync::atomic::Ordering::Relaxed),
+        refined,
         best: candidates_best,
         nominal,
+    })
+}
+
+/// Refits the model's own effects together with `winner` (Nelder–Mead on
+/// all continuous parameters, each scaled by its value); returns them when
+/// that beats `winner_error` [%].
+fn refine(
+    model: &ModelFile,
+    structure: &Structure,
+    data: &Measured,
+    opts: &Options,
+    compared: &[&'static str],
+    winner: &Effect,
+    winner_error: f64,
+) -> Option<Refined> {
+    let mut list = model.effects.clone();
+    if list.iter().all(|e| e.continuous().is_empty()) {
+        return None;
+    }
+    list.push(winner.clone());
+    let mut bare = model.clone();
+    bare.effects.clear();
+    let ev = Evaluator::new(&bare, structure, data, opts, compared.to_vec()).ok()?;
+    let x0: Vec<f64> = list.iter().flat_map(|e| e.continuous()).collect();
+    let scale: Vec<f64> = x0.iter().map(|v| v.abs().max(1e-6)).collect();
+    let rebuild = |p: &[f64]| -> Option<Vec<Effect>> {
+        let mut i = 0;
+        list.iter()
+            .map(|e| {
+                let n = e.continuous().len();
+                let v: Vec<f64> = (i..i + n).map(|j| p[j] * scale[j]).collect();
+                i += n;
+                let e = e.with_continuous(&v);
+                e.validate("refine").ok().map(|_| e)
+            })
+            .collect()
+    };
+    let start = vec![1.0; x0.len()];
+    let (p, _) = fit::nelder_mead(
+        |p| rebuild(p).map_or(f64::INFINITY, |l| ev.eval(&l)),
+        &start,
+        &vec![0.05; x0.len()],
+        40 * x0.len(),
+    );
+    let fitted = rebuild(&p)?;
+    let y = ev.model_channels(&ev.sensed(&fitted)?);
+    let error = ev.criteria_of(&y);
+    (error < winner_error).then(|| Refined {
+        error,
+        effects: fitted
+            .iter()
+            .map(|e| serde_json::json!({"effect": e.name(), "params": params_json(e)}))
+            .collect(),
+        fitted,
     })
 }
 
