@@ -3,6 +3,7 @@
 mod compare;
 mod diagnose;
 mod history;
+mod identify;
 mod launch;
 mod log;
 mod report;
@@ -31,6 +32,9 @@ enum Command {
     Compare(compare::Args),
     /// Which physical effect is the model missing? Fit, rank, explain (SPEC §5).
     Diagnose(diagnose::Args),
+    /// Fit a model to open-loop test data (actuator transfer function, Spencer damper).
+    #[command(subcommand)]
+    Identify(identify::Command),
     /// The virtual lab: a model plus effects plus sensor noise as a measurement table.
     Synth(synth::Args),
     /// The error across model revisions (the ledger diagnose and compare write).
@@ -57,6 +61,7 @@ fn main() {
         Command::Compare(args) => compare::run(&args),
         Command::Diagnose(args) => diagnose::run(&args),
         Command::Synth(args) => synth::run(&args),
+        Command::Identify(cmd) => identify::run(&cmd),
         Command::History(args) => history::run(&args),
         Command::Log(cmd) => log::run(&cmd),
         Command::Node { name, args } => std::process::exit(match name.as_str() {

@@ -19,7 +19,7 @@ use crate::simulate::{Excitation, excitation};
 pub struct Args {
     /// Model file: the "true" lab (its [[effects]] included).
     #[arg(long)]
-    model: PathBuf,
+    model: Option<PathBuf>,
     /// An effect to add, `NAME:KEY=VALUE,…` with the model-file keys, e.g.
     /// `time_offset:seconds=0.006` or
     /// `sensor_highpass:channels=a1+a2+a3,cutoff_hz=0.5,order=2`. Repeatable.
@@ -56,6 +56,61 @@ pub struct Args {
     /// Seconds per damper-test level.
     #[arg(long, default_value_t = 4.0)]
     segment: f64,
+    /// An open-loop actuator test instead (Sec. 6.1.1): 0–20 Hz band-limited
+    /// white-noise command through this actuator model (hit-eq-6.1,
+    /// purdue-off-eq-6.2a, purdue-on-eq-6.2b, purdue-avg-eq-6.2c); columns
+    /// t, x_cmd, xd. Uses --rate (default 1000), --duration (default 30),
+    /// --noise (on xd) and --seed.
+    #[arg(long)]
+    actuator_test: Option<String>,
+    /// RMS of the actuator-test command [m].
+    #[arg(long, default_value_t = 2e-3)]
+    command_rms: f64,
+}
+
+/// The open-loop actuator test table.
+fn actuator_table(args: &Args, name: &str) -> Result<()> {
+    let tf = rths_models::plant::actuator_by_name(name)
+        .map_err(|e| bad_input(format!("--actuator-test: {e}")))?
+        .ok_or_else(|| bad_input("--actuator-test: name an actuator model, not \"none\""))?;
+    let rate = args.rate.unwrap_or(1000.0);
+    let duration = args.duration.unwrap_or(30.0);
+    if !(rate.is_finite() && rate > 100.0 && duration.is_finite() && duration > 1.0) {
+        return Err(bad_input("--rate must exceed 100 Hz and --duration 1 s"));
+    }
+    let (cmd, mut y) = lab::actuator_test(&tf, rate, duration, 20.0, args.command_rms, args.seed)
+        .map_err(bad_input)?;
+    if args.noise > 0.0 {
+        let rms = (y.iter().map(|v| v * v).sum::<f64>() / y.len() as f64).sqrt();
+        let (e, _) = lab::actuator_test(
+            &tf,
+            rate,
+            duration,
+            0.45 * rate,
+            args.noise * rms,
+            args.seed + 1,
+        )
+        .map_err(bad_input)?;
+        for (v, n) in y.iter_mut().zip(e) {
+            *v += n;
+        }
+    }
+    let file = std::fs::File::create(&args.out)
+        .map_err(|e| bad_input(format!("--out {}: cannot create: {e}", args.out.display())))?;
+    let mut w = CsvWriter::new(std::io::BufWriter::new(file), &["t", "x_cmd", "xd"])?;
+    for (k, (c, x)) in cmd.iter().zip(&y).enumerate() {
+        w.write_row(&[k as f64 / rate, *c, *x])?;
+    }
+    use std::io::Write as _;
+    w.finish()?.flush()?;
+    print_stdout(&format!(
+        "rths synth: actuator test of {name}, {} samples at {rate} Hz, command RMS {} mm, noise {} % RMS\nwrote {}\n",
+        cmd.len(),
+        1e3 * args.command_rms,
+        100.0 * args.noise,
+        args.out.display()
+    ));
+    Ok(())
 }
 
 /// `NAME:KEY=VALUE,…` → an effect, through the model file's TOML keys.
@@ -89,15 +144,23 @@ pub fn parse_effect(spec: &str) -> Result<Effect> {
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let mut model = load::model(&args.model)?;
-    for spec in &args.effects {
-        model.file.effects.push(parse_effect(spec)?);
-    }
     if !(args.noise.is_finite() && (0.0..1.0).contains(&args.noise)) {
         return Err(bad_input(format!(
             "--noise: must be a fraction in [0, 1), got {}",
             args.noise
         )));
+    }
+    if let Some(name) = &args.actuator_test {
+        return actuator_table(args, name);
+    }
+    let Some(model_path) = &args.model else {
+        return Err(bad_input(
+            "--model is required (except with --actuator-test)",
+        ));
+    };
+    let mut model = load::model(model_path)?;
+    for spec in &args.effects {
+        model.file.effects.push(parse_effect(spec)?);
     }
     let rate = args.rate.unwrap_or(model.file.run.rate_hz);
     if !(rate.is_finite() && rate > 0.0) {
@@ -105,7 +168,7 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let wrap = |e: rths_validation::Error| match e {
         rths_validation::Error::Run(m) => anyhow::Error::new(rths_node_runtime::exit::Fault(m)),
-        other => bad_input(format!("{}: {other}", args.model.display())),
+        other => bad_input(format!("{}: {other}", model_path.display())),
     };
     let (mut samples, columns, what): (_, Vec<&str>, String) = if args.damper_test {
         if args.levels.is_empty() || args.levels.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {

@@ -826,7 +826,7 @@ pub(crate) fn channel_report(
 /// the velocity comes from a zero-phase low-pass at five times the
 /// displacement's dominant frequency (at least 10 Hz, at most `cutoff_hz`),
 /// then central differences.
-pub(crate) fn kinematics(x: &[f64], fs: f64, cutoff_hz: Option<f64>) -> Vec<Kinematics> {
+pub fn kinematics(x: &[f64], fs: f64, cutoff_hz: Option<f64>) -> Vec<Kinematics> {
     let dt = 1.0 / fs;
     let spec = welch(x, x, fs, 8192.min(x.len() / 2).max(64));
     let (k, _) = spec

@@ -193,3 +193,40 @@ pub fn damper_test(
     }
     Ok(out)
 }
+
+/// An open-loop actuator test (Sec. 6.1.1): a band-limited white-noise
+/// displacement command (8th-order Butterworth at `band_hz`, RMS `rms_m`,
+/// seeded) held over each sample and applied to the transfer function `tf`;
+/// returns (command, displacement) at `rate_hz` for `duration_s`.
+pub fn actuator_test(
+    tf: &rths_models::actuator::TransferFunction,
+    rate_hz: f64,
+    duration_s: f64,
+    band_hz: f64,
+    rms_m: f64,
+    seed: u64,
+) -> Result<(Vec<f64>, Vec<f64>), Error> {
+    let n = (duration_s * rate_hz).round() as usize + 1;
+    let mut rng = Pcg64Mcg::seed_from_u64(seed);
+    let white: Vec<f64> = (0..n).map(|_| StandardNormal.sample(&mut rng)).collect();
+    let lp = rths_analysis::filter::Butterworth::low_pass(8, band_hz, rate_hz)
+        .map_err(|e| Error::Data(format!("band: {e}")))?;
+    let mut cmd = lp.filter(&white);
+    let r = (cmd.iter().map(|v| v * v).sum::<f64>() / n as f64).sqrt();
+    for v in cmd.iter_mut() {
+        *v *= rms_m / r.max(1e-300);
+    }
+    let ss = tf.state_space()?;
+    let d: rths_models::state_space::Discrete<4, 1, 1> = ss.discretize(1.0 / rate_hz)?;
+    let mut x = nalgebra::SVector::<f64, 4>::zeros();
+    let y = cmd
+        .iter()
+        .map(|&c| {
+            let u = nalgebra::Vector1::new(c);
+            let out = d.output(&x, &u)[0];
+            x = d.advance(&x, &u);
+            out
+        })
+        .collect();
+    Ok((cmd, y))
+}

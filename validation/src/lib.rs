@@ -8,6 +8,7 @@
 pub mod damper_fit;
 pub mod diagnose;
 pub mod fit;
+pub mod identify;
 pub mod lab;
 pub mod measured;
 

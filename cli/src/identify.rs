@@ -1,0 +1,143 @@
+//! `rths identify actuator|damper <data>` (seed Sec. 6.1.1, 4.2.2): fit a
+//! model to open-loop test data.
+
+use std::path::PathBuf;
+
+use anyhow::Result;
+use rths_node_runtime::exit::{bad_input, print_stdout};
+use rths_validation::{damper_fit, identify};
+
+use crate::diagnose::measured;
+
+#[derive(clap::Subcommand)]
+pub enum Command {
+    /// A discrete output-error model of the actuator (command → measured
+    /// displacement) from band-limited white-noise data, reported over
+    /// frequency (`rths synth --actuator-test` makes such data).
+    Actuator {
+        /// Table with the command and the measured displacement.
+        data: PathBuf,
+        /// Model order (the seed's models are 4th order).
+        #[arg(long, default_value_t = 4)]
+        order: usize,
+        /// Command column [m].
+        #[arg(long, default_value = "x_cmd")]
+        input: String,
+        /// Measured displacement column [m].
+        #[arg(long, default_value = "xd")]
+        output: String,
+        /// Highest frequency of the report [Hz].
+        #[arg(long, default_value_t = 20.0)]
+        band: f64,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+    /// The Spencer damper model (Eq. 4.1–4.2) from damper-only data (t, xd,
+    /// fd, v_cmd or i_cmd): fitted per command level, then linear in it.
+    Damper {
+        data: PathBuf,
+        /// Current-driver lag rate η [1/s] (not identifiable from constant levels).
+        #[arg(long, default_value_t = 60.0)]
+        eta: f64,
+        #[arg(long)]
+        json: Option<PathBuf>,
+    },
+}
+
+fn column<'a>(m: &'a rths_validation::measured::Measured, name: &str) -> Result<&'a [f64]> {
+    m.get(name).ok_or_else(|| {
+        bad_input(format!(
+            "{}: no column {name:?} (has {})",
+            m.source,
+            m.channels.keys().cloned().collect::<Vec<_>>().join(", ")
+        ))
+    })
+}
+
+pub fn run(cmd: &Command) -> Result<()> {
+    use std::fmt::Write as _;
+    match cmd {
+        Command::Actuator {
+            data,
+            order,
+            input,
+            output,
+            band,
+            json,
+        } => {
+            let m = measured(data)?;
+            let (u, y) = (column(&m, input)?, column(&m, output)?);
+            let model = identify::fit(u, y, m.fs_hz, *order).map_err(bad_input)?;
+            let freqs: Vec<f64> = (1..=20).map(|k| band * k as f64 / 20.0).collect();
+            let points = identify::report(&model, u, y, &freqs);
+            let sim = model.simulate(u);
+            let err: f64 = y
+                .iter()
+                .zip(&sim)
+                .map(|(a, b)| (a - b).powi(2))
+                .sum::<f64>()
+                .sqrt()
+                / y.iter().map(|a| a * a).sum::<f64>().sqrt();
+            let mut t = format!(
+                "rths identify actuator: {} ({} samples at {} Hz), order {order}\nsimulated output vs measured: {:.3} % RMS error\n",
+                data.display(),
+                u.len(),
+                m.fs_hz,
+                100.0 * err
+            );
+            let _ = writeln!(
+                t,
+                " f [Hz]   model gain  phase [°]   data gain  phase [°]  coherence"
+            );
+            for p in &points {
+                let _ = writeln!(
+                    t,
+                    "{:7.2}   {:10.4}  {:9.2}   {:9.4}  {:9.2}  {:9.3}",
+                    p.f_hz, p.gain, p.phase_deg, p.data_gain, p.data_phase_deg, p.coherence
+                );
+            }
+            let g = model.continuous_response(2.9);
+            let _ = writeln!(
+                t,
+                "at 2.9 Hz: gain {:.4}, delay {:.2} ms (−phase/ω)",
+                g.norm(),
+                -g.arg() / (2.0 * std::f64::consts::PI * 2.9) * 1e3
+            );
+            print_stdout(&t);
+            if let Some(p) = json {
+                let v = serde_json::json!({"model": model, "fit": points, "simulation_error": err});
+                std::fs::write(p, serde_json::to_string_pretty(&v)?)
+                    .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
+            }
+        }
+        Command::Damper { data, eta, json } => {
+            let m = measured(data)?;
+            let (xd, fd) = (column(&m, "xd")?, column(&m, "fd")?);
+            let cmd = m
+                .get("v_cmd")
+                .or(m.get("i_cmd"))
+                .map(<[f64]>::to_vec)
+                .ok_or_else(|| {
+                    bad_input(format!("{}: no command column v_cmd or i_cmd", m.source))
+                })?;
+            let kin = rths_validation::diagnose::kinematics(xd, m.fs_hz, Some(50.0));
+            let filter = rths_analysis::filter::Butterworth::low_pass(5, 50.0, m.fs_hz).ok();
+            let (params, err) =
+                damper_fit::fit_spencer(&kin, fd, &cmd, 1.0 / m.fs_hz, *eta, filter.as_ref());
+            let text = toml::to_string(&params)?;
+            print_stdout(&format!(
+                "rths identify damper: {} ({} samples at {} Hz)\nforce NRMSE of the fit: {:.2} %\n[damper.parameters]\n{text}",
+                data.display(),
+                xd.len(),
+                m.fs_hz,
+                100.0 * err
+            ));
+            if let Some(p) = json {
+                let v = serde_json::json!({"parameters": params, "force_nrmse": err});
+                std::fs::write(p, serde_json::to_string_pretty(&v)?)
+                    .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
+            }
+        }
+    }
+    Ok(())
+}
