@@ -67,6 +67,41 @@ impl TransferFunction {
         }
     }
 
+    /// Every coefficient (numerator and the non-leading denominator ones)
+    /// scaled by 1 + fraction·u with u uniform in [−1, 1] from `seed`: the
+    /// ±20 % plant uncertainty of issue 5. A perturbation that makes the
+    /// actuator unstable is an error.
+    pub fn perturbed(&self, fraction: f64, seed: u64) -> Result<Self> {
+        if !(fraction.is_finite() && (0.0..1.0).contains(&fraction)) {
+            return Err(Error::invalid(
+                "actuator.perturbation",
+                format!("must be a fraction in [0, 1), got {fraction}"),
+            ));
+        }
+        if fraction == 0.0 {
+            return Ok(self.clone());
+        }
+        use rand_core::{Rng, SeedableRng};
+        let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+        let mut scale =
+            || 1.0 + fraction * (2.0 * (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64 - 1.0);
+        let num = self.num.iter().map(|c| c * scale()).collect();
+        let mut den = self.den.clone();
+        for c in den.iter_mut().skip(1) {
+            *c *= scale();
+        }
+        let tf = Self::new(num, den)?;
+        if !crate::linalg::is_hurwitz(&tf.state_space()?.a) {
+            return Err(Error::invalid(
+                "actuator.perturbation_seed",
+                format!(
+                    "perturbation {fraction} with seed {seed} makes the actuator unstable; pick another seed"
+                ),
+            ));
+        }
+        Ok(tf)
+    }
+
     /// Evaluates num(jω)/den(jω) by Horner's rule.
     pub fn eval(&self, f_hz: f64) -> Complex<f64> {
         let s = Complex::new(0.0, 2.0 * std::f64::consts::PI * f_hz);
@@ -160,6 +195,26 @@ mod tests {
         let avg = TransferFunction::purdue_avg_eq_6_2c();
         assert!((delay(&avg) - 0.016).abs() < 0.002, "{}", delay(&avg));
         assert!((avg.eval(2.9).norm() - 0.97).abs() < 0.02);
+    }
+
+    #[test]
+    fn perturbation_stays_within_its_bound_and_is_seeded() {
+        for tf in all() {
+            let p = tf.perturbed(0.2, 7).unwrap();
+            assert_eq!(p, tf.perturbed(0.2, 7).unwrap());
+            assert_ne!(p, tf.perturbed(0.2, 8).unwrap());
+            for (a, b) in p.num.iter().chain(&p.den).zip(tf.num.iter().chain(&tf.den)) {
+                assert!((a / b - 1.0).abs() <= 0.2 + 1e-12, "{a} vs {b}");
+            }
+            assert!(
+                p.den
+                    .iter()
+                    .zip(&tf.den)
+                    .skip(1)
+                    .any(|(a, b)| (a / b - 1.0).abs() > 0.01)
+            );
+        }
+        assert!(TransferFunction::hit_eq_6_1().perturbed(1.5, 1).is_err());
     }
 
     #[test]

@@ -74,6 +74,13 @@ pub struct ModelFile {
 pub struct ActuatorSection {
     /// `none`, `hit-eq-6.1`, `purdue-off-eq-6.2a`, `purdue-on-eq-6.2b`, `purdue-avg-eq-6.2c`.
     pub model: String,
+    /// Plant uncertainty: every coefficient scaled by 1 + p·u, u uniform in
+    /// [−1, 1] (seeded), e.g. 0.2 for ±20 %, so a tracking controller designed
+    /// on the nominal model is tested on a different one.
+    #[serde(default)]
+    pub perturbation: f64,
+    #[serde(default)]
+    pub perturbation_seed: u64,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -239,7 +246,9 @@ impl ModelFile {
             ));
         }
         if let Some(a) = &self.actuator {
-            crate::plant::actuator_by_name(&a.model)?;
+            if let Some(tf) = crate::plant::actuator_by_name(&a.model)? {
+                tf.perturbed(a.perturbation, a.perturbation_seed)?;
+            }
         }
         if let Some(l) = &self.limits {
             l.validate()?;

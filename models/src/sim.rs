@@ -123,7 +123,10 @@ impl Parts {
                 lag = Some((*delay_s, *gain));
             }
         }
-        let actuator = plant::actuator_by_name(actuator)?;
+        let mut actuator = plant::actuator_by_name(actuator)?;
+        if let (Some(tf), Some(a)) = (actuator.as_mut(), &model.actuator) {
+            *tf = tf.perturbed(a.perturbation, a.perturbation_seed)?;
+        }
         let tracking = Tracking::new(model.tracking.as_ref().unwrap_or(&TrackingSpec::None), dt)?;
         let mut plant = SimPlant::new(actuator.as_ref(), damper, model.sensors, dt)?
             .with_limits(model.limits)?;
