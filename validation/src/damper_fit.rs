@@ -319,6 +319,7 @@ pub fn diagnose_damper(
         attribution: Attribution {
             structure_error: None,
             damper_force_error: Some(100.0 * e0),
+            command_error_v: None,
             statement,
         },
         explanation,

@@ -148,6 +148,9 @@ pub struct Attribution {
     /// Force NRMSE [%] of the damper model driven by the measured
     /// displacement and command (needs `xd`, `fd`).
     pub damper_force_error: Option<f64>,
+    /// RMS difference [V] between the model's damper command and the
+    /// measured `v_cmd`.
+    pub command_error_v: Option<f64>,
     pub statement: String,
 }
 
@@ -483,7 +486,7 @@ pub fn diagnose(
         .map(|m| m.frequency_hz)
         .collect();
     let loc = localize(&ev, &nominal, &y0, &modes);
-    let attribution = attribute(&ev, model, structure);
+    let attribution = attribute(&ev, model, structure, &nominal, e0);
 
     let wanted = |name: &str| opts.only.is_empty() || opts.only.iter().any(|o| o == name);
     type Search<'s> = Box<dyn Fn() -> Option<(Effect, usize)> + Send + Sync + 's>;
@@ -882,7 +885,13 @@ pub fn command_of(model: &ModelFile, data: &Measured) -> Option<Vec<f64>> {
     }
 }
 
-fn attribute(ev: &Evaluator, model: &ModelFile, structure: &Structure) -> Attribution {
+fn attribute(
+    ev: &Evaluator,
+    model: &ModelFile,
+    structure: &Structure,
+    nominal: &[Sample],
+    e0: f64,
+) -> Attribution {
     let data = ev.data;
     let dt = ev.dt;
     let mut structure_error = None;
@@ -929,7 +938,15 @@ fn attribute(ev: &Evaluator, model: &ModelFile, structure: &Structure) -> Attrib
                 / rms(&m).max(1e-300),
         );
     }
-    let statement = match (structure_error, damper_force_error) {
+    // The model's damper command against the measured one.
+    let command_error = ev.data.get("v_cmd").map(|m| {
+        let r: Vec<f64> = m.iter().zip(nominal).map(|(a, s)| s.v_cmd - a).collect();
+        rms(&r)
+    });
+    let mut statement = match (structure_error, damper_force_error) {
+        (Some(s), Some(d)) if s.max(d) < 0.5 * e0 => format!(
+            "Replays: the structure driven by the measured damper force is off by only {s:.2} % and the damper model driven by the measured displacement and command by only {d:.2} % in force, against {e0:.2} % for the coupled model: both subsystems are right, the error is in what couples them (the damper command or the actuator path)."
+        ),
         (Some(s), Some(d)) => format!(
             "Replays: the structure driven by the measured damper force is off by {s:.2} %; the damper model driven by the measured displacement is off by {d:.2} % in force — the error is mainly in the {}.",
             if d > s {
@@ -946,9 +963,17 @@ fn attribute(ev: &Evaluator, model: &ModelFile, structure: &Structure) -> Attrib
         ),
         (None, None) => "No subsystem replay: the data has neither fd nor xd.".into(),
     };
+    if let Some(c) = command_error
+        && c > 0.05
+    {
+        statement.push_str(&format!(
+            " The model's damper command differs from the measured v_cmd by {c:.3} V RMS: check the controller (kind, voltage, gains) before any effect."
+        ));
+    }
     Attribution {
         structure_error,
         damper_force_error,
+        command_error_v: command_error,
         statement,
     }
 }
