@@ -245,10 +245,10 @@ impl ModelFile {
                 format!("must be 1..=1000, got {}", d.substeps),
             ));
         }
-        if let Some(a) = &self.actuator {
-            if let Some(tf) = crate::plant::actuator_by_name(&a.model)? {
-                tf.perturbed(a.perturbation, a.perturbation_seed)?;
-            }
+        if let Some(a) = &self.actuator
+            && let Some(tf) = crate::plant::actuator_by_name(&a.model)?
+        {
+            tf.perturbed(a.perturbation, a.perturbation_seed)?;
         }
         if let Some(l) = &self.limits {
             l.validate()?;
