@@ -278,6 +278,29 @@ fn damper_hysteresis_on_shake_table_data() {
     );
 }
 
+/// The subsystem replays attribute the error: POFF data diagnosed with the
+/// PON model (wrong command, right structure and damper) — both replays are
+/// right and the command differs by 1.7 V.
+#[test]
+fn replays_point_at_the_command_when_the_controller_is_wrong() {
+    let d = dir("wrong-controller");
+    let poff = model_copy(POFF, &d, "poff.toml", "");
+    let pon = model_copy("shake-table-pon.toml", &d, "pon.toml", "");
+    let data = d.join("measured.csv");
+    synth(&poff, &data, "", 61);
+    let diag = diagnose(&data, &pon, &["--only", "sensor_gain", "--no-history"]);
+    let a = &diag["attribution"];
+    assert!(diag["baseline_error"].as_f64().unwrap() > 5.0);
+    assert!(a["structure_error"].as_f64().unwrap() < 1.0, "{a}");
+    assert!(a["damper_force_error"].as_f64().unwrap() < 2.0, "{a}");
+    assert!(
+        (a["command_error_v"].as_f64().unwrap() - 1.7).abs() < 0.01,
+        "{a}"
+    );
+    let statement = a["statement"].as_str().unwrap();
+    assert!(statement.contains("both subsystems are right") && statement.contains("1.700 V"));
+}
+
 #[test]
 fn noise_only_data_gives_verdict_none() {
     let d = dir("null");

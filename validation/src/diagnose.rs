@@ -939,9 +939,14 @@ fn attribute(
         );
     }
     // The model's damper command against the measured one.
+    // (Root mean square, not about the mean: a constant offset counts.)
     let command_error = ev.data.get("v_cmd").map(|m| {
-        let r: Vec<f64> = m.iter().zip(nominal).map(|(a, s)| s.v_cmd - a).collect();
-        rms(&r)
+        let sq: f64 = m
+            .iter()
+            .zip(nominal)
+            .map(|(a, s)| (s.v_cmd - a).powi(2))
+            .sum();
+        (sq / m.len().max(1) as f64).sqrt()
     });
     let mut statement = match (structure_error, damper_force_error) {
         (Some(s), Some(d)) if s.max(d) < 0.5 * e0 => format!(
