@@ -25,6 +25,7 @@ pub mod damper;
 pub mod effects;
 pub mod error;
 pub mod ground_motion;
+pub mod inverse;
 pub mod linalg;
 pub mod numerical;
 pub mod plant;

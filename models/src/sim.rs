@@ -215,6 +215,7 @@ impl Simulation {
         let desired = p.numerical.desired();
         let command = p.tracking.command(desired);
         let m = p.plant.measure(command, self.v_prev)?;
+        p.tracking.observe(m.xm);
         let r = p.numerical.respond(m.fd, ag);
         let v_cmd = p.controller.command(&Measurement {
             accel: r.a,

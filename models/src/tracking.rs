@@ -3,10 +3,14 @@
 
 use serde::Deserialize;
 
-use crate::{Error, Result, damper::Kinematics};
+use crate::{Error, Result, damper::Kinematics, inverse::InverseTracking};
+
+fn default_forgetting() -> f64 {
+    0.9999
+}
 
 /// Tracking compensators, as a model file names them (`[tracking]`).
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum TrackingSpec {
     /// Command = desired.
@@ -19,6 +23,24 @@ pub enum TrackingSpec {
         delay_s: f64,
         spacing_steps: usize,
     },
+    /// Model-based feed-forward: the inverse of the actuator model `model`
+    /// (an `[actuator]` model name) on the desired displacement
+    /// ([`crate::inverse`]); `adapt` re-identifies it online from the
+    /// measured displacement.
+    Inverse {
+        model: String,
+        #[serde(default)]
+        adapt: bool,
+        #[serde(default = "default_forgetting")]
+        forgetting: f64,
+    },
+}
+
+impl TrackingSpec {
+    /// Whether the compensator needs the plant's measured displacement.
+    pub fn needs_measurement(&self) -> bool {
+        matches!(self, TrackingSpec::Inverse { adapt: true, .. })
+    }
 }
 
 /// A running compensator.
@@ -26,18 +48,46 @@ pub enum TrackingSpec {
 pub enum Tracking {
     None,
     Polynomial(Polynomial),
+    Inverse(Box<InverseTracking>),
 }
 
 impl Tracking {
     pub fn new(spec: &TrackingSpec, dt: f64) -> Result<Self> {
-        Ok(match *spec {
+        Ok(match spec {
             TrackingSpec::None => Tracking::None,
             TrackingSpec::Polynomial {
                 order,
                 delay_s,
                 spacing_steps,
-            } => Tracking::Polynomial(Polynomial::new(order, delay_s, spacing_steps, dt)?),
+            } => Tracking::Polynomial(Polynomial::new(*order, *delay_s, *spacing_steps, dt)?),
+            TrackingSpec::Inverse {
+                model,
+                adapt,
+                forgetting,
+            } => {
+                let tf = crate::plant::actuator_by_name(model)?.ok_or_else(|| {
+                    Error::invalid(
+                        "tracking.model",
+                        "the inverse needs an actuator model, not \"none\"",
+                    )
+                })?;
+                Tracking::Inverse(Box::new(InverseTracking::new(
+                    &tf,
+                    *adapt,
+                    *forgetting,
+                    dt,
+                )?))
+            }
         })
+    }
+
+    /// The plant's measured displacement after this step's command (the
+    /// adaptive compensator learns from it; the others ignore it).
+    #[inline]
+    pub fn observe(&mut self, measured_x: f64) {
+        if let Tracking::Inverse(t) = self {
+            t.observe(measured_x);
+        }
     }
 
     /// The command for this step's desired kinematics.
@@ -46,6 +96,10 @@ impl Tracking {
         match self {
             Tracking::None => desired,
             Tracking::Polynomial(p) => p.command(desired),
+            Tracking::Inverse(t) => {
+                let (x, v) = t.command(desired.x);
+                Kinematics { x, v }
+            }
         }
     }
 }
