@@ -196,6 +196,11 @@ impl InverseTracking {
         })
     }
 
+    /// Whether it re-identifies the actuator online.
+    pub fn adapts(&self) -> bool {
+        self.adapt
+    }
+
     fn derivatives(w: &[Vec<f64>], x: &VecDeque<f64>, scale: f64) -> SVector<f64, TERMS> {
         SVector::from_fn(|j, _| {
             w[j].iter().zip(x.iter()).map(|(a, b)| a * b).sum::<f64>() / scale.powi(j as i32)

@@ -81,6 +81,11 @@ impl Tracking {
         })
     }
 
+    /// Whether [`Tracking::observe`] matters (the adaptive inverse).
+    pub fn learns(&self) -> bool {
+        matches!(self, Tracking::Inverse(t) if t.adapts())
+    }
+
     /// The plant's measured displacement after this step's command (the
     /// adaptive compensator learns from it; the others ignore it).
     #[inline]

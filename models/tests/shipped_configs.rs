@@ -75,6 +75,15 @@ fn model_files_parse() {
             "sa",
             include_str!("../../configs/models/shake-table-sa.toml"),
         ),
+        ("rths-sa", include_str!("../../configs/models/rths-sa.toml")),
+        (
+            "rths-sa-inverse",
+            include_str!("../../configs/models/rths-sa-inverse.toml"),
+        ),
+        (
+            "damper-viscous",
+            include_str!("../../configs/models/damper-viscous.toml"),
+        ),
     ] {
         let m = ModelFile::from_toml(text, name).unwrap();
         assert_eq!(m.run.rate_hz, 5000.0);

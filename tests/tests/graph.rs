@@ -107,6 +107,36 @@ fn lockstep_graph_equals_in_process_simulation() {
     assert!(n >= 6 * 50_001);
 }
 
+/// The adaptive inverse tracking compensator learns from the plant's
+/// measurement in the actuator node exactly as in-process.
+#[test]
+fn lockstep_graph_with_adaptive_tracking_equals_in_process() {
+    let _serial = serial();
+    let dir = tmp("inverse");
+    let m = root().join("configs/models/rths-sa-inverse.toml");
+    let launch = launch_file(&dir, &m, &[("duration_s", "3.0"), ("mode", "\"lockstep\"")]);
+    let o = rths(&["launch", launch.to_str().unwrap()]);
+    assert!(
+        o.status.success(),
+        "{}\n{}",
+        String::from_utf8_lossy(&o.stderr),
+        String::from_utf8_lossy(&o.stdout)
+    );
+    let out = dir.join("out");
+    assert!(
+        summary(&out)["vs_in_process"]["max_relative"]
+            .as_f64()
+            .unwrap()
+            <= 1e-9
+    );
+    let (exported, simulated) = (dir.join("rths.csv"), dir.join("sim.csv"));
+    export_csv(&mcap_file(&out), &exported);
+    simulate_csv(&m, 3.0, &simulated);
+    for (name, rel) in max_relative_difference(&simulated, &exported) {
+        assert!(rel <= 1e-9, "channel {name}: relative difference {rel:e}");
+    }
+}
+
 /// Structure effects act in the numerical node and plant effects in the plant
 /// node, through the same library code as `rths simulate`: the graph with
 /// effects equals the in-process run with them, and differs from the

@@ -1,6 +1,8 @@
 //! The actuator (tracking) controller node: turns the desired damper
-//! displacement into the actuator command (pass-through or polynomial
-//! extrapolation, `[tracking]` in the model file).
+//! displacement into the actuator command (pass-through, polynomial
+//! extrapolation or the model-based inverse, `[tracking]` in the model
+//! file). The adaptive inverse also subscribes to the plant's measurement
+//! and learns from it after each command, as the in-process run does.
 
 use rths_messages::{ActuatorCommand, Body, Mode, keys::Topic};
 use rths_models::damper::Kinematics;
@@ -16,6 +18,12 @@ pub fn main(args: &NodeArgs) -> i32 {
         |ctx, mut tracking| {
             let mut out = ctx.publisher(Topic::Command)?;
             let mut desired = ctx.input(Topic::Desired)?;
+            let mut measured = if tracking.learns() {
+                Some(ctx.input(Topic::Measurement)?)
+            } else {
+                None
+            };
+            let mut observed: Option<u64> = None;
             let start = ctx.wait_start()?;
             out.set_dt(1.0 / start.rate_hz);
             let pacer = Pacer::new(&start, ctx.spin());
@@ -61,6 +69,29 @@ pub fn main(args: &NodeArgs) -> i32 {
                     }
                 }
                 out.publish(k, Body::Command(ActuatorCommand { x: c.x, v: c.v }))?;
+                if let Some(m) = measured.as_mut() {
+                    match start.mode {
+                        // The measurement that follows this command, before
+                        // the next one: the in-process order.
+                        Mode::Lockstep => {
+                            let p = expect_body!(
+                                m.wait_step(k, ctx)?,
+                                Body::Measurement,
+                                Topic::Measurement
+                            )?;
+                            tracking.observe(p.xm);
+                        }
+                        // Each new measurement once, as it arrives.
+                        Mode::Realtime => {
+                            if let Some((mk, Body::Measurement(p))) = m.newest(k, max_age)
+                                && observed.is_none_or(|o| mk > o)
+                            {
+                                tracking.observe(p.xm);
+                                observed = Some(mk);
+                            }
+                        }
+                    }
+                }
                 ctx.end_step(k, start.mode, &pacer)?;
             }
             Ok(())
