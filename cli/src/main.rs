@@ -8,6 +8,7 @@ mod launch;
 mod log;
 mod report;
 mod simulate;
+mod study;
 mod svg;
 mod synth;
 
@@ -39,6 +40,8 @@ enum Command {
     Synth(synth::Args),
     /// The error across model revisions (the ledger diagnose and compare write).
     History(history::Args),
+    /// The Ch. 6 study: RTHS against the virtual shake table for POFF, PON and SA.
+    Study(study::Args),
     /// Run a node graph over Zenoh from a launch file (all sites, or one).
     Launch(launch::Args),
     /// Run one node by hand (what `rths launch` starts).
@@ -62,6 +65,7 @@ fn main() {
         Command::Diagnose(args) => diagnose::run(&args),
         Command::Synth(args) => synth::run(&args),
         Command::Identify(cmd) => identify::run(&cmd),
+        Command::Study(args) => study::run(&args),
         Command::History(args) => history::run(&args),
         Command::Log(cmd) => log::run(&cmd),
         Command::Node { name, args } => std::process::exit(match name.as_str() {
