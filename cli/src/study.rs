@@ -88,6 +88,7 @@ pub fn run(args: &Args) -> Result<()> {
         "| record | case | floor 1 [%] | floor 2 [%] | floor 3 [%] | criteria average [%] |\n|---|---|---|---|---|---|\n",
     );
     let mut skipped = Vec::new();
+    let mut aborted = 0;
     let duration = args.duration.map(|d| d.to_string());
     for record in &args.records {
         if rths_models::ground_motion::known(record).is_none() {
@@ -106,7 +107,7 @@ pub fn run(args: &Args) -> Result<()> {
             let rths_model = dir.join("rths.toml");
             std::fs::write(&rths_model, variant(&args.rths, &case_model, record)?)?;
             let (table_csv, rths_csv) = (dir.join("shake-table.csv"), dir.join("rths.csv"));
-            let mut ran = true;
+            let mut outcome = Ok(());
             for (model, out) in [(&case_model, &table_csv), (&rths_model, &rths_csv)] {
                 let mut argv = vec![
                     "simulate".to_string(),
@@ -122,20 +123,32 @@ pub fn run(args: &Args) -> Result<()> {
                 }
                 let sim = Simulate::try_parse_from(&argv).map_err(bad_input)?;
                 if let Err(e) = crate::simulate::run(&sim.a) {
-                    let known = rths_models::ground_motion::known(record);
-                    // A missing optional record is skipped; anything else stops the study.
-                    if known.is_some_and(|k| k.download.is_some())
-                        && format!("{e}").contains("is not bundled")
-                    {
-                        skipped.push(format!("{record}: {e}"));
-                        ran = false;
-                        break;
-                    }
-                    return Err(e);
+                    outcome = Err(e);
+                    break;
                 }
             }
-            if !ran {
-                break;
+            match outcome {
+                Ok(()) => {}
+                // A missing optional record is skipped.
+                Err(e)
+                    if rths_models::ground_motion::known(record)
+                        .is_some_and(|k| k.download.is_some())
+                        && format!("{e}").contains("is not bundled") =>
+                {
+                    skipped.push(format!("{record}: {e}"));
+                    break;
+                }
+                // A run aborted by an interlock or divergence is reported as
+                // such, never as a result; the study goes on and exits 3.
+                Err(e) if rths_node_runtime::exit::code(&e) == 3 => {
+                    table.push_str(&format!(
+                        "| {record} | {case} | aborted | aborted | aborted | aborted: {} |\n",
+                        rths_node_runtime::exit::describe(&e).replace('|', "/")
+                    ));
+                    aborted += 1;
+                    continue;
+                }
+                Err(e) => return Err(e),
             }
             let json = dir.join("compare.json");
             let argv = [
@@ -178,5 +191,11 @@ pub fn run(args: &Args) -> Result<()> {
         "{text}\nwrote {}\n",
         args.out.join("table.md").display()
     ));
+    if aborted > 0 {
+        return Err(anyhow::Error::new(rths_node_runtime::exit::Fault(format!(
+            "{aborted} run(s) aborted (see {})",
+            args.out.join("table.md").display()
+        ))));
+    }
     Ok(())
 }

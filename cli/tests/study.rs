@@ -70,3 +70,55 @@ fn rths_with_adaptive_tracking_reproduces_the_shake_table() {
     assert_eq!(names, ["POFF", "PON", "SA"]);
     assert!(dir.join("inverse/elcentro-SA/report/index.html").exists());
 }
+
+/// A run that trips an interlock is reported as aborted, never as a result,
+/// and the study exits 3.
+#[test]
+fn an_aborted_case_is_not_a_result() {
+    let dir = std::env::temp_dir().join(format!("rths-study-abort-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(root().join("configs/models/rths-sa-inverse.toml")).unwrap();
+    let structures = root().join("configs/structures").canonicalize().unwrap();
+    let tight = text
+        .replace(
+            "file = \"../structures/",
+            &format!("file = \"{}/", structures.display()),
+        )
+        .replace("stroke_m = 0.075", "stroke_m = 0.001");
+    assert!(tight.contains("stroke_m = 0.001"));
+    let model = dir.join("rths-tight.toml");
+    std::fs::write(&model, tight).unwrap();
+    let out = dir.join("study");
+    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args([
+            "study",
+            "--records",
+            "elcentro",
+            "--duration",
+            "5",
+            "--rths",
+        ])
+        .arg(&model)
+        .arg("--out")
+        .arg(&out)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert_eq!(
+        o.status.code(),
+        Some(3),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let table = std::fs::read_to_string(out.join("table.md")).unwrap();
+    let rows: Vec<&str> = table
+        .lines()
+        .filter(|l| l.starts_with("| elcentro"))
+        .collect();
+    assert_eq!(rows.len(), 3, "{table}");
+    assert!(
+        rows.iter()
+            .all(|r| r.contains("aborted: ") && r.contains("stroke")),
+        "{table}"
+    );
+}
