@@ -16,6 +16,18 @@ fn serial() -> std::sync::MutexGuard<'static, ()> {
     SERIAL.lock().unwrap_or_else(|p| p.into_inner())
 }
 
+/// `rths launch` that must succeed; returns its stdout.
+fn launch_ok(launch: &std::path::Path) -> String {
+    let o = rths(&["launch", launch.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(
+        o.status.success(),
+        "{}\n{stdout}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    stdout
+}
+
 /// `rths log export --csv` of a run log.
 fn export_csv(mcap: &std::path::Path, out: &std::path::Path) {
     let o = rths(&[
@@ -56,14 +68,7 @@ fn lockstep_graph_equals_in_process_simulation() {
         &model(),
         &[("duration_s", "10.0"), ("mode", "\"lockstep\"")],
     );
-    let o = rths(&["launch", launch.to_str().unwrap()]);
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    println!("{stdout}");
-    assert!(
-        o.status.success(),
-        "{}\n{stdout}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    println!("{}", launch_ok(&launch));
     let out = dir.join("out");
     let s = summary(&out);
     assert_eq!(s["steps"], 50_001);
@@ -115,13 +120,7 @@ fn lockstep_graph_with_adaptive_tracking_equals_in_process() {
     let dir = tmp("inverse");
     let m = root().join("configs/models/rths-sa-inverse.toml");
     let launch = launch_file(&dir, &m, &[("duration_s", "3.0"), ("mode", "\"lockstep\"")]);
-    let o = rths(&["launch", launch.to_str().unwrap()]);
-    assert!(
-        o.status.success(),
-        "{}\n{}",
-        String::from_utf8_lossy(&o.stderr),
-        String::from_utf8_lossy(&o.stdout)
-    );
+    launch_ok(&launch);
     let out = dir.join("out");
     assert!(
         summary(&out)["vs_in_process"]["max_relative"]
@@ -151,13 +150,7 @@ fn lockstep_graph_applies_structure_and_plant_effects() {
                    [[effects]]\neffect = \"damper_voltage_lag\"\neta = 40.0\n\n[controller]";
     let m = model_variant(&dir, "rths-sa-effects.toml", &[("[controller]", effects)]);
     let launch = launch_file(&dir, &m, &[("duration_s", "3.0"), ("mode", "\"lockstep\"")]);
-    let o = rths(&["launch", launch.to_str().unwrap()]);
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{}\n{stdout}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    launch_ok(&launch);
     let out = dir.join("out");
     let s = summary(&out);
     assert!(s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9);
@@ -206,14 +199,7 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
         &m,
         &[("duration_s", "10.0"), ("mode", "\"realtime\"")],
     );
-    let o = rths(&["launch", launch.to_str().unwrap()]);
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    println!("{stdout}");
-    assert!(
-        o.status.success(),
-        "{}\n{stdout}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    println!("{}", launch_ok(&launch));
     let s = summary(&dir.join("out"));
     assert_eq!(s["mode"], "realtime");
     assert_eq!(s["steps"], 10_001);
