@@ -1,7 +1,9 @@
-//! The fault matrix (issue 6): SIGKILL each node in turn mid-run. The run
-//! must stop within a bounded time with exit 3, the summary must name the
-//! cause, and the MCAP must hold every step up to the fault, contiguous from
-//! step 0 (the logger's own death is covered by `graph.rs`).
+//! The fault matrix (issue 6): SIGKILL, then SIGSTOP, each node in turn
+//! mid-run. The run must stop within a bounded time with exit 3, the
+//! summary must name the cause, and the MCAP must hold every step up to the
+//! fault, contiguous from step 0 (the logger's own death is covered by
+//! `graph.rs`). A stopped node is found by the peers' input watchdogs (2 s
+//! here) or the launcher's heartbeat check.
 
 use std::{
     process::Command,
@@ -11,11 +13,15 @@ use std::{
 use rths_tests::*;
 
 #[test]
-fn killing_any_node_aborts_the_run_and_keeps_the_log() {
+fn killing_or_stopping_any_node_aborts_the_run_and_keeps_the_log() {
     let model = root().join("configs/models/rths-sa.toml");
-    let mut matrix = String::from("node killed   abort after [s]   response steps kept\n");
-    for node in ["ground-motion", "numerical", "actuator", "damper", "plant"] {
-        let dir = tmp(&format!("kill-{node}"));
+    let mut matrix = String::from("signal  node           abort after [s]   response steps kept\n");
+    let nodes = ["ground-motion", "numerical", "actuator", "damper", "plant"];
+    for (signal, node) in ["KILL", "STOP"]
+        .iter()
+        .flat_map(|s| nodes.iter().map(move |n| (*s, *n)))
+    {
+        let dir = tmp(&format!("{signal}-{node}"));
         let launch = launch_file(
             &dir,
             &model,
@@ -25,7 +31,7 @@ fn killing_any_node_aborts_the_run_and_keeps_the_log() {
                 ("input_timeout_s", "2.0"),
             ],
         );
-        let run = format!("kill-{node}");
+        let run = format!("{}-{node}", signal.to_lowercase());
         let child = spawn_launch(&launch, &run);
         let mcap = dir.join(format!("out/{run}.mcap"));
         let t = Instant::now();
@@ -42,7 +48,7 @@ fn killing_any_node_aborts_the_run_and_keeps_the_log() {
         );
         assert!(
             Command::new("pkill")
-                .args(["-KILL", "-f", &pattern])
+                .args([&format!("-{signal}"), "-f", &pattern])
                 .status()
                 .unwrap()
                 .success(),
@@ -57,7 +63,10 @@ fn killing_any_node_aborts_the_run_and_keeps_the_log() {
             err.contains(node),
             "{node}: the cause does not name it: {err}"
         );
-        assert!(took < Duration::from_secs(15), "{node}: took {took:?}");
+        assert!(
+            took < Duration::from_secs(20),
+            "{signal} {node}: took {took:?}"
+        );
         let s = summary(&dir.join("out"));
         assert!(
             s["outcome"].as_str().unwrap().starts_with("aborted"),
@@ -70,7 +79,7 @@ fn killing_any_node_aborts_the_run_and_keeps_the_log() {
         }
         assert!(contiguous_from_zero(&ks), "{node}: gaps in the log");
         matrix.push_str(&format!(
-            "{node:<13} {:>15.2}   {:>19}\n",
+            "SIG{signal:<4} {node:<13} {:>15.2}   {:>19}\n",
             took.as_secs_f64(),
             ks.len()
         ));
