@@ -44,6 +44,26 @@ pub struct Limits {
     /// Largest measured |damper force| [N] (load cell / actuator capacity).
     #[serde(rename = "force_N")]
     pub force: f64,
+    /// Speed of the return to zero after a stop [m/s].
+    #[serde(default = "default_return_speed")]
+    pub return_speed_m_s: f64,
+}
+
+fn default_return_speed() -> f64 {
+    0.005
+}
+
+/// How the plant went to its safe state.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SafeReturn {
+    /// Position held when the run stopped [m].
+    pub from_m: f64,
+    /// Measured position at the end [m].
+    pub final_m: f64,
+    /// Time from the stop to the actuator settled at zero [s].
+    pub seconds: f64,
+    /// Largest commanded speed during the return [m/s].
+    pub peak_speed_m_s: f64,
 }
 
 /// A tripped interlock: what exceeded which limit.
@@ -62,6 +82,7 @@ impl Limits {
             ("limits.stroke_m", self.stroke_m),
             ("limits.velocity_m_s", self.velocity_m_s),
             ("limits.force_N", self.force),
+            ("limits.return_speed_m_s", self.return_speed_m_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(Error::invalid(
@@ -304,6 +325,51 @@ impl SimPlant {
         Ok(PlantMeasurement { fd: fd_m, xm })
     }
 
+    /// The safe state after a stop: the damper at 0 V, the actuator commanded
+    /// from `held` back to zero along a ramp at `speed` [m/s], then held at
+    /// zero until it settles (|x| < 10 µm, at most 2 s more). Runs the plant
+    /// model at its own rate; a hardware backend ramps its servo the same way.
+    pub fn return_to_zero(&mut self, held: f64, speed: f64) -> Result<SafeReturn, Interlock> {
+        let dt = self.dt;
+        let step = speed * dt;
+        let mut x = held;
+        let mut t = 0.0;
+        let mut settled = 0.0;
+        let mut last = held;
+        let mut peak: f64 = 0.0;
+        loop {
+            let next = if x > 0.0 {
+                (x - step).max(0.0)
+            } else {
+                (x + step).min(0.0)
+            };
+            let v = (next - x) / dt;
+            peak = peak.max(v.abs());
+            x = next;
+            let m = self.measure(Kinematics { x, v }, 0.0)?;
+            last = m.xm;
+            t += dt;
+            if x == 0.0 {
+                settled += dt;
+                if m.xm.abs() < 1e-5 || settled > 2.0 {
+                    break;
+                }
+            }
+        }
+        Ok(SafeReturn {
+            from_m: held,
+            final_m: last,
+            seconds: t,
+            peak_speed_m_s: peak,
+        })
+    }
+
+    /// The return-to-zero speed of the limits [m/s] (5 mm/s without limits).
+    pub fn return_speed(&self) -> f64 {
+        self.limits
+            .map_or_else(default_return_speed, |l| l.return_speed_m_s)
+    }
+
     /// Whether the damper model is present.
     pub fn has_damper(&self) -> bool {
         self.damper.is_some()
@@ -315,11 +381,32 @@ mod tests {
     use super::*;
 
     #[test]
+    fn return_to_zero_is_bounded_in_speed_and_ends_at_zero() {
+        let tf = TransferFunction::purdue_avg_eq_6_2c();
+        let damper =
+            crate::damper::Spencer::new(crate::damper::SpencerParams::hit_table_4_1(), 2, 0.0)
+                .unwrap();
+        let mut p =
+            SimPlant::new(Some(&tf), Some(DamperModel::Spencer(damper)), None, 2e-4).unwrap();
+        // Drive it to 6 mm, then stop.
+        for k in 0..10_000 {
+            let x = 0.006 * (k as f64 / 10_000.0);
+            p.measure(Kinematics { x, v: 0.006 / 2.0 }, 0.0).unwrap();
+        }
+        let r = p.return_to_zero(0.006, 0.005).unwrap();
+        assert!(r.peak_speed_m_s <= 0.005 + 1e-12);
+        assert!(r.final_m.abs() < 1e-5, "{r:?}");
+        // 6 mm at 5 mm/s is 1.2 s, plus the actuator settling.
+        assert!(r.seconds >= 1.2 && r.seconds < 2.0, "{r:?}");
+    }
+
+    #[test]
     fn interlock_trips_on_stroke_velocity_and_force() {
         let limits = Limits {
             stroke_m: 0.002,
             velocity_m_s: 0.05,
             force: 50.0,
+            return_speed_m_s: 0.005,
         };
         let bare = || {
             SimPlant::new(None, None, None, 2e-4)

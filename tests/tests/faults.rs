@@ -15,7 +15,9 @@ use rths_tests::*;
 #[test]
 fn killing_or_stopping_any_node_aborts_the_run_and_keeps_the_log() {
     let model = root().join("configs/models/rths-sa.toml");
-    let mut matrix = String::from("signal  node           abort after [s]   response steps kept\n");
+    let mut matrix = String::from(
+        "signal  node           abort after [s]   response steps kept   plant return to zero\n",
+    );
     let nodes = ["ground-motion", "numerical", "actuator", "damper", "plant"];
     for (signal, node) in ["KILL", "STOP"]
         .iter()
@@ -73,13 +75,31 @@ fn killing_or_stopping_any_node_aborts_the_run_and_keeps_the_log() {
             "{node}: {}",
             s["outcome"]
         );
+        // The plant (when it is not the node at fault) reached its safe
+        // state: damper off, the actuator back at zero at a bounded speed.
+        let safe = s["nodes"]["plant"]["detail"]
+            .as_str()
+            .unwrap_or("")
+            .to_string();
+        if node != "plant" {
+            assert!(
+                safe.contains("returned to 0"),
+                "{signal} {node}: plant: {safe:?}"
+            );
+        }
         let ks = steps(&logged(&mcap, "numerical/response"));
         if node != "numerical" {
             assert!(ks.len() > 100, "{node}: {} steps", ks.len());
         }
         assert!(contiguous_from_zero(&ks), "{node}: gaps in the log");
+        let ret = safe
+            .split("returned to 0 ")
+            .nth(1)
+            .map_or("-".to_string(), |r| {
+                r.split(" (").next().unwrap_or("").to_string()
+            });
         matrix.push_str(&format!(
-            "SIG{signal:<4} {node:<13} {:>15.2}   {:>19}\n",
+            "SIG{signal:<4} {node:<13} {:>15.2}   {:>19}   {ret}\n",
             took.as_secs_f64(),
             ks.len()
         ));

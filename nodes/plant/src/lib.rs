@@ -1,7 +1,8 @@
 //! The plant node: the physical substructure. Backend `sim`: the actuator
 //! transfer function moving the Spencer damper, with seeded sensor noise
 //! (the same `SimPlant` the in-process simulation uses). On any stop the
-//! plant goes to its safe state: damper command 0 V, actuator held.
+//! plant goes to its safe state: damper command 0 V, the actuator held, then
+//! returned to zero at the limits' bounded speed.
 
 use rths_messages::{Body, Mode, PlantMeasurement, keys::Topic};
 use rths_models::damper::Kinematics;
@@ -71,13 +72,25 @@ pub fn main(args: &NodeArgs) -> i32 {
                 }
                 Ok::<(), anyhow::Error>(())
             })();
-            // Safe state: the simulated damper is switched off and the actuator
-            // holds its last position; a hardware backend does the same here.
-            ctx.set_detail(format!(
-                "safe state: damper 0 V, actuator held at {:.6} m after {} steps",
-                held.x,
-                ctx.counters().steps
-            ));
+            // Safe state: the damper switched off, the actuator held at its
+            // last position, then ramped back to zero at a bounded speed; a
+            // hardware backend does the same here.
+            let speed = plant.return_speed();
+            let detail = match plant.return_to_zero(held.x, speed) {
+                Ok(r) => format!(
+                    "safe state: damper 0 V; actuator held at {:.6} m after {} steps, returned to 0 at ≤ {:.4} m/s in {:.3} s (final {:.2e} m)",
+                    r.from_m,
+                    ctx.counters().steps,
+                    r.peak_speed_m_s,
+                    r.seconds,
+                    r.final_m
+                ),
+                Err(e) => format!(
+                    "safe state: damper 0 V; actuator held at {:.6} m (return to zero stopped: {e})",
+                    held.x
+                ),
+            };
+            ctx.set_detail(detail);
             result
         },
     )
