@@ -335,9 +335,8 @@ impl SimPlant {
         let mut x = held;
         let mut t = 0.0;
         let mut settled = 0.0;
-        let mut last = held;
         let mut peak: f64 = 0.0;
-        loop {
+        let last = loop {
             let next = if x > 0.0 {
                 (x - step).max(0.0)
             } else {
@@ -347,15 +346,14 @@ impl SimPlant {
             peak = peak.max(v.abs());
             x = next;
             let m = self.measure(Kinematics { x, v }, 0.0)?;
-            last = m.xm;
             t += dt;
             if x == 0.0 {
                 settled += dt;
                 if m.xm.abs() < 1e-5 || settled > 2.0 {
-                    break;
+                    break m.xm;
                 }
             }
-        }
+        };
         Ok(SafeReturn {
             from_m: held,
             final_m: last,
