@@ -81,6 +81,25 @@ impl Tracking {
         })
     }
 
+    /// What the adaptive inverse has learned: the identified actuator's delay
+    /// (−phase/ω) and gain at 2.9 Hz, the seed's reference frequency. Over a
+    /// real loop this includes the transport and processing delay the
+    /// compensator sees.
+    pub fn learned(&self) -> Option<String> {
+        match self {
+            Tracking::Inverse(t) if t.adapts() => {
+                let g = t.identified().eval(2.9);
+                let delay = -g.arg() / (2.0 * std::f64::consts::PI * 2.9);
+                Some(format!(
+                    "adaptive inverse: identified actuator delay {:.2} ms, gain {:.4} at 2.9 Hz",
+                    1e3 * delay,
+                    g.norm()
+                ))
+            }
+            _ => None,
+        }
+    }
+
     /// Whether [`Tracking::observe`] matters (the adaptive inverse).
     pub fn learns(&self) -> bool {
         matches!(self, Tracking::Inverse(t) if t.adapts())

@@ -94,6 +94,9 @@ pub fn main(args: &NodeArgs) -> i32 {
                 }
                 ctx.end_step(k, start.mode, &pacer)?;
             }
+            if let Some(l) = tracking.learned() {
+                ctx.set_detail(l);
+            }
             Ok(())
         },
     )
