@@ -212,13 +212,7 @@ pub fn run(args: &Args) -> Result<()> {
     );
     // Measurement-chain effects need the whole run (a time offset may shift
     // responses earlier): buffer, apply, then write.
-    let sensors: Vec<_> = model
-        .file
-        .effects
-        .iter()
-        .filter(|e| e.place() == rths_models::effects::Place::Sensors)
-        .cloned()
-        .collect();
+    let sensors = rths_models::effects::sensor_effects(&model.file.effects);
     let mut samples: Vec<Sample> = Vec::with_capacity(steps);
     let started = Instant::now();
     let mut write_error = None;

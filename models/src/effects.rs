@@ -372,6 +372,15 @@ impl Effect {
     }
 }
 
+/// The measurement-chain effects of a list, in order.
+pub fn sensor_effects(effects: &[Effect]) -> Vec<Effect> {
+    effects
+        .iter()
+        .filter(|e| e.place() == Place::Sensors)
+        .cloned()
+        .collect()
+}
+
 /// Story stiffness k_s of a shear frame read off K: k_{s+1} = −K[s][s+1],
 /// k_1 = K[0][0] − k_2 (exact for a shear building; for an identified full K
 /// the tridiagonal part).

@@ -271,7 +271,7 @@ impl<'a> Evaluator<'a> {
             self.raw.clone()
         };
         let mut chain = self.base_sensors.clone();
-        chain.extend(lab::sensor_effects(extra));
+        chain.extend(effects::sensor_effects(extra));
         effects::apply_sensors(&chain, self.dt, &mut s).ok()?;
         Some(s)
     }
@@ -437,7 +437,7 @@ impl<'a> Evaluator<'a> {
             window,
             meas: BTreeMap::new(),
             raw,
-            base_sensors: lab::sensor_effects(&model.effects),
+            base_sensors: effects::sensor_effects(&model.effects),
             band_fraction,
             sims: std::sync::atomic::AtomicUsize::new(1),
         };

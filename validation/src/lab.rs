@@ -8,7 +8,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use rths_models::{
     config::ModelFile,
-    effects::{self, Effect, Place},
+    effects,
     sim::{Sample, Simulation},
     structure::Structure,
 };
@@ -68,15 +68,6 @@ pub fn run_raw(
     Ok(out)
 }
 
-/// The measurement-chain effects of a list.
-pub fn sensor_effects(effects: &[Effect]) -> Vec<Effect> {
-    effects
-        .iter()
-        .filter(|e| e.place() == Place::Sensors)
-        .cloned()
-        .collect()
-}
-
 /// The model's run as its sensors record it.
 pub fn run(
     model: &ModelFile,
@@ -85,7 +76,11 @@ pub fn run(
     rate_hz: f64,
 ) -> Result<Vec<Sample>, Error> {
     let mut s = run_raw(model, structure, ag, rate_hz)?;
-    effects::apply_sensors(&sensor_effects(&model.effects), 1.0 / rate_hz, &mut s)?;
+    effects::apply_sensors(
+        &effects::sensor_effects(&model.effects),
+        1.0 / rate_hz,
+        &mut s,
+    )?;
     Ok(s)
 }
 
