@@ -184,14 +184,8 @@ pub fn diagnose_damper(
     })?;
     let fs = data.fs_hz;
     let dt = 1.0 / fs;
-    let filter = match opts.lowpass {
-        Some((order, fc)) if fc < fs / 2.0 => Some(
-            Butterworth::low_pass(order, fc, fs)
-                .map_err(|e| Error::Data(format!("low-pass filter: {e}")))?,
-        ),
-        _ => None,
-    };
-    let band_fraction = opts.lowpass.map_or(1.0, |(_, fc)| (2.0 * fc / fs).min(1.0));
+    let filter = opts.filter(fs)?;
+    let band_fraction = opts.band_fraction(fs);
     let n_eff = data.len() as f64 * band_fraction;
     let kin = kinematics(xd, fs, opts.lowpass.map(|(_, fc)| fc));
     let fm = filter.as_ref().map_or(fd.to_vec(), |f| f.filtfilt(fd));

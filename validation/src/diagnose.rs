@@ -57,6 +57,24 @@ pub struct Options {
     pub only: Vec<String>,
 }
 
+impl Options {
+    /// The zero-phase low-pass at `fs` Hz; `None` when filtering is off or
+    /// the cutoff is at or above Nyquist (nothing to remove).
+    pub fn filter(&self, fs: f64) -> Result<Option<Butterworth>, Error> {
+        match self.lowpass {
+            Some((order, fc)) if fc < fs / 2.0 => Butterworth::low_pass(order, fc, fs)
+                .map(Some)
+                .map_err(|e| Error::Data(format!("low-pass filter: {e}"))),
+            _ => Ok(None),
+        }
+    }
+
+    /// Fraction of the band the low-pass keeps, 2·fc/fs (1 unfiltered).
+    pub fn band_fraction(&self, fs: f64) -> f64 {
+        self.lowpass.map_or(1.0, |(_, fc)| (2.0 * fc / fs).min(1.0))
+    }
+}
+
 impl Default for Options {
     fn default() -> Self {
         Self {
@@ -410,22 +428,9 @@ impl<'a> Evaluator<'a> {
                 i0..i1
             }
         };
-        let filter = match opts.lowpass {
-            Some((order, fc)) if fc < fs / 2.0 => Some(
-                Butterworth::low_pass(order, fc, fs)
-                    .map_err(|e| Error::Data(format!("low-pass filter: {e}")))?,
-            ),
-            _ => None,
-        };
-        let band_fraction = match opts.lowpass {
-            Some((_, fc)) => (2.0 * fc / fs).min(1.0),
-            None => 1.0,
-        };
-        let raw = if compared.iter().any(|c| *c != "fd") {
-            lab::run_raw(model, structure, &ag, fs)?
-        } else {
-            Vec::new()
-        };
+        let filter = opts.filter(fs)?;
+        let band_fraction = opts.band_fraction(fs);
+        let raw = lab::run_raw(model, structure, &ag, fs)?;
         let mut ev = Self {
             model,
             structure,
