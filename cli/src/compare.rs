@@ -20,20 +20,8 @@ pub struct Args {
     reference: PathBuf,
     /// Candidate (e.g. the model or the RTHS run): .csv or .mcap.
     candidate: PathBuf,
-    /// Time window [s] "START,END" on the reference's time axis (the seed
-    /// uses the strong motion: 2–5 s for El Centro). Default: the overlap.
-    #[arg(long, value_parser = parse_window)]
-    window: Option<(f64, f64)>,
-    /// Low-pass cutoff [Hz] of the zero-phase Butterworth filter applied to
-    /// both signals (seed: 50 Hz, 5th order).
-    #[arg(long, default_value_t = 50.0)]
-    cutoff: f64,
-    /// Filter order.
-    #[arg(long, default_value_t = 5)]
-    order: usize,
-    /// Compare the raw signals.
-    #[arg(long)]
-    no_filter: bool,
+    #[command(flatten)]
+    post: PostProcessing,
     /// Window τ of the moving RMS error J7/J8 [s].
     #[arg(long, default_value_t = 1.0)]
     tau: f64,
@@ -47,6 +35,41 @@ pub struct Args {
     /// history ledger beside it.
     #[arg(long)]
     model: Option<PathBuf>,
+}
+
+/// The seed's post-processing (Sec. 5.2) as `compare` and `diagnose` take it.
+#[derive(clap::Args)]
+pub struct PostProcessing {
+    /// Time window [s] "START,END" (the seed uses the strong motion: 2–5 s
+    /// for El Centro). Default: all the records share.
+    #[arg(long, value_parser = parse_window)]
+    pub window: Option<(f64, f64)>,
+    /// Low-pass cutoff [Hz] of the zero-phase Butterworth filter applied to
+    /// both signals (seed: 50 Hz, 5th order).
+    #[arg(long, default_value_t = 50.0)]
+    pub cutoff: f64,
+    /// Filter order.
+    #[arg(long, default_value_t = 5)]
+    pub order: usize,
+    /// Compare the raw signals.
+    #[arg(long)]
+    pub no_filter: bool,
+}
+
+impl PostProcessing {
+    /// (order, cutoff) of the low-pass, `None` with `--no-filter`.
+    pub fn lowpass(&self) -> Option<(usize, f64)> {
+        (!self.no_filter).then_some((self.order, self.cutoff))
+    }
+
+    /// Highest frequency a report's PSDs show at `fs` Hz: the cutoff.
+    pub fn f_max_hz(&self, fs: f64) -> f64 {
+        if self.no_filter {
+            fs / 2.0
+        } else {
+            self.cutoff.min(fs / 2.0)
+        }
+    }
 }
 
 pub fn parse_window(s: &str) -> Result<(f64, f64), String> {
@@ -123,7 +146,7 @@ pub fn run(args: &Args) -> Result<()> {
     let fs = 1.0 / (rtime[1] - rtime[0]);
     let lo = rtime[0].max(ctime[0]);
     let hi = rtime[rtime.len() - 1].min(ctime[ctime.len() - 1]);
-    let (w0, w1) = args.window.unwrap_or((lo, hi));
+    let (w0, w1) = args.post.window.unwrap_or((lo, hi));
     if w0 < lo - 1e-9 || w1 > hi + 1e-9 {
         return Err(bad_input(format!(
             "--window {w0},{w1}: outside the overlap of the two records ({lo:.3}–{hi:.3} s)"
@@ -137,13 +160,13 @@ pub fn run(args: &Args) -> Result<()> {
             "the compared window has fewer than 16 samples".to_string(),
         ));
     }
-    let filter = if args.no_filter {
-        None
-    } else {
-        Some(
-            Butterworth::low_pass(args.order, args.cutoff, fs)
+    let post = &args.post;
+    let filter = match post.lowpass() {
+        None => None,
+        Some((order, cutoff)) => Some(
+            Butterworth::low_pass(order, cutoff, fs)
                 .map_err(|e| bad_input(format!("--cutoff/--order: {e}")))?,
-        )
+        ),
     };
     // Filter on the full overlap, then window (keeps edge transients out).
     let same_grid = rtime.len() == ctime.len()
@@ -224,7 +247,7 @@ pub fn run(args: &Args) -> Result<()> {
             .as_ref()
             .map_or("unfiltered".to_string(), |_| format!(
                 "{}th-order Butterworth {} Hz, zero-phase",
-                args.order, args.cutoff
+                post.order, post.cutoff
             )),
         args.tau
     );
@@ -284,7 +307,7 @@ pub fn run(args: &Args) -> Result<()> {
             "reference": args.reference.display().to_string(),
             "candidate": args.candidate.display().to_string(),
             "window_s": [w0, w1],
-            "filter": filter.as_ref().map(|_| serde_json::json!({"kind": "butterworth", "order": args.order, "cutoff_hz": args.cutoff, "zero_phase": true})),
+            "filter": filter.as_ref().map(|_| serde_json::json!({"kind": "butterworth", "order": post.order, "cutoff_hz": post.cutoff, "zero_phase": true})),
             "tau_s": args.tau,
             "channels": supported,
             "floors": floors.iter().map(|(f, c, d, a)| serde_json::json!({
@@ -324,11 +347,7 @@ pub fn run(args: &Args) -> Result<()> {
                 text: Vec::new(),
                 table: t.clone(),
                 fs_hz: fs,
-                f_max_hz: if args.no_filter {
-                    fs / 2.0
-                } else {
-                    args.cutoff.min(fs / 2.0)
-                },
+                f_max_hz: post.f_max_hz(fs),
                 t0_s: rtime[idx[0]],
                 channels: prepared
                     .iter()

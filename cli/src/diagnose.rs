@@ -37,18 +37,8 @@ pub struct Args {
     /// Write the model with the winning effect (fitted) added.
     #[arg(long)]
     apply: Option<PathBuf>,
-    /// Time window [s] "START,END" (default: the whole record).
-    #[arg(long, value_parser = crate::compare::parse_window)]
-    window: Option<(f64, f64)>,
-    /// Zero-phase low-pass cutoff [Hz] on data and model (seed: 50 Hz).
-    #[arg(long, default_value_t = 50.0)]
-    cutoff: f64,
-    /// Low-pass order (seed: 5).
-    #[arg(long, default_value_t = 5)]
-    order: usize,
-    /// Compare raw signals.
-    #[arg(long)]
-    no_filter: bool,
+    #[command(flatten)]
+    post: crate::compare::PostProcessing,
     /// Only these candidate effects (comma-separated names).
     #[arg(long, value_delimiter = ',')]
     only: Vec<String>,
@@ -188,12 +178,8 @@ fn print(d: &Diagnosis, args: &Args) {
 /// A channel: measured, nominal model, model with the winning effect.
 type Columns<'a> = (&'a str, Vec<f64>, Vec<f64>, Option<Vec<f64>>);
 
-fn report(dir: &Path, d: &Diagnosis, data: &Measured, args: &Args) -> Result<()> {
-    let filter = if args.no_filter {
-        None
-    } else {
-        rths_analysis::filter::Butterworth::low_pass(args.order, args.cutoff, data.fs_hz).ok()
-    };
+fn report(dir: &Path, d: &Diagnosis, data: &Measured, opts: &Options, args: &Args) -> Result<()> {
+    let filter = opts.filter(data.fs_hz).map_err(bad_input)?;
     let prep = |x: &[f64]| filter.as_ref().map_or(x.to_vec(), |f| f.filtfilt(x));
     let model_col = |runs: &[rths_models::sim::Sample], c: &str| -> Vec<f64> {
         prep(&runs.iter().filter_map(|s| s.channel(c)).collect::<Vec<_>>())
@@ -255,11 +241,7 @@ fn report(dir: &Path, d: &Diagnosis, data: &Measured, args: &Args) -> Result<()>
             text: d.explanation.clone(),
             table,
             fs_hz: data.fs_hz,
-            f_max_hz: if args.no_filter {
-                data.fs_hz / 2.0
-            } else {
-                args.cutoff.min(data.fs_hz / 2.0)
-            },
+            f_max_hz: args.post.f_max_hz(data.fs_hz),
             t0_s: 0.0,
             channels: cols
                 .iter()
@@ -299,8 +281,8 @@ pub fn run(args: &Args) -> Result<()> {
         }
     }
     let opts = Options {
-        lowpass: (!args.no_filter).then_some((args.order, args.cutoff)),
-        window_s: args.window,
+        lowpass: args.post.lowpass(),
+        window_s: args.post.window,
         only: args.only.clone(),
     };
     let d = diagnose(&model.file, &model.structure, &data, &opts).map_err(|e| match e {
@@ -313,7 +295,7 @@ pub fn run(args: &Args) -> Result<()> {
             .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
     }
     if let Some(dir) = &args.report {
-        report(dir, &d, &data, args)?;
+        report(dir, &d, &data, &opts, args)?;
     }
     if let Some(out) = &args.apply {
         match d.winner() {
