@@ -245,6 +245,9 @@ fn describe(e: &Effect) -> String {
     }
 }
 
+/// Filtered, windowed channels by name.
+type Channels = BTreeMap<&'static str, Vec<f64>>;
+
 /// The model and the data prepared for fast repeated comparison.
 struct Evaluator<'a> {
     model: &'a ModelFile,
@@ -294,14 +297,14 @@ impl<'a> Evaluator<'a> {
         Some(s)
     }
 
-    fn model_channels(&self, s: &[Sample]) -> BTreeMap<&'static str, Vec<f64>> {
+    fn model_channels(&self, s: &[Sample]) -> Channels {
         self.compared
             .iter()
             .map(|&c| (c, self.prepare(&effects::column(s, c).unwrap_or_default())))
             .collect()
     }
 
-    fn objective_of(&self, y: &BTreeMap<&'static str, Vec<f64>>) -> f64 {
+    fn objective_of(&self, y: &Channels) -> f64 {
         let mut total = 0.0;
         for (c, (m, var)) in &self.meas {
             let Some(y) = y.get(c) else { continue };
@@ -321,7 +324,7 @@ impl<'a> Evaluator<'a> {
     }
 
     /// Criteria average (J1–J6 per floor, Table 3.1, averaged over floors) [%].
-    fn criteria_of(&self, y: &BTreeMap<&'static str, Vec<f64>>) -> f64 {
+    fn criteria_of(&self, y: &Channels) -> f64 {
         let mut floors = Vec::new();
         for f in 1..=3 {
             let pair = |name: String| -> Option<(&[f64], &[f64])> {
@@ -498,6 +501,7 @@ pub fn diagnose(
     let mut searches: Vec<(&str, Search)> = Vec::new();
     let ev_ref = &ev;
     let loc_ref = &loc;
+    let y0_ref = &y0;
     if wanted("time_offset") {
         searches.push((
             "time_offset",
@@ -505,7 +509,7 @@ pub fn diagnose(
         ));
     }
     if wanted("sensor_gain") {
-        searches.push(("sensor_gain", Box::new(move || fit_gain(ev_ref))));
+        searches.push(("sensor_gain", Box::new(move || fit_gain(ev_ref, y0_ref))));
     }
     if wanted("sensor_backlash") {
         searches.push(("sensor_backlash", Box::new(move || fit_backlash(ev_ref))));
@@ -514,7 +518,10 @@ pub fn diagnose(
         searches.push(("sensor_highpass", Box::new(move || fit_highpass(ev_ref))));
     }
     if wanted("extra_mode") {
-        searches.push(("extra_mode", Box::new(move || fit_extra_mode(ev_ref))));
+        searches.push((
+            "extra_mode",
+            Box::new(move || fit_extra_mode(ev_ref, y0_ref)),
+        ));
     }
     for name in ["story_stiffness", "floor_mass", "modal_damping", "friction"] {
         if wanted(name) {
@@ -690,12 +697,7 @@ fn refine(
     })
 }
 
-fn localize(
-    ev: &Evaluator,
-    nominal: &[Sample],
-    y0: &BTreeMap<&'static str, Vec<f64>>,
-    modes: &[f64],
-) -> Localization {
+fn localize(ev: &Evaluator, nominal: &[Sample], y0: &Channels, modes: &[f64]) -> Localization {
     let fs = ev.data.fs_hz;
     let top = ev
         .filter
@@ -1181,8 +1183,8 @@ fn fit_time_offset(ev: &Evaluator, loc: &Localization) -> (Effect, usize) {
     (Effect::TimeOffset { seconds: tau }, 1)
 }
 
-fn fit_gain(ev: &Evaluator) -> Option<(Effect, usize)> {
-    let y0 = ev.model_channels(&ev.sensed(&[])?);
+/// `y0`: the nominal model's prepared channels.
+fn fit_gain(ev: &Evaluator, y0: &Channels) -> Option<(Effect, usize)> {
     ev.compared
         .iter()
         .map(|&c| {
@@ -1326,8 +1328,8 @@ fn fit_structural(ev: &Evaluator, name: &str) -> Option<(Effect, usize)> {
     Some((best, 1))
 }
 
-fn fit_extra_mode(ev: &Evaluator) -> Option<(Effect, usize)> {
-    let y0 = ev.model_channels(&ev.sensed(&[])?);
+/// `y0`: the nominal model's prepared channels.
+fn fit_extra_mode(ev: &Evaluator, y0: &Channels) -> Option<(Effect, usize)> {
     let fs = ev.data.fs_hz;
     let top = ev.band_fraction * fs / 2.0;
     (1..=3)
