@@ -130,8 +130,8 @@ pub struct InverseTracking {
     /// θ_j = c_j·ω_s^j, u = Σ c_j d^(j): scaled so every θ is O(1).
     rls: Rls,
     adapt: bool,
-    /// Regressor scale ω_s [rad/s].
-    scale: f64,
+    /// Regressor scales ω_s^j (ω_s = 2π·10 rad/s), j = 0..=4.
+    scale: SVector<f64, TERMS>,
     /// Causal weights: derivatives half a step after the newest desired sample.
     ahead: Vec<Vec<f64>>,
     desired: VecDeque<f64>,
@@ -164,10 +164,10 @@ impl InverseTracking {
             ));
         }
         let b0 = model.num[0];
-        let scale = 2.0 * std::f64::consts::PI * 10.0;
+        let omega_s: f64 = 2.0 * std::f64::consts::PI * 10.0;
+        let scale = SVector::<f64, TERMS>::from_fn(|j, _| omega_s.powi(j as i32));
         // c_j = coefficient of s^j in D(s) over b0; den is highest power first.
-        let theta =
-            SVector::<f64, TERMS>::from_fn(|j, _| den[TERMS - 1 - j] / b0 * scale.powi(j as i32));
+        let theta = SVector::<f64, TERMS>::from_fn(|j, _| den[TERMS - 1 - j] / b0 * scale[j]);
         // A window of ~6 ms (at least 16 samples) and a degree-7 fit keep the
         // 4th derivative of a 20 Hz signal within a few 0.1 %.
         let window = ((0.006 / dt).round() as usize).clamp(16, 200);
@@ -201,12 +201,6 @@ impl InverseTracking {
         self.adapt
     }
 
-    fn derivatives(w: &[Vec<f64>], x: &VecDeque<f64>, scale: f64) -> SVector<f64, TERMS> {
-        SVector::from_fn(|j, _| {
-            w[j].iter().zip(x.iter()).map(|(a, b)| a * b).sum::<f64>() / scale.powi(j as i32)
-        })
-    }
-
     /// The command for the desired displacement `d` [m] of this step; returns
     /// (command, its rate).
     pub fn command(&mut self, d: f64) -> (f64, f64) {
@@ -217,7 +211,14 @@ impl InverseTracking {
         let u = if self.desired.len() < self.window {
             d // until the window fills: pass through (the test starts at rest)
         } else {
-            let phi = Self::derivatives(&self.ahead, &self.desired, self.scale);
+            let phi = SVector::<f64, TERMS>::from_fn(|j, _| {
+                self.ahead[j]
+                    .iter()
+                    .zip(&self.desired)
+                    .map(|(a, b)| a * b)
+                    .sum::<f64>()
+                    / self.scale[j]
+            });
             (phi.transpose() * self.rls.theta)[0]
         };
         let rate = (u - self.last_u) / self.dt;
@@ -236,7 +237,7 @@ impl InverseTracking {
             // Over the step just ended: the command held, x by its mean.
             self.svf_x.advance(0.5 * (prev + measured));
             self.svf_u.advance(self.held_u);
-            let phi = SVector::from_fn(|j, _| self.svf_x.derivative(j) / self.scale.powi(j as i32));
+            let phi = SVector::from_fn(|j, _| self.svf_x.derivative(j) / self.scale[j]);
             self.rls.update(&phi, self.svf_u.derivative(0));
         }
         self.last_x = Some(measured);
@@ -246,7 +247,7 @@ impl InverseTracking {
     /// The actuator model the compensator currently inverts: b0 and D(s).
     pub fn identified(&self) -> TransferFunction {
         let c: Vec<f64> = (0..TERMS)
-            .map(|j| self.rls.theta[j] / self.scale.powi(j as i32))
+            .map(|j| self.rls.theta[j] / self.scale[j])
             .collect();
         let b0 = 1.0 / c[TERMS - 1];
         TransferFunction {
