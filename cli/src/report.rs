@@ -138,15 +138,12 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
         add(
             format!("{}-overlay.svg", c.name),
             format!("{}: time histories", c.name),
-            Plot {
-                title: &format!("{} over time", c.name),
-                x_label: "t [s]",
-                y_label: &y_label,
-                series: &overlay,
-                markers: false,
-                scatter: false,
-                log_y: false,
-            },
+            Plot::lines(
+                &format!("{} over time", c.name),
+                "t [s]",
+                &y_label,
+                &overlay,
+            ),
         )?;
         let window = (fs.round() as usize).max(1);
         let moving: Vec<Series> = c
@@ -160,15 +157,12 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
         add(
             format!("{}-moving-rms.svg", c.name),
             format!("{}: moving RMS error over 1 s (J7/J8)", c.name),
-            Plot {
-                title: &format!("{}: moving normalized RMS error (1 s)", c.name),
-                x_label: "t [s]",
-                y_label: "error [%]",
-                series: &moving,
-                markers: false,
-                scatter: false,
-                log_y: false,
-            },
+            Plot::lines(
+                &format!("{}: moving normalized RMS error (1 s)", c.name),
+                "t [s]",
+                "error [%]",
+                &moving,
+            ),
         )?;
         let seg = 4096.min(n / 4).max(64);
         let band = |label: &str, x: &[f64]| {
@@ -190,13 +184,13 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
             format!("{}-psd.svg", c.name),
             format!("{}: Welch PSDs with the error PSD", c.name),
             Plot {
-                title: &format!("{}: power spectral density", c.name),
-                x_label: "f [Hz]",
-                y_label: &psd_label,
-                series: &psd,
-                markers: false,
-                scatter: false,
                 log_y: true,
+                ..Plot::lines(
+                    &format!("{}: power spectral density", c.name),
+                    "f [Hz]",
+                    &psd_label,
+                    &psd,
+                )
             },
         )?;
         let amp: Vec<f64> = c.reference.iter().map(|v| v.abs()).collect();
@@ -207,13 +201,13 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
             format!("{}-error-vs-amplitude.svg", c.name),
             format!("{}: error against response amplitude", c.name),
             Plot {
-                title: &format!("{}: error against amplitude", c.name),
-                x_label: &amp_label,
-                y_label: &err_label,
-                series: &by_amp,
                 markers: true,
-                scatter: false,
-                log_y: false,
+                ..Plot::lines(
+                    &format!("{}: error against amplitude", c.name),
+                    &amp_label,
+                    &err_label,
+                    &by_amp,
+                )
             },
         )?;
         if let Some(v) = r.velocity {
@@ -223,13 +217,13 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
                 format!("{}-error-vs-velocity.svg", c.name),
                 format!("{}: error against floor-1 speed", c.name),
                 Plot {
-                    title: &format!("{}: error against floor-1 speed", c.name),
-                    x_label: "|v1| [m/s]",
-                    y_label: &err_label,
-                    series: &by_v,
                     markers: true,
-                    scatter: false,
-                    log_y: false,
+                    ..Plot::lines(
+                        &format!("{}: error against floor-1 speed", c.name),
+                        "|v1| [m/s]",
+                        &err_label,
+                        &by_v,
+                    )
                 },
             )?;
         }
@@ -244,13 +238,13 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
             format!("{}-measured-vs-model.svg", c.name),
             format!("{}: model against {}", c.name, r.reference_label),
             Plot {
-                title: &format!("{}: model against {}", c.name, r.reference_label),
-                x_label: &meas_label,
-                y_label: &model_label,
-                series: &scatter,
-                markers: false,
                 scatter: true,
-                log_y: false,
+                ..Plot::lines(
+                    &format!("{}: model against {}", c.name, r.reference_label),
+                    &meas_label,
+                    &model_label,
+                    &scatter,
+                )
             },
         )?;
     }
@@ -265,13 +259,8 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
             "damper-force-displacement.svg".into(),
             "damper force against displacement".into(),
             Plot {
-                title: "damper force–displacement",
-                x_label: "xd [mm]",
-                y_label: "fd [N]",
-                series: &fx,
-                markers: false,
                 scatter: true,
-                log_y: false,
+                ..Plot::lines("damper force–displacement", "xd [mm]", "fd [N]", &fx)
             },
         )?;
         let fv: Vec<Series> = r
@@ -292,13 +281,8 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
             "damper-force-velocity.svg".into(),
             "damper force against velocity".into(),
             Plot {
-                title: "damper force–velocity",
-                x_label: "ẋd [m/s]",
-                y_label: "fd [N]",
-                series: &fv,
-                markers: false,
                 scatter: true,
-                log_y: false,
+                ..Plot::lines("damper force–velocity", "ẋd [m/s]", "fd [N]", &fv)
             },
         )?;
     }

@@ -24,6 +24,21 @@ pub struct Plot<'a> {
     pub log_y: bool,
 }
 
+impl<'a> Plot<'a> {
+    /// Lines, linear axes, no markers.
+    pub fn lines(title: &'a str, x_label: &'a str, y_label: &'a str, series: &'a [Series]) -> Self {
+        Self {
+            title,
+            x_label,
+            y_label,
+            series,
+            markers: false,
+            scatter: false,
+            log_y: false,
+        }
+    }
+}
+
 const COLORS: [RGBColor; 6] = [
     RGBColor(31, 119, 180),
     RGBColor(214, 39, 40),
@@ -169,12 +184,7 @@ pub fn line_plot(
     markers: bool,
 ) -> String {
     render(&Plot {
-        title,
-        x_label,
-        y_label,
-        series,
         markers,
-        scatter: false,
-        log_y: false,
+        ..Plot::lines(title, x_label, y_label, series)
     })
 }
