@@ -227,11 +227,7 @@ pub fn run(args: &Args) -> Result<()> {
 
     // The launcher's own session, in the mesh like every node.
     let me = eff.file.sites[&site].launcher.clone();
-    let others: Vec<String> = eff
-        .all_endpoints()
-        .into_iter()
-        .filter(|e| *e != me)
-        .collect();
+    let others = eff.connect_endpoints(&site, &me);
     let (tx, rx) = mpsc::channel();
     thread::spawn(move || {
         let _ = tx.send(session::open(&[me], &others));

@@ -6,6 +6,7 @@ mod history;
 mod identify;
 mod launch;
 mod log;
+mod relay;
 mod report;
 mod simulate;
 mod study;
@@ -44,6 +45,8 @@ enum Command {
     Study(study::Args),
     /// Run a node graph over Zenoh from a launch file (all sites, or one).
     Launch(launch::Args),
+    /// Relay another site's endpoints with delay, jitter and loss (a site with `via`).
+    Relay(relay::Args),
     /// Run one node by hand (what `rths launch` starts).
     Node {
         #[arg(value_parser = clap::builder::PossibleValuesParser::new(rths_node_runtime::launch::NODE_NAMES))]
@@ -68,6 +71,7 @@ fn main() {
         Command::Study(args) => study::run(&args),
         Command::History(args) => history::run(&args),
         Command::Log(cmd) => log::run(&cmd),
+        Command::Relay(args) => relay::run(&args),
         Command::Node { name, args } => std::process::exit(match name.as_str() {
             "ground-motion" => rths_node_ground_motion::main(&args),
             "numerical" => rths_node_numerical::main(&args),

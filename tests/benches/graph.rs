@@ -11,8 +11,63 @@ use std::{
     time::{Duration, Instant},
 };
 
+use rths_node_runtime::session;
 use rths_tests::*;
+use zenoh::Wait;
 
+/// Zenoh ping-pong between this process and a child (`RTHS_BENCH_PONG`), over
+/// TCP loopback with the nodes' own session configuration and receive path
+/// (a FIFO channel read by the node's thread): the floor of one lockstep hop.
+fn zenoh_floor(round_trips: usize) -> (f64, f64) {
+    let (pa, pb) = (free_port(), free_port());
+    let (ea, eb) = (format!("tcp/127.0.0.1:{pa}"), format!("tcp/127.0.0.1:{pb}"));
+    let mut child = Command::new(std::env::current_exe().expect("exe"))
+        .env("RTHS_BENCH_PONG", format!("{eb} {ea}"))
+        .spawn()
+        .expect("pong");
+    let s = session::open(&[ea], &[eb]).expect("session");
+    let ping = s
+        .declare_publisher("bench/ping")
+        .express(true)
+        .wait()
+        .expect("pub");
+    let pong = s.declare_subscriber("bench/pong").wait().expect("sub");
+    std::thread::sleep(Duration::from_millis(500));
+    let mut rtt = Vec::with_capacity(round_trips);
+    let warmup = 1000;
+    for i in 0..round_trips + warmup {
+        let t = Instant::now();
+        ping.put((i as u64).to_le_bytes().to_vec())
+            .wait()
+            .expect("put");
+        pong.recv().expect("pong");
+        if i >= warmup {
+            rtt.push(t.elapsed().as_nanos() as f64);
+        }
+    }
+    ping.put(Vec::<u8>::new()).wait().expect("put");
+    let _ = child.wait();
+    rtt.sort_by(f64::total_cmp);
+    (rtt[rtt.len() / 2] / 1e3, rtt[rtt.len() * 99 / 100] / 1e3)
+}
+
+/// The child of [`zenoh_floor`]: echoes every ping until an empty one.
+fn pong(args: &str) {
+    let a: Vec<&str> = args.split(' ').collect();
+    let s = session::open(&[a[0].to_string()], &[a[1].to_string()]).expect("session");
+    let p = s
+        .declare_publisher("bench/pong")
+        .express(true)
+        .wait()
+        .expect("pub");
+    let sub = s.declare_subscriber("bench/ping").wait().expect("sub");
+    while let Ok(smp) = sub.recv() {
+        if smp.payload().is_empty() {
+            break;
+        }
+        p.put(smp.payload().clone()).wait().expect("put");
+    }
+}
 fn udp_floor(round_trips: usize) -> (f64, f64) {
     let a = UdpSocket::bind("127.0.0.1:0").expect("bind");
     let b = UdpSocket::bind("127.0.0.1:0").expect("bind");
@@ -38,6 +93,23 @@ fn udp_floor(round_trips: usize) -> (f64, f64) {
     (rtt[rtt.len() / 2] / 1e3, rtt[rtt.len() * 99 / 100] / 1e3)
 }
 
+/// CPU time [s] of this process's waited-for children (the launcher and,
+/// through it, every node): /proc/self/stat cutime + cstime, 100 ticks/s.
+fn children_cpu_s() -> (f64, f64) {
+    let stat = std::fs::read_to_string("/proc/self/stat").unwrap_or_default();
+    let after = stat.rsplit_once(')').map_or("", |(_, r)| r);
+    let f: Vec<f64> = after
+        .split_whitespace()
+        .filter_map(|v| v.parse().ok())
+        .collect();
+    // Fields after the command: state is skipped by the parse, so cutime and
+    // cstime (fields 16 and 17 of stat) are at 12 and 13 here.
+    (
+        f.get(12).copied().unwrap_or(0.0) / 100.0,
+        f.get(13).copied().unwrap_or(0.0) / 100.0,
+    )
+}
+
 fn launch(dir: &std::path::Path, mode: &str, seconds: f64) -> serde_json::Value {
     let model = root().join("configs/models/rths-sa.toml");
     let l = launch_file(
@@ -49,16 +121,37 @@ fn launch(dir: &std::path::Path, mode: &str, seconds: f64) -> serde_json::Value 
         ],
     );
     let bin = root().join("target/release/rths");
+    let (u0, s0) = children_cpu_s();
     let o = Command::new(&bin)
         .args(["launch", l.to_str().expect("path")])
         .output()
         .expect("run rths");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let (u1, s1) = children_cpu_s();
+    let steps = (seconds * 5000.0).round() + 1.0;
+    println!(
+        "{mode}: CPU of the launcher and all nodes: user {:.2} s, system {:.2} s = {:.0} µs of CPU per step",
+        u1 - u0,
+        s1 - s0,
+        1e6 * (u1 - u0 + s1 - s0) / steps
+    );
     println!("{}", String::from_utf8_lossy(&o.stdout));
+    // A realtime run that falls behind can trip an interlock (exit 3): that
+    // is a result to report, not a benchmark failure.
+    assert!(
+        matches!(o.status.code(), Some(0 | 3)),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    if !o.status.success() {
+        println!("{mode} run aborted: {}", String::from_utf8_lossy(&o.stderr));
+    }
     summary(&dir.join("out"))
 }
 
 fn main() {
+    if let Ok(a) = std::env::var("RTHS_BENCH_PONG") {
+        return pong(&a);
+    }
     let st = Command::new("cargo")
         .args(["build", "--release", "-p", "rths-cli", "--bin", "rths"])
         .current_dir(root())
@@ -73,6 +166,11 @@ fn main() {
     let (p50, p99) = udp_floor(20_000);
     println!(
         "UDP loopback ping-pong (two threads, blocking sockets): RTT p50 {p50:.1} µs, p99 {p99:.1} µs"
+    );
+
+    let (zp50, zp99) = zenoh_floor(20_000);
+    println!(
+        "Zenoh ping-pong, two processes over TCP loopback (the nodes' session and receive path): RTT p50 {zp50:.1} µs, p99 {zp99:.1} µs"
     );
 
     let s = launch(&tmp("bench-lockstep"), "lockstep", 10.0);

@@ -1,9 +1,14 @@
 //! The HIT–Purdue split on two hosts: `launch/two-site.toml` with the
 //! numerical site and the physical site in two network namespaces joined by a
 //! veth pair (10.77.0.1 ↔ 10.77.0.2), so the sites talk only over that link.
-//! Lockstep results must equal the in-process run.
+//! Lockstep results must equal the in-process run; with `rths relay` between
+//! the sites (delay, jitter, loss) lockstep still equals it or aborts cleanly,
+//! and realtime counts the late and stale samples.
 
-use std::process::{Command, Stdio};
+use std::{
+    path::{Path, PathBuf},
+    process::{Child, Command, Output, Stdio},
+};
 
 use rths_tests::*;
 
@@ -26,8 +31,9 @@ fn ip(args: &[&str]) {
 }
 
 impl Hosts {
-    fn new() -> Self {
-        let id = std::process::id() % 100_000;
+    /// `tag` keeps the namespaces of parallel tests apart.
+    fn new(tag: u32) -> Self {
+        let id = std::process::id() % 10_000 * 10 + tag;
         let (a, b) = (format!("rths-num-{id}"), format!("rths-phy-{id}"));
         let h = Hosts {
             a: a.clone(),
@@ -48,6 +54,155 @@ impl Hosts {
     }
 }
 
+/// The tests share two cores: one two-site run at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// `launch/two-site.toml` written to `dir`: links over `proto`, the physical
+/// site reaching the numerical one through a relay on its own loopback
+/// (`via`), and the model made absolute.
+/// `edits` are further (from, to) replacements.
+fn two_site_variant(
+    dir: &Path,
+    proto: &str,
+    via: bool,
+    model: Option<&Path>,
+    edits: &[(&str, &str)],
+) -> PathBuf {
+    let mut text = std::fs::read_to_string(root().join("launch/two-site.toml"))
+        .expect("two-site launch file")
+        .replace("\"tcp/", &format!("\"{proto}/"));
+    let model = model.map_or_else(
+        || root().join("configs/models/rths-sa.toml"),
+        Path::to_path_buf,
+    );
+    text = text.replace(
+        "model = \"../configs/models/rths-sa.toml\"",
+        &format!("model = {:?}", model.display().to_string()),
+    );
+    if via {
+        text = text.replace(
+            "launcher = \"tcp/10.77.0.2:47500\""
+                .replace("tcp", proto)
+                .as_str(),
+            &format!("launcher = \"{proto}/10.77.0.2:47500\"\nvia = \"127.0.0.1\""),
+        );
+        assert!(
+            text.contains("via = "),
+            "no [sites.physical] launcher line to extend"
+        );
+    }
+    for (from, to) in edits {
+        assert!(text.contains(from), "two-site.toml has no {from:?}");
+        text = text.replace(from, to);
+    }
+    let p = dir.join("two-site.toml");
+    std::fs::write(&p, text).expect("write launch variant");
+    p
+}
+
+/// `rths launch <launch> --site <name>` inside namespace `ns`.
+fn site(ns: &str, launch: &Path, name: &str, out: &Path, extra: &[&str]) -> Child {
+    Command::new("ip")
+        .args(["netns", "exec", ns])
+        .arg(rths_bin())
+        .args([
+            "launch",
+            launch.to_str().unwrap(),
+            "--site",
+            name,
+            "--run",
+            "twosite",
+            "--out",
+        ])
+        .arg(out)
+        .args(extra)
+        .current_dir(root())
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("ip netns exec")
+}
+
+/// Both sites' launchers, the physical one started first; returns
+/// (numerical, physical) outputs.
+fn run_sites(h: &Hosts, launch: &Path, dir: &Path, extra: &[&str]) -> (Output, Output) {
+    let physical = site(&h.b, launch, "physical", &dir.join("physical"), extra);
+    let numerical = site(&h.a, launch, "numerical", &dir.join("numerical"), extra);
+    let on = numerical.wait_with_output().unwrap();
+    let op = physical.wait_with_output().unwrap();
+    println!("{}", String::from_utf8_lossy(&on.stdout));
+    (on, op)
+}
+
+/// `rths relay` for the physical site, inside its namespace.
+struct Relay(Child);
+
+impl Relay {
+    fn start(h: &Hosts, launch: &Path, impairment: &[&str]) -> Self {
+        let c = Command::new("ip")
+            .args(["netns", "exec", &h.b])
+            .arg(rths_bin())
+            .args(["relay", launch.to_str().unwrap(), "--site", "physical"])
+            .args(impairment)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("rths relay");
+        Relay(c)
+    }
+
+    /// Stops the relay; returns its output (the per-second counts).
+    fn stop(mut self) -> String {
+        let _ = self.0.kill();
+        let o = self.0.wait_with_output().expect("relay output");
+        format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        )
+    }
+
+    /// The last "forwarded N dropped M reordered R retransmitted T" counts
+    /// the relay printed.
+    fn counts(text: &str) -> (u64, u64, u64, u64) {
+        let line = text
+            .lines()
+            .rev()
+            .find(|l| l.contains("forwarded"))
+            .unwrap_or("");
+        let n = |w: &str| {
+            line.split_whitespace()
+                .skip_while(|x| *x != w)
+                .nth(1)
+                .and_then(|v| v.parse().ok())
+                .unwrap_or(0)
+        };
+        (
+            n("forwarded"),
+            n("dropped"),
+            n("reordered"),
+            n("retransmitted"),
+        )
+    }
+}
+
+/// Every data topic complete and gap-free, and the run equal to the
+/// in-process one.
+fn assert_complete_and_equal(s: &serde_json::Value, steps: u64) {
+    assert_eq!(s["steps"], steps);
+    for (k, v) in s["topics"].as_object().unwrap() {
+        if v.get("gaps").is_some() {
+            assert_eq!(v["samples"], steps, "{k}");
+            assert_eq!(v["gaps"], 0, "{k}");
+        }
+    }
+    let rel = s["vs_in_process"]["max_relative"].as_f64().unwrap();
+    assert!(
+        rel <= 1e-9,
+        "two-site run differs from the in-process run by {rel:e}"
+    );
+}
+
 impl Drop for Hosts {
     fn drop(&mut self) {
         for ns in [&self.a, &self.b] {
@@ -58,41 +213,11 @@ impl Drop for Hosts {
 
 #[test]
 fn two_site_lockstep_over_veth_equals_in_process() {
-    let hosts = Hosts::new();
+    let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let hosts = Hosts::new(0);
     let dir = tmp("two-site");
     let launch = root().join("launch/two-site.toml");
-    let bin = rths_bin();
-    let site = |ns: &str, name: &str, out: &std::path::Path| {
-        Command::new("ip")
-            .args(["netns", "exec", ns])
-            .arg(&bin)
-            .args([
-                "launch",
-                launch.to_str().unwrap(),
-                "--site",
-                name,
-                "--run",
-                "twosite",
-                "--duration",
-                "4",
-                "--out",
-            ])
-            .arg(out)
-            .current_dir(root())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .expect("ip netns exec")
-    };
-    let (out_a, out_b) = (dir.join("numerical"), dir.join("physical"));
-    let physical = site(&hosts.b, "physical", &out_b);
-    let numerical = site(&hosts.a, "numerical", &out_a);
-    let (on, op) = (
-        numerical.wait_with_output().unwrap(),
-        physical.wait_with_output().unwrap(),
-    );
-    let text = String::from_utf8_lossy(&on.stdout);
-    println!("{text}");
+    let (on, op) = run_sites(&hosts, &launch, &dir, &["--duration", "4"]);
     assert!(
         on.status.success(),
         "numerical site: {}",
@@ -103,20 +228,195 @@ fn two_site_lockstep_over_veth_equals_in_process() {
         "physical site: {}",
         String::from_utf8_lossy(&op.stderr)
     );
-    let s = summary(&out_a);
-    assert_eq!(s["steps"], 20_001);
-    for (k, v) in s["topics"].as_object().unwrap() {
-        if v.get("gaps").is_some() {
-            assert_eq!(v["samples"], 20_001, "{k}");
-            assert_eq!(v["gaps"], 0, "{k}");
-        }
-    }
-    let rel = s["vs_in_process"]["max_relative"].as_f64().unwrap();
-    assert!(
-        rel <= 1e-9,
-        "two-site run differs from the in-process run by {rel:e}"
-    );
+    let s = summary(&dir.join("numerical"));
+    assert_complete_and_equal(&s, 20_001);
     // The plant really ran on the other host: its measurements crossed the veth.
     let plant = &s["nodes"]["plant"]["counters"];
     assert_eq!(plant["steps"], 20_001);
+}
+
+/// TCP through a relay adding 1 ms ± 1 ms each way: every cross-site hop is
+/// slow and jittery, but lockstep waits for step k, so the results are equal.
+#[test]
+fn lockstep_through_a_delaying_relay_equals_in_process() {
+    let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let hosts = Hosts::new(1);
+    let dir = tmp("two-site-relay-tcp");
+    let launch = two_site_variant(&dir, "tcp", true, None, &[]);
+    let relay = Relay::start(&hosts, &launch, &["--delay-ms", "1", "--jitter-ms", "1"]);
+    let (on, op) = run_sites(&hosts, &launch, &dir, &["--duration", "0.4"]);
+    let text = relay.stop();
+    assert!(
+        on.status.success(),
+        "numerical site: {}",
+        String::from_utf8_lossy(&on.stderr)
+    );
+    assert!(
+        op.status.success(),
+        "physical site: {}",
+        String::from_utf8_lossy(&op.stderr)
+    );
+    let s = summary(&dir.join("numerical"));
+    assert_complete_and_equal(&s, 2_001);
+    // Every cross-site sample went through the relay (≥ 3 crossings a step).
+    let (forwarded, _, _, _) = Relay::counts(&text);
+    assert!(
+        forwarded >= 3 * 2_001,
+        "relay forwarded only {forwarded}: {text}"
+    );
+    // Measured on the numerical side: plant → numerical crosses the relay.
+    let lat = s["nodes"]["numerical"]["latency"].as_array().unwrap();
+    let hop = lat
+        .iter()
+        .find(|l| l["topic"] == "plant/measurement")
+        .unwrap();
+    let p50 = hop["p50_ns"].as_f64().unwrap() * 1e-3;
+    assert!(
+        p50 >= 1000.0,
+        "plant → numerical p50 {p50} µs through a 1–2 ms relay"
+    );
+}
+
+/// UDP links through a relay dropping 1 % of the datagrams each way: Zenoh
+/// does not retransmit over UDP, so a lockstep node sees a hole. The run must
+/// then abort cleanly (exit 3, the loss named, the log contiguous up to the
+/// fault); if no data sample happened to be lost it must equal the
+/// in-process run. Never a silently wrong result.
+#[test]
+fn lockstep_over_lossy_udp_completes_equal_or_aborts_cleanly() {
+    let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let hosts = Hosts::new(2);
+    let dir = tmp("two-site-relay-udp");
+    let launch = two_site_variant(
+        &dir,
+        "udp",
+        true,
+        None,
+        &[
+            ("input_timeout_s = 5.0", "input_timeout_s = 2.0"),
+            ("startup_timeout_s = 60.0", "startup_timeout_s = 20.0"),
+        ],
+    );
+    let relay = Relay::start(&hosts, &launch, &["--loss", "0.01", "--seed", "3"]);
+    let (on, op) = run_sites(&hosts, &launch, &dir, &["--duration", "2"]);
+    let text = relay.stop();
+    let (_, dropped, _, _) = Relay::counts(&text);
+    println!("relay: {text}");
+    let err = String::from_utf8_lossy(&on.stderr);
+    let has_summary = std::fs::read_dir(dir.join("numerical")).is_ok_and(|d| {
+        d.flatten()
+            .any(|e| e.path().to_string_lossy().ends_with(".summary.json"))
+    });
+    match on.status.code() {
+        Some(0) => {
+            assert!(
+                op.status.success(),
+                "{}",
+                String::from_utf8_lossy(&op.stderr)
+            );
+            assert_complete_and_equal(&summary(&dir.join("numerical")), 10_001);
+        }
+        // A lost declaration or start message: the run never started, and
+        // the launcher names the nodes it did not hear from.
+        Some(3) if !has_summary => {
+            assert!(err.contains("not ready"), "{err}");
+            assert_ne!(
+                op.status.code(),
+                Some(0),
+                "the physical site must not report success"
+            );
+        }
+        Some(3) => {
+            let s = summary(&dir.join("numerical"));
+            assert!(s["outcome"].as_str().unwrap().starts_with("aborted"), "{s}");
+            assert!(
+                err.contains("lost") || err.contains("silent") || err.contains("no "),
+                "the abort must say what went missing: {err}"
+            );
+            let responses = logged(&mcap_file(&dir.join("numerical")), "numerical/response");
+            assert!(
+                contiguous_from_zero(&steps(&responses)),
+                "log has holes before the fault"
+            );
+            assert_ne!(
+                op.status.code(),
+                Some(0),
+                "the physical site must not report success"
+            );
+        }
+        c => panic!("exit {c:?}, expected 0 or 3: {err}"),
+    }
+    assert!(dropped > 0, "the relay dropped nothing: {text}");
+}
+
+/// Realtime at 1 kHz over TCP through a relay with 2 ms + U(0, 2 ms) delay
+/// each way and 0.2 % of the chunks lost and retransmitted 20 ms later: the
+/// run keeps its wall-clock pace and reports the damage — inputs older than
+/// `max_age_steps` counted stale when used and late when they arrive — while
+/// TCP loses nothing, so the log has no gaps.
+#[test]
+fn realtime_through_a_delaying_lossy_relay_counts_late_and_stale_samples() {
+    let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let hosts = Hosts::new(3);
+    let dir = tmp("two-site-relay-realtime");
+    let model = model_variant(
+        &dir,
+        "rths-sa-1khz.toml",
+        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
+    );
+    let launch = two_site_variant(&dir, "tcp", true, Some(&model), &[]);
+    let relay = Relay::start(
+        &hosts,
+        &launch,
+        &[
+            "--delay-ms",
+            "2",
+            "--jitter-ms",
+            "2",
+            "--loss",
+            "0.002",
+            "--rto-ms",
+            "20",
+            "--seed",
+            "5",
+        ],
+    );
+    let (on, op) = run_sites(
+        &hosts,
+        &launch,
+        &dir,
+        &["--duration", "3", "--mode", "realtime"],
+    );
+    let text = relay.stop();
+    let (forwarded, _, _, retransmitted) = Relay::counts(&text);
+    println!("relay: forwarded {forwarded}, retransmitted {retransmitted}");
+    assert!(
+        on.status.success(),
+        "numerical site: {}",
+        String::from_utf8_lossy(&on.stderr)
+    );
+    assert!(
+        op.status.success(),
+        "physical site: {}",
+        String::from_utf8_lossy(&op.stderr)
+    );
+    assert!(retransmitted > 0, "{text}");
+    let s = summary(&dir.join("numerical"));
+    assert_eq!(s["mode"], "realtime");
+    assert_eq!(s["steps"], 3_001);
+    // numerical ← plant/measurement and actuator ← numerical/desired cross
+    // the relay: 2–4 ms is 2–4 steps at 1 kHz, beyond max_age_steps = 2.
+    for node in ["numerical", "actuator"] {
+        let c = &s["nodes"][node]["counters"];
+        println!("{node}: {c}");
+        assert!(c["stale"].as_u64().unwrap() > 300, "{node}: {c}");
+        assert!(c["late"].as_u64().unwrap() > 300, "{node}: {c}");
+        assert_eq!(c["missing"], 0, "{node}: TCP loses nothing: {c}");
+    }
+    // Every sample that crossed the relay is in the log.
+    for (k, v) in s["topics"].as_object().unwrap() {
+        if v.get("gaps").is_some() {
+            assert_eq!(v["gaps"], 0, "{k}");
+        }
+    }
 }

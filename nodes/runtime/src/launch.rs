@@ -105,6 +105,11 @@ pub struct Site {
     pub launcher: String,
     #[serde(default)]
     pub coordinator: bool,
+    /// The host at which this site reaches every other site's endpoints (same
+    /// protocol and ports): a relay, NAT or tunnel on the path, such as
+    /// `rths relay`. A site with `via` opens every cross-site connection; the
+    /// other sites only accept them, so all cross-site traffic takes that path.
+    pub via: Option<String>,
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -191,6 +196,15 @@ impl Launch {
                 ));
             }
         }
+        for (name, site) in &f.sites {
+            if let Some(v) = &site.via
+                && (v.is_empty() || v.contains('/'))
+            {
+                return Err(format!(
+                    "sites.{name}.via: {v:?} is not a host such as 127.0.0.1 (the ports stay the endpoints' own)"
+                ));
+            }
+        }
         if let Some(d) = f.duration_s
             && !(d.is_finite() && d > 0.0)
         {
@@ -236,10 +250,150 @@ impl Launch {
             .map_or("", |(n, _)| n.as_str())
     }
 
-    /// Every endpoint of the deployment: node listeners and site launchers.
-    pub fn all_endpoints(&self) -> Vec<String> {
-        let mut v: Vec<String> = self.file.nodes.iter().map(|n| n.listen.clone()).collect();
-        v.extend(self.file.sites.values().map(|s| s.launcher.clone()));
-        v
+    /// Every endpoint of the deployment with its site: node listeners and
+    /// site launchers.
+    pub fn all_endpoints(&self) -> Vec<(&str, &str)> {
+        let nodes = self
+            .file
+            .nodes
+            .iter()
+            .map(|n| (n.site.as_str(), n.listen.as_str()));
+        let launchers = self
+            .file
+            .sites
+            .iter()
+            .map(|(n, s)| (n.as_str(), s.launcher.as_str()));
+        nodes.chain(launchers).collect()
+    }
+
+    /// The endpoints a process of `site` listening on `own` connects to: every
+    /// other one, the other sites' through this site's `via` host, and none of
+    /// a site with `via` unless this site has one too (that site connects).
+    pub fn connect_endpoints(&self, site: &str, own: &str) -> Vec<String> {
+        let via = |s: &str| self.file.sites.get(s).and_then(|s| s.via.as_deref());
+        self.all_endpoints()
+            .into_iter()
+            .filter(|(_, e)| *e != own)
+            .filter_map(|(s, e)| match (s == site, via(site), via(s)) {
+                (true, _, _) => Some(e.to_string()),
+                (false, Some(host), _) => Some(with_host(e, host)),
+                (false, None, Some(_)) => None,
+                (false, None, None) => Some(e.to_string()),
+            })
+            .collect()
+    }
+}
+
+/// `proto/host:port[#opts]` with another host.
+fn with_host(endpoint: &str, host: &str) -> String {
+    let Some((proto, rest)) = endpoint.split_once('/') else {
+        return endpoint.to_string();
+    };
+    match rest.rfind(':') {
+        Some(i) => format!("{proto}/{host}{}", &rest[i..]),
+        None => endpoint.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn two_site(via: &str) -> Launch {
+        let text = format!(
+            r#"
+name = "t"
+model = "m.toml"
+mode = "lockstep"
+out_dir = "out"
+[sites.num]
+launcher = "udp/10.0.0.1:100"
+coordinator = true
+[sites.phy]
+launcher = "udp/10.0.0.2:200"
+{via}
+[[nodes]]
+name = "ground-motion"
+site = "num"
+listen = "udp/10.0.0.1:101"
+[[nodes]]
+name = "numerical"
+site = "num"
+listen = "udp/10.0.0.1:102"
+[[nodes]]
+name = "damper"
+site = "num"
+listen = "udp/10.0.0.1:103"
+[[nodes]]
+name = "logger"
+site = "num"
+listen = "udp/10.0.0.1:104"
+[[nodes]]
+name = "actuator"
+site = "phy"
+listen = "udp/10.0.0.2:201"
+[[nodes]]
+name = "plant"
+site = "phy"
+listen = "udp/10.0.0.2:202"
+"#
+        );
+        let file: LaunchFile = toml::from_str(&text).unwrap();
+        let l = Launch {
+            path: PathBuf::from("t.toml"),
+            file,
+        };
+        l.validate().unwrap();
+        l
+    }
+
+    #[test]
+    fn without_via_every_process_connects_to_every_other() {
+        let l = two_site("");
+        let c = l.connect_endpoints("phy", "udp/10.0.0.2:201");
+        assert_eq!(c.len(), 7);
+        assert!(c.contains(&"udp/10.0.0.1:102".to_string()));
+        assert!(!c.contains(&"udp/10.0.0.2:201".to_string()));
+    }
+
+    #[test]
+    fn via_routes_one_sites_cross_site_connections_and_the_other_site_waits() {
+        let l = two_site("via = \"127.0.0.1\"");
+        let mut c = l.connect_endpoints("phy", "udp/10.0.0.2:202");
+        c.sort();
+        assert_eq!(
+            c,
+            [
+                "udp/10.0.0.2:200",
+                "udp/10.0.0.2:201",
+                "udp/127.0.0.1:100",
+                "udp/127.0.0.1:101",
+                "udp/127.0.0.1:102",
+                "udp/127.0.0.1:103",
+                "udp/127.0.0.1:104",
+            ]
+        );
+        // The numerical site reaches only its own processes.
+        let c = l.connect_endpoints("num", "udp/10.0.0.1:100");
+        assert_eq!(c.len(), 4);
+        assert!(c.iter().all(|e| e.starts_with("udp/10.0.0.1:")));
+    }
+
+    #[test]
+    fn a_via_that_is_not_a_host_is_refused() {
+        let text = std::fs::read_to_string(
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch/two-site.toml"),
+        )
+        .unwrap()
+        .replace(
+            "launcher = \"tcp/10.77.0.2:47500\"",
+            "launcher = \"tcp/10.77.0.2:47500\"\nvia = \"tcp/127.0.0.1\"",
+        );
+        let l = Launch {
+            path: PathBuf::from("two-site.toml"),
+            file: toml::from_str(&text).unwrap(),
+        };
+        let e = l.validate().unwrap_err();
+        assert!(e.contains("sites.physical.via"), "{e}");
     }
 }

@@ -9,6 +9,7 @@ pub mod exit;
 pub mod launch;
 pub mod load;
 pub mod node_main;
+pub mod relay;
 pub mod session;
 pub mod stats;
 
@@ -114,11 +115,7 @@ impl NodeContext {
             .node(name)
             .ok_or_else(|| anyhow!("{}: no node {name:?} in [[nodes]]", launch.path.display()))?
             .clone();
-        let connect: Vec<String> = launch
-            .all_endpoints()
-            .into_iter()
-            .filter(|e| *e != entry.listen)
-            .collect();
+        let connect = launch.connect_endpoints(&entry.site, &entry.listen);
         let session = session::open(std::slice::from_ref(&entry.listen), &connect)
             .with_context(|| format!("node {name}: opening the Zenoh session"))?;
         let status = session
@@ -464,7 +461,7 @@ impl Input {
             // keep a node waiting past the watchdog.
             if start.elapsed() > timeout {
                 return Err(RunFault(format!(
-                    "node {}: no {} sample for step {k} within {:.1} s (publisher {} silent)",
+                    "node {}: no {} sample for step {k} within {:.1} s (publisher {} silent, or the sample lost on the way)",
                     ctx.name,
                     self.topic.suffix(),
                     timeout.as_secs_f64(),
