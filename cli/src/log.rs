@@ -125,8 +125,12 @@ fn num(
 }
 
 /// The measurement table of a run: one row per step k that has a response,
-/// a plant measurement and a damper command.
+/// a plant measurement and a damper command. A log that ends early is
+/// refused rather than read as if it were the whole run.
 pub fn table(log: &Log, source: &str) -> Result<Table> {
+    if !log.complete {
+        return Err(truncated(log, source));
+    }
     let channel = |t: Topic| {
         log.channels
             .iter()
@@ -188,6 +192,13 @@ pub fn table(log: &Log, source: &str) -> Result<Table> {
     })
 }
 
+fn truncated(log: &Log, source: &str) -> anyhow::Error {
+    bad_input(format!(
+        "{source}: the log ends early ({}); `rths log recover` writes a complete copy of the readable part",
+        log.problem.as_deref().unwrap_or("no summary section")
+    ))
+}
+
 fn load(path: &PathBuf) -> Result<(Vec<u8>, String)> {
     let source = path.display().to_string();
     let bytes =
@@ -230,7 +241,11 @@ pub fn run(cmd: &Command) -> Result<()> {
                 );
             }
             print_stdout(&t);
-            Ok(())
+            if log.complete {
+                Ok(())
+            } else {
+                Err(truncated(&log, &source))
+            }
         }
         Command::Export { mcap, csv: _, out } => {
             let (bytes, source) = load(mcap)?;

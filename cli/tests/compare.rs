@@ -71,29 +71,3 @@ fn criteria_order_the_model_differences() {
     assert!(rths_vs_table > 0.0 && rths_vs_table < 5.0);
     assert!(poff_vs_pon > 4.0 * rths_vs_table);
 }
-
-#[test]
-fn bad_compare_input_exits_2() {
-    let a = tmp("a.csv");
-    let rows: String = (0..100)
-        .map(|i| format!("{},{}\n", i as f64 * 0.001, i))
-        .collect();
-    std::fs::write(&a, format!("t,x9\n{rows}")).unwrap();
-    let o = rths(&["compare", &a, &a]);
-    assert_eq!(
-        o.status.code(),
-        Some(2),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    assert!(
-        String::from_utf8_lossy(&o.stderr).contains("no floor channel"),
-        "{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-    let b = tmp("b.csv");
-    std::fs::write(&b, "t,x1\n0,1\n0.1,2\n0.3,3\n").unwrap();
-    let o = rths(&["compare", &b, &b]);
-    assert_eq!(o.status.code(), Some(2));
-    assert!(String::from_utf8_lossy(&o.stderr).contains("non-uniform time"));
-}

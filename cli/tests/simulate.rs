@@ -1,5 +1,5 @@
 //! `rths simulate` end to end: the seed's pure-simulation study on El Centro,
-//! the CSV/MCAP round trip, and bad input (exit 2 naming file and field).
+//! the CSV/MCAP round trip (bad input is in `bad_input.rs`).
 
 use std::{
     path::{Path, PathBuf},
@@ -18,16 +18,11 @@ fn root() -> PathBuf {
 }
 
 fn rths(args: &[&str]) -> Output {
-    rths_env(args, &[])
-}
-
-fn rths_env(args: &[&str], env: &[(&str, &Path)]) -> Output {
-    let mut c = Command::new(env!("CARGO_BIN_EXE_rths"));
-    c.args(args).current_dir(root());
-    for (k, v) in env {
-        c.env(k, v);
-    }
-    c.output().expect("run rths")
+    Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .expect("run rths")
 }
 
 fn tmp(name: &str) -> PathBuf {
@@ -144,156 +139,6 @@ fn csv_and_mcap_read_back_to_the_same_numbers() {
             }
         }
     }
-}
-
-fn fails_with(args: &[&str], code: i32, needles: &[&str]) {
-    fails_with_env(args, &[], code, needles)
-}
-
-fn fails_with_env(args: &[&str], env: &[(&str, &Path)], code: i32, needles: &[&str]) {
-    let o = rths_env(args, env);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(code), "args {args:?}: {err}");
-    for n in needles {
-        assert!(err.contains(n), "args {args:?}: {err:?} lacks {n:?}");
-    }
-    assert!(!err.contains("panicked"), "{err}");
-}
-
-/// Writes a variant of a shipped model into a temp dir beside copies of the
-/// structure files, so relative references still resolve.
-fn variant(name: &str, base: &str, edit: impl Fn(String) -> String) -> String {
-    let dir = tmp(&format!("variant-{name}/models"));
-    std::fs::create_dir_all(&dir).unwrap();
-    let sdir = dir.join("../structures");
-    std::fs::create_dir_all(&sdir).unwrap();
-    let f = "mck-eq-3.41.toml";
-    std::fs::copy(root().join("configs/structures").join(f), sdir.join(f)).unwrap();
-    let text = std::fs::read_to_string(root().join(format!("configs/models/{base}.toml"))).unwrap();
-    let p = dir.join(format!("{name}.toml"));
-    std::fs::write(&p, edit(text)).unwrap();
-    p.to_str().unwrap().to_string()
-}
-
-#[test]
-fn bad_input_exits_2_naming_file_and_field() {
-    // Missing field.
-    let m = variant("missing", "shake-table-poff", |t| {
-        t.replace("rate_hz = 5000.0", "")
-    });
-    fails_with(
-        &["simulate", "--model", &m],
-        2,
-        &["missing.toml", "rate_hz"],
-    );
-    // Wrong unit in a structure file.
-    let m = variant("unit", "shake-table-poff", |t| t);
-    let sfile = Path::new(&m)
-        .parent()
-        .unwrap()
-        .join("../structures/mck-eq-3.41.toml");
-    let s = std::fs::read_to_string(&sfile)
-        .unwrap()
-        .replace("\"kN/m\"", "\"furlong\"");
-    std::fs::write(&sfile, s).unwrap();
-    fails_with(
-        &["simulate", "--model", &m],
-        2,
-        &["mck-eq-3.41.toml", "stiffness_unit", "furlong"],
-    );
-    // NaN in a record.
-    let rec = tmp("nan.csv");
-    std::fs::write(&rec, "t,a\n0,0\n0.01,0.1\n0.02,nan\n").unwrap();
-    let poff = "configs/models/shake-table-poff.toml";
-    fails_with(
-        &[
-            "simulate",
-            "--model",
-            poff,
-            "--record",
-            rec.to_str().unwrap(),
-            "--units",
-            "g",
-        ],
-        2,
-        &["nan.csv:4", "non-finite"],
-    );
-    // A two-column record without its unit, and with an unknown unit.
-    fails_with(
-        &[
-            "simulate",
-            "--model",
-            poff,
-            "--record",
-            rec.to_str().unwrap(),
-        ],
-        2,
-        &["ground_motion.units"],
-    );
-    fails_with(
-        &[
-            "simulate",
-            "--model",
-            poff,
-            "--record",
-            rec.to_str().unwrap(),
-            "--units",
-            "ft/s^2",
-        ],
-        2,
-        &["ground_motion.units", "ft/s^2"],
-    );
-    // Unknown record name.
-    fails_with(
-        &["simulate", "--model", poff, "--record", "northridge"],
-        2,
-        &["ground_motion.record", "northridge"],
-    );
-    // A seed record the user must download names what to get and where.
-    let empty = tmp("empty-records");
-    fails_with_env(
-        &["simulate", "--model", poff, "--record", "kobe"],
-        &[("RTHS_RECORDS", &empty)],
-        2,
-        &["RSN 1119", "Takarazuka", "kobe.AT2"],
-    );
-    fails_with(
-        &["simulate", "--model", poff, "--record", "morgan-hill"],
-        2,
-        &["RSN 459", "Gilroy Array #6"],
-    );
-    // Unknown output format; nothing is written.
-    fails_with(
-        &[
-            "simulate",
-            "--model",
-            poff,
-            "--out",
-            tmp("x.txt").to_str().unwrap(),
-        ],
-        2,
-        &["--out", ".csv or .mcap"],
-    );
-    // A model file that does not exist.
-    fails_with(
-        &["simulate", "--model", "configs/models/nope.toml"],
-        2,
-        &["nope.toml", "cannot read"],
-    );
-    // Malformed TOML.
-    let m = variant("malformed", "shake-table-poff", |t| {
-        t.replace("[run]", "[run")
-    });
-    fails_with(&["simulate", "--model", &m], 2, &["malformed.toml", "line"]);
-    // Non-physical values.
-    let m = variant("rate", "shake-table-poff", |t| {
-        t.replace("rate_hz = 5000.0", "rate_hz = -5.0")
-    });
-    fails_with(
-        &["simulate", "--model", &m],
-        2,
-        &["rate.toml", "run.rate_hz"],
-    );
 }
 
 #[test]

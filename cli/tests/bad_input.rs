@@ -1,0 +1,619 @@
+//! The bad-input suite (SPEC §6): every case must exit 2 with a message that
+//! names the file, line or field and what was expected, never panic, and
+//! leave no output that could pass for a complete result. Faults during a
+//! run (exit 3) are in `tests/tests/{graph,faults,two_site}.rs`: garbage and
+//! foreign-version samples injected on a topic are rejected and counted
+//! (`graph::foreign_samples_on_a_topic_are_rejected_counted_and_harmless`), an
+//! out-of-range command trips an interlock (`graph::interlock_…`).
+
+use std::{
+    path::{Path, PathBuf},
+    process::Command,
+};
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rths-bad-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+/// One bad input: the command line, what stderr must name, and an output
+/// path that must not exist afterwards.
+struct Case {
+    what: &'static str,
+    args: Vec<String>,
+    env: Vec<(&'static str, PathBuf)>,
+    needles: Vec<&'static str>,
+    no_output: Option<PathBuf>,
+}
+
+fn case(what: &'static str, args: &[&str], needles: &[&'static str]) -> Case {
+    Case {
+        what,
+        args: args.iter().map(|s| s.to_string()).collect(),
+        env: Vec::new(),
+        needles: needles.to_vec(),
+        no_output: None,
+    }
+}
+
+impl Case {
+    fn env(mut self, k: &'static str, v: &Path) -> Self {
+        self.env.push((k, v.to_path_buf()));
+        self
+    }
+
+    fn no_output(mut self, p: &Path) -> Self {
+        self.no_output = Some(p.to_path_buf());
+        self
+    }
+
+    /// Runs the case; the problems found, empty when it behaves.
+    fn check(&self) -> Vec<String> {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_rths"));
+        c.args(&self.args).current_dir(root());
+        for (k, v) in &self.env {
+            c.env(k, v);
+        }
+        let o = c.output().expect("run rths");
+        let err = String::from_utf8_lossy(&o.stderr);
+        let mut bad = Vec::new();
+        if o.status.code() != Some(2) {
+            bad.push(format!("exit {:?}, expected 2", o.status.code()));
+        }
+        for n in &self.needles {
+            if !err.contains(n) {
+                bad.push(format!("message lacks {n:?}"));
+            }
+        }
+        if err.contains("panicked") {
+            bad.push("panicked".into());
+        }
+        if let Some(p) = &self.no_output
+            && p.exists()
+        {
+            bad.push(format!("{} was written", p.display()));
+        }
+        if !bad.is_empty() {
+            bad.push(format!("stderr: {}", err.trim()));
+        }
+        bad
+    }
+}
+
+/// A shipped model file with `edit` applied, beside a copy of the structure
+/// files so the relative reference resolves; returns its path.
+fn model(dir: &Path, name: &str, base: &str, edit: impl Fn(String) -> String) -> String {
+    let models = dir.join(format!("{name}/models"));
+    let structures = dir.join(format!("{name}/structures"));
+    std::fs::create_dir_all(&models).unwrap();
+    std::fs::create_dir_all(&structures).unwrap();
+    let f = "mck-eq-3.41.toml";
+    std::fs::copy(
+        root().join("configs/structures").join(f),
+        structures.join(f),
+    )
+    .unwrap();
+    let text = std::fs::read_to_string(root().join(format!("configs/models/{base}.toml"))).unwrap();
+    let p = models.join(format!("{name}.toml"));
+    std::fs::write(&p, edit(text)).unwrap();
+    p.display().to_string()
+}
+
+/// `launch/all-simulated.toml` with `edit` applied and the model made absolute.
+fn launch(dir: &Path, name: &str, base: &str, edit: impl Fn(String) -> String) -> String {
+    let text = std::fs::read_to_string(root().join(format!("launch/{base}.toml")))
+        .unwrap()
+        .replace(
+            "\"../configs",
+            &format!("\"{}/configs", root().canonicalize().unwrap().display()),
+        );
+    let p = dir.join(format!("{name}.toml"));
+    std::fs::write(&p, edit(text)).unwrap();
+    p.display().to_string()
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> String {
+    let p = dir.join(name);
+    std::fs::write(&p, text).unwrap();
+    p.display().to_string()
+}
+
+/// A measurement table of 1 s of POFF at 5 kHz (`rths simulate`), and an
+/// MCAP of the same run.
+fn tables(dir: &Path) -> (String, String) {
+    let (csv, mcap) = (dir.join("run.csv"), dir.join("run.mcap"));
+    for out in [&csv, &mcap] {
+        let o = Command::new(env!("CARGO_BIN_EXE_rths"))
+            .args([
+                "simulate",
+                "--model",
+                "configs/models/shake-table-poff.toml",
+            ])
+            .args(["--duration", "1", "--out"])
+            .arg(out)
+            .current_dir(root())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    }
+    (csv.display().to_string(), mcap.display().to_string())
+}
+
+/// `csv` with `column` removed, or with one cell replaced.
+fn edit_table(csv: &str, dir: &Path, name: &str, drop: Option<&str>, cell: Option<&str>) -> String {
+    let text = std::fs::read_to_string(csv).unwrap();
+    let mut lines: Vec<Vec<String>> = text
+        .lines()
+        .map(|l| l.split(',').map(str::to_string).collect())
+        .collect();
+    if let Some(c) = drop {
+        let i = lines[0].iter().position(|h| h == c).unwrap();
+        for l in &mut lines {
+            l.remove(i);
+        }
+    }
+    if let Some(v) = cell {
+        lines[5][1] = v.to_string();
+    }
+    let out: Vec<String> = lines.iter().map(|l| l.join(",")).collect();
+    write(dir, name, &(out.join("\n") + "\n"))
+}
+
+#[test]
+fn every_bad_input_exits_2_naming_the_file_or_field() {
+    let d = tmp("suite");
+    let poff = "configs/models/shake-table-poff.toml";
+    let (csv, mcap) = tables(&d);
+    let nan = write(&d, "nan.csv", "t,a\n0,0\n0.01,0.1\n0.02,nan\n");
+    let inf = write(&d, "inf.csv", "t,a\n0,0\n0.01,inf\n");
+    let empty = write(&d, "empty.csv", "");
+    let nonuniform = write(
+        &d,
+        "nonuniform.csv",
+        "t,a\n0,0\n0.01,0.1\n0.03,0.2\n0.04,0\n",
+    );
+    let rows: String = (0..100)
+        .map(|i| format!("{},{i}\n", f64::from(i) * 0.001))
+        .collect();
+    let x9 = write(&d, "x9.csv", &format!("t,x9\n{rows}"));
+    let foreign = write(&d, "foreign.mcap", "this is not an MCAP file");
+    let truncated = d.join("truncated.mcap");
+    let bytes = std::fs::read(&mcap).unwrap();
+    std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
+    let truncated = truncated.display().to_string();
+    let exported = d.join("exported.csv");
+    let no_records = tmp("no-records");
+    let sfile_unit = {
+        let m = model(&d, "unit", "shake-table-poff", |t| t);
+        let s = Path::new(&m)
+            .parent()
+            .unwrap()
+            .join("../structures/mck-eq-3.41.toml");
+        let text = std::fs::read_to_string(&s)
+            .unwrap()
+            .replace("\"kN/m\"", "\"furlong\"");
+        std::fs::write(&s, text).unwrap();
+        m
+    };
+    let mut cases = vec![
+        // Model and structure files.
+        case(
+            "model: missing field",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "missing", "shake-table-poff", |t| {
+                    t.replace("rate_hz = 5000.0", "")
+                }),
+            ],
+            &["missing.toml", "rate_hz"],
+        ),
+        case(
+            "model: malformed TOML",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "malformed", "shake-table-poff", |t| {
+                    t.replace("[run]", "[run")
+                }),
+            ],
+            &["malformed.toml", "line"],
+        ),
+        case(
+            "model: wrong type",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "type", "shake-table-poff", |t| {
+                    t.replace("rate_hz = 5000.0", "rate_hz = \"fast\"")
+                }),
+            ],
+            &["type.toml", "rate_hz", "expected f64"],
+        ),
+        case(
+            "model: negative rate",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "rate", "shake-table-poff", |t| {
+                    t.replace("rate_hz = 5000.0", "rate_hz = -5.0")
+                }),
+            ],
+            &["rate.toml", "run.rate_hz"],
+        ),
+        case(
+            "model: unknown damper model",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "damper", "shake-table-poff", |t| {
+                    t.replace("model = \"spencer\"", "model = \"magic\"")
+                }),
+            ],
+            &["damper.toml", "damper.model", "magic"],
+        ),
+        case(
+            "model: perturbation out of range",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "pert", "rths-sa-inverse", |t| {
+                    t.replace("perturbation = 0.2", "perturbation = 1.5")
+                }),
+            ],
+            &["pert.toml", "actuator.perturbation", "[0, 1)"],
+        ),
+        case(
+            "model: negative interlock limit",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "limit", "rths-sa", |t| {
+                    t.replace("stroke_m = 0.075", "stroke_m = -0.075")
+                }),
+            ],
+            &["limit.toml", "limits.stroke_m"],
+        ),
+        case(
+            "structure: wrong unit",
+            &["simulate", "--model", &sfile_unit],
+            &["mck-eq-3.41.toml", "stiffness_unit", "furlong"],
+        ),
+        case(
+            "model: file does not exist",
+            &["simulate", "--model", "configs/models/nope.toml"],
+            &["nope.toml", "cannot read"],
+        ),
+        // Ground-motion records.
+        case(
+            "record: NaN",
+            &[
+                "simulate", "--model", poff, "--record", &nan, "--units", "g",
+            ],
+            &["nan.csv:4", "non-finite"],
+        ),
+        case(
+            "record: inf",
+            &[
+                "simulate", "--model", poff, "--record", &inf, "--units", "g",
+            ],
+            &["inf.csv:3", "non-finite"],
+        ),
+        case(
+            "record: empty file",
+            &[
+                "simulate", "--model", poff, "--record", &empty, "--units", "g",
+            ],
+            &["empty.csv", "at least two samples"],
+        ),
+        case(
+            "record: non-uniform time (dt changes)",
+            &[
+                "simulate",
+                "--model",
+                poff,
+                "--record",
+                &nonuniform,
+                "--units",
+                "g",
+            ],
+            &["nonuniform.csv:4", "non-uniform time", "dt = 0.01 s"],
+        ),
+        case(
+            "record: no unit",
+            &["simulate", "--model", poff, "--record", &nan],
+            &["ground_motion.units"],
+        ),
+        case(
+            "record: unknown unit",
+            &[
+                "simulate", "--model", poff, "--record", &nan, "--units", "ft/s^2",
+            ],
+            &["ground_motion.units", "ft/s^2"],
+        ),
+        case(
+            "record: unknown name",
+            &["simulate", "--model", poff, "--record", "northridge"],
+            &["ground_motion.record", "northridge"],
+        ),
+        case(
+            "record: seed record not downloaded",
+            &["simulate", "--model", poff, "--record", "kobe"],
+            &["RSN 1119", "Takarazuka", "kobe.AT2"],
+        )
+        .env("RTHS_RECORDS", &no_records),
+        // Outputs.
+        case(
+            "output: unknown format",
+            &[
+                "simulate",
+                "--model",
+                poff,
+                "--out",
+                &d.join("x.txt").display().to_string(),
+            ],
+            &["--out", ".csv or .mcap"],
+        )
+        .no_output(&d.join("x.txt")),
+        // Measurement tables.
+        case(
+            "table: no floor channel",
+            &["compare", &x9, &x9],
+            &["x9.csv", "no floor channel"],
+        ),
+        case(
+            "table: non-uniform time",
+            &[
+                "compare",
+                &write(&d, "gap.csv", "t,x1\n0,1\n0.1,2\n0.3,3\n"),
+                &csv,
+            ],
+            &["gap.csv", "non-uniform time"],
+        ),
+        case(
+            "table: text in a number",
+            &[
+                "compare",
+                &csv,
+                &edit_table(&csv, &d, "text.csv", None, Some("abc")),
+            ],
+            &["text.csv:6", "ag", "not a number"],
+        ),
+        case(
+            "table: no time column",
+            &[
+                "compare",
+                &csv,
+                &edit_table(&csv, &d, "not.csv", Some("t"), None),
+            ],
+            &["not.csv", "no time column"],
+        ),
+        case(
+            "table: no excitation column for diagnose",
+            &[
+                "diagnose",
+                "--model",
+                poff,
+                &edit_table(&csv, &d, "noag.csv", Some("ag"), None),
+            ],
+            &["noag.csv", "\"ag\""],
+        ),
+        case(
+            "table: no command column for identify",
+            &["identify", "actuator", &csv],
+            &["run.csv", "x_cmd"],
+        ),
+        // Logs.
+        case(
+            "log: foreign file",
+            &["log", "info", &foreign],
+            &["foreign.mcap", "MCAP"],
+        ),
+        case(
+            "log: foreign file, export",
+            &["log", "export", &foreign, "--csv"],
+            &["foreign.mcap"],
+        ),
+        case(
+            "log: truncated",
+            &["log", "info", &truncated],
+            &["truncated.mcap", "ends early", "rths log recover"],
+        ),
+        case(
+            "log: truncated, export",
+            &[
+                "log",
+                "export",
+                &truncated,
+                "--csv",
+                "--out",
+                &exported.display().to_string(),
+            ],
+            &["truncated.mcap", "ends early"],
+        )
+        .no_output(&exported),
+        case(
+            "log: truncated, compare",
+            &["compare", &csv, &truncated],
+            &["truncated.mcap"],
+        ),
+        case(
+            "log: missing",
+            &["log", "info", &d.join("missing.mcap").display().to_string()],
+            &["missing.mcap", "cannot read"],
+        ),
+        // Launch files.
+        case(
+            "launch: malformed",
+            &[
+                "launch",
+                &launch(&d, "l-malformed", "all-simulated", |t| {
+                    t.replace("[sites.local]", "[sites.local")
+                }),
+            ],
+            &["l-malformed.toml"],
+        ),
+        case(
+            "launch: unknown mode",
+            &[
+                "launch",
+                &launch(&d, "l-mode", "all-simulated", |t| {
+                    t.replace("mode = \"lockstep\"", "mode = \"fast\"")
+                }),
+            ],
+            &["l-mode.toml", "mode"],
+        ),
+        case(
+            "launch: unknown node",
+            &[
+                "launch",
+                &launch(&d, "l-node", "all-simulated", |t| {
+                    t.replace("name = \"plant\"", "name = \"plantx\"")
+                }),
+            ],
+            &["l-node.toml", "plant"],
+        ),
+        case(
+            "launch: unknown site",
+            &[
+                "launch",
+                &launch(&d, "l-site", "all-simulated", |t| {
+                    t.replacen("site = \"local\"", "site = \"mars\"", 1)
+                }),
+            ],
+            &["l-site.toml", "site", "mars"],
+        ),
+        case(
+            "launch: not an endpoint",
+            &[
+                "launch",
+                &launch(&d, "l-endpoint", "all-simulated", |t| {
+                    t.replacen("listen = \"tcp/127.0.0.1:47401\"", "listen = \"47401\"", 1)
+                }),
+            ],
+            &["l-endpoint.toml", "listen"],
+        ),
+        case(
+            "launch: model missing",
+            &[
+                "launch",
+                &launch(&d, "l-model", "all-simulated", |t| {
+                    t.replace("rths-sa.toml", "nope.toml")
+                }),
+            ],
+            &["nope.toml", "cannot read"],
+        ),
+        case(
+            "launch: via not a host",
+            &[
+                "launch",
+                &launch(&d, "l-via", "two-site", |t| {
+                    t.replace(
+                        "launcher = \"tcp/10.77.0.2:47500\"",
+                        "launcher = \"tcp/10.77.0.2:47500\"\nvia = \"tcp/1.2.3.4\"",
+                    )
+                }),
+                "--site",
+                "physical",
+                "--run",
+                "r",
+            ],
+            &["l-via.toml", "sites.physical.via"],
+        ),
+        case(
+            "launch: two sites without --site",
+            &["launch", "launch/two-site.toml"],
+            &["--site"],
+        ),
+        case(
+            "launch: --site without --run",
+            &["launch", "launch/two-site.toml", "--site", "numerical"],
+            &["--run"],
+        ),
+        case(
+            "launch: unknown --site",
+            &[
+                "launch",
+                "launch/two-site.toml",
+                "--site",
+                "moon",
+                "--run",
+                "r",
+            ],
+            &["--site", "moon"],
+        ),
+        case(
+            "launch: bad run id",
+            &["launch", "launch/all-simulated.toml", "--run", "a/b"],
+            &["--run"],
+        ),
+        // Effects and the relay.
+        case(
+            "synth: unknown effect",
+            &[
+                "synth",
+                "--model",
+                poff,
+                "--effect",
+                "warp:k=1",
+                "--out",
+                &d.join("s1.csv").display().to_string(),
+            ],
+            &["--effect warp", "time_offset"],
+        )
+        .no_output(&d.join("s1.csv")),
+        case(
+            "synth: effect parameter of the wrong type",
+            &[
+                "synth",
+                "--model",
+                poff,
+                "--effect",
+                "time_offset:seconds=abc",
+                "--out",
+                &d.join("s2.csv").display().to_string(),
+            ],
+            &["time_offset:seconds=abc", "expected f64"],
+        )
+        .no_output(&d.join("s2.csv")),
+        case(
+            "relay: loss out of range",
+            &[
+                "relay",
+                "launch/two-site.toml",
+                "--site",
+                "physical",
+                "--loss",
+                "2",
+            ],
+            &["--loss", "[0, 1)"],
+        ),
+        case(
+            "relay: site without via",
+            &["relay", "launch/two-site.toml", "--site", "physical"],
+            &["sites.physical.via"],
+        ),
+    ];
+    // One failure report for the whole suite.
+    let mut failures = Vec::new();
+    for (i, c) in cases.iter_mut().enumerate() {
+        let bad = c.check();
+        println!(
+            "{:>2}. {:<48} {}",
+            i + 1,
+            c.what,
+            if bad.is_empty() { "ok" } else { "FAILED" }
+        );
+        if !bad.is_empty() {
+            failures.push(format!("{}. {}: {}", i + 1, c.what, bad.join("; ")));
+        }
+    }
+    assert!(cases.len() >= 20);
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
