@@ -60,6 +60,10 @@ fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<Pa
     let abs = |p: PathBuf| std::path::absolute(&p).unwrap_or(p).display().to_string();
     v.insert("model".into(), abs(l.model_path()).into());
     v.insert("out_dir".into(), abs(out.to_path_buf()).into());
+    if let (Some(sec), Some(toml::Value::Table(t))) = (&l.file.security, v.get_mut("security")) {
+        t.insert("ca".into(), abs(l.relative(&sec.ca)).into());
+        t.insert("certs".into(), abs(l.relative(&sec.certs)).into());
+    }
     if let Some(m) = args.mode {
         v.insert(
             "mode".into(),
@@ -206,6 +210,13 @@ pub fn run(args: &Args) -> Result<()> {
         .map(|n| n.name.clone())
         .collect();
 
+    // This site's TLS identities, checked before anything starts.
+    for name in local.iter().cloned().chain([format!("launcher-{site}")]) {
+        if let Some(id) = eff.identity(&name) {
+            id.check().map_err(bad_input)?;
+        }
+    }
+
     // Children: `rths node <name> --launch <as-run file> --run <id>`.
     let exe = std::env::current_exe().context("locating the rths binary")?;
     let mut children = Children { procs: Vec::new() };
@@ -228,9 +239,15 @@ pub fn run(args: &Args) -> Result<()> {
     // The launcher's own session, in the mesh like every node.
     let me = eff.file.sites[&site].launcher.clone();
     let others = eff.connect_endpoints(&site, &me);
+    let identity = eff.identity(&format!("launcher-{site}"));
     let (tx, rx) = mpsc::channel();
+    let run_id = run.clone();
     thread::spawn(move || {
-        let _ = tx.send(session::open(&[me], &others));
+        let _ = tx.send(session::open(
+            &[me],
+            &others,
+            identity.as_ref().map(|i| (i, run_id.as_str())),
+        ));
     });
     let startup = Duration::from_secs_f64(eff.file.startup_timeout_s);
     let t_open = Instant::now();

@@ -25,7 +25,7 @@ fn zenoh_floor(round_trips: usize) -> (f64, f64) {
         .env("RTHS_BENCH_PONG", format!("{eb} {ea}"))
         .spawn()
         .expect("pong");
-    let s = session::open(&[ea], &[eb]).expect("session");
+    let s = session::open(&[ea], &[eb], None).expect("session");
     let ping = s
         .declare_publisher("bench/ping")
         .express(true)
@@ -54,7 +54,7 @@ fn zenoh_floor(round_trips: usize) -> (f64, f64) {
 /// The child of [`zenoh_floor`]: echoes every ping until an empty one.
 fn pong(args: &str) {
     let a: Vec<&str> = args.split(' ').collect();
-    let s = session::open(&[a[0].to_string()], &[a[1].to_string()]).expect("session");
+    let s = session::open(&[a[0].to_string()], &[a[1].to_string()], None).expect("session");
     let p = s
         .declare_publisher("bench/pong")
         .express(true)

@@ -331,9 +331,12 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
                 .map(|(_, v)| v.trim_matches('"').to_string())
         })
         .collect();
-    let session =
-        rths_node_runtime::session::open(&[format!("tcp/127.0.0.1:{}", free_port())], &endpoints)
-            .unwrap();
+    let session = rths_node_runtime::session::open(
+        &[format!("tcp/127.0.0.1:{}", free_port())],
+        &endpoints,
+        None,
+    )
+    .unwrap();
     let key = keys::topic("garbage", keys::Topic::Measurement);
     let mut other_version = encode(&Envelope {
         header: Header {

@@ -420,3 +420,201 @@ fn realtime_through_a_delaying_lossy_relay_counts_late_and_stale_samples() {
         }
     }
 }
+
+/// A CA and, for each name, a certificate with that common name and the
+/// namespaces' addresses as subject alternative names (openssl).
+fn certificates(dir: &Path, names: &[&str]) -> PathBuf {
+    let d = dir.join("certs");
+    std::fs::create_dir_all(&d).unwrap();
+    let openssl = |args: &[&str]| {
+        let o = Command::new("openssl")
+            .args(args)
+            .current_dir(&d)
+            .output()
+            .expect("openssl is needed: .ci/run installs it");
+        assert!(
+            o.status.success(),
+            "openssl {args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    let ec = [
+        "-newkey",
+        "ec",
+        "-pkeyopt",
+        "ec_paramgen_curve:prime256v1",
+        "-nodes",
+    ];
+    openssl(
+        &[
+            &["req", "-x509"][..],
+            &ec,
+            &[
+                "-keyout",
+                "ca.key",
+                "-out",
+                "ca.pem",
+                "-days",
+                "2",
+                "-subj",
+                "/CN=rths-test-ca",
+            ],
+        ]
+        .concat(),
+    );
+    std::fs::write(
+        d.join("ext.cnf"),
+        "basicConstraints=CA:FALSE\nkeyUsage=digitalSignature\nextendedKeyUsage=serverAuth,clientAuth\n\
+         subjectAltName=IP:10.77.0.1,IP:10.77.0.2,IP:127.0.0.1\n",
+    )
+    .unwrap();
+    for n in names {
+        let (key, csr, pem) = (format!("{n}.key"), format!("{n}.csr"), format!("{n}.pem"));
+        openssl(
+            &[
+                &["req"][..],
+                &ec,
+                &["-keyout", &key, "-out", &csr, "-subj", &format!("/CN={n}")],
+            ]
+            .concat(),
+        );
+        openssl(&[
+            "x509",
+            "-req",
+            "-in",
+            &csr,
+            "-CA",
+            "ca.pem",
+            "-CAkey",
+            "ca.key",
+            "-CAcreateserial",
+            "-out",
+            &pem,
+            "-days",
+            "2",
+            "-extfile",
+            "ext.cnf",
+        ]);
+    }
+    d
+}
+
+/// `[security]` over the veth: mutual TLS and the ACL, in realtime at 1 kHz.
+/// A rogue peer with a certificate from the same CA (a lab machine that is
+/// not part of the run) connects to the plant's endpoint and publishes forged
+/// actuator commands beyond the stroke limit and damper voltages —
+/// well-formed samples with the run id, the wire version and current step
+/// numbers, which the plant would take as the newest and trip on — and a
+/// second one without a client certificate cannot even connect. The run
+/// completes without a trip, and the plant received no sample beyond the
+/// run's own.
+///
+/// Realtime, not lockstep: zenoh 1.10's TLS link loses a sample now and
+/// then under two-way load (the TLS stream is read and written
+/// concurrently), which a lockstep run turns into a clean abort; realtime
+/// counts the loss and carries on.
+#[test]
+fn secure_two_site_run_rejects_a_rogue_peer() {
+    let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let hosts = Hosts::new(4);
+    let dir = tmp("two-site-secure");
+    let names = [
+        "ground-motion",
+        "numerical",
+        "actuator",
+        "damper",
+        "plant",
+        "logger",
+        "launcher-numerical",
+        "launcher-physical",
+        "rogue",
+    ];
+    let certs = certificates(&dir, &names);
+    let model = model_variant(
+        &dir,
+        "rths-sa-1khz.toml",
+        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
+    );
+    let launch = two_site_variant(&dir, "tls", false, Some(&model), &[]);
+    let mut text = std::fs::read_to_string(&launch).unwrap();
+    text += &format!(
+        "\n[security]\nca = {:?}\ncerts = {:?}\nacl = true\n",
+        certs.join("ca.pem").display().to_string(),
+        certs.display().to_string()
+    );
+    std::fs::write(&launch, text).unwrap();
+
+    let rogue = |args: &[String]| {
+        Command::new("ip")
+            .args(["netns", "exec", &hosts.b])
+            .arg(env!("CARGO_BIN_EXE_rths-rogue"))
+            .args(args)
+            .stdout(Stdio::piped())
+            .stderr(Stdio::piped())
+            .spawn()
+            .expect("rths-rogue")
+    };
+    let extra = ["--duration", "3", "--mode", "realtime"];
+    let physical = site(&hosts.b, &launch, "physical", &dir.join("physical"), &extra);
+    let numerical = site(
+        &hosts.a,
+        &launch,
+        "numerical",
+        &dir.join("numerical"),
+        &extra,
+    );
+    let c = |f: &str| certs.join(f).display().to_string();
+    let plant = "tls/10.77.0.2:47505".to_string();
+    let signed = rogue(&[
+        plant.clone(),
+        "twosite".into(),
+        "10".into(),
+        c("ca.pem"),
+        c("rogue.pem"),
+        c("rogue.key"),
+    ]);
+    let unsigned = rogue(&[plant, "twosite".into(), "10".into(), c("ca.pem")]);
+    let on = numerical.wait_with_output().unwrap();
+    let op = physical.wait_with_output().unwrap();
+    let signed = signed.wait_with_output().unwrap();
+    let unsigned = unsigned.wait_with_output().unwrap();
+    println!("{}", String::from_utf8_lossy(&on.stdout));
+    let (so, uo) = (
+        String::from_utf8_lossy(&signed.stdout),
+        String::from_utf8_lossy(&unsigned.stdout),
+    );
+    println!("rogue with a CA-signed certificate: {so}rogue without a certificate: {uo}");
+    assert!(
+        on.status.success(),
+        "numerical site: {}",
+        String::from_utf8_lossy(&on.stderr)
+    );
+    assert!(
+        op.status.success(),
+        "physical site: {}",
+        String::from_utf8_lossy(&op.stderr)
+    );
+    assert_eq!(
+        unsigned.status.code(),
+        Some(4),
+        "a peer without a certificate connected: {uo}"
+    );
+    let forged: u64 = so
+        .trim()
+        .strip_prefix("published ")
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(
+        forged > 1000,
+        "the signed rogue did not get to publish: {so}"
+    );
+    let s = summary(&dir.join("numerical"));
+    assert_eq!(s["steps"], 3_001);
+    let p = &s["nodes"]["plant"]["counters"];
+    assert_eq!(p["steps"], 3_001, "{p}");
+    assert!(
+        p["received"].as_u64().unwrap() <= 2 * 3_001,
+        "the plant took samples that were not the run's: {p}"
+    );
+    assert_eq!(p["rejected"], 0, "{p}");
+}

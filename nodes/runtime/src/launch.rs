@@ -64,6 +64,28 @@ pub struct LaunchFile {
     pub spin_us: u64,
     pub sites: BTreeMap<String, Site>,
     pub nodes: Vec<NodeEntry>,
+    /// Mutual TLS and access control for multi-site runs (absent: plain links).
+    pub security: Option<Security>,
+}
+
+/// `[security]`: every link is `tls/` with mutual authentication against one
+/// root CA, and (with `acl`) each process may publish only its own topics,
+/// so only the actuator commands the plant and only the plant measures.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Security {
+    /// Root CA certificate (PEM), relative to the launch file.
+    pub ca: String,
+    /// Folder with `<name>.pem` and `<name>.key` for every node name and for
+    /// `launcher-<site>`; the certificate's common name must be that name
+    /// (the ACL's subject) and its subject alternative names the host.
+    pub certs: String,
+    #[serde(default = "default_acl")]
+    pub acl: bool,
+}
+
+fn default_acl() -> bool {
+    true
 }
 
 fn default_startup() -> f64 {
@@ -196,6 +218,15 @@ impl Launch {
                 ));
             }
         }
+        if f.security.is_some() {
+            for (what, e) in self.all_endpoints() {
+                if !e.starts_with("tls/") {
+                    return Err(format!(
+                        "security: every endpoint must be tls/ when [security] is set; {e:?} (site {what}) is not"
+                    ));
+                }
+            }
+        }
         for (name, site) in &f.sites {
             if let Some(v) = &site.via
                 && (v.is_empty() || v.contains('/'))
@@ -238,6 +269,26 @@ impl Launch {
         self.relative(&self.file.out_dir)
     }
 
+    /// The TLS identity of process `name` (a node name or
+    /// `launcher-<site>`), when `[security]` is set.
+    pub fn identity(&self, name: &str) -> Option<crate::session::Identity> {
+        let s = self.file.security.as_ref()?;
+        let dir = self.relative(&s.certs);
+        Some(crate::session::Identity {
+            name: name.to_string(),
+            ca: self.relative(&s.ca),
+            cert: dir.join(format!("{name}.pem")),
+            key: dir.join(format!("{name}.key")),
+            acl: s.acl,
+            launchers: self
+                .file
+                .sites
+                .keys()
+                .map(|s| format!("launcher-{s}"))
+                .collect(),
+        })
+    }
+
     pub fn node(&self, name: &str) -> Option<&NodeEntry> {
         self.file.nodes.iter().find(|n| n.name == name)
     }
@@ -266,19 +317,21 @@ impl Launch {
         nodes.chain(launchers).collect()
     }
 
-    /// The endpoints a process of `site` listening on `own` connects to: every
-    /// other one, the other sites' through this site's `via` host, and none of
-    /// a site with `via` unless this site has one too (that site connects).
+    /// The endpoints a process of `site` listening on `own` connects to. Each
+    /// pair of processes is joined by one connection that one side opens: a
+    /// site with `via` opens its cross-site ones (to the other sites'
+    /// endpoints at its `via` host); otherwise the process whose endpoint
+    /// sorts first opens it. Two peers dialling each other at once would make
+    /// Zenoh drop one of the two links, and samples in flight with it.
     pub fn connect_endpoints(&self, site: &str, own: &str) -> Vec<String> {
         let via = |s: &str| self.file.sites.get(s).and_then(|s| s.via.as_deref());
         self.all_endpoints()
             .into_iter()
             .filter(|(_, e)| *e != own)
             .filter_map(|(s, e)| match (s == site, via(site), via(s)) {
-                (true, _, _) => Some(e.to_string()),
                 (false, Some(host), _) => Some(with_host(e, host)),
                 (false, None, Some(_)) => None,
-                (false, None, None) => Some(e.to_string()),
+                _ => (e > own).then(|| e.to_string()),
             })
             .collect()
     }
@@ -348,24 +401,41 @@ listen = "udp/10.0.0.2:202"
     }
 
     #[test]
-    fn without_via_every_process_connects_to_every_other() {
+    fn without_via_each_pair_is_connected_once() {
         let l = two_site("");
-        let c = l.connect_endpoints("phy", "udp/10.0.0.2:201");
-        assert_eq!(c.len(), 7);
-        assert!(c.contains(&"udp/10.0.0.1:102".to_string()));
-        assert!(!c.contains(&"udp/10.0.0.2:201".to_string()));
+        let ends: Vec<String> = l
+            .all_endpoints()
+            .iter()
+            .map(|(_, e)| e.to_string())
+            .collect();
+        let mut pairs = std::collections::BTreeSet::new();
+        for (site, own) in l.all_endpoints() {
+            for e in l.connect_endpoints(site, own) {
+                assert!(ends.contains(&e), "{e}");
+                assert!(pairs.insert((own.to_string(), e.clone())));
+                assert!(
+                    !pairs.contains(&(e, own.to_string())),
+                    "a pair dials both ways"
+                );
+            }
+        }
+        assert_eq!(
+            pairs.len(),
+            8 * 7 / 2,
+            "every pair of the 8 processes, once"
+        );
     }
 
     #[test]
     fn via_routes_one_sites_cross_site_connections_and_the_other_site_waits() {
         let l = two_site("via = \"127.0.0.1\"");
-        let mut c = l.connect_endpoints("phy", "udp/10.0.0.2:202");
+        let mut c = l.connect_endpoints("phy", "udp/10.0.0.2:200");
         c.sort();
         assert_eq!(
             c,
             [
-                "udp/10.0.0.2:200",
                 "udp/10.0.0.2:201",
+                "udp/10.0.0.2:202",
                 "udp/127.0.0.1:100",
                 "udp/127.0.0.1:101",
                 "udp/127.0.0.1:102",
@@ -376,6 +446,7 @@ listen = "udp/10.0.0.2:202"
         // The numerical site reaches only its own processes.
         let c = l.connect_endpoints("num", "udp/10.0.0.1:100");
         assert_eq!(c.len(), 4);
+        assert!(l.connect_endpoints("num", "udp/10.0.0.1:104").is_empty());
         assert!(c.iter().all(|e| e.starts_with("udp/10.0.0.1:")));
     }
 

@@ -116,8 +116,13 @@ impl NodeContext {
             .ok_or_else(|| anyhow!("{}: no node {name:?} in [[nodes]]", launch.path.display()))?
             .clone();
         let connect = launch.connect_endpoints(&entry.site, &entry.listen);
-        let session = session::open(std::slice::from_ref(&entry.listen), &connect)
-            .with_context(|| format!("node {name}: opening the Zenoh session"))?;
+        let identity = launch.identity(name);
+        let session = session::open(
+            std::slice::from_ref(&entry.listen),
+            &connect,
+            identity.as_ref().map(|i| (i, run)),
+        )
+        .with_context(|| format!("node {name}: opening the Zenoh session"))?;
         let status = session
             .declare_publisher(keys::status(run, name))
             .congestion_control(CongestionControl::Block)
@@ -222,6 +227,7 @@ impl NodeContext {
             shared: self.shared.clone(),
             next_seq: 0,
             newest: None,
+            early: BTreeMap::new(),
         })
     }
 
@@ -424,7 +430,13 @@ pub struct Input {
     shared: Arc<Mutex<Shared>>,
     next_seq: u64,
     newest: Option<(u64, Body)>,
+    /// Lockstep: samples of later steps that arrived before the one awaited
+    /// (Zenoh can reorder while a peer's direct link replaces a brokered path).
+    early: BTreeMap<u64, Body>,
 }
+
+/// How many early samples an input holds before it calls the stream broken.
+const MAX_EARLY: usize = 65_536;
 
 impl Input {
     /// Decodes and accounts one raw sample; `None` when rejected.
@@ -453,19 +465,35 @@ impl Input {
 
     /// Lockstep: the sample of step `k`. Waits (spinning `ctx.spin()`, then
     /// blocking) up to the launch file's input timeout; checks for aborts.
+    /// Samples of later steps that come first are kept for their turn, and
+    /// repeats of earlier steps are ignored, so only a sample that never
+    /// comes stops the run.
     pub fn wait_step(&mut self, k: u64, ctx: &NodeContext) -> Result<Body> {
+        while let Some(e) = self.early.first_entry() {
+            match e.key().cmp(&k) {
+                std::cmp::Ordering::Less => drop(e.remove()),
+                std::cmp::Ordering::Equal => return Ok(e.remove()),
+                std::cmp::Ordering::Greater => break,
+            }
+        }
         let timeout = Duration::from_secs_f64(ctx.launch.file.input_timeout_s);
         let start = Instant::now();
         loop {
             // Checked on every pass, so a flood of rejected samples cannot
             // keep a node waiting past the watchdog.
             if start.elapsed() > timeout {
+                let why = match self.early.keys().next() {
+                    Some(first) => format!(
+                        "lost on the way: step {first} and {} later ones arrived",
+                        self.early.len() - 1
+                    ),
+                    None => format!("publisher {} silent", self.topic.publisher()),
+                };
                 return Err(RunFault(format!(
-                    "node {}: no {} sample for step {k} within {:.1} s (publisher {} silent, or the sample lost on the way)",
+                    "node {}: no {} sample for step {k} within {:.1} s ({why})",
                     ctx.name,
                     self.topic.suffix(),
                     timeout.as_secs_f64(),
-                    self.topic.publisher()
                 ))
                 .into());
             }
@@ -482,13 +510,16 @@ impl Input {
                     if let Some((sk, body)) = self.accept(&s) {
                         match sk.cmp(&k) {
                             std::cmp::Ordering::Equal => return Ok(body),
-                            std::cmp::Ordering::Less => continue, // a duplicate of an older step
+                            std::cmp::Ordering::Less => continue, // a repeat of an older step
                             std::cmp::Ordering::Greater => {
-                                bail!(RunFault(format!(
-                                    "node {}: input {} jumped from step {k} to {sk} (samples lost)",
-                                    ctx.name,
-                                    self.topic.suffix()
-                                )));
+                                if self.early.len() >= MAX_EARLY {
+                                    bail!(RunFault(format!(
+                                        "node {}: input {} is {MAX_EARLY} samples past step {k}, which never came",
+                                        ctx.name,
+                                        self.topic.suffix()
+                                    )));
+                                }
+                                self.early.insert(sk, body);
                             }
                         }
                     }

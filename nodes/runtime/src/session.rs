@@ -1,13 +1,134 @@
 //! Zenoh sessions from explicit endpoints, as zenoh's own examples build them
 //! (`mode`, `listen/endpoints`, `connect/endpoints`, `scouting/multicast`).
 
+use std::path::PathBuf;
+
 use anyhow::{Result, anyhow};
+use rths_messages::keys::{self, Topic};
 use zenoh::{Config, Session, Wait};
+
+use crate::{exit::bad_input, launch::NODE_NAMES};
+
+/// A process's TLS identity and the run's access-control policy
+/// (`[security]` in the launch file).
+#[derive(Debug, Clone)]
+pub struct Identity {
+    /// Node name, or `launcher-<site>`: the certificate's common name.
+    pub name: String,
+    pub ca: PathBuf,
+    pub cert: PathBuf,
+    pub key: PathBuf,
+    pub acl: bool,
+    /// Every site launcher's name (`launcher-<site>`).
+    pub launchers: Vec<String>,
+}
+
+impl Identity {
+    /// Every file of the identity exists; the message names the missing one.
+    pub fn check(&self) -> Result<(), String> {
+        for (what, p) in [
+            ("ca", &self.ca),
+            ("certs", &self.cert),
+            ("certs", &self.key),
+        ] {
+            if !p.is_file() {
+                return Err(format!(
+                    "security.{what}: {} of {} not found",
+                    p.display(),
+                    self.name
+                ));
+            }
+        }
+        Ok(())
+    }
+
+    /// Mutual TLS on every link: this process's certificate for listening
+    /// and connecting, and only peers signed by the run's CA.
+    fn tls(&self) -> Result<String> {
+        self.check().map_err(bad_input)?;
+        let s = |p: &PathBuf| format!("{:?}", p.display().to_string());
+        Ok(format!(
+            "{{root_ca_certificate: {ca}, listen_private_key: {key}, listen_certificate: {cert}, \
+             enable_mtls: true, connect_private_key: {key}, connect_certificate: {cert}, \
+             verify_name_on_connect: true}}",
+            ca = s(&self.ca),
+            key = s(&self.key),
+            cert = s(&self.cert)
+        ))
+    }
+
+    /// Deny by default; every process (by certificate common name) may
+    /// subscribe to the run and send to the others, but each may put only
+    /// on its own keys: its topics and status, the control topic for the
+    /// launchers. So only `actuator` commands the plant and only `plant`
+    /// publishes measurements, and a peer outside the run gets nothing.
+    fn acl(&self, run: &str) -> String {
+        let q = |v: &[String]| {
+            let items: Vec<String> = v.iter().map(|s| format!("{s:?}")).collect();
+            format!("[{}]", items.join(","))
+        };
+        let everything = q(&[keys::everything(run)]);
+        let mut rules = vec![
+            format!(
+                "{{id: \"subscribe\", messages: [\"declare_subscriber\"], flows: [\"ingress\", \"egress\"], permission: \"allow\", key_exprs: {everything}}}"
+            ),
+            format!(
+                "{{id: \"send\", messages: [\"put\"], flows: [\"egress\"], permission: \"allow\", key_exprs: {everything}}}"
+            ),
+        ];
+        let mut subjects = Vec::new();
+        let mut policies = Vec::new();
+        let mut all = Vec::new();
+        for node in NODE_NAMES {
+            let mut own: Vec<String> = Topic::ALL
+                .iter()
+                .filter(|t| t.publisher() == node)
+                .map(|t| keys::topic(run, *t))
+                .collect();
+            own.push(keys::status(run, node));
+            rules.push(format!(
+                "{{id: \"put-{node}\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", key_exprs: {}}}",
+                q(&own)
+            ));
+            subjects.push(format!(
+                "{{id: \"{node}\", cert_common_names: [\"{node}\"]}}"
+            ));
+            policies.push(format!(
+                "{{rules: [\"put-{node}\"], subjects: [\"{node}\"]}}"
+            ));
+            all.push(node.to_string());
+        }
+        rules.push(format!(
+            "{{id: \"put-control\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", key_exprs: {}}}",
+            q(&[keys::control(run)])
+        ));
+        subjects.push(format!(
+            "{{id: \"launchers\", cert_common_names: {}}}",
+            q(&self.launchers)
+        ));
+        policies.push("{rules: [\"put-control\"], subjects: [\"launchers\"]}".to_string());
+        all.push("launchers".to_string());
+        policies.push(format!(
+            "{{rules: [\"subscribe\", \"send\"], subjects: {}}}",
+            q(&all)
+        ));
+        format!(
+            "{{enabled: true, default_permission: \"deny\", rules: [{}], subjects: [{}], policies: [{}]}}",
+            rules.join(","),
+            subjects.join(","),
+            policies.join(",")
+        )
+    }
+}
 
 /// Peer-mode configuration: listen on `listen`, connect to every endpoint of
 /// `connect` (retrying until each answers), multicast scouting off so that
 /// parallel runs on one network never discover each other.
-pub fn config(listen: &[String], connect: &[String]) -> Result<Config> {
+pub fn config(
+    listen: &[String],
+    connect: &[String],
+    secure: Option<(&Identity, &str)>,
+) -> Result<Config> {
     let mut c = Config::default();
     let json = |v: &[String]| serde_json_array(v);
     let set = |c: &mut Config, k: &str, v: &str| {
@@ -32,6 +153,12 @@ pub fn config(listen: &[String], connect: &[String]) -> Result<Config> {
     set(&mut c, "transport/unicast/lowlatency", "true")?;
     set(&mut c, "transport/unicast/qos/enabled", "false")?;
     set(&mut c, "scouting/gossip/enabled", "false")?;
+    if let Some((id, run)) = secure {
+        set(&mut c, "transport/link/tls", &id.tls()?)?;
+        if id.acl {
+            set(&mut c, "access_control", &id.acl(run))?;
+        }
+    }
     Ok(c)
 }
 
@@ -40,9 +167,14 @@ fn serde_json_array(v: &[String]) -> String {
     format!("[{}]", items.join(","))
 }
 
-/// Opens a peer session (blocks until all `connect` endpoints answer).
-pub fn open(listen: &[String], connect: &[String]) -> Result<Session> {
-    zenoh::open(config(listen, connect)?)
+/// Opens a peer session (blocks until all `connect` endpoints answer);
+/// `secure`: this process's identity and the run id, for TLS and the ACL.
+pub fn open(
+    listen: &[String],
+    connect: &[String],
+    secure: Option<(&Identity, &str)>,
+) -> Result<Session> {
+    zenoh::open(config(listen, connect, secure)?)
         .wait()
         .map_err(|e| anyhow!("zenoh open (listen {listen:?}): {e}"))
 }
