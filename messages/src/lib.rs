@@ -9,7 +9,7 @@
 //! use rths_messages::*;
 //! let env = Envelope {
 //!     header: Header { run: "r1".into(), publisher: "numerical".into(), seq: 7, k: 7, t: 7.0 / 5000.0, wall_ns: 0 },
-//!     body: Body::Desired(Desired { x: 1e-3, v: 0.0 }),
+//!     body: Body::Desired(Desired { x: 1e-3, v: 0.0, force_age: 0 }),
 //! };
 //! let bytes = encode(&env);
 //! assert_eq!(decode(&bytes).unwrap(), env);
@@ -23,7 +23,7 @@ pub mod keys;
 /// Two bytes that open every rths sample ("RT").
 pub const MAGIC: [u8; 2] = *b"RT";
 /// Wire version: bump on any change of [`Envelope`]'s encoding.
-pub const WIRE_VERSION: u16 = 1;
+pub const WIRE_VERSION: u16 = 2;
 /// Largest sample accepted from the wire [bytes]: a status message with its
 /// detail text is the largest legitimate one, far below this.
 pub const MAX_SAMPLE_BYTES: usize = 64 * 1024;
@@ -55,11 +55,15 @@ pub struct GroundSample {
 }
 
 /// Desired damper (floor-1) displacement [m] and velocity [m/s] at step k
-/// (`numerical` → `actuator`).
+/// (`numerical` → `actuator`), with the age of the measured force it was
+/// computed from: steps between k − 1 (the force lockstep uses) and the
+/// measurement realtime had. 0 in lockstep; the actuator adds it to the
+/// loop delay it compensates.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Desired {
     pub x: f64,
     pub v: f64,
+    pub force_age: u32,
 }
 
 /// Actuator command: displacement [m] and velocity [m/s] (`actuator` → `plant`).
@@ -304,8 +308,8 @@ mod tests {
     #[test]
     fn other_version_is_rejected_not_misread() {
         let mut b = encode(&sample());
-        b[2..4].copy_from_slice(&2u16.to_le_bytes());
-        assert_eq!(decode(&b), Err(DecodeError::UnknownVersion { found: 2 }));
+        b[2..4].copy_from_slice(&1u16.to_le_bytes());
+        assert_eq!(decode(&b), Err(DecodeError::UnknownVersion { found: 1 }));
     }
 
     #[test]

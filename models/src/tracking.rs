@@ -219,9 +219,168 @@ impl Polynomial {
     }
 }
 
+/// Realtime loop-delay lead: the desired kinematics extrapolated `h` steps
+/// ahead, so that the force measured `h` steps after a command matches the
+/// desired motion at the time the numerical substructure uses it. `h` is the
+/// loop's network and processing delay measured in steps (the desired
+/// sample's age at the actuator plus the measured force's age at the
+/// numerical node; 0 in lockstep, where the lead is the identity).
+///
+/// Quadratic through x[k], x[k−s], x[k−2s] with s = h, evaluated at k + h:
+/// weights 3, −3, 1 (Horiuchi-style extrapolation with the spacing matched to
+/// the horizon, which keeps the noise gain at √19 ≈ 4.4 for any h).
+#[derive(Debug, Clone)]
+pub struct Lead {
+    ring: Vec<Kinematics>,
+    head: usize,
+    seen: usize,
+}
+
+impl Default for Lead {
+    fn default() -> Self {
+        Self {
+            ring: vec![Kinematics::default(); 2 * Self::MAX_STEPS + 1],
+            head: 0,
+            seen: 0,
+        }
+    }
+}
+
+impl Lead {
+    /// The longest lead [steps]; a longer loop delay is compensated up to it.
+    pub const MAX_STEPS: usize = 64;
+
+    /// The next desired sample (one per step).
+    pub fn push(&mut self, d: Kinematics) {
+        self.head = (self.head + 1) % self.ring.len();
+        self.ring[self.head] = d;
+        self.seen += 1;
+    }
+
+    /// The newest sample extrapolated `h` steps ahead (the newest itself
+    /// while there is not yet 2h steps of history).
+    pub fn ahead(&self, h: usize) -> Kinematics {
+        let h = h.min(Self::MAX_STEPS);
+        let n = self.ring.len();
+        let at = |i: usize| self.ring[(self.head + n - i) % n];
+        if h == 0 || self.seen <= 2 * h {
+            return at(0);
+        }
+        let (a, b, c) = (at(0), at(h), at(2 * h));
+        Kinematics {
+            x: 3.0 * a.x - 3.0 * b.x + c.x,
+            v: 3.0 * a.v - 3.0 * b.v + c.v,
+        }
+    }
+}
+
+/// The loop delay a realtime actuator sees, from the last 255 desired
+/// samples: each one's age on arrival (numerical → actuator, steps) and the
+/// age of the force it was computed from (plant → numerical). Medians, so a
+/// burst of late samples does not swing the lead.
+#[derive(Debug, Clone, Default)]
+pub struct LoopDelay {
+    desired_age: std::collections::VecDeque<u64>,
+    force_age: std::collections::VecDeque<u64>,
+}
+
+impl LoopDelay {
+    const WINDOW: usize = 255;
+
+    pub fn record(&mut self, desired_age: u64, force_age: u64) {
+        for (w, v) in [
+            (&mut self.desired_age, desired_age),
+            (&mut self.force_age, force_age),
+        ] {
+            if w.len() == Self::WINDOW {
+                w.pop_front();
+            }
+            w.push_back(v);
+        }
+    }
+
+    fn median(w: &std::collections::VecDeque<u64>) -> u64 {
+        let mut v: Vec<u64> = w.iter().copied().collect();
+        v.sort_unstable();
+        v.get(v.len() / 2).copied().unwrap_or(0)
+    }
+
+    /// (desired age, force age) medians [steps].
+    pub fn medians(&self) -> (u64, u64) {
+        (
+            Self::median(&self.desired_age),
+            Self::median(&self.force_age),
+        )
+    }
+
+    /// The lead that compensates them [steps].
+    pub fn lead_steps(&self) -> usize {
+        let (a, b) = self.medians();
+        usize::try_from(a + b).unwrap_or(usize::MAX)
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn loop_delay_takes_medians_over_its_window() {
+        let mut d = LoopDelay::default();
+        for i in 0..1000u64 {
+            // Mostly 3 + 2 steps, with a late burst every tenth sample.
+            let late = if i % 10 == 0 { 40 } else { 0 };
+            d.record(3 + late, 2);
+        }
+        assert_eq!(d.medians(), (3, 2));
+        assert_eq!(d.lead_steps(), 5);
+        assert_eq!(LoopDelay::default().lead_steps(), 0);
+    }
+
+    #[test]
+    fn lead_is_exact_for_quadratics_and_the_identity_at_zero() {
+        let f = |k: f64| 0.3 - 0.02 * k + 1e-4 * k * k;
+        let mut l = Lead::default();
+        for k in 0..200 {
+            l.push(Kinematics {
+                x: f(k as f64),
+                v: 0.0,
+            });
+        }
+        assert_eq!(l.ahead(0).x, f(199.0));
+        for h in [1, 7, 40] {
+            assert!((l.ahead(h).x - f(199.0 + h as f64)).abs() < 1e-10, "h {h}");
+        }
+        // Beyond MAX_STEPS it leads by MAX_STEPS; with too little history, none.
+        assert!((l.ahead(500).x - f(199.0 + 64.0)).abs() < 1e-10);
+        let mut short = Lead::default();
+        short.push(Kinematics { x: 1.0, v: 0.0 });
+        assert_eq!(short.ahead(3).x, 1.0);
+    }
+
+    #[test]
+    fn lead_cancels_a_pure_delay_on_a_slow_sine() {
+        // 2.9 Hz at 1 kHz: an 8-step delay is 8.4° of phase; the lead takes
+        // the tracking error of the delayed signal from 15 % to under 0.5 %.
+        let (dt, h, w) = (1e-3, 8usize, 2.0 * std::f64::consts::PI * 2.9);
+        let mut l = Lead::default();
+        let (mut e_delayed, mut e_lead, mut norm) = (0.0, 0.0, 0.0);
+        for k in 0..3000 {
+            let t = k as f64 * dt;
+            l.push(Kinematics {
+                x: (w * t).sin(),
+                v: 0.0,
+            });
+            if k > 500 {
+                let truth = (w * (t + h as f64 * dt)).sin();
+                e_delayed += ((w * t).sin() - truth).powi(2);
+                e_lead += (l.ahead(h).x - truth).powi(2);
+                norm += truth * truth;
+            }
+        }
+        let (ed, el) = ((e_delayed / norm).sqrt(), (e_lead / norm).sqrt());
+        assert!(ed > 0.1 && el < 0.005, "delayed {ed}, with lead {el}");
+    }
 
     #[test]
     fn polynomial_extrapolation_is_exact_for_polynomials() {

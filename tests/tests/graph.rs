@@ -320,7 +320,7 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
     );
     let child = spawn_launch(&launch, "garbage");
     // A rogue session in the mesh publishing on the plant's measurement key:
-    // bytes that are not a sample, a sample of wire version 2, and a sample
+    // bytes that are not a sample, a sample of the next wire version, and a sample
     // of another run.
     let endpoints: Vec<String> = std::fs::read_to_string(&launch)
         .unwrap()
@@ -349,7 +349,7 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
         },
         body: Body::Measurement(PlantMeasurement { fd: 1e6, xm: 1.0 }),
     });
-    other_version[2..4].copy_from_slice(&2u16.to_le_bytes());
+    other_version[2..4].copy_from_slice(&(rths_messages::WIRE_VERSION + 1).to_le_bytes());
     let other_run = encode(&Envelope {
         header: Header {
             run: "other".into(),

@@ -618,3 +618,115 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
     );
     assert_eq!(p["rejected"], 0, "{p}");
 }
+
+/// Realtime at 1 kHz with 3 ms added each way between the sites: the
+/// numerical substructure gets forces that are ~8 steps old, which lockstep
+/// never sees. The actuator measures that loop delay (each desired sample's
+/// age on arrival plus the age of the force it was computed from), reports
+/// it in the run summary, and leads the desired motion by it. The RTHS
+/// response then tracks the in-process run (the virtual shake table of the
+/// same model) much more closely than with the lead switched off.
+#[test]
+fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
+    let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let hosts = Hosts::new(5);
+    let dir = tmp("two-site-loop-delay");
+    let model = model_variant(
+        &dir,
+        "rths-sa-1khz.toml",
+        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
+    );
+    let reference = dir.join("in-process.csv");
+    let o = rths(&[
+        "simulate",
+        "--model",
+        model.to_str().unwrap(),
+        "--duration",
+        "5",
+        "--out",
+        reference.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut errors = Vec::new();
+    for lead in [true, false] {
+        let sub = dir.join(format!("lead-{lead}"));
+        std::fs::create_dir_all(&sub).unwrap();
+        let launch = two_site_variant(
+            &sub,
+            "tcp",
+            true,
+            Some(&model),
+            &[(
+                "spin_us = 50",
+                &format!("spin_us = 50\nlead_loop_delay = {lead}"),
+            )],
+        );
+        let relay = Relay::start(&hosts, &launch, &["--delay-ms", "3"]);
+        let (on, op) = run_sites(
+            &hosts,
+            &launch,
+            &sub,
+            &["--duration", "5", "--mode", "realtime"],
+        );
+        relay.stop();
+        assert!(
+            on.status.success(),
+            "numerical site: {}",
+            String::from_utf8_lossy(&on.stderr)
+        );
+        assert!(
+            op.status.success(),
+            "physical site: {}",
+            String::from_utf8_lossy(&op.stderr)
+        );
+        let s = summary(&sub.join("numerical"));
+        let detail = s["nodes"]["actuator"]["detail"]
+            .as_str()
+            .unwrap()
+            .to_string();
+        println!("lead {lead}: {detail}");
+        // "desired A steps old … + force B steps old …": each crossing is
+        // 3 ms = 3 steps plus the pacing and processing.
+        let steps = |w: &str| -> u64 {
+            let i = detail.find(w).unwrap() + w.len();
+            detail[i..]
+                .split_whitespace()
+                .next()
+                .unwrap()
+                .parse()
+                .unwrap()
+        };
+        let (a, b) = (steps("desired "), steps("force "));
+        assert!((3..=6).contains(&a) && (3..=6).contains(&b), "{detail}");
+        let csv = sub.join("rths.csv");
+        let o = rths(&[
+            "log",
+            "export",
+            mcap_file(&sub.join("numerical")).to_str().unwrap(),
+            "--csv",
+            "--out",
+            csv.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let json = sub.join("compare.json");
+        let o = rths(&[
+            "compare",
+            reference.to_str().unwrap(),
+            csv.to_str().unwrap(),
+            "--window",
+            "1,5",
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        errors.push(v["error"].as_f64().unwrap());
+    }
+    let (with, without) = (errors[0], errors[1]);
+    println!("RTHS vs in-process, criteria average: lead on {with:.2} %, lead off {without:.2} %");
+    assert!(
+        with < 0.5 * without,
+        "the lead did not absorb the loop delay: {with:.2} % vs {without:.2} %"
+    );
+}

@@ -5,7 +5,10 @@
 //! and learns from it after each command, as the in-process run does.
 
 use rths_messages::{ActuatorCommand, Body, Mode, keys::Topic};
-use rths_models::damper::Kinematics;
+use rths_models::{
+    damper::Kinematics,
+    tracking::{Lead, LoopDelay},
+};
 use rths_node_runtime::{NodeArgs, Pacer, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths actuator node: tracking compensation of the actuator command";
@@ -33,6 +36,9 @@ pub fn main(args: &NodeArgs) -> i32 {
             // would look like a staircase to the extrapolation and be amplified.
             let mut fed: Option<(u64, Kinematics)> = None;
             let mut c = Kinematics::default();
+            // Realtime: lead the desired motion by the loop delay it sees.
+            let (mut lead, mut delay, mut h) = (Lead::default(), LoopDelay::default(), 0usize);
+            let leads = ctx.launch.file.lead_loop_delay;
             for k in 0..start.steps {
                 match start.mode {
                     Mode::Lockstep => {
@@ -47,24 +53,34 @@ pub fn main(args: &NodeArgs) -> i32 {
                         pacer.wait(k);
                         if let Some((dk, Body::Desired(d))) = desired.newest(k, max_age) {
                             let now = Kinematics { x: d.x, v: d.v };
+                            let force_age = u64::from(d.force_age);
+                            let mut step = |x: Kinematics| {
+                                lead.push(x);
+                                tracking.command(lead.ahead(h))
+                            };
                             match fed {
                                 Some((lk, prev)) if dk > lk => {
                                     for j in lk + 1..dk {
                                         let f = (j - lk) as f64 / (dk - lk) as f64;
-                                        tracking.command(Kinematics {
+                                        step(Kinematics {
                                             x: prev.x + f * (now.x - prev.x),
                                             v: prev.v + f * (now.v - prev.v),
                                         });
                                     }
-                                    c = tracking.command(now);
+                                    c = step(now);
                                     fed = Some((dk, now));
+                                    delay.record(k - dk, force_age);
                                 }
                                 None => {
-                                    c = tracking.command(now);
+                                    c = step(now);
                                     fed = Some((dk, now));
+                                    delay.record(k - dk, force_age);
                                 }
                                 Some(_) => {} // nothing new: hold the last command
                             }
+                        }
+                        if leads && k.is_multiple_of(64) {
+                            h = delay.lead_steps();
                         }
                     }
                 }
@@ -94,8 +110,22 @@ pub fn main(args: &NodeArgs) -> i32 {
                 }
                 ctx.end_step(k, start.mode, &pacer)?;
             }
-            if let Some(l) = tracking.learned() {
-                ctx.set_detail(l);
+            let mut detail: Vec<String> = tracking.learned().into_iter().collect();
+            if start.mode == Mode::Realtime {
+                let (a, b) = delay.medians();
+                let ms = |n: u64| 1e3 * n as f64 / start.rate_hz;
+                detail.push(format!(
+                    "loop delay: desired {a} steps old on arrival + force {b} steps old at the numerical node = {:.1} ms; {}",
+                    ms(a + b),
+                    if leads {
+                        format!("led by {h} steps ({:.1} ms)", ms(h as u64))
+                    } else {
+                        "not compensated (lead_loop_delay = false)".to_string()
+                    }
+                ));
+            }
+            if !detail.is_empty() {
+                ctx.set_detail(detail.join("; "));
             }
             Ok(())
         },

@@ -22,12 +22,25 @@ pub fn main(args: &NodeArgs) -> i32 {
             response_out.set_dt(1.0 / start.rate_hz);
             let pacer = Pacer::new(&start, ctx.spin());
             let max_age = ctx.launch.file.max_age_steps;
+            // Realtime: the step of the measurement the last response used.
+            let mut force_k: Option<u64> = None;
             for k in 0..start.steps {
                 if start.mode == Mode::Realtime {
                     pacer.wait(k);
                 }
                 let d = structure.desired();
-                desired_out.publish(k, Body::Desired(Desired { x: d.x, v: d.v }))?;
+                let force_age = match force_k {
+                    Some(mk) => u32::try_from((k - 1).saturating_sub(mk)).unwrap_or(u32::MAX),
+                    None => 0,
+                };
+                desired_out.publish(
+                    k,
+                    Body::Desired(Desired {
+                        x: d.x,
+                        v: d.v,
+                        force_age,
+                    }),
+                )?;
                 let (ag, fd) = match start.mode {
                     Mode::Lockstep => {
                         let g =
@@ -45,7 +58,10 @@ pub fn main(args: &NodeArgs) -> i32 {
                             _ => 0.0,
                         };
                         let fd = match meas.newest(k, max_age) {
-                            Some((_, Body::Measurement(m))) => m.fd,
+                            Some((mk, Body::Measurement(m))) => {
+                                force_k = Some(mk);
+                                m.fd
+                            }
                             _ => 0.0,
                         };
                         (ag, fd)

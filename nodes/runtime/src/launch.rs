@@ -18,6 +18,10 @@
 //! site = "local"
 //! listen = "tcp/127.0.0.1:47402"
 //! ```
+//!
+//! Multi-site files add `via = "HOST"` to a site reached through a relay or
+//! NAT, and a `[security]` table (`ca`, `certs`, `acl`) for mutual TLS and
+//! access control.
 
 use std::{
     collections::BTreeMap,
@@ -62,6 +66,10 @@ pub struct LaunchFile {
     /// (SPEC §8: waking from idle costs ~100 µs; spinning avoids it).
     #[serde(default = "default_spin")]
     pub spin_us: u64,
+    /// Realtime: the actuator leads the desired motion by the loop's measured
+    /// network and processing delay ([`rths_models::tracking::Lead`]).
+    #[serde(default = "default_lead")]
+    pub lead_loop_delay: bool,
     pub sites: BTreeMap<String, Site>,
     pub nodes: Vec<NodeEntry>,
     /// Mutual TLS and access control for multi-site runs (absent: plain links).
@@ -102,6 +110,9 @@ fn default_window() -> u64 {
 }
 fn default_spin() -> u64 {
     50
+}
+fn default_lead() -> bool {
+    true
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
