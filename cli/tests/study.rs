@@ -122,3 +122,72 @@ fn an_aborted_case_is_not_a_result() {
         "{table}"
     );
 }
+
+/// RTHS without compensation and 20 ms of extra actuator delay: the delayed
+/// damper force feeds energy back into the structure, so the response keeps
+/// growing after the strong motion has passed (x1's envelope over 10–12 s
+/// exceeds the one over 5–7 s) until the velocity interlock stops the run
+/// (exit 3). The rows before the trip are kept, but only as `.partial`: the
+/// run is never presented as a result.
+#[test]
+fn an_uncompensated_delay_goes_unstable_and_is_aborted() {
+    let dir = std::env::temp_dir().join(format!("rths-unstable-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = std::fs::read_to_string(root().join("configs/models/rths-sa.toml")).unwrap();
+    let structures = root().join("configs/structures").canonicalize().unwrap();
+    let start = text.find("[tracking]").unwrap();
+    let end = start + text[start..][1..].find("\n[").unwrap() + 1;
+    let unstable = format!(
+        "{}[tracking]\nkind = \"none\"\n{}\n[[effects]]\neffect = \"actuator_dynamics\"\ndelay_s = 0.02\n",
+        &text[..start],
+        &text[end..]
+    )
+    .replace("file = \"../structures/", &format!("file = \"{}/", structures.display()));
+    let model = dir.join("rths-uncompensated-delay.toml");
+    std::fs::write(&model, unstable).unwrap();
+    let out = dir.join("run.csv");
+    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args(["simulate", "--duration", "30", "--model"])
+        .arg(&model)
+        .arg("--out")
+        .arg(&out)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    assert!(
+        err.contains("interlock") && err.contains("limits.velocity_m_s"),
+        "{err}"
+    );
+    assert!(
+        !out.exists(),
+        "an aborted run must not leave {}",
+        out.display()
+    );
+    let partial = std::fs::read_to_string(dir.join("run.csv.partial")).unwrap();
+    let mut lines = partial.lines();
+    let names: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let (ti, xi) = (
+        names.iter().position(|n| *n == "t").unwrap(),
+        names.iter().position(|n| *n == "x1").unwrap(),
+    );
+    let rows: Vec<(f64, f64)> = lines
+        .map(|l| {
+            let v: Vec<f64> = l.split(',').map(|c| c.parse().unwrap()).collect();
+            (v[ti], v[xi])
+        })
+        .collect();
+    let envelope = |a: f64, b: f64| {
+        rows.iter()
+            .filter(|(t, _)| (a..b).contains(t))
+            .fold(0.0f64, |m, (_, x)| m.max(x.abs()))
+    };
+    let (early, late) = (envelope(5.0, 7.0), envelope(10.0, 12.0));
+    println!(
+        "x1 envelope: 5–7 s {:.2} mm, 10–12 s {:.2} mm",
+        1e3 * early,
+        1e3 * late
+    );
+    assert!(late > 1.5 * early, "no growth: {early} → {late}");
+}
