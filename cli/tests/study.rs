@@ -13,6 +13,28 @@ fn root() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
 }
 
+/// A temp folder for test `tag` and the text of a shipped model with its
+/// structure reference made absolute.
+fn shipped_model(name: &str, tag: &str) -> (PathBuf, String) {
+    let dir = std::env::temp_dir().join(format!("rths-study-{tag}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let structures = root().join("configs/structures").canonicalize().unwrap();
+    let text = std::fs::read_to_string(root().join(format!("configs/models/{name}.toml")))
+        .unwrap()
+        .replace(
+            "file = \"../structures/",
+            &format!("file = \"{}/", structures.display()),
+        );
+    (dir, text)
+}
+
+/// A model file's text with its `[tracking]` table replaced by `kind = "none"`.
+fn without_tracking(text: &str) -> String {
+    let a = text.find("[tracking]").unwrap();
+    let b = a + text[a..].find("\n[").unwrap();
+    format!("{}[tracking]\nkind = \"none\"\n{}", &text[..a], &text[b..])
+}
+
 /// `rths study` → criteria average per case from table.md.
 fn study(rths_model: &Path, out: &Path) -> Vec<(String, f64)> {
     let o = Command::new(env!("CARGO_BIN_EXE_rths"))
@@ -49,16 +71,9 @@ fn rths_with_adaptive_tracking_reproduces_the_shake_table() {
     let model = root().join("configs/models/rths-sa-inverse.toml");
     let compensated = study(&model, &dir.join("inverse"));
     // The same RTHS without compensation.
-    let text = std::fs::read_to_string(&model).unwrap();
-    let a = text.find("[tracking]").unwrap();
-    let b = a + text[a..].find("\n[").unwrap();
-    let structures = root().join("configs/structures").canonicalize().unwrap();
-    let none = format!("{}[tracking]\nkind = \"none\"\n{}", &text[..a], &text[b..]).replace(
-        "file = \"../structures/",
-        &format!("file = \"{}/", structures.display()),
-    );
+    let (_, text) = shipped_model("rths-sa-inverse", "none");
     let none_model = dir.join("rths-none.toml");
-    std::fs::write(&none_model, none).unwrap();
+    std::fs::write(&none_model, without_tracking(&text)).unwrap();
     let uncompensated = study(&none_model, &dir.join("none"));
     assert_eq!(compensated.len(), 3);
     for ((case, e), (_, n)) in compensated.iter().zip(&uncompensated) {
@@ -75,16 +90,8 @@ fn rths_with_adaptive_tracking_reproduces_the_shake_table() {
 /// and the study exits 3.
 #[test]
 fn an_aborted_case_is_not_a_result() {
-    let dir = std::env::temp_dir().join(format!("rths-study-abort-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(root().join("configs/models/rths-sa-inverse.toml")).unwrap();
-    let structures = root().join("configs/structures").canonicalize().unwrap();
-    let tight = text
-        .replace(
-            "file = \"../structures/",
-            &format!("file = \"{}/", structures.display()),
-        )
-        .replace("stroke_m = 0.075", "stroke_m = 0.001");
+    let (dir, text) = shipped_model("rths-sa-inverse", "abort");
+    let tight = text.replace("stroke_m = 0.075", "stroke_m = 0.001");
     assert!(tight.contains("stroke_m = 0.001"));
     let model = dir.join("rths-tight.toml");
     std::fs::write(&model, tight).unwrap();
@@ -131,18 +138,9 @@ fn an_aborted_case_is_not_a_result() {
 /// run is never presented as a result.
 #[test]
 fn an_uncompensated_delay_goes_unstable_and_is_aborted() {
-    let dir = std::env::temp_dir().join(format!("rths-unstable-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
-    let text = std::fs::read_to_string(root().join("configs/models/rths-sa.toml")).unwrap();
-    let structures = root().join("configs/structures").canonicalize().unwrap();
-    let start = text.find("[tracking]").unwrap();
-    let end = start + text[start..][1..].find("\n[").unwrap() + 1;
-    let unstable = format!(
-        "{}[tracking]\nkind = \"none\"\n{}\n[[effects]]\neffect = \"actuator_dynamics\"\ndelay_s = 0.02\n",
-        &text[..start],
-        &text[end..]
-    )
-    .replace("file = \"../structures/", &format!("file = \"{}/", structures.display()));
+    let (dir, text) = shipped_model("rths-sa", "unstable");
+    let unstable =
+        without_tracking(&text) + "\n[[effects]]\neffect = \"actuator_dynamics\"\ndelay_s = 0.02\n";
     let model = dir.join("rths-uncompensated-delay.toml");
     std::fs::write(&model, unstable).unwrap();
     let out = dir.join("run.csv");

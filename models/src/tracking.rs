@@ -229,11 +229,20 @@ impl Polynomial {
 /// Quadratic through x[k], x[k−s], x[k−2s] with s = h, evaluated at k + h:
 /// weights 3, −3, 1 (Horiuchi-style extrapolation with the spacing matched to
 /// the horizon, which keeps the noise gain at √19 ≈ 4.4 for any h).
+///
+/// The lead follows [`Lead::set_target`] one step at a time, cross-fading
+/// over [`Lead::RAMP`] samples per step: a jump in the lead would be a jump
+/// in the command, which the tracking compensator would amplify.
 #[derive(Debug, Clone)]
 pub struct Lead {
     ring: Vec<Kinematics>,
     head: usize,
     seen: usize,
+    /// Cross-fade from lead `from` to `to` [steps], `blend` of the way.
+    from: usize,
+    to: usize,
+    blend: f64,
+    target: usize,
 }
 
 impl Default for Lead {
@@ -242,6 +251,10 @@ impl Default for Lead {
             ring: vec![Kinematics::default(); 2 * Self::MAX_STEPS + 1],
             head: 0,
             seen: 0,
+            from: 0,
+            to: 0,
+            blend: 0.0,
+            target: 0,
         }
     }
 }
@@ -249,12 +262,47 @@ impl Default for Lead {
 impl Lead {
     /// The longest lead [steps]; a longer loop delay is compensated up to it.
     pub const MAX_STEPS: usize = 64;
+    /// Samples to move the lead by one step.
+    pub const RAMP: usize = 64;
 
     /// The next desired sample (one per step).
     pub fn push(&mut self, d: Kinematics) {
         self.head = (self.head + 1) % self.ring.len();
         self.ring[self.head] = d;
         self.seen += 1;
+        if self.from != self.to {
+            self.blend += 1.0 / Self::RAMP as f64;
+            if self.blend >= 1.0 {
+                (self.from, self.blend) = (self.to, 0.0);
+            }
+        }
+        if self.from == self.to && self.to != self.target {
+            self.to = if self.target > self.to {
+                self.to + 1
+            } else {
+                self.to - 1
+            };
+        }
+    }
+
+    /// The lead to move to [steps].
+    pub fn set_target(&mut self, h: usize) {
+        self.target = h.min(Self::MAX_STEPS);
+    }
+
+    /// The lead in effect now [steps, fractional while it moves].
+    pub fn steps(&self) -> f64 {
+        self.from as f64 + self.blend * (self.to as f64 - self.from as f64)
+    }
+
+    /// The newest sample led by the current lead.
+    pub fn output(&self) -> Kinematics {
+        let (a, b) = (self.ahead(self.from), self.ahead(self.to));
+        let w = self.blend;
+        Kinematics {
+            x: (1.0 - w) * a.x + w * b.x,
+            v: (1.0 - w) * a.v + w * b.v,
+        }
     }
 
     /// The newest sample extrapolated `h` steps ahead (the newest itself
@@ -356,6 +404,26 @@ mod tests {
         let mut short = Lead::default();
         short.push(Kinematics { x: 1.0, v: 0.0 });
         assert_eq!(short.ahead(3).x, 1.0);
+    }
+
+    #[test]
+    fn lead_moves_to_its_target_one_step_per_ramp() {
+        let mut l = Lead::default();
+        l.set_target(3);
+        let mut last = 0.0;
+        // One push to start moving, then RAMP pushes a step.
+        for _ in 0..3 * Lead::RAMP + 1 {
+            l.push(Kinematics::default());
+            let s = l.steps();
+            assert!(s >= last && s - last <= 1.0 / Lead::RAMP as f64 + 1e-12);
+            last = s;
+        }
+        assert!((l.steps() - 3.0).abs() < 1e-9, "{}", l.steps());
+        l.set_target(2);
+        for _ in 0..Lead::RAMP + 1 {
+            l.push(Kinematics::default());
+        }
+        assert_eq!(l.steps(), 2.0);
     }
 
     #[test]

@@ -186,6 +186,17 @@ impl Relay {
     }
 }
 
+/// Both sites' launchers succeeded.
+fn assert_sites_ok(numerical: &Output, physical: &Output) {
+    for (name, o) in [("numerical", numerical), ("physical", physical)] {
+        assert!(
+            o.status.success(),
+            "{name} site: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    }
+}
+
 /// Every data topic complete and gap-free, and the run equal to the
 /// in-process one.
 fn assert_complete_and_equal(s: &serde_json::Value, steps: u64) {
@@ -218,16 +229,7 @@ fn two_site_lockstep_over_veth_equals_in_process() {
     let dir = tmp("two-site");
     let launch = root().join("launch/two-site.toml");
     let (on, op) = run_sites(&hosts, &launch, &dir, &["--duration", "4"]);
-    assert!(
-        on.status.success(),
-        "numerical site: {}",
-        String::from_utf8_lossy(&on.stderr)
-    );
-    assert!(
-        op.status.success(),
-        "physical site: {}",
-        String::from_utf8_lossy(&op.stderr)
-    );
+    assert_sites_ok(&on, &op);
     let s = summary(&dir.join("numerical"));
     assert_complete_and_equal(&s, 20_001);
     // The plant really ran on the other host: its measurements crossed the veth.
@@ -246,16 +248,7 @@ fn lockstep_through_a_delaying_relay_equals_in_process() {
     let relay = Relay::start(&hosts, &launch, &["--delay-ms", "1", "--jitter-ms", "1"]);
     let (on, op) = run_sites(&hosts, &launch, &dir, &["--duration", "0.4"]);
     let text = relay.stop();
-    assert!(
-        on.status.success(),
-        "numerical site: {}",
-        String::from_utf8_lossy(&on.stderr)
-    );
-    assert!(
-        op.status.success(),
-        "physical site: {}",
-        String::from_utf8_lossy(&op.stderr)
-    );
+    assert_sites_ok(&on, &op);
     let s = summary(&dir.join("numerical"));
     assert_complete_and_equal(&s, 2_001);
     // Every cross-site sample went through the relay (≥ 3 crossings a step).
@@ -316,10 +309,16 @@ fn lockstep_over_lossy_udp_completes_equal_or_aborts_cleanly() {
             );
             assert_complete_and_equal(&summary(&dir.join("numerical")), 10_001);
         }
-        // A lost declaration or start message: the run never started, and
-        // the launcher names the nodes it did not hear from.
+        // A lost declaration or start message: the run never got going (the
+        // launcher names the nodes it did not hear from, or the nodes that
+        // never started), and there is nothing to log.
         Some(3) if !has_summary => {
-            assert!(err.contains("not ready"), "{err}");
+            assert!(
+                ["not ready", "before start", "no progress"]
+                    .iter()
+                    .any(|w| err.contains(w)),
+                "{err}"
+            );
             assert_ne!(
                 op.status.code(),
                 Some(0),
@@ -390,16 +389,7 @@ fn realtime_through_a_delaying_lossy_relay_counts_late_and_stale_samples() {
     let text = relay.stop();
     let (forwarded, _, _, retransmitted) = Relay::counts(&text);
     println!("relay: forwarded {forwarded}, retransmitted {retransmitted}");
-    assert!(
-        on.status.success(),
-        "numerical site: {}",
-        String::from_utf8_lossy(&on.stderr)
-    );
-    assert!(
-        op.status.success(),
-        "physical site: {}",
-        String::from_utf8_lossy(&op.stderr)
-    );
+    assert_sites_ok(&on, &op);
     assert!(retransmitted > 0, "{text}");
     let s = summary(&dir.join("numerical"));
     assert_eq!(s["mode"], "realtime");
@@ -518,17 +508,10 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(4);
     let dir = tmp("two-site-secure");
-    let names = [
-        "ground-motion",
-        "numerical",
-        "actuator",
-        "damper",
-        "plant",
-        "logger",
-        "launcher-numerical",
-        "launcher-physical",
-        "rogue",
-    ];
+    let names: Vec<&str> = rths_node_runtime::launch::NODE_NAMES
+        .into_iter()
+        .chain(["launcher-numerical", "launcher-physical", "rogue"])
+        .collect();
     let certs = certificates(&dir, &names);
     let model = model_variant(
         &dir,
@@ -584,16 +567,7 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
         String::from_utf8_lossy(&unsigned.stdout),
     );
     println!("rogue with a CA-signed certificate: {so}rogue without a certificate: {uo}");
-    assert!(
-        on.status.success(),
-        "numerical site: {}",
-        String::from_utf8_lossy(&on.stderr)
-    );
-    assert!(
-        op.status.success(),
-        "physical site: {}",
-        String::from_utf8_lossy(&op.stderr)
-    );
+    assert_sites_ok(&on, &op);
     assert_eq!(
         unsigned.status.code(),
         Some(4),
@@ -669,16 +643,7 @@ fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
             &["--duration", "5", "--mode", "realtime"],
         );
         relay.stop();
-        assert!(
-            on.status.success(),
-            "numerical site: {}",
-            String::from_utf8_lossy(&on.stderr)
-        );
-        assert!(
-            op.status.success(),
-            "physical site: {}",
-            String::from_utf8_lossy(&op.stderr)
-        );
+        assert_sites_ok(&on, &op);
         let s = summary(&sub.join("numerical"));
         let detail = s["nodes"]["actuator"]["detail"]
             .as_str()

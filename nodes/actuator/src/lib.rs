@@ -37,7 +37,7 @@ pub fn main(args: &NodeArgs) -> i32 {
             let mut fed: Option<(u64, Kinematics)> = None;
             let mut c = Kinematics::default();
             // Realtime: lead the desired motion by the loop delay it sees.
-            let (mut lead, mut delay, mut h) = (Lead::default(), LoopDelay::default(), 0usize);
+            let (mut lead, mut delay) = (Lead::default(), LoopDelay::default());
             let leads = ctx.launch.file.lead_loop_delay;
             for k in 0..start.steps {
                 match start.mode {
@@ -56,7 +56,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                             let force_age = u64::from(d.force_age);
                             let mut step = |x: Kinematics| {
                                 lead.push(x);
-                                tracking.command(lead.ahead(h))
+                                tracking.command(lead.output())
                             };
                             match fed {
                                 Some((lk, prev)) if dk > lk => {
@@ -69,18 +69,18 @@ pub fn main(args: &NodeArgs) -> i32 {
                                     }
                                     c = step(now);
                                     fed = Some((dk, now));
-                                    delay.record(k - dk, force_age);
+                                    delay.record(k.saturating_sub(dk), force_age);
                                 }
                                 None => {
                                     c = step(now);
                                     fed = Some((dk, now));
-                                    delay.record(k - dk, force_age);
+                                    delay.record(k.saturating_sub(dk), force_age);
                                 }
                                 Some(_) => {} // nothing new: hold the last command
                             }
                         }
                         if leads && k.is_multiple_of(64) {
-                            h = delay.lead_steps();
+                            lead.set_target(delay.lead_steps());
                         }
                     }
                 }
@@ -118,7 +118,11 @@ pub fn main(args: &NodeArgs) -> i32 {
                     "loop delay: desired {a} steps old on arrival + force {b} steps old at the numerical node = {:.1} ms; {}",
                     ms(a + b),
                     if leads {
-                        format!("led by {h} steps ({:.1} ms)", ms(h as u64))
+                        format!(
+                            "led by {:.1} steps ({:.1} ms)",
+                            lead.steps(),
+                            1e3 * lead.steps() / start.rate_hz
+                        )
                     } else {
                         "not compensated (lead_loop_delay = false)".to_string()
                     }

@@ -67,8 +67,10 @@ pub struct LaunchFile {
     #[serde(default = "default_spin")]
     pub spin_us: u64,
     /// Realtime: the actuator leads the desired motion by the loop's measured
-    /// network and processing delay ([`rths_models::tracking::Lead`]).
-    #[serde(default = "default_lead")]
+    /// network and processing delay ([`rths_models::tracking::Lead`]). Off by
+    /// default: it suits a steady delay; on a link with bursts (TCP
+    /// retransmissions) the extrapolated bursts can trip the velocity limit.
+    #[serde(default)]
     pub lead_loop_delay: bool,
     pub sites: BTreeMap<String, Site>,
     pub nodes: Vec<NodeEntry>,
@@ -110,9 +112,6 @@ fn default_window() -> u64 {
 }
 fn default_spin() -> u64 {
     50
-}
-fn default_lead() -> bool {
-    true
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
