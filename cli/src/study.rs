@@ -36,12 +36,24 @@ pub struct Args {
     /// Output folder: table.md, one CSV pair and one report per run.
     #[arg(long, default_value = "out/study")]
     out: PathBuf,
+    /// Run each RTHS case as a lockstep node graph over Zenoh with this
+    /// launch file's nodes, sites and endpoints (the model, record and mode
+    /// are the study's) instead of in-process; the run log is exported and
+    /// compared like the in-process table.
+    #[arg(long)]
+    graph: Option<PathBuf>,
 }
 
 #[derive(Parser)]
 struct Simulate {
     #[command(flatten)]
     a: crate::simulate::Args,
+}
+
+#[derive(Parser)]
+struct LaunchCmd {
+    #[command(flatten)]
+    a: crate::launch::Args,
 }
 
 #[derive(Parser)]
@@ -52,6 +64,50 @@ struct Compare {
 
 fn s(p: &Path) -> String {
     p.display().to_string()
+}
+
+/// One RTHS case over the graph: `launch` with the case's model, in
+/// lockstep, logged under `dir/graph`, exported to `out_csv`.
+fn graph_run(
+    launch: &Path,
+    model: &Path,
+    dir: &Path,
+    run: &str,
+    duration: Option<&String>,
+    out_csv: &Path,
+) -> Result<()> {
+    let name = launch.display();
+    let text = std::fs::read_to_string(launch)
+        .map_err(|e| bad_input(format!("--graph {name}: cannot read: {e}")))?;
+    let mut doc: toml_edit::DocumentMut = text
+        .parse()
+        .map_err(|e| bad_input(format!("--graph {name}: {e}")))?;
+    let base = launch.parent().unwrap_or(Path::new("."));
+    let abs = |p: &Path| std::path::absolute(p).map(|p| s(&p));
+    let graph_dir = dir.join("graph");
+    doc["model"] = toml_edit::value(abs(model)?);
+    doc["mode"] = toml_edit::value("lockstep");
+    doc["out_dir"] = toml_edit::value(abs(&graph_dir)?);
+    // The copy lives in `dir`: keep [security] paths pointing where they did.
+    if let Some(sec) = doc.get_mut("security").and_then(|t| t.as_table_mut()) {
+        for key in ["ca", "certs"] {
+            if let Some(p) = sec.get(key).and_then(|v| v.as_str()).map(|p| base.join(p)) {
+                sec[key] = toml_edit::value(abs(&p)?);
+            }
+        }
+    }
+    let copy = dir.join("launch.toml");
+    std::fs::write(&copy, doc.to_string())?;
+    let mut argv = vec!["launch".to_string(), s(&copy), "--run".into(), run.into()];
+    if let Some(d) = duration {
+        argv.extend(["--duration".into(), d.clone()]);
+    }
+    crate::launch::run(&LaunchCmd::try_parse_from(argv).map_err(bad_input)?.a)?;
+    crate::log::run(&crate::log::Command::Export {
+        mcap: graph_dir.join(format!("{run}.mcap")),
+        csv: true,
+        out: Some(out_csv.to_path_buf()),
+    })
 }
 
 /// The RTHS model text with `case`'s controller and `record`, file
@@ -109,6 +165,13 @@ pub fn run(args: &Args) -> Result<()> {
             let (table_csv, rths_csv) = (dir.join("shake-table.csv"), dir.join("rths.csv"));
             let mut outcome = Ok(());
             for (model, out) in [(&case_model, &table_csv), (&rths_model, &rths_csv)] {
+                if let (Some(l), true) = (&args.graph, out == &rths_csv) {
+                    let run = format!("study-{record}-{case}");
+                    if let Err(e) = graph_run(l, model, &dir, &run, duration.as_ref(), out) {
+                        outcome = Err(e);
+                    }
+                    break;
+                }
                 let mut argv = vec![
                     "simulate".to_string(),
                     "--model".into(),
@@ -178,8 +241,11 @@ pub fn run(args: &Args) -> Result<()> {
             ));
         }
     }
+    let how = args.graph.as_ref().map_or(String::from("in-process"), |l| {
+        format!("as a lockstep graph over Zenoh ({})", l.display())
+    });
     let mut text = format!(
-        "# RTHS ({}) against the virtual shake table\n\nCriteria average of J1–J6 per floor (seed Table 3.1), window {} s, 50 Hz zero-phase low-pass.\n\n{table}",
+        "# RTHS ({}, {how}) against the virtual shake table\n\nCriteria average of J1–J6 per floor (seed Table 3.1), window {} s, 50 Hz zero-phase low-pass.\n\n{table}",
         args.rths.display(),
         args.window
     );

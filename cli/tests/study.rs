@@ -189,3 +189,67 @@ fn an_uncompensated_delay_goes_unstable_and_is_aborted() {
     );
     assert!(late > 1.5 * early, "no growth: {early} → {late}");
 }
+
+/// `launch/all-simulated.toml` with free ports, in `dir`.
+fn launch_with_free_ports(dir: &Path) -> PathBuf {
+    let mut text = std::fs::read_to_string(root().join("launch/all-simulated.toml")).unwrap();
+    for port in 47400..=47406 {
+        let free = std::net::TcpListener::bind("127.0.0.1:0")
+            .and_then(|l| l.local_addr())
+            .unwrap()
+            .port();
+        text = text.replace(&format!("127.0.0.1:{port}"), &format!("127.0.0.1:{free}"));
+    }
+    let p = dir.join("launch.toml");
+    std::fs::write(&p, text).unwrap();
+    p
+}
+
+/// The rows of a study table (record, case, floors, average).
+fn rows(out: &Path) -> Vec<String> {
+    std::fs::read_to_string(out.join("table.md"))
+        .unwrap()
+        .lines()
+        .filter(|l| l.starts_with("| elcentro"))
+        .map(str::to_string)
+        .collect()
+}
+
+/// The Ch. 6 study with every RTHS case run as a lockstep node graph over
+/// Zenoh (six processes, the MCAP exported and compared) gives the same
+/// table as the in-process study: lockstep is the in-process run.
+#[test]
+fn the_study_over_the_lockstep_graph_equals_the_in_process_study() {
+    let (dir, _) = shipped_model("rths-sa-inverse", "graph");
+    let launch = launch_with_free_ports(&dir);
+    let study = |out: &Path, graph: bool| {
+        let mut c = Command::new(env!("CARGO_BIN_EXE_rths"));
+        c.args([
+            "study",
+            "--records",
+            "elcentro",
+            "--duration",
+            "3",
+            "--window",
+            "1,3",
+        ])
+        .args(["--rths", "configs/models/rths-sa-inverse.toml", "--out"])
+        .arg(out)
+        .current_dir(root());
+        if graph {
+            c.arg("--graph").arg(&launch);
+        }
+        let o = c.output().unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        rows(out)
+    };
+    let (in_process, graph) = (
+        study(&dir.join("in-process"), false),
+        study(&dir.join("graph"), true),
+    );
+    println!("{}\n{}", in_process.join("\n"), graph.join("\n"));
+    assert_eq!(in_process.len(), 3);
+    assert_eq!(in_process, graph);
+    let log = dir.join("graph/elcentro-SA/graph/study-elcentro-SA.mcap");
+    assert!(log.exists(), "no run log at {}", log.display());
+}
