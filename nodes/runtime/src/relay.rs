@@ -190,7 +190,9 @@ impl DelayLine {
     }
 
     fn run(&self, counts: &RelayCounts) {
-        let mut last_order = 0u64;
+        // The newest order sent on each path (socket, destination): a
+        // datagram older than that on its own path was reordered.
+        let mut last_order: HashMap<(usize, Option<SocketAddr>), u64> = HashMap::new();
         let mut q = self.queue.lock().unwrap_or_else(|p| p.into_inner());
         loop {
             let now = Instant::now();
@@ -208,10 +210,12 @@ impl DelayLine {
                             .bytes
                             .fetch_add(p.data.len() as u64, Ordering::Relaxed);
                     }
-                    if p.order < last_order {
+                    let path = (Arc::as_ptr(&p.socket) as usize, p.to);
+                    let newest = last_order.entry(path).or_insert(0);
+                    if p.order < *newest {
                         counts.reordered.fetch_add(1, Ordering::Relaxed);
                     }
-                    last_order = last_order.max(p.order);
+                    *newest = (*newest).max(p.order);
                     q = self.queue.lock().unwrap_or_else(|p| p.into_inner());
                 }
                 Some(p) => {
