@@ -332,7 +332,8 @@ impl Launch {
     /// site with `via` opens its cross-site ones (to the other sites'
     /// endpoints at its `via` host); otherwise the process whose endpoint
     /// sorts first opens it. Two peers dialling each other at once would make
-    /// Zenoh drop one of the two links, and samples in flight with it.
+    /// Zenoh drop one of the two links, and samples in flight with it; with
+    /// one link, a relay on the path also sees all of their traffic.
     pub fn connect_endpoints(&self, site: &str, own: &str) -> Vec<String> {
         let via = |s: &str| self.file.sites.get(s).and_then(|s| s.via.as_deref());
         self.all_endpoints()
