@@ -29,6 +29,7 @@ pub mod inverse;
 pub mod linalg;
 pub mod numerical;
 pub mod plant;
+pub mod riac;
 pub mod sim;
 pub mod state_space;
 pub mod structure;

@@ -3,7 +3,12 @@
 
 use serde::Deserialize;
 
-use crate::{Error, Result, damper::Kinematics, inverse::InverseTracking};
+use crate::{
+    Error, Result,
+    damper::Kinematics,
+    inverse::InverseTracking,
+    riac::{Riac, RiacDesign},
+};
 
 fn default_forgetting() -> f64 {
     0.9999
@@ -34,12 +39,24 @@ pub enum TrackingSpec {
         #[serde(default = "default_forgetting")]
         forgetting: f64,
     },
+    /// The RIAC class ([`crate::riac`]): the fixed inverse of `model` plus
+    /// disturbance-observer feedback through a Kalman estimator on the
+    /// measured displacement. Bandwidths default from the model.
+    Riac {
+        model: String,
+        feedback_hz: Option<f64>,
+        estimator_hz: Option<f64>,
+        lvdt_std: Option<f64>,
+    },
 }
 
 impl TrackingSpec {
     /// Whether the compensator needs the plant's measured displacement.
     pub fn needs_measurement(&self) -> bool {
-        matches!(self, TrackingSpec::Inverse { adapt: true, .. })
+        matches!(
+            self,
+            TrackingSpec::Inverse { adapt: true, .. } | TrackingSpec::Riac { .. }
+        )
     }
 }
 
@@ -49,6 +66,17 @@ pub enum Tracking {
     None,
     Polynomial(Polynomial),
     Inverse(Box<InverseTracking>),
+    Riac(Box<Riac>),
+}
+
+/// An `[actuator]` model by name, for a model-based compensator.
+fn design_model(model: &str) -> Result<crate::actuator::TransferFunction> {
+    crate::plant::actuator_by_name(model)?.ok_or_else(|| {
+        Error::invalid(
+            "tracking.model",
+            "a model-based compensator needs an actuator model, not \"none\"",
+        )
+    })
 }
 
 impl Tracking {
@@ -64,20 +92,26 @@ impl Tracking {
                 model,
                 adapt,
                 forgetting,
-            } => {
-                let tf = crate::plant::actuator_by_name(model)?.ok_or_else(|| {
-                    Error::invalid(
-                        "tracking.model",
-                        "the inverse needs an actuator model, not \"none\"",
-                    )
-                })?;
-                Tracking::Inverse(Box::new(InverseTracking::new(
-                    &tf,
-                    *adapt,
-                    *forgetting,
-                    dt,
-                )?))
-            }
+            } => Tracking::Inverse(Box::new(InverseTracking::new(
+                &design_model(model)?,
+                *adapt,
+                *forgetting,
+                dt,
+            )?)),
+            TrackingSpec::Riac {
+                model,
+                feedback_hz,
+                estimator_hz,
+                lvdt_std,
+            } => Tracking::Riac(Box::new(Riac::new(
+                &design_model(model)?,
+                RiacDesign {
+                    feedback_hz: *feedback_hz,
+                    estimator_hz: *estimator_hz,
+                    lvdt_std: *lvdt_std,
+                },
+                dt,
+            )?)),
         })
     }
 
@@ -102,15 +136,17 @@ impl Tracking {
 
     /// Whether [`Tracking::observe`] matters (the adaptive inverse).
     pub fn learns(&self) -> bool {
-        matches!(self, Tracking::Inverse(t) if t.adapts())
+        matches!(self, Tracking::Inverse(t) if t.adapts()) || matches!(self, Tracking::Riac(_))
     }
 
     /// The plant's measured displacement after this step's command (the
     /// adaptive compensator learns from it; the others ignore it).
     #[inline]
     pub fn observe(&mut self, measured_x: f64) {
-        if let Tracking::Inverse(t) = self {
-            t.observe(measured_x);
+        match self {
+            Tracking::Inverse(t) => t.observe(measured_x),
+            Tracking::Riac(r) => r.observe(measured_x),
+            _ => {}
         }
     }
 
@@ -122,6 +158,10 @@ impl Tracking {
             Tracking::Polynomial(p) => p.command(desired),
             Tracking::Inverse(t) => {
                 let (x, v) = t.command(desired.x);
+                Kinematics { x, v }
+            }
+            Tracking::Riac(r) => {
+                let (x, v) = r.command(desired.x);
                 Kinematics { x, v }
             }
         }

@@ -81,6 +81,10 @@ fn model_files_parse() {
             include_str!("../../configs/models/rths-sa-inverse.toml"),
         ),
         (
+            "rths-sa-riac",
+            include_str!("../../configs/models/rths-sa-riac.toml"),
+        ),
+        (
             "damper-viscous",
             include_str!("../../configs/models/damper-viscous.toml"),
         ),

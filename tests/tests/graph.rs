@@ -115,10 +115,18 @@ fn lockstep_graph_equals_in_process_simulation() {
 /// The adaptive inverse tracking compensator learns from the plant's
 /// measurement in the actuator node exactly as in-process.
 #[test]
-fn lockstep_graph_with_adaptive_tracking_equals_in_process() {
+fn lockstep_graph_with_measurement_fed_tracking_equals_in_process() {
+    for model in ["rths-sa-inverse", "rths-sa-riac"] {
+        lockstep_equals_in_process(model);
+    }
+}
+
+/// The adaptive inverse and RIAC learn from the measurement after each
+/// command: over the graph, the same order as in-process.
+fn lockstep_equals_in_process(model: &str) {
     let _serial = serial();
-    let dir = tmp("inverse");
-    let m = root().join("configs/models/rths-sa-inverse.toml");
+    let dir = tmp(model);
+    let m = root().join(format!("configs/models/{model}.toml"));
     let launch = launch_file(&dir, &m, &[("duration_s", "3.0"), ("mode", "\"lockstep\"")]);
     launch_ok(&launch);
     let out = dir.join("out");

@@ -1,0 +1,276 @@
+//! The RIAC class of tracking control (seed Ch. 6: robust integrated
+//! actuator control): model-based feed-forward plus feedback through a
+//! Kalman estimator, all designed on a nominal actuator model P₀.
+//!
+//! - Feed-forward: the stable, proper inverse of P₀ applied to the desired
+//!   displacement r ([`crate::inverse::InverseTracking`], fixed).
+//! - A copy of P₀ driven by the total command u: the displacement the
+//!   actuator would have if it were P₀.
+//! - A steady-state Kalman filter on the output disturbance
+//!   d = y − P₀u (an integrated random walk seen through the LVDT noise):
+//!   d̂, what the model gets wrong, with the LVDT noise filtered out.
+//! - Feedback: u = u_ff − P₀⁻¹Q d̂, with Q(s) = (1 + 5τs)/(1 + τs)⁵ a
+//!   low-pass of unit gain and zero slope at DC, so that P₀⁻¹Q is proper.
+//!
+//! This is the disturbance-observer form of internal model control. With
+//! the actuator P = P₀(1 + Δ) and F the Kalman filter's transfer function,
+//! the tracking error is e = Δ(1 − QF)/(1 + QFΔ)·r: the feed-forward alone
+//! leaves Δ·r; the feedback divides it by ~(ω/ω_Q)⁻² in the band of r, and
+//! is robustly stable while |QFΔ| < 1. The LVDT noise reaches the command
+//! through P₀⁻¹QF, whose gain above ω_Q is ~5(ω_Q/ω₀)⁴ for P₀ = b₀/(s⁴ + …)
+//! with ω₀ = b₀^¼; the default ω_Q = ω₀ keeps it ≈ 5. (The seed shapes its
+//! loop with H∞ (Ch. 6); this is the same trade-off, set by one bandwidth.)
+
+use nalgebra::{DMatrix, DVector, Matrix2, SMatrix, SVector, Vector2};
+
+use crate::{Error, Result, actuator::TransferFunction, inverse::InverseTracking, linalg::zoh};
+
+/// The design, SI units; `None` takes the default.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct RiacDesign {
+    /// Bandwidth of Q [Hz]; default: the model's own ω₀/2π = b₀^¼/2π.
+    pub feedback_hz: Option<f64>,
+    /// Bandwidth of the Kalman filter [Hz]; default 3 × `feedback_hz`.
+    pub estimator_hz: Option<f64>,
+    /// LVDT noise std [m]; default 2 µm.
+    pub lvdt_std: Option<f64>,
+}
+/// The stabilizing solution X of the discrete algebraic Riccati equation
+/// X = Q + Aᵀ X A − Aᵀ X B (R + Bᵀ X B)⁻¹ Bᵀ X A, by the structure-preserving
+/// doubling algorithm (Chu, Fan & Lin 2005): quadratic convergence, where
+/// the plain recursion would need millions of steps at a 5 kHz rate.
+pub fn dare<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    b: &SVector<f64, N>,
+    q: &SMatrix<f64, N, N>,
+    r: f64,
+) -> Result<SMatrix<f64, N, N>> {
+    let id = SMatrix::<f64, N, N>::identity();
+    let (mut ak, mut g, mut h) = (*a, b * b.transpose() / r, *q);
+    for _ in 0..100 {
+        let w = (id + g * h)
+            .try_inverse()
+            .ok_or_else(|| Error::numerical("riac", "singular matrix in the Riccati doubling"))?;
+        let a_next = ak * w * ak;
+        let g_next = g + ak * w * g * ak.transpose();
+        let h_next = h + ak.transpose() * h * w * ak;
+        let change = (h_next - h).norm() / h_next.norm().max(f64::MIN_POSITIVE);
+        (ak, g, h) = (a_next, g_next, h_next);
+        if change < 1e-14 {
+            return Ok(h);
+        }
+    }
+    Err(Error::numerical(
+        "riac",
+        "the Riccati doubling did not converge",
+    ))
+}
+
+/// A single-input single-output discrete state-space filter.
+#[derive(Debug, Clone)]
+struct Discrete {
+    a: DMatrix<f64>,
+    b: DVector<f64>,
+    c: DVector<f64>,
+    d: f64,
+    x: DVector<f64>,
+}
+
+impl Discrete {
+    /// The zero-order-hold discretization of `tf`.
+    fn zoh(tf: &TransferFunction, dt: f64) -> Result<Self> {
+        let ss = tf.state_space()?;
+        let (a, b) = zoh(&ss.a, &ss.b, dt);
+        let n = a.nrows();
+        Ok(Self {
+            b: b.column(0).into_owned(),
+            c: ss.c.row(0).transpose().into_owned(),
+            d: ss.d[(0, 0)],
+            x: DVector::zeros(n),
+            a,
+        })
+    }
+
+    /// The output for input `u` now, then the state moves on a step.
+    fn step(&mut self, u: f64) -> f64 {
+        let y = self.c.dot(&self.x) + self.d * u;
+        self.x = &self.a * &self.x + &self.b * u;
+        y
+    }
+
+    /// The output before this step's input acts (strictly proper part).
+    fn output(&self) -> f64 {
+        self.c.dot(&self.x)
+    }
+}
+
+/// Polynomial product, coefficients highest power first.
+fn poly_mul(p: &[f64], q: &[f64]) -> Vec<f64> {
+    let mut r = vec![0.0; p.len() + q.len() - 1];
+    for (i, a) in p.iter().enumerate() {
+        for (j, b) in q.iter().enumerate() {
+            r[i + j] += a * b;
+        }
+    }
+    r
+}
+
+/// The running controller.
+#[derive(Debug, Clone)]
+pub struct Riac {
+    ff: InverseTracking,
+    /// P₀, driven by the total command.
+    nominal: Discrete,
+    /// P₀⁻¹Q, driven by d̂.
+    feedback: Discrete,
+    /// Kalman gain and the predicted [d, ḋ].
+    gain: Vector2<f64>,
+    transition: Matrix2<f64>,
+    d_hat: Vector2<f64>,
+    /// The feedback part of the next command [m].
+    correction: f64,
+    u: f64,
+    dt: f64,
+}
+
+impl Riac {
+    pub fn new(model: &TransferFunction, design: RiacDesign, dt: f64) -> Result<Self> {
+        let ff = InverseTracking::new(model, false, 1.0, dt)?;
+        let omega0 = model.num[0].abs().powf(0.25);
+        let feedback_hz = design
+            .feedback_hz
+            .unwrap_or(omega0 / (2.0 * std::f64::consts::PI));
+        let estimator_hz = design.estimator_hz.unwrap_or(3.0 * feedback_hz);
+        let lvdt_std = design.lvdt_std.unwrap_or(2e-6);
+        let nyquist = 0.5 / dt;
+        for (name, v, max) in [
+            ("tracking.feedback_hz", feedback_hz, nyquist),
+            ("tracking.estimator_hz", estimator_hz, nyquist),
+            ("tracking.lvdt_std", lvdt_std, f64::INFINITY),
+        ] {
+            if !(v.is_finite() && v > 0.0 && v < max) {
+                return Err(Error::invalid(
+                    name,
+                    format!("must be positive and below {max} (Nyquist for a bandwidth), got {v}"),
+                ));
+            }
+        }
+        // P₀⁻¹Q = D₀(s)(1 + 5τs) / (b₀ (1 + τs)⁵).
+        let tau = 1.0 / (2.0 * std::f64::consts::PI * feedback_hz);
+        let q_den = (0..5).fold(vec![1.0], |p, _| poly_mul(&p, &[tau, 1.0]));
+        let num = poly_mul(&model.den, &[5.0 * tau, 1.0]);
+        let den: Vec<f64> = q_den.iter().map(|c| c * model.num[0]).collect();
+        let feedback = Discrete::zoh(&TransferFunction::new(num, den)?, dt)?;
+        // Kalman on d = y − P₀u as an integrated random walk, [d, ḋ]: with the
+        // acceleration's spectral density q = ω_k⁴ r and the LVDT's
+        // r = σ²·dt, the filter's poles sit at ω_k (damping 0.707).
+        let transition = Matrix2::new(1.0, dt, 0.0, 1.0);
+        let r = lvdt_std * lvdt_std;
+        let q = (2.0 * std::f64::consts::PI * estimator_hz).powi(4) * r * dt;
+        let w = Matrix2::new(dt.powi(3) / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt) * q;
+        let c = Vector2::new(1.0, 0.0);
+        let p = dare(&transition.transpose(), &c, &w, r)?;
+        let gain = p * c / (p[(0, 0)] + r);
+        Ok(Self {
+            ff,
+            nominal: Discrete::zoh(model, dt)?,
+            feedback,
+            gain,
+            transition,
+            d_hat: Vector2::zeros(),
+            correction: 0.0,
+            u: 0.0,
+            dt,
+        })
+    }
+
+    /// The command (displacement, rate) for this step's desired displacement.
+    pub fn command(&mut self, d: f64) -> (f64, f64) {
+        let (u_ff, _) = self.ff.command(d);
+        let u = u_ff - self.correction;
+        let rate = (u - self.u) / self.dt;
+        self.u = u;
+        (u, rate)
+    }
+
+    /// The LVDT at the start of the step whose command was just computed.
+    pub fn observe(&mut self, measured: f64) {
+        let e = measured - self.nominal.output();
+        let post = self.d_hat + self.gain * (e - self.d_hat[0]);
+        self.correction = self.feedback.step(post[0]);
+        self.d_hat = self.transition * post;
+        self.nominal.step(self.u);
+    }
+
+    /// The disturbance estimate d̂ [m]: what the nominal model misses.
+    pub fn disturbance(&self) -> f64 {
+        self.d_hat[0]
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    type M4 = SMatrix<f64, 4, 4>;
+    type V4 = SVector<f64, 4>;
+
+    #[test]
+    fn dare_matches_the_scalar_closed_form_and_satisfies_the_equation() {
+        // Scalar, b = r = 1: x = q + a²x − a²x²/(1 + x) reduces to
+        // x² − (q + a² − 1)x − q = 0, whose positive root is the answer.
+        let (a, q) = (0.9f64, 1.0f64);
+        let x = dare(
+            &SMatrix::<f64, 1, 1>::new(a),
+            &SVector::<f64, 1>::new(1.0),
+            &SMatrix::<f64, 1, 1>::new(q),
+            1.0,
+        )
+        .unwrap()[0];
+        let t = q + a * a - 1.0;
+        let exact = (t + (t * t + 4.0 * q).sqrt()) / 2.0;
+        assert!((x - exact).abs() < 1e-12, "{x} vs {exact}");
+        // A 4-state actuator at 5 kHz: the residual of the equation itself.
+        let ss = TransferFunction::purdue_avg_eq_6_2c()
+            .state_space()
+            .unwrap();
+        let (ad, bd) = zoh(&ss.a, &ss.b, 2e-4);
+        let a4 = M4::from_fn(|i, j| ad[(i, j)]);
+        let b4 = V4::from_fn(|i, _| bd[(i, 0)]);
+        let c4 = V4::from_fn(|i, _| ss.c[(0, i)]);
+        let q4 = c4 * c4.transpose() * 1e3 + M4::identity() * 1e-9;
+        let x = dare(&a4, &b4, &q4, 1.0).unwrap();
+        let xb = x * b4;
+        let res = q4 + a4.transpose() * (x - xb * xb.transpose() / (1.0 + b4.dot(&xb))) * a4 - x;
+        assert!(
+            res.norm() < 1e-9 * x.norm(),
+            "residual {}",
+            res.norm() / x.norm()
+        );
+    }
+
+    #[test]
+    fn on_the_nominal_actuator_the_feedback_stays_silent() {
+        // Plant = model: y − P₀u stays ≈ 0, so RIAC commands what the inverse does.
+        let tf = TransferFunction::purdue_avg_eq_6_2c();
+        let dt = 2e-4;
+        let mut riac = Riac::new(&tf, RiacDesign::default(), dt).unwrap();
+        let mut ff = InverseTracking::new(&tf, false, 1.0, dt).unwrap();
+        let mut plant = crate::plant::SimPlant::new(Some(&tf), None, None, dt).unwrap();
+        let mut worst = 0.0f64;
+        for k in 0..10_000 {
+            let d = 2e-3 * (2.0 * std::f64::consts::PI * 2.9 * k as f64 * dt).sin();
+            let (u, v) = riac.command(d);
+            let (u_ff, _) = ff.command(d);
+            worst = worst.max((u - u_ff).abs());
+            let m = plant
+                .measure(crate::damper::Kinematics { x: u, v }, 0.0)
+                .unwrap();
+            riac.observe(m.xm);
+        }
+        assert!(
+            worst < 1e-9,
+            "feedback acted on the nominal plant: {worst:e} m"
+        );
+    }
+}
