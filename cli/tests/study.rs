@@ -86,6 +86,29 @@ fn rths_with_adaptive_tracking_reproduces_the_shake_table() {
     assert!(dir.join("inverse/elcentro-SA/report/index.html").exists());
 }
 
+/// The RIAC class on the same perturbed actuator (designed on Eq. 6.2c,
+/// driving ±20 % Eq. 6.2b): within 5 % of the shake table, and well below
+/// its feed-forward alone, the fixed inverse, which the feedback corrects.
+#[test]
+fn rths_with_riac_tracking_reproduces_the_shake_table() {
+    let (dir, text) = shipped_model("rths-sa-riac", "riac");
+    let riac = study(
+        &root().join("configs/models/rths-sa-riac.toml"),
+        &dir.join("riac"),
+    );
+    let fixed_model = dir.join("rths-fixed-inverse.toml");
+    let fixed_text = text.replace("kind = \"riac\"", "kind = \"inverse\"");
+    assert_ne!(fixed_text, text);
+    std::fs::write(&fixed_model, fixed_text).unwrap();
+    let fixed = study(&fixed_model, &dir.join("fixed"));
+    assert_eq!(riac.len(), 3);
+    for ((case, e), (_, f)) in riac.iter().zip(&fixed) {
+        eprintln!("{case}: RIAC {e:.3} %, fixed inverse alone {f:.3} %");
+        assert!(*e <= 5.0, "{case}: {e} %");
+        assert!(*f > 3.0 * e, "{case}: fixed inverse {f} % vs RIAC {e} %");
+    }
+}
+
 /// A run that trips an interlock is reported as aborted, never as a result,
 /// and the study exits 3.
 #[test]
