@@ -499,11 +499,15 @@ fn certificates(dir: &Path, names: &[&str]) -> PathBuf {
 /// completes without a trip, and the plant received no sample beyond the
 /// run's own.
 ///
-/// Realtime, not lockstep: zenoh 1.10's TLS link loses a sample now and
-/// then under two-way load (the TLS stream is read and written
-/// concurrently), which a lockstep run turns into a clean abort; realtime
-/// counts the loss and carries on.
+/// Ignored in CI: zenoh-link-tls 1.10.2 reads and writes one rustls stream
+/// from two tasks at once (eclipse-zenoh/zenoh#2557, open). Under this
+/// test's two-way load that loses samples, and on the AVX-512 CI machines
+/// it corrupts memory: a node dies of SIGILL within 2 s (twice in two runs
+/// on 2026-12-15), and the run aborts cleanly with exit 3. It passed on the
+/// earlier machines. Run it with `--ignored`; until zenoh fixes the link,
+/// `[security]` is not safe for a long run.
 #[test]
+#[ignore = "zenoh-link-tls 1.10.2 is unsound under two-way load (eclipse-zenoh/zenoh#2557)"]
 fn secure_two_site_run_rejects_a_rogue_peer() {
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(4);
