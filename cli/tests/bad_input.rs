@@ -259,6 +259,17 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["damper.toml", "damper.model", "magic"],
         ),
         case(
+            "model: tracking bandwidth above Nyquist",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "riac", "rths-sa-riac", |t| {
+                    t.replace("# feedback_hz = 39.9", "feedback_hz = 4000.0")
+                }),
+            ],
+            &["riac.toml", "tracking.feedback_hz", "Nyquist"],
+        ),
+        case(
             "model: perturbation out of range",
             &[
                 "simulate",
