@@ -489,25 +489,22 @@ fn certificates(dir: &Path, names: &[&str]) -> PathBuf {
     d
 }
 
-/// `[security]` over the veth: mutual TLS and the ACL, in realtime at 1 kHz.
+/// `[security]` over the veth: mutual TLS and the ACL, in lockstep at 1 kHz.
 /// A rogue peer with a certificate from the same CA (a lab machine that is
 /// not part of the run) connects to the plant's endpoint and publishes forged
 /// actuator commands beyond the stroke limit and damper voltages —
 /// well-formed samples with the run id, the wire version and current step
-/// numbers, which the plant would take as the newest and trip on — and a
-/// second one without a client certificate cannot even connect. The run
-/// completes without a trip, and the plant received no sample beyond the
-/// run's own.
+/// numbers, which the plant would take and trip on — and a second one
+/// without a client certificate cannot even connect. The run completes
+/// without a trip and equals the in-process run, and the plant received no
+/// sample beyond the run's own.
 ///
-/// Ignored in CI: zenoh-link-tls 1.10.2 reads and writes one rustls stream
-/// from two tasks at once (eclipse-zenoh/zenoh#2557, open). Under this
-/// test's two-way load that loses samples, and on the AVX-512 CI machines
-/// it corrupts memory: a node dies of SIGILL within 2 s (twice in two runs
-/// on 2026-12-15), and the run aborts cleanly with exit 3. It passed on the
-/// earlier machines. Run it with `--ignored`; until zenoh fixes the link,
-/// `[security]` is not safe for a long run.
+/// zenoh-link-tls 1.10.2 reads and writes one rustls stream from two tasks
+/// at once (eclipse-zenoh/zenoh#2557): under this load it lost samples and,
+/// on AVX-512 machines, corrupted memory (a node died of SIGILL within 2 s).
+/// The workspace builds a patched copy (vendor/zenoh-link-tls) that splits
+/// the stream; this test is what shows the patch holds.
 #[test]
-#[ignore = "zenoh-link-tls 1.10.2 is unsound under two-way load (eclipse-zenoh/zenoh#2557)"]
 fn secure_two_site_run_rejects_a_rogue_peer() {
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(4);
@@ -541,7 +538,7 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
             .spawn()
             .expect("rths-rogue")
     };
-    let extra = ["--duration", "3", "--mode", "realtime"];
+    let extra = ["--duration", "3", "--mode", "lockstep"];
     let physical = site(&hosts.b, &launch, "physical", &dir.join("physical"), &extra);
     let numerical = site(
         &hosts.a,
@@ -595,6 +592,11 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
         "the plant took samples that were not the run's: {p}"
     );
     assert_eq!(p["rejected"], 0, "{p}");
+    assert!(
+        s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9,
+        "{}",
+        s["vs_in_process"]
+    );
 }
 
 /// Realtime at 1 kHz with 3 ms added each way between the sites: the
