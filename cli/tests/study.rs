@@ -217,10 +217,7 @@ fn an_uncompensated_delay_goes_unstable_and_is_aborted() {
 fn launch_with_free_ports(dir: &Path) -> PathBuf {
     let mut text = std::fs::read_to_string(root().join("launch/all-simulated.toml")).unwrap();
     for port in 47400..=47406 {
-        let free = std::net::TcpListener::bind("127.0.0.1:0")
-            .and_then(|l| l.local_addr())
-            .unwrap()
-            .port();
+        let free = rths_tests::free_port();
         text = text.replace(&format!("127.0.0.1:{port}"), &format!("127.0.0.1:{free}"));
     }
     let p = dir.join("launch.toml");

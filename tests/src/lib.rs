@@ -45,11 +45,27 @@ pub fn tmp(name: &str) -> PathBuf {
 }
 
 /// A TCP port nobody listens on right now.
+///
+/// Taken below the kernel's ephemeral range (32768–60999 on Linux), so that
+/// no process's outgoing connection grabs it between this call and the
+/// node's bind (a port from `bind(0)` is an ephemeral one and can be), and
+/// never the same twice in one test process.
 pub fn free_port() -> u16 {
-    TcpListener::bind("127.0.0.1:0")
-        .and_then(|l| l.local_addr())
-        .map(|a| a.port())
-        .expect("free port")
+    use std::sync::atomic::{AtomicU32, Ordering};
+    static NEXT: AtomicU32 = AtomicU32::new(0);
+    const LOW: u32 = 20_000;
+    const SPAN: u32 = 12_000;
+    // Each test process starts at its own place in the range.
+    let start = std::process::id() % SPAN;
+    for _ in 0..SPAN {
+        let port = (LOW + (start + NEXT.fetch_add(1, Ordering::Relaxed)) % SPAN) as u16;
+        if TcpListener::bind(("127.0.0.1", port)).is_ok()
+            && std::net::UdpSocket::bind(("127.0.0.1", port)).is_ok()
+        {
+            return port;
+        }
+    }
+    panic!("no free port in {LOW}..{}", LOW + SPAN)
 }
 
 /// `launch/all-simulated.toml` with fresh ports, absolute paths and `model`
