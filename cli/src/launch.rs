@@ -53,6 +53,13 @@ enum CliMode {
     Realtime,
 }
 
+/// Zenoh's runtimes for each node: all of its tasks on one worker thread
+/// instead of six threads in five runtimes. A step's samples then cross
+/// fewer threads; on the 2-core CI machine the lockstep graph ran 1.03–1.28×
+/// (median 1.22×) as fast in five interleaved pairs (BENCHMARKS.md). A
+/// `ZENOH_RUNTIME` of the user's own wins.
+const NODE_ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app), app: (worker_threads: 1))";
+
 /// Writes the launch file as run: overrides applied, paths absolute.
 fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<PathBuf> {
     let text = std::fs::read_to_string(&l.path)?;
@@ -224,13 +231,17 @@ pub fn run(args: &Args) -> Result<()> {
         let log_path = out.join(format!("{run}.{name}.log"));
         let logf =
             File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
-        let child = Command::new(&exe)
-            .args(["node", name, "--launch"])
+        let mut cmd = Command::new(&exe);
+        cmd.args(["node", name, "--launch"])
             .arg(&eff_path)
             .args(["--run", &run])
             .stdin(Stdio::null())
             .stdout(logf.try_clone()?)
-            .stderr(logf)
+            .stderr(logf);
+        if std::env::var_os("ZENOH_RUNTIME").is_none() {
+            cmd.env("ZENOH_RUNTIME", NODE_ZENOH_RUNTIME);
+        }
+        let child = cmd
             .spawn()
             .with_context(|| format!("starting node {name}"))?;
         children.procs.push((name.clone(), child));

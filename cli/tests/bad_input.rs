@@ -267,7 +267,7 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
                     t.replace("# feedback_hz = 39.9", "feedback_hz = 4000.0")
                 }),
             ],
-            &["riac.toml", "tracking.feedback_hz", "Nyquist"],
+            &["riac.toml", "tracking.feedback_hz", "below 2500 (Nyquist)"],
         ),
         case(
             "model: perturbation out of range",

@@ -143,17 +143,22 @@ impl Riac {
         let estimator_hz = design.estimator_hz.unwrap_or(3.0 * feedback_hz);
         let lvdt_std = design.lvdt_std.unwrap_or(2e-6);
         let nyquist = 0.5 / dt;
-        for (name, v, max) in [
-            ("tracking.feedback_hz", feedback_hz, nyquist),
-            ("tracking.estimator_hz", estimator_hz, nyquist),
-            ("tracking.lvdt_std", lvdt_std, f64::INFINITY),
+        for (name, hz) in [
+            ("tracking.feedback_hz", feedback_hz),
+            ("tracking.estimator_hz", estimator_hz),
         ] {
-            if !(v.is_finite() && v > 0.0 && v < max) {
+            if !(hz.is_finite() && hz > 0.0 && hz < nyquist) {
                 return Err(Error::invalid(
                     name,
-                    format!("must be positive and below {max} (Nyquist for a bandwidth), got {v}"),
+                    format!("must be positive and below {nyquist} (Nyquist), got {hz}"),
                 ));
             }
+        }
+        if !(lvdt_std.is_finite() && lvdt_std > 0.0) {
+            return Err(Error::invalid(
+                "tracking.lvdt_std",
+                format!("must be a positive noise std [m], got {lvdt_std}"),
+            ));
         }
         // P₀⁻¹Q = D₀(s)(1 + 5τs) / (b₀ (1 + τs)⁵).
         let tau = 1.0 / (2.0 * std::f64::consts::PI * feedback_hz);
@@ -200,11 +205,6 @@ impl Riac {
         self.correction = self.feedback.step(post[0]);
         self.d_hat = self.transition * post;
         self.nominal.step(self.u);
-    }
-
-    /// The disturbance estimate d̂ [m]: what the nominal model misses.
-    pub fn disturbance(&self) -> f64 {
-        self.d_hat[0]
     }
 }
 
