@@ -1,5 +1,6 @@
 //! Dense linear-algebra procedures that nalgebra does not ship: the continuous
-//! Lyapunov and algebraic Riccati equations (Eq. 4.8, 4.14) and the exact
+//! Lyapunov and algebraic Riccati equations (Eq. 4.8, 4.14), the discrete
+//! algebraic Riccati equation (the RIAC Kalman filter) and the exact
 //! zero-order-hold discretization.
 //!
 //! The Riccati solver combines two classical methods: the matrix sign function
@@ -9,7 +10,7 @@
 //! the Lyapunov solves, which is what makes residuals of 1e-12 reachable on the
 //! badly scaled structural problems (Q ≈ 1e11, R = 1).
 
-use nalgebra::DMatrix;
+use nalgebra::{DMatrix, SMatrix, SVector};
 
 use crate::{Error, Result};
 
@@ -202,6 +203,37 @@ fn newton_kleinman(
     Ok(x)
 }
 
+/// The stabilizing solution X of the discrete algebraic Riccati equation
+/// X = Q + Aᵀ X A − Aᵀ X B (R + Bᵀ X B)⁻¹ Bᵀ X A, by the structure-preserving
+/// doubling algorithm (Chu, Fan & Lin 2005): quadratic convergence, where
+/// the plain recursion would need millions of steps at a 5 kHz rate.
+pub fn dare<const N: usize>(
+    a: &SMatrix<f64, N, N>,
+    b: &SVector<f64, N>,
+    q: &SMatrix<f64, N, N>,
+    r: f64,
+) -> Result<SMatrix<f64, N, N>> {
+    let id = SMatrix::<f64, N, N>::identity();
+    let (mut ak, mut g, mut h) = (*a, b * b.transpose() / r, *q);
+    for _ in 0..100 {
+        let w = (id + g * h)
+            .try_inverse()
+            .ok_or_else(|| Error::numerical("dare", "singular matrix in the Riccati doubling"))?;
+        let a_next = ak * w * ak;
+        let g_next = g + ak * w * g * ak.transpose();
+        let h_next = h + ak.transpose() * h * w * ak;
+        let change = (h_next - h).norm() / h_next.norm().max(f64::MIN_POSITIVE);
+        (ak, g, h) = (a_next, g_next, h_next);
+        if change < 1e-14 {
+            return Ok(h);
+        }
+    }
+    Err(Error::numerical(
+        "dare",
+        "the Riccati doubling did not converge",
+    ))
+}
+
 /// Exact zero-order-hold discretization of ẋ = A x + B u at step `dt`:
 /// Ad = e^{A dt}, Bd = ∫₀^dt e^{A s} ds B, from one exponential of the
 /// augmented matrix [[A, B], [0, 0]]·dt (Van Loan 1978).
@@ -319,5 +351,39 @@ mod tests {
         let (ad, bd) = zoh(&m(2, 2, &[0.0, 1.0, 0.0, 0.0]), &m(2, 1, &[0.0, 1.0]), 0.1);
         assert!((ad - m(2, 2, &[1.0, 0.1, 0.0, 1.0])).norm() < 1e-15);
         assert!((bd - m(2, 1, &[0.005, 0.1])).norm() < 1e-15);
+    }
+
+    #[test]
+    fn dare_matches_the_scalar_closed_form_and_satisfies_the_equation() {
+        // Scalar, b = r = 1: x = q + a²x − a²x²/(1 + x) reduces to
+        // x² − (q + a² − 1)x − q = 0, whose positive root is the answer.
+        let (a, q) = (0.9f64, 1.0f64);
+        let x = dare(
+            &SMatrix::<f64, 1, 1>::new(a),
+            &SVector::<f64, 1>::new(1.0),
+            &SMatrix::<f64, 1, 1>::new(q),
+            1.0,
+        )
+        .unwrap()[0];
+        let t = q + a * a - 1.0;
+        let exact = (t + (t * t + 4.0 * q).sqrt()) / 2.0;
+        assert!((x - exact).abs() < 1e-12, "{x} vs {exact}");
+        // A 4-state actuator at 5 kHz: the residual of the equation itself.
+        let ss = crate::actuator::TransferFunction::purdue_avg_eq_6_2c()
+            .state_space()
+            .unwrap();
+        let (ad, bd) = zoh(&ss.a, &ss.b, 2e-4);
+        let a4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| ad[(i, j)]);
+        let b4 = SVector::<f64, 4>::from_fn(|i, _| bd[(i, 0)]);
+        let c4 = SVector::<f64, 4>::from_fn(|i, _| ss.c[(0, i)]);
+        let q4 = c4 * c4.transpose() * 1e3 + SMatrix::<f64, 4, 4>::identity() * 1e-9;
+        let x = dare(&a4, &b4, &q4, 1.0).unwrap();
+        let xb = x * b4;
+        let res = q4 + a4.transpose() * (x - xb * xb.transpose() / (1.0 + b4.dot(&xb))) * a4 - x;
+        assert!(
+            res.norm() < 1e-9 * x.norm(),
+            "residual {}",
+            res.norm() / x.norm()
+        );
     }
 }

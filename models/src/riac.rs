@@ -21,9 +21,14 @@
 //! with ω₀ = b₀^¼; the default ω_Q = ω₀ keeps it ≈ 5. (The seed shapes its
 //! loop with H∞ (Ch. 6); this is the same trade-off, set by one bandwidth.)
 
-use nalgebra::{DMatrix, DVector, Matrix2, SMatrix, SVector, Vector2};
+use nalgebra::{Matrix2, SVector, Vector2};
 
-use crate::{Error, Result, actuator::TransferFunction, inverse::InverseTracking, linalg::zoh};
+use crate::{
+    Error, Result, actuator::TransferFunction, inverse::InverseTracking, linalg::dare,
+    state_space::Discrete,
+};
+
+type V1 = SVector<f64, 1>;
 
 /// The design, SI units; `None` takes the default.
 #[derive(Debug, Clone, Copy, Default)]
@@ -34,74 +39,6 @@ pub struct RiacDesign {
     pub estimator_hz: Option<f64>,
     /// LVDT noise std [m]; default 2 µm.
     pub lvdt_std: Option<f64>,
-}
-/// The stabilizing solution X of the discrete algebraic Riccati equation
-/// X = Q + Aᵀ X A − Aᵀ X B (R + Bᵀ X B)⁻¹ Bᵀ X A, by the structure-preserving
-/// doubling algorithm (Chu, Fan & Lin 2005): quadratic convergence, where
-/// the plain recursion would need millions of steps at a 5 kHz rate.
-pub fn dare<const N: usize>(
-    a: &SMatrix<f64, N, N>,
-    b: &SVector<f64, N>,
-    q: &SMatrix<f64, N, N>,
-    r: f64,
-) -> Result<SMatrix<f64, N, N>> {
-    let id = SMatrix::<f64, N, N>::identity();
-    let (mut ak, mut g, mut h) = (*a, b * b.transpose() / r, *q);
-    for _ in 0..100 {
-        let w = (id + g * h)
-            .try_inverse()
-            .ok_or_else(|| Error::numerical("riac", "singular matrix in the Riccati doubling"))?;
-        let a_next = ak * w * ak;
-        let g_next = g + ak * w * g * ak.transpose();
-        let h_next = h + ak.transpose() * h * w * ak;
-        let change = (h_next - h).norm() / h_next.norm().max(f64::MIN_POSITIVE);
-        (ak, g, h) = (a_next, g_next, h_next);
-        if change < 1e-14 {
-            return Ok(h);
-        }
-    }
-    Err(Error::numerical(
-        "riac",
-        "the Riccati doubling did not converge",
-    ))
-}
-
-/// A single-input single-output discrete state-space filter.
-#[derive(Debug, Clone)]
-struct Discrete {
-    a: DMatrix<f64>,
-    b: DVector<f64>,
-    c: DVector<f64>,
-    d: f64,
-    x: DVector<f64>,
-}
-
-impl Discrete {
-    /// The zero-order-hold discretization of `tf`.
-    fn zoh(tf: &TransferFunction, dt: f64) -> Result<Self> {
-        let ss = tf.state_space()?;
-        let (a, b) = zoh(&ss.a, &ss.b, dt);
-        let n = a.nrows();
-        Ok(Self {
-            b: b.column(0).into_owned(),
-            c: ss.c.row(0).transpose().into_owned(),
-            d: ss.d[(0, 0)],
-            x: DVector::zeros(n),
-            a,
-        })
-    }
-
-    /// The output for input `u` now, then the state moves on a step.
-    fn step(&mut self, u: f64) -> f64 {
-        let y = self.c.dot(&self.x) + self.d * u;
-        self.x = &self.a * &self.x + &self.b * u;
-        y
-    }
-
-    /// The output before this step's input acts (strictly proper part).
-    fn output(&self) -> f64 {
-        self.c.dot(&self.x)
-    }
 }
 
 /// Polynomial product, coefficients highest power first.
@@ -119,10 +56,12 @@ fn poly_mul(p: &[f64], q: &[f64]) -> Vec<f64> {
 #[derive(Debug, Clone)]
 pub struct Riac {
     ff: InverseTracking,
-    /// P₀, driven by the total command.
-    nominal: Discrete,
-    /// P₀⁻¹Q, driven by d̂.
-    feedback: Discrete,
+    /// P₀ (4 states, checked by the inverse), driven by the total command.
+    nominal: Discrete<4, 1, 1>,
+    x_nominal: SVector<f64, 4>,
+    /// P₀⁻¹Q (5 states, biproper), driven by d̂.
+    feedback: Discrete<5, 1, 1>,
+    x_feedback: SVector<f64, 5>,
     /// Kalman gain and the predicted [d, ḋ].
     gain: Vector2<f64>,
     transition: Matrix2<f64>,
@@ -165,7 +104,9 @@ impl Riac {
         let q_den = (0..5).fold(vec![1.0], |p, _| poly_mul(&p, &[tau, 1.0]));
         let num = poly_mul(&model.den, &[5.0 * tau, 1.0]);
         let den: Vec<f64> = q_den.iter().map(|c| c * model.num[0]).collect();
-        let feedback = Discrete::zoh(&TransferFunction::new(num, den)?, dt)?;
+        let feedback = TransferFunction::new(num, den)?
+            .state_space()?
+            .discretize(dt)?;
         // Kalman on d = y − P₀u as an integrated random walk, [d, ḋ]: with the
         // acceleration's spectral density q = ω_k⁴ r and the LVDT's
         // r = σ²·dt, the filter's poles sit at ω_k (damping 0.707).
@@ -178,8 +119,10 @@ impl Riac {
         let gain = p * c / (p[(0, 0)] + r);
         Ok(Self {
             ff,
-            nominal: Discrete::zoh(model, dt)?,
+            nominal: model.state_space()?.discretize(dt)?,
+            x_nominal: SVector::zeros(),
             feedback,
+            x_feedback: SVector::zeros(),
             gain,
             transition,
             d_hat: Vector2::zeros(),
@@ -200,54 +143,20 @@ impl Riac {
 
     /// The LVDT at the start of the step whose command was just computed.
     pub fn observe(&mut self, measured: f64) {
-        let e = measured - self.nominal.output();
+        let u = V1::new(self.u);
+        let e = measured - self.nominal.output(&self.x_nominal, &u)[0];
         let post = self.d_hat + self.gain * (e - self.d_hat[0]);
-        self.correction = self.feedback.step(post[0]);
+        let d_post = V1::new(post[0]);
+        self.correction = self.feedback.output(&self.x_feedback, &d_post)[0];
+        self.x_feedback = self.feedback.advance(&self.x_feedback, &d_post);
         self.d_hat = self.transition * post;
-        self.nominal.step(self.u);
+        self.x_nominal = self.nominal.advance(&self.x_nominal, &u);
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    type M4 = SMatrix<f64, 4, 4>;
-    type V4 = SVector<f64, 4>;
-
-    #[test]
-    fn dare_matches_the_scalar_closed_form_and_satisfies_the_equation() {
-        // Scalar, b = r = 1: x = q + a²x − a²x²/(1 + x) reduces to
-        // x² − (q + a² − 1)x − q = 0, whose positive root is the answer.
-        let (a, q) = (0.9f64, 1.0f64);
-        let x = dare(
-            &SMatrix::<f64, 1, 1>::new(a),
-            &SVector::<f64, 1>::new(1.0),
-            &SMatrix::<f64, 1, 1>::new(q),
-            1.0,
-        )
-        .unwrap()[0];
-        let t = q + a * a - 1.0;
-        let exact = (t + (t * t + 4.0 * q).sqrt()) / 2.0;
-        assert!((x - exact).abs() < 1e-12, "{x} vs {exact}");
-        // A 4-state actuator at 5 kHz: the residual of the equation itself.
-        let ss = TransferFunction::purdue_avg_eq_6_2c()
-            .state_space()
-            .unwrap();
-        let (ad, bd) = zoh(&ss.a, &ss.b, 2e-4);
-        let a4 = M4::from_fn(|i, j| ad[(i, j)]);
-        let b4 = V4::from_fn(|i, _| bd[(i, 0)]);
-        let c4 = V4::from_fn(|i, _| ss.c[(0, i)]);
-        let q4 = c4 * c4.transpose() * 1e3 + M4::identity() * 1e-9;
-        let x = dare(&a4, &b4, &q4, 1.0).unwrap();
-        let xb = x * b4;
-        let res = q4 + a4.transpose() * (x - xb * xb.transpose() / (1.0 + b4.dot(&xb))) * a4 - x;
-        assert!(
-            res.norm() < 1e-9 * x.norm(),
-            "residual {}",
-            res.norm() / x.norm()
-        );
-    }
 
     #[test]
     fn on_the_nominal_actuator_the_feedback_stays_silent() {

@@ -134,13 +134,14 @@ impl Tracking {
         }
     }
 
-    /// Whether [`Tracking::observe`] matters (the adaptive inverse).
+    /// Whether [`Tracking::observe`] matters (the adaptive inverse, RIAC).
     pub fn learns(&self) -> bool {
         matches!(self, Tracking::Inverse(t) if t.adapts()) || matches!(self, Tracking::Riac(_))
     }
 
     /// The plant's measured displacement after this step's command (the
-    /// adaptive compensator learns from it; the others ignore it).
+    /// adaptive inverse learns from it, RIAC feeds it back; the others
+    /// ignore it).
     #[inline]
     pub fn observe(&mut self, measured_x: f64) {
         match self {

@@ -185,7 +185,7 @@ fn max_command_rate(plant_tf: &TransferFunction, spec: &TrackingSpec, noise: Sen
 /// bandwidth (the actuator's own, 17.5 Hz for HIT and 40 Hz for Purdue):
 /// tested on 0–5 Hz noise, where an earthquake response's energy is (the
 /// structure's first mode is at 2.9 Hz). It does not on 0–20 Hz noise
-/// (e.g. HIT seed 1: 13.5 % → 18.0 %): near and above the actuator's
+/// (HIT seed 1 went 13.5 % → 18.0 % in a sweep made while designing it): near and above the actuator's
 /// bandwidth the model error is not small, so a fixed-model loop can only
 /// trade it; the adaptive inverse, which re-identifies the actuator, is the
 /// compensator that meets 3 % there. The LVDT noise stays out of the servo:

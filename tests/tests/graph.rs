@@ -112,8 +112,8 @@ fn lockstep_graph_equals_in_process_simulation() {
     assert!(n >= 6 * 50_001);
 }
 
-/// The adaptive inverse tracking compensator learns from the plant's
-/// measurement in the actuator node exactly as in-process.
+/// The compensators fed by the plant's measurement (the adaptive inverse and
+/// RIAC) see it in the actuator node exactly as in-process.
 #[test]
 fn lockstep_graph_with_measurement_fed_tracking_equals_in_process() {
     for model in ["rths-sa-inverse", "rths-sa-riac"] {
@@ -121,8 +121,7 @@ fn lockstep_graph_with_measurement_fed_tracking_equals_in_process() {
     }
 }
 
-/// The adaptive inverse and RIAC learn from the measurement after each
-/// command: over the graph, the same order as in-process.
+/// Lockstep run of shipped model `model` against `rths simulate` of it.
 fn lockstep_equals_in_process(model: &str) {
     let _serial = serial();
     let dir = tmp(model);
