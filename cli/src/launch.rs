@@ -504,17 +504,17 @@ fn write_summary(
     let _ = writeln!(text, "{:<36} {:>8} {:>5}", "topic", "samples", "gaps");
     for (k, c) in &logged.channels {
         let short = keys::strip_run(k, run).unwrap_or(k);
-        if keys::Topic::from_suffix(short).is_some() {
-            let gaps = log::seq_gaps(c);
-            topics.insert(
-                k.clone(),
-                serde_json::json!({"samples": c.messages.len(), "gaps": gaps}),
-            );
-            let _ = writeln!(text, "{short:<36} {:>8} {:>5}", c.messages.len(), gaps);
-        } else {
-            topics.insert(k.clone(), serde_json::json!({"samples": c.messages.len()}));
-            let _ = writeln!(text, "{short:<36} {:>8} {:>5}", c.messages.len(), "-");
-        }
+        let n = c.messages.len();
+        let gaps = log::seq_gaps(k, c);
+        topics.insert(
+            k.clone(),
+            match gaps {
+                Some(g) => serde_json::json!({"samples": n, "gaps": g}),
+                None => serde_json::json!({"samples": n}),
+            },
+        );
+        let gaps = gaps.map_or("-".to_string(), |g| g.to_string());
+        let _ = writeln!(text, "{short:<36} {n:>8} {gaps:>5}");
     }
     let mut nodes = serde_json::Map::new();
     let _ = writeln!(

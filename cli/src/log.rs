@@ -96,7 +96,12 @@ pub fn read(bytes: &[u8], source: &str) -> Result<Log> {
 
 /// Gaps in the publishers' own sequence numbers (the `seq` header field).
 /// Meaningful for data topics; status heartbeats may drop by design.
-pub fn seq_gaps(c: &Channel) -> u64 {
+/// Sequence gaps of a data topic's channel (`rths/<run>/<topic>`); `None`
+/// for the status and control channels, whose samples come from more than
+/// one sender (heartbeats, the final report) and carry no gapless sequence.
+pub fn seq_gaps(key: &str, c: &Channel) -> Option<u64> {
+    let suffix = key.splitn(3, '/').nth(2)?;
+    rths_messages::keys::Topic::from_suffix(suffix)?;
     let mut gaps = 0;
     let mut prev: Option<u64> = None;
     for m in &c.messages {
@@ -109,7 +114,7 @@ pub fn seq_gaps(c: &Channel) -> u64 {
             prev = Some(s);
         }
     }
-    gaps
+    Some(gaps)
 }
 
 fn num(
@@ -236,7 +241,7 @@ pub fn run(cmd: &Command) -> Result<()> {
                     t,
                     "{k:<40} {:>9} {:>6} {:>10.3}",
                     c.messages.len(),
-                    seq_gaps(c),
+                    seq_gaps(k, c).map_or("-".to_string(), |g| g.to_string()),
                     (c.last_ns - c.first_ns) as f64 * 1e-9
                 );
             }

@@ -60,6 +60,22 @@ pub fn topic(run: &str, t: Topic) -> String {
     format!("rths/{run}/{}", t.suffix())
 }
 
+/// Key of a topic's log batches ([`crate::batch`]), which the logger
+/// records instead of subscribing to the topic itself.
+pub fn log(run: &str, t: Topic) -> String {
+    format!("rths/{run}/log/{}", t.suffix())
+}
+
+/// Every topic's log batches.
+pub fn all_log(run: &str) -> String {
+    format!("rths/{run}/log/**")
+}
+
+/// The topic whose log batches travel on `key`, if `key` is one of `run`.
+pub fn logged_topic(key: &str, run: &str) -> Option<Topic> {
+    Topic::from_suffix(strip_run(key, run)?.strip_prefix("log/")?)
+}
+
 /// Key of a node's status (heartbeats and the final report).
 pub fn status(run: &str, node: &str) -> String {
     format!("rths/{run}/status/{node}")
@@ -75,7 +91,7 @@ pub fn control(run: &str) -> String {
     format!("rths/{run}/control")
 }
 
-/// Everything of a run (what the logger records).
+/// Everything of a run.
 pub fn everything(run: &str) -> String {
     format!("rths/{run}/**")
 }
@@ -106,6 +122,9 @@ mod tests {
             let k = topic("r-1", t);
             assert_eq!(Topic::from_suffix(strip_run(&k, "r-1").unwrap()), Some(t));
             assert!(strip_run(&k, "r-2").is_none());
+            assert_eq!(logged_topic(&log("r-1", t), "r-1"), Some(t));
+            assert_eq!(logged_topic(&k, "r-1"), None);
+            assert_eq!(logged_topic(&log("r-1", t), "r-2"), None);
         }
         assert!(valid_run_id("20261213-120000-ab"));
         assert!(!valid_run_id("a/b") && !valid_run_id("*") && !valid_run_id(""));

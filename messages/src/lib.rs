@@ -18,12 +18,15 @@
 
 use serde::{Deserialize, Serialize};
 
+pub mod batch;
 pub mod keys;
 
 /// Two bytes that open every rths sample ("RT").
 pub const MAGIC: [u8; 2] = *b"RT";
-/// Wire version: bump on any change of [`Envelope`]'s encoding.
-pub const WIRE_VERSION: u16 = 2;
+/// Wire version: bump on any change of [`Envelope`]'s encoding or of the
+/// graph's protocol (3: the logger takes samples in [`batch`]es on the `log`
+/// keys instead of subscribing to the data topics).
+pub const WIRE_VERSION: u16 = 3;
 /// Largest sample accepted from the wire [bytes]: a status message with its
 /// detail text is the largest legitimate one, far below this.
 pub const MAX_SAMPLE_BYTES: usize = 64 * 1024;

@@ -1,5 +1,6 @@
-//! The logger node: subscribes to everything of the run and writes one MCAP
-//! file, `<out_dir>/<run>.mcap`. Messages are JSON (header and body fields
+//! The logger node: records every topic of the run (from its publishers' log
+//! batches), the statuses and the run control in one MCAP file,
+//! `<out_dir>/<run>.mcap`. Messages are JSON (header and body fields
 //! flattened, so Foxglove plots `x[0]` or `fd` directly) with a `jsonschema`
 //! per topic; chunks are zstd-compressed and the file is flushed every
 //! second, so a crash loses at most the last second.
@@ -14,8 +15,8 @@ use std::{
 };
 
 use anyhow::{Context, Result, anyhow};
-use rths_messages::{Body, Control, Envelope, NodeState, decode, keys};
-use rths_node_runtime::{NodeArgs, launch::NODE_NAMES, run_node};
+use rths_messages::{Body, Control, Envelope, NodeState, batch, decode, keys};
+use rths_node_runtime::{NodeArgs, NodeContext, launch::NODE_NAMES, run_node};
 use zenoh::Wait;
 
 pub const ABOUT: &str = "rths logger node: records every topic of a run to MCAP";
@@ -112,6 +113,48 @@ impl Recorder {
     }
 }
 
+impl Recorder {
+    /// Decodes what arrived on `key` (a log batch or a status or control
+    /// sample), writes every sample of the run and returns the status and
+    /// control samples; counts each sample received or rejected. A batch's
+    /// samples are logged at their publish time, on their topic's channel.
+    fn accept(
+        &mut self,
+        ctx: &NodeContext,
+        key: &str,
+        bytes: &[u8],
+        recv_ns: u64,
+    ) -> Result<Vec<Envelope>> {
+        let mut control = Vec::new();
+        if let Some(topic) = keys::logged_topic(key, &ctx.run) {
+            let Ok(parts) = batch::split(bytes) else {
+                ctx.count_rejected();
+                return Ok(control);
+            };
+            let channel = keys::topic(&ctx.run, topic);
+            for part in parts {
+                match decode(part) {
+                    Ok(env) if env.header.run == ctx.run => {
+                        ctx.count_received();
+                        self.write(&channel, &env, env.header.wall_ns)?;
+                    }
+                    _ => ctx.count_rejected(),
+                }
+            }
+        } else {
+            match decode(bytes) {
+                Ok(env) if env.header.run == ctx.run => {
+                    ctx.count_received();
+                    self.write(key, &env, recv_ns)?;
+                    control.push(env);
+                }
+                _ => ctx.count_rejected(),
+            }
+        }
+        Ok(control)
+    }
+}
+
 /// Path of a run's MCAP log.
 pub fn mcap_path(out_dir: &std::path::Path, run: &str) -> PathBuf {
     out_dir.join(format!("{run}.mcap"))
@@ -143,20 +186,32 @@ pub fn main(args: &NodeArgs) -> i32 {
                 buf: Vec::with_capacity(1024),
             };
             // Zenoh's receive path only pushes into an unbounded queue; this
-            // thread encodes and writes, so nothing is dropped under load.
+            // thread decodes and writes, so nothing is dropped under load.
+            // The data topics come in their publishers' log batches, not as
+            // a second delivery of every sample.
             let (tx, rx) = mpsc::channel::<(String, Vec<u8>, u64)>();
-            let _sub = ctx
-                .session()
-                .declare_subscriber(keys::everything(&ctx.run))
-                .callback(move |s| {
-                    let _ = tx.send((
-                        s.key_expr().to_string(),
-                        s.payload().to_bytes().into_owned(),
-                        rths_node_runtime::wall_ns(),
-                    ));
-                })
-                .wait()
-                .map_err(|e| anyhow!("subscribing to the run: {e}"))?;
+            let mut subscribers = Vec::new();
+            for key in [
+                keys::all_log(&ctx.run),
+                keys::all_status(&ctx.run),
+                keys::control(&ctx.run),
+            ] {
+                let tx = tx.clone();
+                subscribers.push(
+                    ctx.session()
+                        .declare_subscriber(&key)
+                        .callback(move |s| {
+                            let _ = tx.send((
+                                s.key_expr().to_string(),
+                                s.payload().to_bytes().into_owned(),
+                                rths_node_runtime::wall_ns(),
+                            ));
+                        })
+                        .wait()
+                        .map_err(|e| anyhow!("subscribing to {key}: {e}"))?,
+                );
+            }
+            drop(tx);
             ctx.wait_start()?;
             let others: BTreeSet<&str> = NODE_NAMES
                 .iter()
@@ -168,9 +223,8 @@ pub fn main(args: &NodeArgs) -> i32 {
             let mut stop_at: Option<Instant> = None;
             loop {
                 match rx.recv_timeout(Duration::from_millis(50)) {
-                    Ok((key, bytes, recv_ns)) => match decode(&bytes) {
-                        Ok(env) if env.header.run == ctx.run => {
-                            ctx.count_received();
+                    Ok((key, bytes, recv_ns)) => {
+                        for env in rec.accept(ctx, &key, &bytes, recv_ns)? {
                             if let Body::Status(st) = &env.body
                                 && matches!(st.state, NodeState::Done | NodeState::Failed)
                             {
@@ -179,10 +233,8 @@ pub fn main(args: &NodeArgs) -> i32 {
                             if let Body::Control(Control::Abort { .. }) = &env.body {
                                 stop_at.get_or_insert(Instant::now() + Duration::from_millis(500));
                             }
-                            rec.write(&key, &env, recv_ns)?;
                         }
-                        _ => ctx.count_rejected(),
-                    },
+                    }
                     Err(mpsc::RecvTimeoutError::Timeout) => {}
                     Err(mpsc::RecvTimeoutError::Disconnected) => break,
                 }
@@ -191,16 +243,13 @@ pub fn main(args: &NodeArgs) -> i32 {
                     last_flush = Instant::now();
                 }
                 if stop_at.is_none() && others.iter().all(|n| finished.contains(*n)) {
-                    // Every publisher sent its final status after its last sample.
+                    // Every publisher sent its final status after its last
+                    // log batch, on the same link.
                     stop_at = Some(Instant::now() + Duration::from_millis(200));
                 }
                 if stop_at.is_some_and(|t| Instant::now() >= t) {
                     while let Ok((key, bytes, recv_ns)) = rx.try_recv() {
-                        if let Ok(env) = decode(&bytes)
-                            && env.header.run == ctx.run
-                        {
-                            rec.write(&key, &env, recv_ns)?;
-                        }
+                        rec.accept(ctx, &key, &bytes, recv_ns)?;
                     }
                     break;
                 }
@@ -209,6 +258,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                     Ok::<(), anyhow::Error>(())
                 })?;
             }
+            drop(subscribers);
             rec.writer.finish()?;
             ctx.set_detail(format!("wrote {}", path.display()));
             Ok(())

@@ -25,7 +25,9 @@ use std::{
 
 use anyhow::{Context as _, Result, anyhow, bail};
 use rths_messages::{
-    Body, Control, Counters, Envelope, Header, Mode, NodeState, Status, decode, encode_into,
+    Body, Control, Counters, Envelope, Header, Mode, NodeState, Status,
+    batch::Batch,
+    decode, encode_into,
     keys::{self, Topic},
 };
 use zenoh::{
@@ -185,18 +187,26 @@ impl NodeContext {
         Ok(())
     }
 
-    /// A publisher for one of this node's topics.
+    /// A publisher for one of this node's topics, with its log batches.
     pub fn publisher(&self, topic: Topic) -> Result<TopicPublisher> {
-        let p = self
-            .session
-            .declare_publisher(keys::topic(&self.run, topic))
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::RealTime)
-            .express(true)
-            .wait()
-            .map_err(|e| anyhow!("declaring publisher {}: {e}", topic.suffix()))?;
+        let declare = |key: String, express: bool| {
+            self.session
+                .declare_publisher(key)
+                .congestion_control(CongestionControl::Block)
+                .priority(if express {
+                    Priority::RealTime
+                } else {
+                    Priority::DataLow
+                })
+                .express(express)
+                .wait()
+                .map_err(|e| anyhow!("declaring publisher {}: {e}", topic.suffix()))
+        };
         Ok(TopicPublisher {
-            publisher: p,
+            publisher: declare(keys::topic(&self.run, topic), true)?,
+            log: declare(keys::log(&self.run, topic), false)?,
+            batch: Batch::default(),
+            batch_since_ns: 0,
             header: Header {
                 run: self.run.clone(),
                 publisher: self.name.clone(),
@@ -383,9 +393,18 @@ impl NodeContext {
     }
 }
 
-/// A topic publisher that stamps headers.
+/// How long a sample waits in its log batch at most [ns]: the samples a
+/// killed node had not yet sent to the logger.
+pub const LOG_BATCH_PERIOD_NS: u64 = 20_000_000;
+
+/// A topic publisher that stamps headers and sends every sample to its
+/// consumers at once and to the logger in batches ([`rths_messages::batch`]).
 pub struct TopicPublisher {
     publisher: Publisher<'static>,
+    log: Publisher<'static>,
+    batch: Batch,
+    /// Publish time of the batch's first sample.
+    batch_since_ns: u64,
     header: Header,
     buf: Vec<u8>,
     shared: Arc<Mutex<Shared>>,
@@ -402,7 +421,8 @@ impl TopicPublisher {
     pub fn publish(&mut self, k: u64, body: Body) -> Result<()> {
         self.header.k = k;
         self.header.t = k as f64 * self.dt;
-        self.header.wall_ns = wall_ns();
+        let now = wall_ns();
+        self.header.wall_ns = now;
         let env = Envelope {
             header: self.header.clone(),
             body,
@@ -418,7 +438,35 @@ impl TopicPublisher {
             .unwrap_or_else(|p| p.into_inner())
             .counters
             .published += 1;
+        if self.batch.is_empty() {
+            self.batch_since_ns = now;
+        }
+        self.batch.push(&self.buf);
+        if self.batch.is_full() || now.saturating_sub(self.batch_since_ns) >= LOG_BATCH_PERIOD_NS {
+            self.flush_log()?;
+        }
         Ok(())
+    }
+
+    /// Sends the log batch now.
+    pub fn flush_log(&mut self) -> Result<()> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        self.log
+            .put(self.batch.bytes().to_vec())
+            .wait()
+            .map_err(|e| anyhow!("publishing {}: {e}", self.log.key_expr()))?;
+        self.batch.clear();
+        Ok(())
+    }
+}
+
+/// The node's loop has ended, by its last step or by a fault: what it
+/// published goes to the logger before the node's final status.
+impl Drop for TopicPublisher {
+    fn drop(&mut self) {
+        let _ = self.flush_log();
     }
 }
 

@@ -59,7 +59,7 @@ impl Identity {
 
     /// Deny by default; every process (by certificate common name) may
     /// subscribe to the run and send to the others, but each may put only
-    /// on its own keys: its topics and status, the control topic for the
+    /// on its own keys: its topics, their log batches and its status, the control topic for the
     /// launchers. So only `actuator` commands the plant and only `plant`
     /// publishes measurements, and a peer outside the run gets nothing.
     fn acl(&self, run: &str) -> String {
@@ -83,7 +83,7 @@ impl Identity {
             let mut own: Vec<String> = Topic::ALL
                 .iter()
                 .filter(|t| t.publisher() == node)
-                .map(|t| keys::topic(run, *t))
+                .flat_map(|t| [keys::topic(run, *t), keys::log(run, *t)])
                 .collect();
             own.push(keys::status(run, node));
             rules.push(format!(
