@@ -111,12 +111,10 @@ impl Recorder {
         *seq = seq.wrapping_add(1);
         Ok(())
     }
-}
 
-impl Recorder {
-    /// Decodes what arrived on `key` (a log batch or a status or control
-    /// sample), writes every sample of the run and returns the status and
-    /// control samples; counts each sample received or rejected. A batch's
+    /// Decodes what arrived on `key` (a log batch, or one status or control
+    /// sample), writes every sample of the run and returns the status or
+    /// control sample; counts each sample received or rejected. A batch's
     /// samples are logged at their publish time, on their topic's channel.
     fn accept(
         &mut self,
@@ -124,34 +122,32 @@ impl Recorder {
         key: &str,
         bytes: &[u8],
         recv_ns: u64,
-    ) -> Result<Vec<Envelope>> {
-        let mut control = Vec::new();
-        if let Some(topic) = keys::logged_topic(key, &ctx.run) {
-            let Ok(parts) = batch::split(bytes) else {
+    ) -> Result<Option<Envelope>> {
+        let ours = |bytes: &[u8]| decode(bytes).ok().filter(|e| e.header.run == ctx.run);
+        let Some(topic) = keys::logged_topic(key, &ctx.run) else {
+            let Some(env) = ours(bytes) else {
                 ctx.count_rejected();
-                return Ok(control);
+                return Ok(None);
             };
-            let channel = keys::topic(&ctx.run, topic);
-            for part in parts {
-                match decode(part) {
-                    Ok(env) if env.header.run == ctx.run => {
-                        ctx.count_received();
-                        self.write(&channel, &env, env.header.wall_ns)?;
-                    }
-                    _ => ctx.count_rejected(),
-                }
-            }
-        } else {
-            match decode(bytes) {
-                Ok(env) if env.header.run == ctx.run => {
+            ctx.count_received();
+            self.write(key, &env, recv_ns)?;
+            return Ok(Some(env));
+        };
+        let Ok(parts) = batch::split(bytes) else {
+            ctx.count_rejected();
+            return Ok(None);
+        };
+        let channel = keys::topic(&ctx.run, topic);
+        for part in parts {
+            match ours(part) {
+                Some(env) => {
                     ctx.count_received();
-                    self.write(key, &env, recv_ns)?;
-                    control.push(env);
+                    self.write(&channel, &env, env.header.wall_ns)?;
                 }
-                _ => ctx.count_rejected(),
+                None => ctx.count_rejected(),
             }
         }
-        Ok(control)
+        Ok(None)
     }
 }
 
@@ -224,7 +220,7 @@ pub fn main(args: &NodeArgs) -> i32 {
             loop {
                 match rx.recv_timeout(Duration::from_millis(50)) {
                     Ok((key, bytes, recv_ns)) => {
-                        for env in rec.accept(ctx, &key, &bytes, recv_ns)? {
+                        if let Some(env) = rec.accept(ctx, &key, &bytes, recv_ns)? {
                             if let Body::Status(st) = &env.body
                                 && matches!(st.state, NodeState::Done | NodeState::Failed)
                             {
