@@ -21,7 +21,7 @@
 //! assert_eq!(decode(parts[1]).unwrap(), env);
 //! ```
 
-use crate::{DecodeError, MAX_SAMPLE_BYTES, WIRE_VERSION};
+use crate::{DecodeError, MAX_SAMPLE_BYTES, WIRE_VERSION, payload};
 
 /// Two bytes that open every batch ("RB").
 pub const BATCH_MAGIC: [u8; 2] = *b"RB";
@@ -90,21 +90,7 @@ impl Batch {
 /// The samples of a batch from the wire, each still to be [`crate::decode`]d.
 /// Checks magic, version, size and that the length prefixes tile the batch.
 pub fn split(bytes: &[u8]) -> Result<Vec<&[u8]>, DecodeError> {
-    if bytes.len() < PREFIX {
-        return Err(DecodeError::TooShort(bytes.len()));
-    }
-    if bytes.len() > MAX_BATCH_BYTES {
-        return Err(DecodeError::TooLarge(bytes.len()));
-    }
-    let magic = [bytes[0], bytes[1]];
-    if magic != BATCH_MAGIC {
-        return Err(DecodeError::BadMagic(magic));
-    }
-    let version = u16::from_le_bytes([bytes[2], bytes[3]]);
-    if version != WIRE_VERSION {
-        return Err(DecodeError::UnknownVersion { found: version });
-    }
-    let mut rest = &bytes[PREFIX..];
+    let mut rest = payload(bytes, BATCH_MAGIC, MAX_BATCH_BYTES)?;
     let mut out = Vec::new();
     while !rest.is_empty() {
         let Some((len, tail)) = rest.split_first_chunk::<4>() else {

@@ -253,29 +253,34 @@ pub fn encode_into(env: &Envelope, out: &mut Vec<u8>) {
     }
 }
 
-/// Decodes a sample, checking magic, version, size and that every byte is used.
-pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
+/// What follows `magic | WIRE_VERSION` in a frame of at most `max` bytes.
+pub(crate) fn payload(bytes: &[u8], magic: [u8; 2], max: usize) -> Result<&[u8], DecodeError> {
     if bytes.len() < HEADER_BYTES {
         return Err(DecodeError::TooShort(bytes.len()));
     }
-    if bytes.len() > MAX_SAMPLE_BYTES + HEADER_BYTES {
+    if bytes.len() > max {
         return Err(DecodeError::TooLarge(bytes.len()));
     }
-    let magic = [bytes[0], bytes[1]];
-    if magic != MAGIC {
-        return Err(DecodeError::BadMagic(magic));
+    let found = [bytes[0], bytes[1]];
+    if found != magic {
+        return Err(DecodeError::BadMagic(found));
     }
     let version = u16::from_le_bytes([bytes[2], bytes[3]]);
     if version != WIRE_VERSION {
         return Err(DecodeError::UnknownVersion { found: version });
     }
-    let (env, used): (Envelope, usize) =
-        bincode::serde::decode_from_slice(&bytes[HEADER_BYTES..], config())
-            .map_err(|e| DecodeError::Malformed(e.to_string()))?;
-    if used != bytes.len() - HEADER_BYTES {
+    Ok(&bytes[HEADER_BYTES..])
+}
+
+/// Decodes a sample, checking magic, version, size and that every byte is used.
+pub fn decode(bytes: &[u8]) -> Result<Envelope, DecodeError> {
+    let body = payload(bytes, MAGIC, MAX_SAMPLE_BYTES + HEADER_BYTES)?;
+    let (env, used): (Envelope, usize) = bincode::serde::decode_from_slice(body, config())
+        .map_err(|e| DecodeError::Malformed(e.to_string()))?;
+    if used != body.len() {
         return Err(DecodeError::Malformed(format!(
             "{} trailing bytes",
-            bytes.len() - HEADER_BYTES - used
+            body.len() - used
         )));
     }
     Ok(env)
