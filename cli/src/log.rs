@@ -94,14 +94,12 @@ pub fn read(bytes: &[u8], source: &str) -> Result<Log> {
     })
 }
 
-/// Gaps in the publishers' own sequence numbers (the `seq` header field).
-/// Meaningful for data topics; status heartbeats may drop by design.
-/// Sequence gaps of a data topic's channel (`rths/<run>/<topic>`); `None`
-/// for the status and control channels, whose samples come from more than
-/// one sender (heartbeats, the final report) and carry no gapless sequence.
+/// Gaps in the publisher's own sequence numbers (the `seq` header field) of
+/// a data topic's channel; `None` for the status and control channels, whose
+/// samples come from more than one sender (heartbeats, the final report) and
+/// carry no gapless sequence.
 pub fn seq_gaps(key: &str, c: &Channel) -> Option<u64> {
-    let suffix = key.splitn(3, '/').nth(2)?;
-    rths_messages::keys::Topic::from_suffix(suffix)?;
+    rths_messages::keys::data_topic(key)?;
     let mut gaps = 0;
     let mut prev: Option<u64> = None;
     for m in &c.messages {

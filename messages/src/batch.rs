@@ -21,7 +21,7 @@
 //! assert_eq!(decode(parts[1]).unwrap(), env);
 //! ```
 
-use crate::{DecodeError, MAX_SAMPLE_BYTES, WIRE_VERSION, payload};
+use crate::{DecodeError, HEADER_BYTES, MAX_SAMPLE_BYTES, WIRE_VERSION, payload};
 
 /// Two bytes that open every batch ("RB").
 pub const BATCH_MAGIC: [u8; 2] = *b"RB";
@@ -32,8 +32,6 @@ pub const BATCH_BYTES: usize = 8 * 1024;
 /// Largest batch accepted from the wire [bytes]: one full batch plus one
 /// largest sample.
 pub const MAX_BATCH_BYTES: usize = BATCH_BYTES + MAX_SAMPLE_BYTES + 64;
-
-const PREFIX: usize = BATCH_MAGIC.len() + 2;
 
 /// A batch being filled.
 #[derive(Debug, Clone)]
@@ -54,7 +52,7 @@ impl Default for Batch {
 impl Batch {
     /// Appends one encoded sample.
     pub fn push(&mut self, sample: &[u8]) {
-        // A sample is at most MAX_SAMPLE_BYTES + its 4-byte prefix.
+        // A sample is at most MAX_SAMPLE_BYTES long, so its length fits a u32.
         self.buf
             .extend_from_slice(&(sample.len() as u32).to_le_bytes());
         self.buf.extend_from_slice(sample);
@@ -82,7 +80,7 @@ impl Batch {
 
     /// Empties the batch, keeping its allocation.
     pub fn clear(&mut self) {
-        self.buf.truncate(PREFIX);
+        self.buf.truncate(HEADER_BYTES);
         self.samples = 0;
     }
 }
@@ -141,7 +139,7 @@ mod tests {
             k += 1;
         }
         let one = sample(0).len() + 4;
-        assert_eq!(k as usize, (BATCH_BYTES - PREFIX).div_ceil(one));
+        assert_eq!(k as usize, (BATCH_BYTES - HEADER_BYTES).div_ceil(one));
         let parts = split(b.bytes()).unwrap();
         assert_eq!(parts.len(), b.len());
         for (i, p) in parts.iter().enumerate() {
@@ -159,7 +157,11 @@ mod tests {
         b.push(&sample(2));
         let bytes = b.bytes().to_vec();
         // Cut anywhere inside a sample or a length: never a misread sample.
-        let ends = [PREFIX, PREFIX + 4 + sample(1).len(), bytes.len()];
+        let ends = [
+            HEADER_BYTES,
+            HEADER_BYTES + 4 + sample(1).len(),
+            bytes.len(),
+        ];
         for cut in 0..bytes.len() {
             if !ends.contains(&cut) {
                 assert!(split(&bytes[..cut]).is_err(), "cut at {cut} split");

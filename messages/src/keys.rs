@@ -71,6 +71,11 @@ pub fn all_log(run: &str) -> String {
     format!("rths/{run}/log/**")
 }
 
+/// The data topic of `key` (`rths/<any run>/<topic>`), if it is one.
+pub fn data_topic(key: &str) -> Option<Topic> {
+    Topic::from_suffix(key.strip_prefix("rths/")?.split_once('/')?.1)
+}
+
 /// The topic whose log batches travel on `key`, if `key` is one of `run`.
 pub fn logged_topic(key: &str, run: &str) -> Option<Topic> {
     Topic::from_suffix(strip_run(key, run)?.strip_prefix("log/")?)
@@ -122,10 +127,14 @@ mod tests {
             let k = topic("r-1", t);
             assert_eq!(Topic::from_suffix(strip_run(&k, "r-1").unwrap()), Some(t));
             assert!(strip_run(&k, "r-2").is_none());
+            assert_eq!(data_topic(&k), Some(t));
+            assert_eq!(data_topic(&log("r-1", t)), None);
             assert_eq!(logged_topic(&log("r-1", t), "r-1"), Some(t));
             assert_eq!(logged_topic(&k, "r-1"), None);
             assert_eq!(logged_topic(&log("r-1", t), "r-2"), None);
         }
+        assert_eq!(data_topic(&status("r-1", "plant")), None);
+        assert_eq!(data_topic(&control("r-1")), None);
         assert!(valid_run_id("20261213-120000-ab"));
         assert!(!valid_run_id("a/b") && !valid_run_id("*") && !valid_run_id(""));
     }

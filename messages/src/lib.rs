@@ -32,7 +32,8 @@ pub const WIRE_VERSION: u16 = 3;
 pub const MAX_SAMPLE_BYTES: usize = 64 * 1024;
 
 const _: () = assert!(WIRE_VERSION >= 1, "version 0 is reserved for 'unversioned'");
-const HEADER_BYTES: usize = MAGIC.len() + 2;
+/// Magic and version, before every sample's and every batch's payload.
+pub(crate) const HEADER_BYTES: usize = MAGIC.len() + 2;
 
 /// What every sample carries (SPEC §3).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

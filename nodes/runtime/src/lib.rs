@@ -449,7 +449,7 @@ impl TopicPublisher {
     }
 
     /// Sends the log batch now.
-    pub fn flush_log(&mut self) -> Result<()> {
+    fn flush_log(&mut self) -> Result<()> {
         if self.batch.is_empty() {
             return Ok(());
         }
