@@ -53,13 +53,6 @@ enum CliMode {
     Realtime,
 }
 
-/// Zenoh's runtimes for each node: all of its tasks on one worker thread
-/// instead of six threads in five runtimes. A step's samples then cross
-/// fewer threads; on the 2-core CI machine the lockstep graph ran 1.03–1.28×
-/// (median 1.22×) as fast in five interleaved pairs (BENCHMARKS.md). A
-/// `ZENOH_RUNTIME` of the user's own wins.
-const NODE_ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app), app: (worker_threads: 1))";
-
 /// Writes the launch file as run: overrides applied, paths absolute.
 fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<PathBuf> {
     let text = std::fs::read_to_string(&l.path)?;
@@ -224,27 +217,30 @@ pub fn run(args: &Args) -> Result<()> {
         }
     }
 
-    // Children: `rths node <name> --launch <as-run file> --run <id>`.
+    // Children, one per process: `rths node <name>… --launch <as-run file>
+    // --run <id>`, named by their nodes (`actuator+plant`).
     let exe = std::env::current_exe().context("locating the rths binary")?;
     let mut children = Children { procs: Vec::new() };
-    for name in &local {
-        let log_path = out.join(format!("{run}.{name}.log"));
+    for nodes in eff.processes(&site) {
+        let names: Vec<&str> = nodes.iter().map(|n| n.name.as_str()).collect();
+        let label = names.join("+");
+        let log_path = out.join(format!("{run}.{label}.log"));
         let logf =
             File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
         let mut cmd = Command::new(&exe);
-        cmd.args(["node", name, "--launch"])
+        cmd.arg("node")
+            .args(&names)
+            .arg("--launch")
             .arg(&eff_path)
             .args(["--run", &run])
             .stdin(Stdio::null())
             .stdout(logf.try_clone()?)
             .stderr(logf);
         if std::env::var_os("ZENOH_RUNTIME").is_none() {
-            cmd.env("ZENOH_RUNTIME", NODE_ZENOH_RUNTIME);
+            cmd.env("ZENOH_RUNTIME", session::NODE_ZENOH_RUNTIME);
         }
-        let child = cmd
-            .spawn()
-            .with_context(|| format!("starting node {name}"))?;
-        children.procs.push((name.clone(), child));
+        let child = cmd.spawn().with_context(|| format!("starting {label}"))?;
+        children.procs.push((label, child));
     }
 
     // The launcher's own session, in the mesh like every node.

@@ -47,16 +47,29 @@ enum Command {
     Launch(launch::Args),
     /// Relay another site's endpoints with delay, jitter and loss (a site with `via`).
     Relay(relay::Args),
-    /// Run one node by hand (what `rths launch` starts).
+    /// Run one node by hand (what `rths launch` starts), or the nodes of one
+    /// process (those sharing a listen endpoint) together.
     Node {
-        #[arg(value_parser = clap::builder::PossibleValuesParser::new(rths_node_runtime::launch::NODE_NAMES))]
-        name: String,
+        #[arg(required = true, num_args = 1.., value_parser = clap::builder::PossibleValuesParser::new(rths_node_runtime::launch::NODE_NAMES))]
+        names: Vec<String>,
         #[command(flatten)]
         args: NodeArgs,
     },
     /// Inspect, export or recover a run's MCAP log.
     #[command(subcommand)]
     Log(log::Command),
+}
+
+/// The entry point of node `name` (one of `NODE_NAMES`).
+fn node_main(name: &str) -> rths_node_runtime::node_main::NodeMain {
+    match name {
+        "ground-motion" => rths_node_ground_motion::main,
+        "numerical" => rths_node_numerical::main,
+        "actuator" => rths_node_actuator::main,
+        "damper" => rths_node_damper::main,
+        "plant" => rths_node_plant::main,
+        _ => rths_node_logger::main,
+    }
 }
 
 fn main() {
@@ -72,14 +85,9 @@ fn main() {
         Command::History(args) => history::run(&args),
         Command::Log(cmd) => log::run(&cmd),
         Command::Relay(args) => relay::run(&args),
-        Command::Node { name, args } => std::process::exit(match name.as_str() {
-            "ground-motion" => rths_node_ground_motion::main(&args),
-            "numerical" => rths_node_numerical::main(&args),
-            "actuator" => rths_node_actuator::main(&args),
-            "damper" => rths_node_damper::main(&args),
-            "plant" => rths_node_plant::main(&args),
-            _ => rths_node_logger::main(&args),
-        }),
+        Command::Node { names, args } => std::process::exit(
+            rths_node_runtime::node_main::run_process(&names, &args, node_main),
+        ),
     };
     if let Err(e) = result {
         eprintln!("error: {}", exit::describe(&e));

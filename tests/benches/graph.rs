@@ -11,44 +11,82 @@ use std::{
     time::{Duration, Instant},
 };
 
-use rths_node_runtime::session;
+use rths_node_runtime::session::{self, NODE_ZENOH_RUNTIME};
 use rths_tests::*;
 use zenoh::Wait;
 
 /// Zenoh ping-pong between this process and a child (`RTHS_BENCH_PONG`), over
-/// TCP loopback with the nodes' own session configuration and receive path
-/// (a FIFO channel read by the node's thread): the floor of one lockstep hop.
-fn zenoh_floor(round_trips: usize) -> (f64, f64) {
+/// TCP loopback with the nodes' own session configuration. `Receive::Thread`
+/// is a FIFO channel read by a thread (the blocking receive path);
+/// `Receive::Callback` answers inside Zenoh's receive callback on both sides,
+/// as a node does whose step runs when its inputs arrive.
+fn zenoh_floor(round_trips: usize, receive: Receive) -> (f64, f64) {
     let (pa, pb) = (free_port(), free_port());
     let (ea, eb) = (format!("tcp/127.0.0.1:{pa}"), format!("tcp/127.0.0.1:{pb}"));
     let mut child = Command::new(std::env::current_exe().expect("exe"))
-        .env("RTHS_BENCH_PONG", format!("{eb} {ea}"))
+        .env("RTHS_BENCH_PONG", format!("{eb} {ea} {receive:?}"))
+        .env("ZENOH_RUNTIME", NODE_ZENOH_RUNTIME)
         .spawn()
         .expect("pong");
     let s = session::open(&[ea], &[eb], None).expect("session");
-    let ping = s
-        .declare_publisher("bench/ping")
-        .express(true)
-        .wait()
-        .expect("pub");
-    let pong = s.declare_subscriber("bench/pong").wait().expect("sub");
-    std::thread::sleep(Duration::from_millis(500));
-    let mut rtt = Vec::with_capacity(round_trips);
-    let warmup = 1000;
-    for i in 0..round_trips + warmup {
-        let t = Instant::now();
-        ping.put((i as u64).to_le_bytes().to_vec())
+    let ping = std::sync::Arc::new(
+        s.declare_publisher("bench/ping")
+            .express(true)
             .wait()
-            .expect("put");
-        pong.recv().expect("pong");
-        if i >= warmup {
-            rtt.push(t.elapsed().as_nanos() as f64);
+            .expect("pub"),
+    );
+    let warmup = 1000;
+    let total = round_trips + warmup;
+    let mut rtt = match receive {
+        Receive::Thread => {
+            let pong = s.declare_subscriber("bench/pong").wait().expect("sub");
+            std::thread::sleep(Duration::from_millis(500));
+            let mut rtt = Vec::with_capacity(total);
+            for i in 0..total {
+                let t = Instant::now();
+                ping.put((i as u64).to_le_bytes().to_vec())
+                    .wait()
+                    .expect("put");
+                pong.recv().expect("pong");
+                rtt.push(t.elapsed().as_nanos() as f64);
+            }
+            rtt
         }
-    }
+        Receive::Callback => {
+            let (done_tx, done_rx) = std::sync::mpsc::channel();
+            let state = std::sync::Mutex::new((Instant::now(), Vec::with_capacity(total)));
+            let p = ping.clone();
+            let _pong = s
+                .declare_subscriber("bench/pong")
+                .callback(move |_| {
+                    let mut st = state.lock().expect("state");
+                    let el = st.0.elapsed().as_nanos() as f64;
+                    st.1.push(el);
+                    if st.1.len() == total {
+                        let _ = done_tx.send(std::mem::take(&mut st.1));
+                        return;
+                    }
+                    st.0 = Instant::now();
+                    p.put(vec![1u8; 8]).wait().expect("put");
+                })
+                .wait()
+                .expect("sub");
+            std::thread::sleep(Duration::from_millis(500));
+            ping.put(vec![1u8; 8]).wait().expect("put");
+            done_rx.recv().expect("round trips")
+        }
+    };
     ping.put(Vec::<u8>::new()).wait().expect("put");
     let _ = child.wait();
+    let mut rtt = rtt.split_off(warmup);
     rtt.sort_by(f64::total_cmp);
     (rtt[rtt.len() / 2] / 1e3, rtt[rtt.len() * 99 / 100] / 1e3)
+}
+
+#[derive(Debug, Clone, Copy)]
+enum Receive {
+    Thread,
+    Callback,
 }
 
 /// The child of [`zenoh_floor`]: echoes every ping until an empty one.
@@ -60,6 +98,22 @@ fn pong(args: &str) {
         .express(true)
         .wait()
         .expect("pub");
+    if a.get(2) == Some(&"Callback") {
+        let (done_tx, done_rx) = std::sync::mpsc::channel();
+        let _sub = s
+            .declare_subscriber("bench/ping")
+            .callback(move |smp| {
+                if smp.payload().is_empty() {
+                    let _ = done_tx.send(());
+                } else {
+                    p.put(smp.payload().clone()).wait().expect("put");
+                }
+            })
+            .wait()
+            .expect("sub");
+        let _ = done_rx.recv();
+        return;
+    }
     let sub = s.declare_subscriber("bench/ping").wait().expect("sub");
     while let Ok(smp) = sub.recv() {
         if smp.payload().is_empty() {
@@ -68,6 +122,8 @@ fn pong(args: &str) {
         p.put(smp.payload().clone()).wait().expect("put");
     }
 }
+
+/// UDP loopback ping-pong between two threads: the floor under any middleware.
 fn udp_floor(round_trips: usize) -> (f64, f64) {
     let a = UdpSocket::bind("127.0.0.1:0").expect("bind");
     let b = UdpSocket::bind("127.0.0.1:0").expect("bind");
@@ -168,10 +224,15 @@ fn main() {
         "UDP loopback ping-pong (two threads, blocking sockets): RTT p50 {p50:.1} µs, p99 {p99:.1} µs"
     );
 
-    let (zp50, zp99) = zenoh_floor(20_000);
-    println!(
-        "Zenoh ping-pong, two processes over TCP loopback (the nodes' session and receive path): RTT p50 {zp50:.1} µs, p99 {zp99:.1} µs"
-    );
+    for receive in [Receive::Thread, Receive::Callback] {
+        let (zp50, zp99) = zenoh_floor(20_000, receive);
+        println!(
+            "Zenoh ping-pong, two processes over TCP loopback (the nodes' session), answered in a {receive:?}: RTT p50 {zp50:.1} µs, p99 {zp99:.1} µs"
+        );
+    }
+    if std::env::var_os("RTHS_BENCH_FLOORS_ONLY").is_some() {
+        return;
+    }
 
     let s = launch(&tmp("bench-lockstep"), "lockstep", 10.0);
     println!(

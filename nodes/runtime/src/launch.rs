@@ -22,6 +22,11 @@
 //! Multi-site files add `via = "HOST"` to a site reached through a relay or
 //! NAT, and a `[security]` table (`ca`, `certs`, `acl`) for mutual TLS and
 //! access control.
+//!
+//! A process is the nodes that list the same `listen` endpoint: they run as
+//! threads of one process sharing its Zenoh session, so the samples between
+//! them never leave it (`launch/all-simulated-by-site.toml`: one process per
+//! site). By default each node has its own endpoint and its own process.
 
 use std::{
     collections::BTreeMap,
@@ -149,7 +154,8 @@ pub struct Site {
 pub struct NodeEntry {
     pub name: String,
     pub site: String,
-    /// Zenoh endpoint this node listens on; every other process connects to it.
+    /// Zenoh endpoint this node's process listens on; every other process
+    /// connects to it. Nodes with the same endpoint are one process.
     pub listen: String,
     /// Plant backend: `sim` (default).
     pub backend: Option<String>,
@@ -228,6 +234,28 @@ impl Launch {
                 ));
             }
         }
+        for (i, n) in f.nodes.iter().enumerate() {
+            if let Some(first) = f.nodes[..i].iter().find(|m| m.listen == n.listen) {
+                if first.site != n.site {
+                    return Err(format!(
+                        "nodes[{i}].listen: {:?} is {}'s endpoint on site {:?}; nodes that share an endpoint are one process, on one site",
+                        n.listen, first.name, first.site
+                    ));
+                }
+                if f.security.is_some() {
+                    return Err(format!(
+                        "nodes[{i}].listen: {:?} is also {}'s; with [security] every node has its own certificate, so its own process and endpoint",
+                        n.listen, first.name
+                    ));
+                }
+            }
+            if let Some((s, _)) = f.sites.iter().find(|(_, s)| s.launcher == n.listen) {
+                return Err(format!(
+                    "nodes[{i}].listen: {:?} is site {s:?}'s launcher endpoint",
+                    n.listen
+                ));
+            }
+        }
         if f.security.is_some() {
             for (what, e) in self.all_endpoints() {
                 if !e.starts_with("tls/") {
@@ -303,6 +331,19 @@ impl Launch {
         self.file.nodes.iter().find(|n| n.name == name)
     }
 
+    /// The processes of `site`, each as its nodes (in file order), in the
+    /// order of their first node.
+    pub fn processes(&self, site: &str) -> Vec<Vec<&NodeEntry>> {
+        let mut procs: Vec<Vec<&NodeEntry>> = Vec::new();
+        for n in self.file.nodes.iter().filter(|n| n.site == site) {
+            match procs.iter_mut().find(|p| p[0].listen == n.listen) {
+                Some(p) => p.push(n),
+                None => procs.push(vec![n]),
+            }
+        }
+        procs
+    }
+
     pub fn coordinator_site(&self) -> &str {
         self.file
             .sites
@@ -311,14 +352,16 @@ impl Launch {
             .map_or("", |(n, _)| n.as_str())
     }
 
-    /// Every endpoint of the deployment with its site: node listeners and
-    /// site launchers.
+    /// Every endpoint of the deployment with its site, once each: node
+    /// processes' listeners and site launchers.
     pub fn all_endpoints(&self) -> Vec<(&str, &str)> {
         let nodes = self
             .file
             .nodes
             .iter()
-            .map(|n| (n.site.as_str(), n.listen.as_str()));
+            .enumerate()
+            .filter(|(i, n)| !self.file.nodes[..*i].iter().any(|m| m.listen == n.listen))
+            .map(|(_, n)| (n.site.as_str(), n.listen.as_str()));
         let launchers = self
             .file
             .sites

@@ -77,6 +77,9 @@ pub struct NodeContext {
     pub run: String,
     pub launch: Launch,
     session: Session,
+    /// Whether this node opened `session` (and closes it when it finishes)
+    /// or shares its process's.
+    owns_session: bool,
     status: Publisher<'static>,
     control: Subscriber<FifoChannelHandler<Sample>>,
     shared: Arc<Mutex<Shared>>,
@@ -107,9 +110,9 @@ fn status_envelope(name: &str, run: &str, state: NodeState, shared: &Shared, seq
 }
 
 impl NodeContext {
-    /// Opens the session of node `name` as the launch file describes it and
-    /// starts the Ready heartbeat.
-    pub fn open(name: &str, launch: Launch, run: &str) -> Result<Self> {
+    /// Opens the session of node `name` as the launch file describes it, or
+    /// joins its process's `shared` one.
+    pub fn open(name: &str, launch: Launch, run: &str, shared: Option<Session>) -> Result<Self> {
         if !keys::valid_run_id(run) {
             bail!("--run {run:?}: a run id is 1–64 letters, digits, '-', '_' or '.'");
         }
@@ -117,14 +120,13 @@ impl NodeContext {
             .node(name)
             .ok_or_else(|| anyhow!("{}: no node {name:?} in [[nodes]]", launch.path.display()))?
             .clone();
-        let connect = launch.connect_endpoints(&entry.site, &entry.listen);
-        let identity = launch.identity(name);
-        let session = session::open(
-            std::slice::from_ref(&entry.listen),
-            &connect,
-            identity.as_ref().map(|i| (i, run)),
-        )
-        .with_context(|| format!("node {name}: opening the Zenoh session"))?;
+        let owns_session = shared.is_none();
+        let session = match shared {
+            Some(s) => s,
+            None => launch
+                .open_session(&entry, run)
+                .with_context(|| format!("node {name}: opening the Zenoh session"))?,
+        };
         let status = session
             .declare_publisher(keys::status(run, name))
             .congestion_control(CongestionControl::Block)
@@ -142,6 +144,7 @@ impl NodeContext {
             run: run.to_string(),
             launch,
             session,
+            owns_session,
             status,
             control,
             shared: Arc::new(Mutex::new(Shared::default())),
@@ -344,7 +347,7 @@ impl NodeContext {
     }
 
     /// Publishes the final status (Done, or Failed with the reason) and
-    /// closes the session.
+    /// closes the session if it is the node's own.
     pub fn finish(mut self, outcome: &Result<()>) {
         let state = match outcome {
             Ok(()) => NodeState::Done,
@@ -371,7 +374,9 @@ impl NodeContext {
             let _ = self.status.put(buf.clone()).wait();
             thread::sleep(Duration::from_millis(20));
         }
-        let _ = self.session.close().wait();
+        if self.owns_session {
+            let _ = self.session.close().wait();
+        }
     }
 
     /// The raw session (the logger subscribes to everything).

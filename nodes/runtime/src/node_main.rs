@@ -6,11 +6,15 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
-use crate::{Launch, NodeContext, exit};
+use crate::{Launch, NodeContext, exit, launch::NodeEntry};
 
 /// `rths-<node> --launch FILE --run ID` (also `rths node <name> …`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct NodeArgs {
+    /// The session of the process this node shares with other nodes
+    /// ([`run_process`]); `None`: the node opens its own.
+    #[arg(skip)]
+    pub session: Option<zenoh::Session>,
     /// Launch file describing the deployment (endpoints, model, mode).
     #[arg(long)]
     pub launch: PathBuf,
@@ -41,7 +45,7 @@ pub fn run_node<T>(
         Ok(s) => s,
         Err(e) => return report(&e),
     };
-    let mut ctx = match NodeContext::open(name, launch, &args.run) {
+    let mut ctx = match NodeContext::open(name, launch, &args.run, args.session.clone()) {
         Ok(c) => c,
         Err(e) => return report(&e),
     };
@@ -52,4 +56,113 @@ pub fn run_node<T>(
     };
     ctx.finish(&outcome);
     code
+}
+
+/// A node's entry point (`rths_node_<kind>::main`).
+pub type NodeMain = fn(&NodeArgs) -> i32;
+
+/// Runs the nodes `names` as one process: the nodes of the launch file that
+/// share a listen endpoint, each on its own thread, sharing one Zenoh
+/// session, so the samples between them are handed over in memory. The
+/// session is opened here, before any node thread starts, so its threads
+/// keep this thread's priority whatever a node sets for its own. `main_of`
+/// gives each node's entry point. Returns the worst exit code (3 over 2
+/// over 1 over 0).
+pub fn run_process(names: &[String], args: &NodeArgs, main_of: fn(&str) -> NodeMain) -> i32 {
+    let report = |e: &anyhow::Error| {
+        eprintln!("{}: error: {}", names.join("+"), exit::describe(e));
+        exit::code(e)
+    };
+    let launch = match Launch::load(&args.launch) {
+        Ok(l) => l,
+        Err(e) => return report(&exit::bad_input(e)),
+    };
+    let entries = match process_entries(&launch, names) {
+        Ok(e) => e,
+        Err(e) => return report(&exit::bad_input(e)),
+    };
+    if let [only] = names {
+        return main_of(only)(args);
+    }
+    let session = match launch.open_session(entries[0], &args.run) {
+        Ok(s) => s,
+        Err(e) => return report(&e.context(format!("process {}", names.join("+")))),
+    };
+    let threads: Vec<_> = names
+        .iter()
+        .map(|name| {
+            let args = NodeArgs {
+                session: Some(session.clone()),
+                ..args.clone()
+            };
+            let (name, main) = (name.clone(), main_of(name));
+            let t = std::thread::Builder::new()
+                .name(name.clone())
+                .spawn(move || main(&args));
+            (name, t)
+        })
+        .collect();
+    let mut worst = 0;
+    for (name, t) in threads {
+        let code = match t.map(|h| h.join()) {
+            Ok(Ok(c)) => c,
+            Ok(Err(_)) => {
+                eprintln!("{name}: error: the node's thread panicked");
+                3
+            }
+            Err(e) => {
+                eprintln!("{name}: error: cannot start its thread: {e}");
+                3
+            }
+        };
+        let rank = |c: i32| match c {
+            0 => 0,
+            3 => 3,
+            2 => 2,
+            _ => 1,
+        };
+        if rank(code) > rank(worst) {
+            worst = code;
+        }
+    }
+    let _ = zenoh::Wait::wait(session.close());
+    worst
+}
+
+/// The launch-file entries of `names`, which must be every node of one
+/// process (the nodes that share a listen endpoint), each once.
+fn process_entries<'a>(launch: &'a Launch, names: &[String]) -> Result<Vec<&'a NodeEntry>> {
+    let file = launch.path.display();
+    let mut entries = Vec::new();
+    for name in names {
+        let e = launch
+            .node(name)
+            .ok_or_else(|| anyhow::anyhow!("{file}: no node {name:?} in [[nodes]]"))?;
+        if entries.iter().any(|m: &&NodeEntry| m.name == *name) {
+            anyhow::bail!("node {name:?} is named twice");
+        }
+        entries.push(e);
+    }
+    let Some(listen) = entries.first().map(|e| &e.listen) else {
+        anyhow::bail!("no node named");
+    };
+    let process: Vec<&str> = launch
+        .file
+        .nodes
+        .iter()
+        .filter(|n| n.listen == *listen)
+        .map(|n| n.name.as_str())
+        .collect();
+    let mut asked: Vec<&str> = names.iter().map(String::as_str).collect();
+    asked.sort_unstable();
+    let mut sorted = process.clone();
+    sorted.sort_unstable();
+    if asked != sorted {
+        anyhow::bail!(
+            "{file}: the process listening on {listen} is the nodes {}; start them together (rths node {} --launch …)",
+            process.join(", "),
+            process.join(" ")
+        );
+    }
+    Ok(entries)
 }

@@ -7,7 +7,18 @@ use anyhow::{Result, anyhow};
 use rths_messages::keys::{self, Topic};
 use zenoh::{Config, Session, Wait};
 
-use crate::{exit::bad_input, launch::NODE_NAMES};
+use crate::{
+    Launch,
+    exit::bad_input,
+    launch::{NODE_NAMES, NodeEntry},
+};
+
+/// Zenoh's runtimes for each node: all of its tasks on one worker thread
+/// instead of six threads in five runtimes. A step's samples then cross
+/// fewer threads; on the 2-core CI machine the lockstep graph ran 1.03–1.28×
+/// (median 1.22×) as fast in five interleaved pairs (BENCHMARKS.md). A
+/// `ZENOH_RUNTIME` of the user's own wins.
+pub const NODE_ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app), app: (worker_threads: 1))";
 
 /// A process's TLS identity and the run's access-control policy
 /// (`[security]` in the launch file).
@@ -177,4 +188,19 @@ pub fn open(
     zenoh::open(config(listen, connect, secure)?)
         .wait()
         .map_err(|e| anyhow!("zenoh open (listen {listen:?}): {e}"))
+}
+
+impl Launch {
+    /// Opens the session of the process that `node` runs in, as the launch
+    /// file describes it: its listen endpoint, the connections it opens
+    /// ([`Launch::connect_endpoints`]) and, with `[security]`, its identity.
+    pub fn open_session(&self, node: &NodeEntry, run: &str) -> Result<Session> {
+        let connect = self.connect_endpoints(&node.site, &node.listen);
+        let identity = self.identity(&node.name);
+        open(
+            std::slice::from_ref(&node.listen),
+            &connect,
+            identity.as_ref().map(|i| (i, run)),
+        )
+    }
 }
