@@ -538,6 +538,60 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["l-via.toml", "sites.physical.via"],
         ),
         case(
+            "launch: one process on two sites",
+            &[
+                "launch",
+                &launch(&d, "l-proc-sites", "two-site", |t| {
+                    t.replace("tcp/10.77.0.2:47503", "tcp/10.77.0.1:47502")
+                }),
+                "--site",
+                "physical",
+                "--run",
+                "r",
+            ],
+            &[
+                "l-proc-sites.toml",
+                "nodes[4].listen",
+                "one process, on one site",
+            ],
+        ),
+        case(
+            "launch: a shared process with [security]",
+            &[
+                "launch",
+                &launch(&d, "l-proc-tls", "all-simulated-by-site", |t| {
+                    format!("{t}\n[security]\nca = \"ca.pem\"\ncerts = \"certs\"\n")
+                }),
+            ],
+            &["l-proc-tls.toml", "nodes[1].listen", "its own certificate"],
+        ),
+        case(
+            "launch: realtime_priority out of range",
+            &[
+                "launch",
+                &launch(&d, "l-rtprio", "all-simulated", |t| {
+                    format!("realtime_priority = 120\n{t}")
+                }),
+            ],
+            &["l-rtprio.toml", "realtime_priority", "1–99", "120"],
+        ),
+        case(
+            "node: one node of a shared process started alone",
+            &[
+                "node",
+                "plant",
+                "--launch",
+                "launch/all-simulated-by-site.toml",
+                "--run",
+                "r",
+            ],
+            &[
+                "all-simulated-by-site.toml",
+                "actuator, plant",
+                "rths node actuator plant",
+            ],
+        ),
+        case(
             "launch: two sites without --site",
             &["launch", "launch/two-site.toml"],
             &["--site"],

@@ -3,7 +3,9 @@
 //! a realtime run at 5 kHz with deadline misses and per-hop latency.
 //!
 //! Run: `cargo bench -p rths-tests --bench graph` (builds the release `rths`).
-//! `RTHS_BENCH_REALTIME_S` sets the realtime run length (default 60 s).
+//! `RTHS_BENCH_REALTIME_S` sets the realtime run length (default 60 s);
+//! `RTHS_BENCH_FLOORS_ONLY` stops after the ping-pong floors. Each run is
+//! one shipped launch file: one process per node, or one per site.
 
 use std::{
     net::UdpSocket,
@@ -166,16 +168,20 @@ fn children_cpu_s() -> (f64, f64) {
     )
 }
 
-fn launch(dir: &std::path::Path, mode: &str, seconds: f64) -> serde_json::Value {
+/// One run of the shipped launch file `template` in `mode` for `seconds`,
+/// with extra launch-file settings `extra`; prints its CPU and output.
+fn launch(
+    dir: &std::path::Path,
+    template: &str,
+    mode: &str,
+    seconds: f64,
+    extra: &[(&str, &str)],
+) -> serde_json::Value {
     let model = root().join("configs/models/rths-sa.toml");
-    let l = launch_file(
-        dir,
-        &model,
-        &[
-            ("duration_s", &format!("{seconds:.1}")),
-            ("mode", &format!("{mode:?}")),
-        ],
-    );
+    let (duration, mode_q) = (format!("{seconds:.1}"), format!("{mode:?}"));
+    let mut settings = vec![("duration_s", duration.as_str()), ("mode", mode_q.as_str())];
+    settings.extend_from_slice(extra);
+    let l = launch_file_from(template, dir, &model, &settings);
     let bin = root().join("target/release/rths");
     let (u0, s0) = children_cpu_s();
     let o = Command::new(&bin)
@@ -234,28 +240,50 @@ fn main() {
         return;
     }
 
-    let s = launch(&tmp("bench-lockstep"), "lockstep", 10.0);
-    println!(
-        "lockstep 10 s at 5 kHz: {:.0} steps/s",
-        s["steps_per_s"].as_f64().unwrap_or(0.0)
-    );
-
-    let (p50b, p99b) = udp_floor(20_000);
-    let s = launch(&tmp("bench-realtime"), "realtime", rt_s);
-    println!("realtime outcome: {}", s["outcome"]);
-    let steps = s["nodes"]["numerical"]["counters"]["steps"]
-        .as_f64()
-        .unwrap_or(1.0)
-        .max(1.0);
-    for (node, v) in s["nodes"].as_object().expect("nodes") {
-        let misses = v["counters"]["deadline_misses"].as_f64().unwrap_or(0.0);
-        println!(
-            "realtime {rt_s} s at 5 kHz, {node}: deadline misses {misses} ({:.3} %)",
-            100.0 * misses / steps
-        );
+    // Lockstep: one process per node against one per site, interleaved
+    // (this machine's speed drifts; only ratios within a round count).
+    const PER_NODE: &str = "launch/all-simulated.toml";
+    const PER_SITE: &str = "launch/all-simulated-by-site.toml";
+    let mut ratios = Vec::new();
+    for round in 0..3 {
+        let mut sps = [0.0; 2];
+        let order = if round % 2 == 0 { [0, 1] } else { [1, 0] };
+        for i in order {
+            let template = [PER_NODE, PER_SITE][i];
+            let s = launch(&tmp("bench-lockstep"), template, "lockstep", 10.0, &[]);
+            sps[i] = s["steps_per_s"].as_f64().unwrap_or(0.0);
+            println!("lockstep 10 s at 5 kHz, {template}: {:.0} steps/s", sps[i]);
+        }
+        ratios.push(sps[1] / sps[0]);
     }
-    println!(
-        "UDP floor measured just before the realtime run: RTT p50 {p50b:.1} µs, p99 {p99b:.1} µs"
-    );
+    println!("lockstep, one process per site / one per node, by round: {ratios:.2?}");
+
+    for (template, extra) in [
+        (PER_NODE, &[][..]),
+        (PER_NODE, &[("realtime_priority", "50")][..]),
+        (PER_SITE, &[("realtime_priority", "50")][..]),
+        (
+            PER_SITE,
+            &[("realtime_priority", "50"), ("spin_us", "0")][..],
+        ),
+    ] {
+        let (p50b, p99b) = udp_floor(20_000);
+        println!(
+            "UDP floor measured just before the next realtime run: RTT p50 {p50b:.1} µs, p99 {p99b:.1} µs"
+        );
+        let s = launch(&tmp("bench-realtime"), template, "realtime", rt_s, extra);
+        println!("realtime {template} {extra:?}: outcome {}", s["outcome"]);
+        let steps = s["nodes"]["numerical"]["counters"]["steps"]
+            .as_f64()
+            .unwrap_or(1.0)
+            .max(1.0);
+        for (node, v) in s["nodes"].as_object().expect("nodes") {
+            let misses = v["counters"]["deadline_misses"].as_f64().unwrap_or(0.0);
+            println!(
+                "realtime {rt_s} s at 5 kHz, {template} {extra:?}, {node}: deadline misses {misses} ({:.3} %)",
+                100.0 * misses / steps
+            );
+        }
+    }
     std::thread::sleep(Duration::from_millis(10));
 }

@@ -72,13 +72,27 @@ pub fn free_port() -> u16 {
 /// (absolute path) in `dir`; extra top-level `key = value` lines replace the
 /// file's own.
 pub fn launch_file(dir: &Path, model: &Path, overrides: &[(&str, &str)]) -> PathBuf {
-    let text =
-        std::fs::read_to_string(root().join("launch/all-simulated.toml")).expect("launch file");
+    launch_file_from("launch/all-simulated.toml", dir, model, overrides)
+}
+
+/// [`launch_file`] from the shipped launch file `template`: each endpoint
+/// gets a fresh port, the same for every node that shares it (one process).
+pub fn launch_file_from(
+    template: &str,
+    dir: &Path,
+    model: &Path,
+    overrides: &[(&str, &str)],
+) -> PathBuf {
+    let text = std::fs::read_to_string(root().join(template)).expect("launch file");
+    let mut ports = std::collections::BTreeMap::new();
     let mut out = String::new();
     for line in text.lines() {
         let key = line.split('=').next().unwrap_or("").trim();
         let line = if (key == "launcher" || key == "listen") && line.contains("tcp/127.0.0.1:") {
-            format!("{key} = \"tcp/127.0.0.1:{}\"", free_port())
+            let port = ports
+                .entry(line.trim().to_string())
+                .or_insert_with(free_port);
+            format!("{key} = \"tcp/127.0.0.1:{port}\"")
         } else if key == "model" {
             format!("model = {:?}", model.display().to_string())
         } else if key == "out_dir" {
@@ -90,6 +104,14 @@ pub fn launch_file(dir: &Path, model: &Path, overrides: &[(&str, &str)]) -> Path
         };
         out.push_str(&line);
         out.push('\n');
+    }
+    for (k, v) in overrides {
+        if !text
+            .lines()
+            .any(|l| l.split('=').next().unwrap_or("").trim() == *k)
+        {
+            out.insert_str(0, &format!("{k} = {v}\n"));
+        }
     }
     let p = dir.join("launch.toml");
     std::fs::write(&p, out).expect("write launch file");

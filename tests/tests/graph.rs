@@ -61,9 +61,36 @@ fn model() -> std::path::PathBuf {
 
 #[test]
 fn lockstep_graph_equals_in_process_simulation() {
+    lockstep_10_s_equals_in_process("launch/all-simulated.toml", "lockstep");
+}
+
+/// One process per site (nodes sharing an endpoint share a process and its
+/// session): the same numbers as one process per node, and as in-process.
+#[test]
+fn lockstep_graph_of_one_process_per_site_equals_in_process_simulation() {
+    let out = lockstep_10_s_equals_in_process("launch/all-simulated-by-site.toml", "by-site");
+    let logs: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .filter_map(|e| e.ok()?.file_name().into_string().ok())
+        .filter(|n| n.ends_with(".log"))
+        .collect();
+    assert_eq!(logs.len(), 2, "one log per process: {logs:?}");
+    for p in ["actuator+plant", "ground-motion+numerical+damper+logger"] {
+        assert!(
+            logs.iter().any(|l| l.ends_with(&format!(".{p}.log"))),
+            "{p}: {logs:?}"
+        );
+    }
+}
+
+/// El Centro, 10 s at 5 kHz through the lockstep graph of launch file
+/// `template`: every data topic complete, every logged channel equal to
+/// `rths simulate` within 1e-9, the MCAP valid. Returns the out folder.
+fn lockstep_10_s_equals_in_process(template: &str, name: &str) -> std::path::PathBuf {
     let _serial = serial();
-    let dir = tmp("lockstep");
-    let launch = launch_file(
+    let dir = tmp(name);
+    let launch = launch_file_from(
+        template,
         &dir,
         &model(),
         &[("duration_s", "10.0"), ("mode", "\"lockstep\"")],
@@ -110,6 +137,7 @@ fn lockstep_graph_equals_in_process_simulation() {
     assert_eq!(stats.message_count, n);
     assert!(!summary.chunk_indexes.is_empty());
     assert!(n >= 6 * 50_001);
+    out
 }
 
 /// The compensators fed by the plant's measurement (the adaptive inverse and
@@ -230,6 +258,101 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
         lat.iter()
             .any(|l| l["topic"] == "plant/measurement" && l["count"].as_u64().unwrap() > 9000)
     );
+}
+
+/// `realtime_priority`: every thread of the loop's processes runs SCHED_FIFO
+/// at that priority (Zenoh's too), while the logger's thread, in the same
+/// process, runs the normal scheduler at nice +10. Read from /proc while the
+/// run goes on; the run still completes.
+#[test]
+fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
+    let _serial = serial();
+    let dir = tmp("rt-priority");
+    let m = model_variant(
+        &dir,
+        "rths-sa-1khz.toml",
+        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
+    );
+    let launch = launch_file_from(
+        "launch/all-simulated-by-site.toml",
+        &dir,
+        &m,
+        &[
+            ("duration_s", "4.0"),
+            ("mode", "\"realtime\""),
+            ("realtime_priority", "40"),
+        ],
+    );
+    let run = format!("rt-priority-{}", std::process::id());
+    let mut child = spawn_launch(&launch, &run);
+    // (thread name, policy, rt priority, nice) of every node thread.
+    let mut seen: Vec<(String, u64, u64, i64)> = Vec::new();
+    let t = Instant::now();
+    while t.elapsed() < Duration::from_secs(30) && matches!(child.try_wait(), Ok(None)) {
+        seen = node_threads(&run);
+        if seen.iter().any(|(n, ..)| n == "logger") && seen.iter().any(|(n, ..)| n == "plant") {
+            std::thread::sleep(Duration::from_millis(1500)); // the run has started
+            seen = node_threads(&run);
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let o = child.wait_with_output().unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let find = |name: &str| {
+        seen.iter()
+            .find(|(n, ..)| n == name)
+            .unwrap_or_else(|| panic!("no thread {name}: {seen:?}"))
+            .clone()
+    };
+    const SCHED_FIFO: u64 = 1;
+    for node in ["ground-motion", "numerical", "damper", "actuator", "plant"] {
+        let (_, policy, prio, _) = find(node);
+        assert_eq!((policy, prio), (SCHED_FIFO, 40), "{node}: {seen:?}");
+    }
+    let (_, policy, prio, nice) = find("logger");
+    assert_eq!((policy, prio, nice), (0, 0, 10), "logger: {seen:?}");
+    // Every other thread of both processes (Zenoh's, the status heartbeats)
+    // too, but the logger's own.
+    assert!(
+        seen.iter()
+            .filter(|(n, ..)| !n.starts_with("logger"))
+            .all(|(_, p, ..)| *p == SCHED_FIFO),
+        "{seen:?}"
+    );
+}
+
+/// (name, policy, rt_priority, nice) of every thread of the node processes
+/// of run `run`, from /proc/<pid>/task/<tid>/stat.
+fn node_threads(run: &str) -> Vec<(String, u64, u64, i64)> {
+    let mut out = Vec::new();
+    for p in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
+        let cmd = std::fs::read(p.path().join("cmdline")).unwrap_or_default();
+        let args: Vec<&[u8]> = cmd.split(|b| *b == 0).collect();
+        if !(args.iter().any(|a| *a == b"node") && args.iter().any(|a| *a == run.as_bytes())) {
+            continue;
+        }
+        for t in std::fs::read_dir(p.path().join("task"))
+            .into_iter()
+            .flatten()
+            .flatten()
+        {
+            let stat = std::fs::read_to_string(t.path().join("stat")).unwrap_or_default();
+            let (Some(open), Some(close)) = (stat.find('('), stat.rfind(')')) else {
+                continue;
+            };
+            let name = stat[open + 1..close].to_string();
+            // Fields after "pid (comm)": state is field 3, so field n is at n − 3.
+            let f: Vec<&str> = stat[close + 1..].split_whitespace().collect();
+            let num = |n: usize| {
+                f.get(n - 3)
+                    .and_then(|v| v.parse::<i64>().ok())
+                    .unwrap_or(-1)
+            };
+            out.push((name, num(41) as u64, num(40) as u64, num(19)));
+        }
+    }
+    out
 }
 
 #[test]

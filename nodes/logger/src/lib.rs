@@ -156,24 +156,8 @@ pub fn mcap_path(out_dir: &std::path::Path, run: &str) -> PathBuf {
     out_dir.join(format!("{run}.mcap"))
 }
 
-/// The logger is not in the loop: on a shared host it yields the cores to
-/// the loop nodes (nice +10), so decoding and writing a burst of batches
-/// never delays a step. It still has every idle cycle, and its queue is
-/// unbounded, so it only finishes later. Called before Zenoh starts its
-/// threads, which inherit it.
-fn yield_to_the_loop() {
-    // SAFETY: setpriority takes plain integers and touches no memory of ours.
-    let rc = unsafe { libc::setpriority(libc::PRIO_PROCESS as _, 0, 10) };
-    if rc != 0 {
-        eprintln!(
-            "logger: could not lower its priority: {}",
-            std::io::Error::last_os_error()
-        );
-    }
-}
-
 pub fn main(args: &NodeArgs) -> i32 {
-    yield_to_the_loop();
+    rths_node_runtime::priority::yield_to_the_loop();
     run_node(
         "logger",
         args,

@@ -11,5 +11,10 @@ struct Cli {
 
 fn main() {
     let cli = Cli::parse();
-    std::process::exit(rths_node_plant::main(&cli.args));
+    // Through `run_process`: it refuses a node that shares its process.
+    std::process::exit(rths_node_runtime::node_main::run_process(
+        &["plant".to_string()],
+        &cli.args,
+        |_| rths_node_plant::main,
+    ));
 }

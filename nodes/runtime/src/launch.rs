@@ -77,6 +77,11 @@ pub struct LaunchFile {
     /// retransmissions) the extrapolated bursts can trip the velocity limit.
     #[serde(default)]
     pub lead_loop_delay: bool,
+    /// Realtime: the SCHED_FIFO priority (1–99) of the node processes (all
+    /// their threads, Zenoh's included; not the logger), so a tick is never
+    /// kept waiting behind an ordinary thread. 0: the normal scheduler.
+    #[serde(default)]
+    pub realtime_priority: u8,
     pub sites: BTreeMap<String, Site>,
     pub nodes: Vec<NodeEntry>,
     /// Mutual TLS and access control for multi-site runs (absent: plain links).
@@ -278,6 +283,12 @@ impl Launch {
             && !(d.is_finite() && d > 0.0)
         {
             return Err(format!("duration_s: must be a positive time in s, got {d}"));
+        }
+        if f.realtime_priority > 99 {
+            return Err(format!(
+                "realtime_priority: a SCHED_FIFO priority is 1–99 (0: off), got {}",
+                f.realtime_priority
+            ));
         }
         for (field, v) in [
             ("startup_timeout_s", f.startup_timeout_s),
@@ -502,6 +513,33 @@ listen = "udp/10.0.0.2:202"
         assert_eq!(c.len(), 4);
         assert!(l.connect_endpoints("num", "udp/10.0.0.1:104").is_empty());
         assert!(c.iter().all(|e| e.starts_with("udp/10.0.0.1:")));
+    }
+
+    #[test]
+    fn nodes_sharing_an_endpoint_are_one_process_connected_once() {
+        let path =
+            Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch/all-simulated-by-site.toml");
+        let l = Launch::load(&path).unwrap();
+        let procs: Vec<Vec<&str>> = l
+            .processes("local")
+            .iter()
+            .map(|p| p.iter().map(|n| n.name.as_str()).collect())
+            .collect();
+        assert_eq!(
+            procs,
+            [
+                vec!["ground-motion", "numerical", "damper", "logger"],
+                vec!["actuator", "plant"]
+            ]
+        );
+        // The launcher and two node processes: three endpoints, three links.
+        let ends = l.all_endpoints();
+        assert_eq!(ends.len(), 3, "{ends:?}");
+        let links: usize = ends
+            .iter()
+            .map(|(site, own)| l.connect_endpoints(site, own).len())
+            .sum();
+        assert_eq!(links, 3);
     }
 
     #[test]

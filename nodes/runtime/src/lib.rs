@@ -9,6 +9,7 @@ pub mod exit;
 pub mod launch;
 pub mod load;
 pub mod node_main;
+pub mod priority;
 pub mod relay;
 pub mod session;
 pub mod stats;
@@ -172,7 +173,8 @@ impl NodeContext {
             self.state.clone(),
         );
         let (name, run) = (self.name.clone(), self.run.clone());
-        self.heartbeat = Some(thread::spawn(move || {
+        let thread = thread::Builder::new().name(format!("{}-status", self.name));
+        self.heartbeat = Some(thread.spawn(move || {
             let mut buf = Vec::new();
             let mut seq = 0;
             while !stop.load(Ordering::Relaxed) {
@@ -186,7 +188,7 @@ impl NodeContext {
                 let _ = hb.put(buf.clone()).wait();
                 thread::sleep(Duration::from_millis(200));
             }
-        }));
+        })?);
         Ok(())
     }
 

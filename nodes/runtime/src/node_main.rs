@@ -45,6 +45,9 @@ pub fn run_node<T>(
         Ok(s) => s,
         Err(e) => return report(&e),
     };
+    if args.session.is_none() && name != "logger" {
+        crate::priority::enter_realtime(&launch, name);
+    }
     let mut ctx = match NodeContext::open(name, launch, &args.run, args.session.clone()) {
         Ok(c) => c,
         Err(e) => return report(&e),
@@ -84,6 +87,7 @@ pub fn run_process(names: &[String], args: &NodeArgs, main_of: fn(&str) -> NodeM
     if let [only] = names {
         return main_of(only)(args);
     }
+    crate::priority::enter_realtime(&launch, &names.join("+"));
     let session = match launch.open_session(entries[0], &args.run) {
         Ok(s) => s,
         Err(e) => return report(&e.context(format!("process {}", names.join("+")))),
