@@ -329,7 +329,7 @@ fn node_threads(run: &str) -> Vec<(String, u64, u64, i64)> {
     for p in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
         let cmd = std::fs::read(p.path().join("cmdline")).unwrap_or_default();
         let args: Vec<&[u8]> = cmd.split(|b| *b == 0).collect();
-        if !(args.iter().any(|a| *a == b"node") && args.iter().any(|a| *a == run.as_bytes())) {
+        if !(args.iter().any(|a| *a == b"node") && args.contains(&run.as_bytes())) {
             continue;
         }
         for t in std::fs::read_dir(p.path().join("task"))
