@@ -79,7 +79,8 @@ pub struct LaunchFile {
     pub lead_loop_delay: bool,
     /// Realtime: the SCHED_FIFO priority (1–99) of the node processes (all
     /// their threads, Zenoh's included; not the logger), so a tick is never
-    /// kept waiting behind an ordinary thread. 0: the normal scheduler.
+    /// kept waiting behind an ordinary thread; the nodes then sleep to each
+    /// tick without spinning (`spin_us` is not used). 0: the normal scheduler.
     #[serde(default)]
     pub realtime_priority: u8,
     pub sites: BTreeMap<String, Site>,

@@ -139,7 +139,13 @@ impl NodeContext {
             .with(zenoh::handlers::FifoChannel::new(64))
             .wait()
             .map_err(|e| anyhow!("declaring the control subscriber: {e}"))?;
-        let spin = Duration::from_micros(launch.file.spin_us);
+        // A SCHED_FIFO thread sleeps to its tick instead of spinning: its
+        // wake-up is prompt, and spinning at that priority takes the core
+        // from every normal thread until the kernel's RT throttling stops
+        // the whole class (for up to 50 ms a second).
+        let fifo =
+            launch.file.realtime_priority > 0 && launch.file.mode == launch::ModeName::Realtime;
+        let spin = Duration::from_micros(if fifo { 0 } else { launch.file.spin_us });
         let ctx = Self {
             name: name.to_string(),
             run: run.to_string(),
