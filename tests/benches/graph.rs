@@ -258,14 +258,12 @@ fn main() {
     }
     println!("lockstep, one process per site / one per node, by round: {ratios:.2?}");
 
+    // Realtime: each deployment at normal priority and at SCHED_FIFO 50.
     for (template, extra) in [
-        (PER_NODE, &[][..]),
+        (PER_NODE, &[("realtime_priority", "0")][..]),
         (PER_NODE, &[("realtime_priority", "50")][..]),
+        (PER_SITE, &[("realtime_priority", "0")][..]),
         (PER_SITE, &[("realtime_priority", "50")][..]),
-        (
-            PER_SITE,
-            &[("realtime_priority", "50"), ("spin_us", "0")][..],
-        ),
     ] {
         let (p50b, p99b) = udp_floor(20_000);
         println!(
