@@ -570,7 +570,7 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &[
                 "launch",
                 &launch(&d, "l-rtprio", "all-simulated", |t| {
-                    format!("realtime_priority = 120\n{t}")
+                    t.replace("realtime_priority = 0 ", "realtime_priority = 120 ")
                 }),
             ],
             &["l-rtprio.toml", "realtime_priority", "1–99", "120"],
