@@ -125,6 +125,44 @@ fn pong(args: &str) {
     }
 }
 
+/// The pacing floor: one thread paced by the nodes' own [`Pacer`] at
+/// 5 kHz for `seconds` with nothing else of the project running, at normal
+/// priority or SCHED_FIFO 50 (no spinning, as the nodes under
+/// `realtime_priority`). Returns (ticks, ticks woken more than one period
+/// late, wake-up lateness p50, p99, max [µs]).
+fn tick_floor(seconds: f64, fifo: bool) -> (u64, u64, f64, f64, f64) {
+    std::thread::spawn(move || {
+        let spin = if fifo {
+            rths_node_runtime::priority::set_fifo(50).expect("SCHED_FIFO");
+            Duration::ZERO
+        } else {
+            Duration::from_micros(50)
+        };
+        let rate_hz = 5000.0;
+        let steps = (seconds * rate_hz) as u64;
+        let start = rths_node_runtime::Start {
+            steps,
+            rate_hz,
+            mode: rths_messages::Mode::Realtime,
+            t0_wall_ns: rths_node_runtime::wall_ns() + 10_000_000,
+        };
+        let pacer = rths_node_runtime::Pacer::new(&start, spin);
+        let mut late = Vec::with_capacity(steps as usize);
+        let mut misses = 0;
+        for k in 0..steps {
+            pacer.wait(k);
+            let due = start.t0_wall_ns + (k as f64 * 1e9 / rate_hz) as u64;
+            late.push(rths_node_runtime::wall_ns().saturating_sub(due) as f64 / 1e3);
+            misses += u64::from(pacer.missed(k));
+        }
+        late.sort_by(f64::total_cmp);
+        let q = |f: f64| late[((late.len() - 1) as f64 * f) as usize];
+        (steps, misses, q(0.5), q(0.99), q(1.0))
+    })
+    .join()
+    .expect("tick floor")
+}
+
 /// UDP loopback ping-pong between two threads: the floor under any middleware.
 fn udp_floor(round_trips: usize) -> (f64, f64) {
     let a = UdpSocket::bind("127.0.0.1:0").expect("bind");
@@ -234,6 +272,18 @@ fn main() {
         let (zp50, zp99) = zenoh_floor(20_000, receive);
         println!(
             "Zenoh ping-pong, two processes over TCP loopback (the nodes' session), answered in a {receive:?}: RTT p50 {zp50:.1} µs, p99 {zp99:.1} µs"
+        );
+    }
+    for fifo in [false, true] {
+        let (n, m, p50, p99, max) = tick_floor(10.0, fifo);
+        println!(
+            "pacing floor, one thread at 5 kHz for 10 s ({}): {m} of {n} ticks missed ({:.3} %); wake-up lateness p50 {p50:.1} µs, p99 {p99:.1} µs, max {max:.1} µs",
+            if fifo {
+                "SCHED_FIFO 50, no spin"
+            } else {
+                "normal priority, 50 µs spin"
+            },
+            100.0 * m as f64 / n as f64
         );
     }
     if std::env::var_os("RTHS_BENCH_FLOORS_ONLY").is_some() {

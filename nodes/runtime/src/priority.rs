@@ -15,17 +15,26 @@ pub fn enter_realtime(launch: &Launch, who: &str) {
     if prio == 0 || launch.file.mode != crate::launch::ModeName::Realtime {
         return;
     }
+    if let Err(e) = set_fifo(prio) {
+        eprintln!(
+            "{who}: warning: realtime_priority = {prio}: SCHED_FIFO refused ({e}); running at normal priority"
+        );
+    }
+}
+
+/// Puts the calling thread (and the threads it starts from now on) in
+/// SCHED_FIFO at priority `prio` (1–99).
+pub fn set_fifo(prio: u8) -> std::io::Result<()> {
     let param = libc::sched_param {
         sched_priority: i32::from(prio),
     };
     // SAFETY: sched_setscheduler reads the parameter struct we pass and
     // nothing else; pid 0 is the calling thread.
     let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    if rc != 0 {
-        eprintln!(
-            "{who}: warning: realtime_priority = {prio}: SCHED_FIFO refused ({}); running at normal priority",
-            std::io::Error::last_os_error()
-        );
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
     }
 }
 
