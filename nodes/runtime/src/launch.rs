@@ -343,6 +343,13 @@ impl Launch {
         self.file.nodes.iter().find(|n| n.name == name)
     }
 
+    /// The SCHED_FIFO priority the node processes run at: the launch file's
+    /// `realtime_priority`, in realtime mode, when set.
+    pub fn fifo_priority(&self) -> Option<u8> {
+        let p = self.file.realtime_priority;
+        (p > 0 && self.file.mode == ModeName::Realtime).then_some(p)
+    }
+
     /// The processes of `site`, each as its nodes (in file order), in the
     /// order of their first node.
     pub fn processes(&self, site: &str) -> Vec<Vec<&NodeEntry>> {

@@ -143,9 +143,10 @@ impl NodeContext {
         // wake-up is prompt, and spinning at that priority takes the core
         // from every normal thread until the kernel's RT throttling stops
         // the whole class (for up to 50 ms a second).
-        let fifo =
-            launch.file.realtime_priority > 0 && launch.file.mode == launch::ModeName::Realtime;
-        let spin = Duration::from_micros(if fifo { 0 } else { launch.file.spin_us });
+        let spin = match launch.fifo_priority() {
+            Some(_) => Duration::ZERO,
+            None => Duration::from_micros(launch.file.spin_us),
+        };
         let ctx = Self {
             name: name.to_string(),
             run: run.to_string(),

@@ -11,10 +11,9 @@ use crate::Launch;
 /// rtprio limit) the run goes on at normal priority, and the node's log
 /// says so.
 pub fn enter_realtime(launch: &Launch, who: &str) {
-    let prio = launch.file.realtime_priority;
-    if prio == 0 || launch.file.mode != crate::launch::ModeName::Realtime {
+    let Some(prio) = launch.fifo_priority() else {
         return;
-    }
+    };
     if let Err(e) = set_fifo(prio) {
         eprintln!(
             "{who}: warning: realtime_priority = {prio}: SCHED_FIFO refused ({e}); running at normal priority"
