@@ -4,7 +4,7 @@
 //!
 //! Run: `cargo bench -p rths-tests --bench graph` (builds the release `rths`).
 //! `RTHS_BENCH_REALTIME_S` sets the realtime run length (default 60 s);
-//! `RTHS_BENCH_FLOORS_ONLY` stops after the ping-pong floors. Each run is
+//! `RTHS_BENCH_FLOORS_ONLY` stops after the floors (ping-pong, pacing, host stalls). Each run is
 //! one shipped launch file: one process per node, or one per site.
 
 use std::{
@@ -163,6 +163,95 @@ fn tick_floor(seconds: f64, fifo: bool) -> (u64, u64, f64, f64, f64) {
     .expect("tick floor")
 }
 
+/// The host's floor: one SCHED_FIFO 50 thread pinned to each vCPU reads the
+/// clock in a tight loop, 400 ms of every 500 ms (below the kernel's RT
+/// throttling), until `seconds` of busy time. No guest thread of normal
+/// priority can preempt it, so a gap of more than 300 µs between two reads is
+/// a stall of the vCPU itself (the hypervisor held it, or an interrupt ran
+/// that long): a loop node whose timer sat on that vCPU woke that late.
+/// Returns the stalls of each vCPU as (start [wall ns], length [ns]).
+fn stall_floor(seconds: f64) -> Vec<Vec<(u64, u64)>> {
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let threads: Vec<_> = (0..cpus)
+        .map(|cpu| {
+            std::thread::spawn(move || {
+                // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET and
+                // sched_setaffinity read and write only the set we pass.
+                unsafe {
+                    let mut set: libc::cpu_set_t = std::mem::zeroed();
+                    libc::CPU_SET(cpu, &mut set);
+                    libc::sched_setaffinity(0, std::mem::size_of_val(&set), &set);
+                }
+                rths_node_runtime::priority::set_fifo(50).expect("SCHED_FIFO");
+                let mut stalls = Vec::new();
+                for _ in 0..(seconds / 0.4).ceil() as u32 {
+                    let mut last = rths_node_runtime::wall_ns();
+                    let end = last + 400_000_000;
+                    while last < end {
+                        let now = rths_node_runtime::wall_ns();
+                        if now - last > 300_000 {
+                            stalls.push((last, now - last));
+                        }
+                        last = now;
+                    }
+                    std::thread::sleep(Duration::from_millis(100));
+                }
+                stalls
+            })
+        })
+        .collect();
+    threads
+        .into_iter()
+        .map(|t| t.join().expect("stall floor"))
+        .collect()
+}
+
+/// Prints [`stall_floor`]: per vCPU the stalls per second, their sizes and
+/// the 5 kHz ticks they cover (the misses a node on that vCPU cannot avoid),
+/// how many hit every vCPU at once, and how many fall on one phase of a
+/// 100 ms wall-clock grid (a periodic source outside the guest).
+fn print_stall_floor(seconds: f64) {
+    let per_cpu = stall_floor(seconds);
+    let period_ns = 200_000;
+    for (cpu, stalls) in per_cpu.iter().enumerate() {
+        let mut len: Vec<u64> = stalls.iter().map(|s| s.1).collect();
+        len.sort_unstable();
+        let ticks: u64 = len.iter().map(|l| l.div_ceil(period_ns)).sum();
+        let total: u64 = len.iter().sum();
+        let mut phase = [0u32; 100];
+        for (start, _) in stalls {
+            phase[((start / 1_000_000) % 100) as usize] += 1;
+        }
+        let on_grid = (0..100)
+            .map(|p| phase[p] + phase[(p + 1) % 100] + phase[(p + 99) % 100])
+            .max()
+            .unwrap_or(0);
+        let others: Vec<&Vec<(u64, u64)>> = per_cpu
+            .iter()
+            .enumerate()
+            .filter(|(c, _)| *c != cpu)
+            .map(|(_, s)| s)
+            .collect();
+        let together = stalls
+            .iter()
+            .filter(|(a, la)| {
+                others
+                    .iter()
+                    .all(|o| o.iter().any(|(b, lb)| *b < a + la && *a < b + lb))
+            })
+            .count();
+        println!(
+            "host stall floor, vCPU {cpu}, FIFO busy for {seconds} s: {} stalls > 0.3 ms ({:.1}/s), length p50 {:.2} ms, max {:.2} ms, {:.3} % of the time; {together} on every vCPU at once; {on_grid} within ±1 ms of one phase of a 100 ms grid; they cover {ticks} ticks at 5 kHz = {:.3} % of a 5 kHz node's deadlines",
+            len.len(),
+            len.len() as f64 / seconds,
+            len.get(len.len() / 2).map_or(0.0, |l| *l as f64 / 1e6),
+            len.last().map_or(0.0, |l| *l as f64 / 1e6),
+            100.0 * total as f64 / (seconds * 1e9),
+            100.0 * ticks as f64 / (seconds * 5000.0)
+        );
+    }
+}
+
 /// UDP loopback ping-pong between two threads: the floor under any middleware.
 fn udp_floor(round_trips: usize) -> (f64, f64) {
     let a = UdpSocket::bind("127.0.0.1:0").expect("bind");
@@ -286,6 +375,7 @@ fn main() {
             100.0 * m as f64 / n as f64
         );
     }
+    print_stall_floor(10.0);
     if std::env::var_os("RTHS_BENCH_FLOORS_ONLY").is_some() {
         return;
     }
