@@ -591,6 +591,30 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
                 "rths node actuator plant",
             ],
         ),
+        // The logger cannot make its out_dir (a file is in the way): its
+        // process exits 2 at once, its other nodes with it, instead of
+        // waiting startup_timeout_s for a start that never comes (exit 3).
+        case(
+            "node: one node of a shared process fails at setup",
+            &[
+                "node",
+                "ground-motion",
+                "numerical",
+                "damper",
+                "logger",
+                "--launch",
+                &launch(&d, "l-proc-outdir", "all-simulated-by-site", |t| {
+                    t.replace(
+                        "out_dir = \"../out\"",
+                        &format!("out_dir = {:?}", format!("{nan}/out")),
+                    )
+                    .replace("startup_timeout_s = 30.0", "startup_timeout_s = 120.0")
+                }),
+                "--run",
+                "r",
+            ],
+            &["logger: error", "out_dir", "nan.csv/out"],
+        ),
         case(
             "launch: two sites without --site",
             &["launch", "launch/two-site.toml"],

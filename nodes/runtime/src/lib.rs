@@ -78,9 +78,9 @@ pub struct NodeContext {
     pub run: String,
     pub launch: Launch,
     session: Session,
-    /// Whether this node opened `session` (and closes it when it finishes)
-    /// or shares its process's.
-    owns_session: bool,
+    /// The process this node shares, if any; `None`: it opened `session`
+    /// (and closes it when it finishes).
+    process: Option<node_main::Process>,
     status: Publisher<'static>,
     control: Subscriber<FifoChannelHandler<Sample>>,
     shared: Arc<Mutex<Shared>>,
@@ -112,8 +112,13 @@ fn status_envelope(name: &str, run: &str, state: NodeState, shared: &Shared, seq
 
 impl NodeContext {
     /// Opens the session of node `name` as the launch file describes it, or
-    /// joins its process's `shared` one.
-    pub fn open(name: &str, launch: Launch, run: &str, shared: Option<Session>) -> Result<Self> {
+    /// joins its `process`'s one.
+    pub fn open(
+        name: &str,
+        launch: Launch,
+        run: &str,
+        process: Option<node_main::Process>,
+    ) -> Result<Self> {
         if !keys::valid_run_id(run) {
             bail!("--run {run:?}: a run id is 1–64 letters, digits, '-', '_' or '.'");
         }
@@ -121,9 +126,8 @@ impl NodeContext {
             .node(name)
             .ok_or_else(|| anyhow!("{}: no node {name:?} in [[nodes]]", launch.path.display()))?
             .clone();
-        let owns_session = shared.is_none();
-        let session = match shared {
-            Some(s) => s,
+        let session = match &process {
+            Some(p) => p.session.clone(),
             None => launch
                 .open_session(&entry, run)
                 .with_context(|| format!("node {name}: opening the Zenoh session"))?,
@@ -152,7 +156,7 @@ impl NodeContext {
             run: run.to_string(),
             launch,
             session,
-            owns_session,
+            process,
             status,
             control,
             shared: Arc::new(Mutex::new(Shared::default())),
@@ -254,8 +258,9 @@ impl NodeContext {
     }
 
     /// Announces Ready (heartbeats start) and blocks until the coordinator's
-    /// start, an abort, or the startup timeout. Declare every input before:
-    /// samples flow as soon as the run starts.
+    /// start, an abort, the failure of another node of its process, or the
+    /// startup timeout. Declare every input before: samples flow as soon as
+    /// the run starts.
     pub fn wait_start(&mut self) -> Result<Start> {
         if self.heartbeat.is_none() {
             self.start_heartbeat()?;
@@ -263,6 +268,13 @@ impl NodeContext {
         let deadline = Instant::now() + Duration::from_secs_f64(self.launch.file.startup_timeout_s);
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
+            if let Some((node, code)) = self.process.as_ref().and_then(|p| p.failed()) {
+                return Err(node_main::SiblingFailed {
+                    node: node.clone(),
+                    code: *code,
+                }
+                .into());
+            }
             if left.is_zero() {
                 return Err(RunFault(format!(
                     "node {}: no start within {} s (startup_timeout_s)",
@@ -383,7 +395,7 @@ impl NodeContext {
             let _ = self.status.put(buf.clone()).wait();
             thread::sleep(Duration::from_millis(20));
         }
-        if self.owns_session {
+        if self.process.is_none() {
             let _ = self.session.close().wait();
         }
     }

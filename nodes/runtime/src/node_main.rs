@@ -2,19 +2,47 @@
 //! → exit 2), session, start, the node's loop, the final report (fault →
 //! exit 3).
 
-use std::path::PathBuf;
+use std::{
+    path::PathBuf,
+    sync::{Arc, OnceLock},
+};
 
 use anyhow::Result;
 
 use crate::{Launch, NodeContext, exit, launch::NodeEntry};
 
+/// What the nodes of one process share ([`run_process`]): the session, and
+/// the first of them that failed, so the others do not wait for a start
+/// that the launcher will never send.
+#[derive(Debug, Clone)]
+pub struct Process {
+    pub session: zenoh::Session,
+    failed: Arc<OnceLock<(String, i32)>>,
+}
+
+impl Process {
+    /// The node of this process that failed first, and its exit code.
+    pub fn failed(&self) -> Option<&(String, i32)> {
+        self.failed.get()
+    }
+}
+
+/// A node stopped before the run because another node of its process
+/// failed; it exits with that node's code and leaves the report to it.
+#[derive(Debug, thiserror::Error)]
+#[error("not started: node {node} of this process failed (exit {code})")]
+pub struct SiblingFailed {
+    pub node: String,
+    pub code: i32,
+}
+
 /// `rths-<node> --launch FILE --run ID` (also `rths node <name> …`).
 #[derive(Debug, Clone, clap::Args)]
 pub struct NodeArgs {
-    /// The session of the process this node shares with other nodes
-    /// ([`run_process`]); `None`: the node opens its own.
+    /// The process this node shares with other nodes ([`run_process`]);
+    /// `None`: the node opens its own session.
     #[arg(skip)]
-    pub session: Option<zenoh::Session>,
+    pub process: Option<Process>,
     /// Launch file describing the deployment (endpoints, model, mode).
     #[arg(long)]
     pub launch: PathBuf,
@@ -34,8 +62,15 @@ pub fn run_node<T>(
     body: impl FnOnce(&mut NodeContext, T) -> Result<()>,
 ) -> i32 {
     let report = |e: &anyhow::Error| {
+        if let Some(s) = e.downcast_ref::<SiblingFailed>() {
+            return s.code;
+        }
         eprintln!("{name}: error: {}", exit::describe(e));
-        exit::code(e)
+        let code = exit::code(e);
+        if let Some(p) = &args.process {
+            let _ = p.failed.set((name.to_string(), code));
+        }
+        code
     };
     let launch = match Launch::load(&args.launch) {
         Ok(l) => l,
@@ -45,10 +80,10 @@ pub fn run_node<T>(
         Ok(s) => s,
         Err(e) => return report(&e),
     };
-    if args.session.is_none() && name != "logger" {
+    if args.process.is_none() && name != "logger" {
         crate::priority::enter_realtime(&launch, name);
     }
-    let mut ctx = match NodeContext::open(name, launch, &args.run, args.session.clone()) {
+    let mut ctx = match NodeContext::open(name, launch, &args.run, args.process.clone()) {
         Ok(c) => c,
         Err(e) => return report(&e),
     };
@@ -92,11 +127,15 @@ pub fn run_process(names: &[String], args: &NodeArgs, main_of: fn(&str) -> NodeM
         Ok(s) => s,
         Err(e) => return report(&e.context(format!("process {}", names.join("+")))),
     };
+    let process = Process {
+        session: session.clone(),
+        failed: Arc::default(),
+    };
     let threads: Vec<_> = names
         .iter()
         .map(|name| {
             let args = NodeArgs {
-                session: Some(session.clone()),
+                process: Some(process.clone()),
                 ..args.clone()
             };
             let (name, main) = (name.clone(), main_of(name));
