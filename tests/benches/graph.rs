@@ -1,11 +1,13 @@
 //! Distributed-graph benchmark (SPEC §7), written to stdout for BENCHMARKS.md:
-//! a raw UDP loopback ping-pong as the floor, lockstep steps/s at 5 kHz, and
-//! a realtime run at 5 kHz with deadline misses and per-hop latency.
+//! the floors (a raw UDP loopback ping-pong, Zenoh ping-pong, one paced
+//! thread, the host's vCPU stalls), lockstep steps/s at 5 kHz, and realtime
+//! runs at 5 kHz with deadline misses, per-hop latency and where the misses
+//! fall against the host's stalls.
 //!
 //! Run: `cargo bench -p rths-tests --bench graph` (builds the release `rths`).
 //! `RTHS_BENCH_REALTIME_S` sets the realtime run length (default 60 s);
-//! `RTHS_BENCH_FLOORS_ONLY` stops after the floors (ping-pong, pacing, host stalls). Each run is
-//! one shipped launch file: one process per node, or one per site.
+//! `RTHS_BENCH_FLOORS_ONLY` stops after the floors. Each run is one shipped
+//! launch file: one process per node, or one per site.
 
 use std::{
     net::UdpSocket,
@@ -206,11 +208,25 @@ fn stall_floor(seconds: f64) -> Vec<Vec<(u64, u64)>> {
         .collect()
 }
 
+/// The phase [ms] of a 100 ms wall-clock grid that holds the most of the
+/// instants `starts` [wall ns] within ±1 ms, and how many it holds: a
+/// periodic source outside the guest shows as most instants on one phase.
+fn grid_phase(starts: impl Iterator<Item = u64>) -> (usize, u32) {
+    let mut phase = [0u32; 100];
+    for start in starts {
+        phase[((start / 1_000_000) % 100) as usize] += 1;
+    }
+    (0..100)
+        .map(|p| (p, phase[p] + phase[(p + 1) % 100] + phase[(p + 99) % 100]))
+        .max_by_key(|&(_, n)| n)
+        .unwrap_or((0, 0))
+}
+
 /// Prints [`stall_floor`]: per vCPU the stalls per second, their sizes and
 /// the 5 kHz ticks they cover (the misses a node on that vCPU cannot avoid),
 /// how many hit every vCPU at once, and how many fall on one phase of a
-/// 100 ms wall-clock grid (a periodic source outside the guest).
-fn print_stall_floor(seconds: f64) {
+/// 100 ms wall-clock grid. Returns that phase [ms] over all vCPUs.
+fn print_stall_floor(seconds: f64) -> usize {
     let per_cpu = stall_floor(seconds);
     let period_ns = 200_000;
     for (cpu, stalls) in per_cpu.iter().enumerate() {
@@ -218,14 +234,7 @@ fn print_stall_floor(seconds: f64) {
         len.sort_unstable();
         let ticks: u64 = len.iter().map(|l| l.div_ceil(period_ns)).sum();
         let total: u64 = len.iter().sum();
-        let mut phase = [0u32; 100];
-        for (start, _) in stalls {
-            phase[((start / 1_000_000) % 100) as usize] += 1;
-        }
-        let on_grid = (0..100)
-            .map(|p| phase[p] + phase[(p + 1) % 100] + phase[(p + 99) % 100])
-            .max()
-            .unwrap_or(0);
+        let (phase, on_grid) = grid_phase(stalls.iter().map(|s| s.0));
         let others: Vec<&Vec<(u64, u64)>> = per_cpu
             .iter()
             .enumerate()
@@ -241,7 +250,7 @@ fn print_stall_floor(seconds: f64) {
             })
             .count();
         println!(
-            "host stall floor, vCPU {cpu}, FIFO busy for {seconds} s: {} stalls > 0.3 ms ({:.1}/s), length p50 {:.2} ms, max {:.2} ms, {:.3} % of the time; {together} on every vCPU at once; {on_grid} within ±1 ms of one phase of a 100 ms grid; they cover {ticks} ticks at 5 kHz = {:.3} % of a 5 kHz node's deadlines",
+            "host stall floor, vCPU {cpu}, FIFO busy for {seconds} s: {} stalls > 0.3 ms ({:.1}/s), length p50 {:.2} ms, max {:.2} ms, {:.3} % of the time; {together} on every vCPU at once; {on_grid} within ±1 ms of phase {phase} ms of a 100 ms grid; they cover {ticks} ticks at 5 kHz = {:.3} % of a 5 kHz node's deadlines",
             len.len(),
             len.len() as f64 / seconds,
             len.get(len.len() / 2).map_or(0.0, |l| *l as f64 / 1e6),
@@ -250,6 +259,36 @@ fn print_stall_floor(seconds: f64) {
             100.0 * ticks as f64 / (seconds * 5000.0)
         );
     }
+    grid_phase(per_cpu.iter().flatten().map(|s| s.0)).0
+}
+
+/// The due times [wall ns] of the ticks at which the ground-motion player's
+/// deadline misses begin in the realtime run logged in `out` (a sample
+/// published more than one period after its tick, after one on time). The
+/// player has no inputs, so its lateness is the pacing's alone.
+fn miss_bursts(out: &std::path::Path) -> Vec<u64> {
+    let mcap = mcap_file(out);
+    let start = logged(&mcap, "control")
+        .into_iter()
+        .find_map(|m| m.get("Start").cloned())
+        .expect("a Start in the log");
+    let t0 = start["t0_wall_ns"].as_u64().expect("t0_wall_ns");
+    let period = 1e9 / start["rate_hz"].as_f64().expect("rate_hz");
+    let mut late_before = false;
+    let mut bursts = Vec::new();
+    for m in logged(&mcap, "ground/accel") {
+        let (k, wall) = (
+            m["k"].as_u64().unwrap_or(0),
+            m["wall_ns"].as_u64().unwrap_or(0),
+        );
+        let due = t0 + (k as f64 * period) as u64;
+        let late = wall > due + period as u64;
+        if late && !late_before {
+            bursts.push(due);
+        }
+        late_before = late;
+    }
+    bursts
 }
 
 /// UDP loopback ping-pong between two threads: the floor under any middleware.
@@ -375,7 +414,7 @@ fn main() {
             100.0 * m as f64 / n as f64
         );
     }
-    print_stall_floor(10.0);
+    let _ = print_stall_floor(10.0);
     if std::env::var_os("RTHS_BENCH_FLOORS_ONLY").is_some() {
         return;
     }
@@ -409,8 +448,17 @@ fn main() {
         println!(
             "UDP floor measured just before the next realtime run: RTT p50 {p50b:.1} µs, p99 {p99b:.1} µs"
         );
-        let s = launch(&tmp("bench-realtime"), template, "realtime", rt_s, extra);
+        let host_phase = print_stall_floor(5.0);
+        let dir = tmp("bench-realtime");
+        let s = launch(&dir, template, "realtime", rt_s, extra);
         println!("realtime {template} {extra:?}: outcome {}", s["outcome"]);
+        let bursts = miss_bursts(&dir.join("out"));
+        let (phase, on_grid) = grid_phase(bursts.iter().copied());
+        println!(
+            "realtime {template} {extra:?}: ground-motion's deadline misses begin {} times; {on_grid} of them within ±1 ms of phase {phase} ms of a 100 ms wall-clock grid (the host stalls just before: phase {host_phase} ms)",
+            bursts.len()
+        );
+
         let steps = s["nodes"]["numerical"]["counters"]["steps"]
             .as_f64()
             .unwrap_or(1.0)
