@@ -258,6 +258,30 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
         lat.iter()
             .any(|l| l["topic"] == "plant/measurement" && l["count"].as_u64().unwrap() > 9000)
     );
+    // Tick lateness from the log: every sample of every data topic, most
+    // published within their period, and a sample published a period late
+    // means its step ended late, so its publisher counted a deadline miss.
+    for (topic, node) in [
+        ("ground/accel", "ground-motion"),
+        ("numerical/desired", "numerical"),
+        ("numerical/response", "numerical"),
+        ("actuator/command", "actuator"),
+        ("damper/command", "damper"),
+        ("plant/measurement", "plant"),
+    ] {
+        let t = &s["tick_lateness"][topic];
+        println!("tick lateness {topic}: {t}");
+        assert_eq!(t["samples"], 10_001, "{topic}");
+        assert!(t["p50_ns"].as_u64().unwrap() < 1_000_000, "{topic}: {t}");
+        let (late, bursts) = (t["late"].as_u64().unwrap(), t["bursts"].as_u64().unwrap());
+        let misses = s["nodes"][node]["counters"]["deadline_misses"]
+            .as_u64()
+            .unwrap();
+        assert!(
+            bursts <= late && late <= misses,
+            "{topic}: {t}, {node} missed {misses}"
+        );
+    }
 }
 
 /// `realtime_priority`: every thread of the loop's processes runs SCHED_FIFO
