@@ -660,10 +660,8 @@ struct TickLateness {
 fn tick_lateness(logged: &log::Log, run: &str) -> Vec<TickLateness> {
     let start = logged
         .channels
-        .iter()
-        .filter(|(k, _)| *k == &keys::control(run))
-        .flat_map(|(_, c)| &c.messages)
-        .find_map(|m| m.get("Start"));
+        .get(&keys::control(run))
+        .and_then(|c| c.messages.iter().find_map(|m| m.get("Start")));
     let Some((t0, rate)) =
         start.and_then(|s| Some((s.get("t0_wall_ns")?.as_u64()?, s.get("rate_hz")?.as_f64()?)))
     else {
