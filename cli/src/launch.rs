@@ -561,22 +561,9 @@ fn write_summary(
         );
     }
     // Realtime: each publisher's lateness against its own tick.
-    let pacing = if mode == ModeName::Realtime {
-        tick_lateness(&logged, run)
-    } else {
-        Vec::new()
-    };
+    let pacing = log::tick_lateness(&logged);
     for p in &pacing {
-        let _ = writeln!(
-            text,
-            "tick lateness {}: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} samples more than a period late, in {} bursts",
-            p.lateness.topic,
-            p.lateness.p50_ns as f64 / 1e3,
-            p.lateness.p99_ns as f64 / 1e3,
-            p.lateness.max_ns as f64 / 1e3,
-            p.late,
-            p.bursts
-        );
+        let _ = writeln!(text, "{p}");
     }
     // The in-process run of the same model, for the comparison.
     let mut comparison = serde_json::Map::new();
@@ -641,62 +628,6 @@ fn write_summary(
     std::fs::write(&path, serde_json::to_string_pretty(&summary)?)?;
     let _ = writeln!(text, "summary: {}", path.display());
     Ok(text)
-}
-
-/// How late one realtime publisher published against its ticks.
-struct TickLateness {
-    /// Publish time − tick time (t0 + k / rate) [ns].
-    lateness: rths_messages::HopLatency,
-    /// Samples published more than one period after their tick: the step
-    /// ran past its deadline.
-    late: u64,
-    /// Runs of consecutive late samples. A few long bursts are stalls (of
-    /// the host, or a lock); many short ones an overloaded node.
-    bursts: u64,
-}
-
-/// [`TickLateness`] of every data topic of a realtime run, from the logged
-/// publish wall times and the run's start message; empty without one.
-fn tick_lateness(logged: &log::Log, run: &str) -> Vec<TickLateness> {
-    let start = logged
-        .channels
-        .get(&keys::control(run))
-        .and_then(|c| c.messages.iter().find_map(|m| m.get("Start")));
-    let Some((t0, rate)) =
-        start.and_then(|s| Some((s.get("t0_wall_ns")?.as_u64()?, s.get("rate_hz")?.as_f64()?)))
-    else {
-        return Vec::new();
-    };
-    let period_ns = 1e9 / rate;
-    logged
-        .channels
-        .iter()
-        .filter_map(|(key, c)| Some((keys::data_topic(key)?, c)))
-        .map(|(topic, c)| {
-            let mut hist = rths_node_runtime::stats::Latency::default();
-            let (mut late, mut bursts, mut was_late) = (0, 0, false);
-            for m in &c.messages {
-                let (Some(k), Some(wall)) = (
-                    m.get("k").and_then(|v| v.as_u64()),
-                    m.get("wall_ns").and_then(|v| v.as_u64()),
-                ) else {
-                    continue;
-                };
-                let tick = t0 + (k as f64 * period_ns) as u64;
-                let ns = wall.saturating_sub(tick);
-                hist.record(ns);
-                let is_late = ns as f64 > period_ns;
-                late += u64::from(is_late);
-                bursts += u64::from(is_late && !was_late);
-                was_late = is_late;
-            }
-            TickLateness {
-                lateness: hist.summary(topic.suffix()),
-                late,
-                bursts,
-            }
-        })
-        .collect()
 }
 
 /// Per-loop latency distributions from the logged publish wall times.

@@ -3,14 +3,15 @@
 use std::{collections::BTreeMap, path::PathBuf};
 
 use anyhow::Result;
-use rths_messages::keys::Topic;
+use rths_messages::keys::{self, Topic};
 use rths_models::sim::Sample;
 use rths_node_runtime::exit::{bad_input, print_stdout};
 use rths_recording::table::{CsvWriter, Table};
 
 #[derive(clap::Subcommand)]
 pub enum Command {
-    /// Topics, message counts, sequence gaps and duration.
+    /// Topics, message counts, sequence gaps and duration; for a realtime run,
+    /// each topic's publish lateness against its tick.
     Info { mcap: PathBuf },
     /// Export the measurement-table columns (t, ag, x1..x3, v1..v3, a1..a3, fd, xd, v_cmd).
     Export {
@@ -99,7 +100,7 @@ pub fn read(bytes: &[u8], source: &str) -> Result<Log> {
 /// samples come from more than one sender (heartbeats, the final report) and
 /// carry no gapless sequence.
 pub fn seq_gaps(key: &str, c: &Channel) -> Option<u64> {
-    rths_messages::keys::data_topic(key)?;
+    keys::data_topic(key)?;
     let mut gaps = 0;
     let mut prev: Option<u64> = None;
     for m in &c.messages {
@@ -113,6 +114,81 @@ pub fn seq_gaps(key: &str, c: &Channel) -> Option<u64> {
         }
     }
     Some(gaps)
+}
+
+/// How late one realtime publisher published against its ticks.
+pub struct TickLateness {
+    /// Publish time − tick time (t0 + k / rate) [ns].
+    pub lateness: rths_messages::HopLatency,
+    /// Samples published more than one period after their tick: the step
+    /// ran past its deadline.
+    pub late: u64,
+    /// Runs of consecutive late samples. A few long bursts are stalls (of
+    /// the host, or a lock); many short ones an overloaded node.
+    pub bursts: u64,
+}
+
+impl std::fmt::Display for TickLateness {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        let l = &self.lateness;
+        write!(
+            f,
+            "tick lateness {}: p50 {:.0} µs, p99 {:.0} µs, max {:.0} µs; {} samples more than a period late, in {} bursts",
+            l.topic,
+            l.p50_ns as f64 / 1e3,
+            l.p99_ns as f64 / 1e3,
+            l.max_ns as f64 / 1e3,
+            self.late,
+            self.bursts
+        )
+    }
+}
+
+/// [`TickLateness`] of every data topic of a realtime run, from the logged
+/// publish wall times and the run's start message; empty for a lockstep run
+/// or a log without its start.
+pub fn tick_lateness(log: &Log) -> Vec<TickLateness> {
+    let start = log
+        .channels
+        .iter()
+        .filter(|(k, _)| k.ends_with("/control"))
+        .flat_map(|(_, c)| &c.messages)
+        .find_map(|m| m.get("Start"));
+    let Some((t0, rate)) = start
+        .filter(|s| s.get("mode").and_then(|m| m.as_str()) == Some("Realtime"))
+        .and_then(|s| Some((s.get("t0_wall_ns")?.as_u64()?, s.get("rate_hz")?.as_f64()?)))
+    else {
+        return Vec::new();
+    };
+    let period_ns = 1e9 / rate;
+    log.channels
+        .iter()
+        .filter_map(|(key, c)| Some((keys::data_topic(key)?, c)))
+        .map(|(topic, c)| {
+            let mut hist = rths_node_runtime::stats::Latency::default();
+            let (mut late, mut bursts, mut was_late) = (0, 0, false);
+            for m in &c.messages {
+                let (Some(k), Some(wall)) = (
+                    m.get("k").and_then(|v| v.as_u64()),
+                    m.get("wall_ns").and_then(|v| v.as_u64()),
+                ) else {
+                    continue;
+                };
+                let tick = t0 + (k as f64 * period_ns) as u64;
+                let ns = wall.saturating_sub(tick);
+                hist.record(ns);
+                let is_late = ns as f64 > period_ns;
+                late += u64::from(is_late);
+                bursts += u64::from(is_late && !was_late);
+                was_late = is_late;
+            }
+            TickLateness {
+                lateness: hist.summary(topic.suffix()),
+                late,
+                bursts,
+            }
+        })
+        .collect()
 }
 
 fn num(
@@ -242,6 +318,9 @@ pub fn run(cmd: &Command) -> Result<()> {
                     seq_gaps(k, c).map_or("-".to_string(), |g| g.to_string()),
                     (c.last_ns - c.first_ns) as f64 * 1e-9
                 );
+            }
+            for p in tick_lateness(&log) {
+                let _ = writeln!(t, "{p}");
             }
             print_stdout(&t);
             if log.complete {

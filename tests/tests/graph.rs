@@ -282,6 +282,19 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
             "{topic}: {t}, {node} missed {misses}"
         );
     }
+    // `rths log info` prints the same table from the MCAP alone.
+    let mcap = mcap_file(&dir.join("out"));
+    let o = rths(&["log", "info", mcap.to_str().unwrap()]);
+    let info = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(info.matches("tick lateness ").count(), 6, "{info}");
+    let t = &s["tick_lateness"]["plant/measurement"];
+    assert!(
+        info.contains(&format!(
+            "tick lateness plant/measurement: p50 {:.0} µs",
+            t["p50_ns"].as_f64().unwrap() / 1e3
+        )),
+        "{info}"
+    );
 }
 
 /// `realtime_priority`: every thread of the loop's processes runs SCHED_FIFO
