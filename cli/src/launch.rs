@@ -584,7 +584,7 @@ fn write_summary(
             text,
             "RTHS run vs in-process `rths simulate` of the same model ({n} steps):"
         );
-        let mut worst: f64 = 0.0;
+        let (mut worst, mut worst_name, mut structure) = (0.0f64, String::new(), 0.0f64);
         for (j, name) in Sample::COLUMNS.iter().enumerate().skip(1) {
             let peak = want[j].iter().fold(0.0f64, |m, v| m.max(v.abs()));
             let diff = want[j]
@@ -592,13 +592,24 @@ fn write_summary(
                 .zip(&table.columns[j])
                 .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
             let rel = if peak > 0.0 { diff / peak } else { diff };
-            worst = worst.max(rel);
+            if rel > worst {
+                (worst, worst_name) = (rel, format!(" ({name})"));
+            }
+            if name.starts_with(['x', 'v', 'a']) && name[1..].parse::<u32>().is_ok() {
+                structure = structure.max(rel);
+            }
             comparison.insert(name.to_string(), rel.into());
         }
         let _ = writeln!(
             text,
-            "  max |difference| / peak over all channels: {worst:.3e}"
+            "  max |difference| / peak over all channels: {worst:.3e}{worst_name}; floor responses x, v, a: {structure:.3e}"
         );
+        if mode == ModeName::Realtime {
+            let _ = writeln!(
+                text,
+                "  (realtime is not expected to be equal: the loop's delay shifts every channel, and a switched command such as v_cmd differs by its peak wherever a switch moves)"
+            );
+        }
         comparison.insert("max_relative".into(), worst.into());
     }
     let summary = serde_json::json!({
