@@ -1,5 +1,5 @@
 //! The fault matrix (issue 6): SIGKILL, then SIGSTOP, each node in turn
-//! mid-run. The run must stop within a bounded time with exit 3, the
+//! mid-run, and each site's process of the one-process-per-site layout. The run must stop within a bounded time with exit 3, the
 //! summary must name the cause, and the MCAP must hold every step up to the
 //! fault, contiguous from step 0 (the logger's own death is covered by
 //! `graph.rs`). A stopped node is found by the peers' input watchdogs (2 s
@@ -34,31 +34,7 @@ fn killing_or_stopping_any_node_aborts_the_run_and_keeps_the_log() {
             ],
         );
         let run = format!("{}-{node}", signal.to_lowercase());
-        let child = spawn_launch(&launch, &run);
-        let mcap = dir.join(format!("out/{run}.mcap"));
-        let t = Instant::now();
-        while std::fs::metadata(&mcap).map_or(0, |m| m.len()) < 100_000 {
-            assert!(
-                t.elapsed() < Duration::from_secs(60),
-                "{node}: the log never grew"
-            );
-            std::thread::sleep(Duration::from_millis(100));
-        }
-        let pattern = format!(
-            "node {node} --launch {}",
-            dir.join(format!("out/{run}.launch.toml")).display()
-        );
-        assert!(
-            Command::new("pkill")
-                .args([&format!("-{signal}"), "-f", &pattern])
-                .status()
-                .unwrap()
-                .success(),
-            "{node}: no such process"
-        );
-        let killed_at = Instant::now();
-        let o = child.wait_with_output().unwrap();
-        let took = killed_at.elapsed();
+        let (o, took, mcap) = signal_mid_run(&dir, &launch, &run, signal, node);
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(3), "{node}: {err}");
         assert!(
@@ -105,4 +81,104 @@ fn killing_or_stopping_any_node_aborts_the_run_and_keeps_the_log() {
         ));
     }
     println!("{matrix}");
+}
+
+/// Starts `launch` as run `run`, sends `signal` to the process of `nodes`
+/// (as `rths launch` started it) once the log has grown past 100 kB, and
+/// waits for the launcher. Returns its output, the time from the signal to
+/// its exit, and the run's MCAP.
+fn signal_mid_run(
+    dir: &std::path::Path,
+    launch: &std::path::Path,
+    run: &str,
+    signal: &str,
+    nodes: &str,
+) -> (std::process::Output, Duration, std::path::PathBuf) {
+    let child = spawn_launch(launch, run);
+    let mcap = dir.join(format!("out/{run}.mcap"));
+    let t = Instant::now();
+    while std::fs::metadata(&mcap).map_or(0, |m| m.len()) < 100_000 {
+        assert!(
+            t.elapsed() < Duration::from_secs(60),
+            "{nodes}: the log never grew"
+        );
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let pattern = format!(
+        "node {nodes} --launch {}",
+        dir.join(format!("out/{run}.launch.toml")).display()
+    );
+    assert!(
+        Command::new("pkill")
+            .args([&format!("-{signal}"), "-f", &pattern])
+            .status()
+            .unwrap()
+            .success(),
+        "{nodes}: no such process"
+    );
+    let signalled = Instant::now();
+    let o = child.wait_with_output().unwrap();
+    (o, signalled.elapsed(), mcap)
+}
+
+/// One process per site (`launch/all-simulated-by-site.toml`): killing or
+/// stopping the physical site's process (actuator and plant in one) aborts
+/// the run with exit 3 naming one of them and keeps the log contiguous;
+/// killing the numerical site's process (its logger included) still brings
+/// the plant, in the other process, to its safe state.
+#[test]
+fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
+    let model = root().join("configs/models/rths-sa.toml");
+    for (signal, nodes) in [
+        ("KILL", "actuator plant"),
+        ("STOP", "actuator plant"),
+        ("KILL", "ground-motion numerical damper logger"),
+    ] {
+        let dir = tmp(&format!("site-{signal}-{}", nodes.len()));
+        let launch = launch_file_from(
+            "launch/all-simulated-by-site.toml",
+            &dir,
+            &model,
+            &[
+                ("duration_s", "30.0"),
+                ("mode", "\"lockstep\""),
+                ("input_timeout_s", "2.0"),
+            ],
+        );
+        let run = format!("site-{}-{}", signal.to_lowercase(), nodes.len());
+        let (o, took, mcap) = signal_mid_run(&dir, &launch, &run, signal, nodes);
+        let err = String::from_utf8_lossy(&o.stderr);
+        println!(
+            "SIG{signal} {nodes}: exit {:?} after {took:?}: {}",
+            o.status.code(),
+            err.trim()
+        );
+        assert_eq!(o.status.code(), Some(3), "{nodes}: {err}");
+        assert!(
+            nodes.split(' ').any(|n| err.contains(n)),
+            "{nodes}: the cause names none of them: {err}"
+        );
+        assert!(
+            took < Duration::from_secs(20),
+            "SIG{signal} {nodes}: took {took:?}"
+        );
+        let s = summary(&dir.join("out"));
+        assert!(
+            s["outcome"].as_str().unwrap().starts_with("aborted"),
+            "{nodes}: {}",
+            s["outcome"]
+        );
+        if nodes.contains("plant") {
+            // The logger lived: every response up to the fault, from step 0.
+            let ks = steps(&logged(&mcap, "numerical/response"));
+            assert!(ks.len() > 100, "{nodes}: {} steps", ks.len());
+            assert!(contiguous_from_zero(&ks), "{nodes}: gaps in the log");
+        } else {
+            let safe = s["nodes"]["plant"]["detail"].as_str().unwrap_or("");
+            assert!(
+                safe.contains("returned to 0"),
+                "SIG{signal} {nodes}: plant: {safe:?}"
+            );
+        }
+    }
 }
