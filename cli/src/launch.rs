@@ -7,7 +7,7 @@ use std::{
     collections::BTreeMap,
     fs::File,
     path::{Path, PathBuf},
-    process::{Child, Command, Stdio},
+    process::{Child, Command, ExitStatus, Stdio},
     sync::mpsc,
     thread,
     time::{Duration, Instant},
@@ -88,13 +88,13 @@ struct Children {
 }
 
 impl Children {
-    /// The first child that exited with a non-zero code.
-    fn failed(&mut self) -> Option<(String, i32)> {
+    /// The first child that ended other than with code 0, and how it ended.
+    fn failed(&mut self) -> Option<(String, ExitStatus)> {
         for (n, c) in &mut self.procs {
             if let Ok(Some(st)) = c.try_wait()
                 && !st.success()
             {
-                return Some((n.clone(), st.code().unwrap_or(-1)));
+                return Some((n.clone(), st));
             }
         }
         None
@@ -262,8 +262,8 @@ pub fn run(args: &Args) -> Result<()> {
         if let Ok(s) = rx.recv_timeout(Duration::from_millis(50)) {
             break s?;
         }
-        if let Some((n, code)) = children.failed() {
-            return Err(node_failed(&out, &run, &n, code));
+        if let Some((n, st)) = children.failed() {
+            return Err(node_failed(&out, &run, &n, st));
         }
         if t_open.elapsed() > startup {
             return Err(anyhow::Error::new(Fault(format!(
@@ -319,11 +319,11 @@ pub fn run(args: &Args) -> Result<()> {
         if NODE_NAMES.iter().all(|n| statuses.contains_key(*n)) {
             break;
         }
-        if let Some((n, code)) = children.failed() {
+        if let Some((n, st)) = children.failed() {
             publish(Control::Abort {
-                reason: format!("node {n} exited with code {code} during start-up"),
+                reason: format!("node {n} {} during start-up", ended(st)),
             });
-            return Err(node_failed(&out, &run, &n, code));
+            return Err(node_failed(&out, &run, &n, st));
         }
         if t_ready.elapsed() > startup {
             let missing: Vec<&str> = NODE_NAMES
@@ -368,8 +368,8 @@ pub fn run(args: &Args) -> Result<()> {
         if let Some((n, st)) = statuses.iter().find(|(_, s)| s.state == NodeState::Failed) {
             break Some(format!("node {n} failed: {}", st.detail));
         }
-        if let Some((n, code)) = children.failed() {
-            break Some(format!("node {n} exited with code {code}"));
+        if let Some((n, st)) = children.failed() {
+            break Some(format!("node {n} {}", ended(st)));
         }
         if NODE_NAMES
             .iter()
@@ -444,7 +444,18 @@ pub fn run(args: &Args) -> Result<()> {
     }
 }
 
-fn node_failed(out: &Path, run: &str, node: &str, code: i32) -> anyhow::Error {
+/// How a child process ended, in words: its exit code, or the signal that
+/// killed it.
+fn ended(st: ExitStatus) -> String {
+    use std::os::unix::process::ExitStatusExt as _;
+    match (st.code(), st.signal()) {
+        (Some(code), _) => format!("exited with code {code}"),
+        (None, Some(sig)) => format!("was killed by signal {sig}"),
+        (None, None) => "ended".to_string(),
+    }
+}
+
+fn node_failed(out: &Path, run: &str, node: &str, st: ExitStatus) -> anyhow::Error {
     let log = out.join(format!("{run}.{node}.log"));
     let tail = std::fs::read_to_string(&log).unwrap_or_default();
     let last: Vec<&str> = tail
@@ -456,11 +467,12 @@ fn node_failed(out: &Path, run: &str, node: &str, code: i32) -> anyhow::Error {
         .rev()
         .collect();
     let msg = format!(
-        "node {node} exited with code {code}: {} (log: {})",
+        "node {node} {}: {} (log: {})",
+        ended(st),
         last.join(" | "),
         log.display()
     );
-    if code == 2 {
+    if st.code() == Some(2) {
         bad_input(msg)
     } else {
         anyhow::Error::new(Fault(msg))
