@@ -160,7 +160,7 @@ pub fn tick_lateness(log: &Log) -> Vec<TickLateness> {
     else {
         return Vec::new();
     };
-    let period_ns = 1e9 / rate;
+    let pacer = rths_node_runtime::Pacer::ticks(t0, rate);
     log.channels
         .iter()
         .filter_map(|(key, c)| Some((keys::data_topic(key)?, c)))
@@ -174,10 +174,8 @@ pub fn tick_lateness(log: &Log) -> Vec<TickLateness> {
                 ) else {
                     continue;
                 };
-                let tick = t0 + (k as f64 * period_ns) as u64;
-                let ns = wall.saturating_sub(tick);
-                hist.record(ns);
-                let is_late = ns as f64 > period_ns;
+                hist.record(wall.saturating_sub(pacer.due(k)));
+                let is_late = pacer.past_deadline(k, wall);
                 late += u64::from(is_late);
                 bursts += u64::from(is_late && !was_late);
                 was_late = is_late;

@@ -153,8 +153,7 @@ fn tick_floor(seconds: f64, fifo: bool) -> (u64, u64, f64, f64, f64) {
         let mut misses = 0;
         for k in 0..steps {
             pacer.wait(k);
-            let due = start.t0_wall_ns + (k as f64 * 1e9 / rate_hz) as u64;
-            late.push(rths_node_runtime::wall_ns().saturating_sub(due) as f64 / 1e3);
+            late.push(rths_node_runtime::wall_ns().saturating_sub(pacer.due(k)) as f64 / 1e3);
             misses += u64::from(pacer.missed(k));
         }
         late.sort_by(f64::total_cmp);
@@ -272,8 +271,10 @@ fn miss_bursts(out: &std::path::Path) -> Vec<u64> {
         .into_iter()
         .find_map(|m| m.get("Start").cloned())
         .expect("a Start in the log");
-    let t0 = start["t0_wall_ns"].as_u64().expect("t0_wall_ns");
-    let period = 1e9 / start["rate_hz"].as_f64().expect("rate_hz");
+    let pacer = rths_node_runtime::Pacer::ticks(
+        start["t0_wall_ns"].as_u64().expect("t0_wall_ns"),
+        start["rate_hz"].as_f64().expect("rate_hz"),
+    );
     let mut late_before = false;
     let mut bursts = Vec::new();
     for m in logged(&mcap, "ground/accel") {
@@ -281,10 +282,9 @@ fn miss_bursts(out: &std::path::Path) -> Vec<u64> {
             m["k"].as_u64().unwrap_or(0),
             m["wall_ns"].as_u64().unwrap_or(0),
         );
-        let due = t0 + (k as f64 * period) as u64;
-        let late = wall > due + period as u64;
+        let late = pacer.past_deadline(k, wall);
         if late && !late_before {
-            bursts.push(due);
+            bursts.push(pacer.due(k));
         }
         late_before = late;
     }

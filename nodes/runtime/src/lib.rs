@@ -652,13 +652,23 @@ pub struct Pacer {
 impl Pacer {
     pub fn new(start: &Start, spin: Duration) -> Self {
         Self {
-            t0_ns: start.t0_wall_ns,
-            period_ns: 1e9 / start.rate_hz,
             spin,
+            ..Self::ticks(start.t0_wall_ns, start.rate_hz)
         }
     }
 
-    fn due(&self, k: u64) -> u64 {
+    /// The ticks of a run that started at `t0_wall_ns` at `rate_hz`, without
+    /// waiting on them: what a log's analysis measures lateness against.
+    pub fn ticks(t0_wall_ns: u64, rate_hz: f64) -> Self {
+        Self {
+            t0_ns: t0_wall_ns,
+            period_ns: 1e9 / rate_hz,
+            spin: Duration::ZERO,
+        }
+    }
+
+    /// When step k is due [wall ns].
+    pub fn due(&self, k: u64) -> u64 {
         self.t0_ns + (k as f64 * self.period_ns) as u64
     }
 
@@ -681,7 +691,12 @@ impl Pacer {
 
     /// Whether the work of step k ended after step k+1 was due.
     pub fn missed(&self, k: u64) -> bool {
-        wall_ns() > self.due(k + 1)
+        self.past_deadline(k, wall_ns())
+    }
+
+    /// Whether `wall_ns` is after step k's deadline (step k+1 due).
+    pub fn past_deadline(&self, k: u64, wall_ns: u64) -> bool {
+        wall_ns > self.due(k + 1)
     }
 }
 
