@@ -637,7 +637,7 @@ fn write_summary(
         "nodes": nodes,
         "vs_in_process": comparison,
         "loops": loops.iter().map(|(n, l)| (n.clone(), serde_json::to_value(l).unwrap_or_default())).collect::<serde_json::Map<_, _>>(),
-        "pacing": "realtime: sleep to each tick (busy-waiting its last spin_us unless realtime_priority is set); lockstep: spin spin_us, then block",
+        "pacing": "realtime: sleep to each tick (busy-waiting its last spin_us unless realtime_priority is set), the nodes of one process one after the other in dataflow order (ordered_ticks); lockstep: spin spin_us, then block",
         "tick_lateness": pacing.iter().map(|p| (p.lateness.topic.clone(), serde_json::json!({
             "samples": p.lateness.count,
             "p50_ns": p.lateness.p50_ns,

@@ -443,6 +443,10 @@ fn main() {
         (PER_NODE, &[("realtime_priority", "50")][..]),
         (PER_SITE, &[("realtime_priority", "0")][..]),
         (PER_SITE, &[("realtime_priority", "50")][..]),
+        (
+            PER_SITE,
+            &[("realtime_priority", "50"), ("ordered_ticks", "false")][..],
+        ),
     ] {
         let (p50b, p99b) = udp_floor(20_000);
         println!(

@@ -300,7 +300,9 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
 /// `realtime_priority`: every thread of the loop's processes runs SCHED_FIFO
 /// at that priority (Zenoh's too), while the logger's thread, in the same
 /// process, runs the normal scheduler at nice +10. Read from /proc while the
-/// run goes on; the run still completes.
+/// run goes on; the run still completes. And the nodes of one process run
+/// each tick in dataflow order: the numerical node integrates step k with
+/// ground sample k, never an older one, so the logged `ag` is the record's.
 #[test]
 fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     let _serial = serial();
@@ -349,6 +351,9 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     }
     let (_, policy, prio, nice) = find("logger");
     assert_eq!((policy, prio, nice), (0, 0, 10), "logger: {seen:?}");
+    let s = summary(&dir.join("out"));
+    assert_eq!(s["nodes"]["numerical"]["counters"]["steps"], 4001, "{s}");
+    assert_eq!(s["vs_in_process"]["ag"], 0.0, "{}", s["vs_in_process"]);
     // Every other thread of both processes (Zenoh's, the status heartbeats)
     // too, but the logger's own.
     assert!(

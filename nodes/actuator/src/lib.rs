@@ -50,7 +50,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                         c = tracking.command(Kinematics { x: d.x, v: d.v });
                     }
                     Mode::Realtime => {
-                        pacer.wait(k);
+                        ctx.wait_tick(&pacer, k)?;
                         if let Some((dk, Body::Desired(d))) = desired.newest(k, max_age) {
                             let now = Kinematics { x: d.x, v: d.v };
                             let force_age = u64::from(d.force_age);

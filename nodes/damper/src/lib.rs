@@ -41,7 +41,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                         };
                     }
                     Mode::Realtime => {
-                        pacer.wait(k);
+                        ctx.wait_tick(&pacer, k)?;
                         if let Some((_, Body::Response(r))) = response.newest(k, max_age) {
                             m.accel = r.a;
                         }

@@ -48,12 +48,9 @@ pub fn main(args: &NodeArgs) -> i32 {
                 _ => {
                     let pacer = Pacer::new(&start, ctx.spin());
                     for k in 0..start.steps {
-                        pacer.wait(k);
+                        ctx.wait_tick(&pacer, k)?;
                         out.publish(k, Body::Ground(GroundSample { ag: ag(k) }))?;
-                        ctx.step_done(pacer.missed(k));
-                        if k.is_multiple_of(256) {
-                            ctx.check_abort()?;
-                        }
+                        ctx.end_step(k, Mode::Realtime, &pacer)?;
                     }
                 }
             }

@@ -26,7 +26,7 @@ pub fn main(args: &NodeArgs) -> i32 {
             let mut force_k: Option<u64> = None;
             for k in 0..start.steps {
                 if start.mode == Mode::Realtime {
-                    pacer.wait(k);
+                    ctx.wait_tick(&pacer, k)?;
                 }
                 let d = structure.desired();
                 let force_age = match force_k {

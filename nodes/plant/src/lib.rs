@@ -48,7 +48,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                             }
                         }
                         Mode::Realtime => {
-                            pacer.wait(k);
+                            ctx.wait_tick(&pacer, k)?;
                             if let Some((_, Body::Command(cmd))) = command.newest(k, max_age) {
                                 c = Kinematics { x: cmd.x, v: cmd.v };
                             }

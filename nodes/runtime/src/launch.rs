@@ -83,6 +83,12 @@ pub struct LaunchFile {
     /// tick without spinning (`spin_us` is not used). 0: the normal scheduler.
     #[serde(default)]
     pub realtime_priority: u8,
+    /// Realtime: the loop nodes of one process run each tick in dataflow
+    /// order, each after the one before it ([`crate::tick_order`]), so inside
+    /// a process a node always reads this step's sample. `false`: each
+    /// sleeps to the tick on its own, and the newest sample wins there too.
+    #[serde(default = "default_true")]
+    pub ordered_ticks: bool,
     pub sites: BTreeMap<String, Site>,
     pub nodes: Vec<NodeEntry>,
     /// Mutual TLS and access control for multi-site runs (absent: plain links).
@@ -101,11 +107,11 @@ pub struct Security {
     /// `launcher-<site>`; the certificate's common name must be that name
     /// (the ACL's subject) and its subject alternative names the host.
     pub certs: String,
-    #[serde(default = "default_acl")]
+    #[serde(default = "default_true")]
     pub acl: bool,
 }
 
-fn default_acl() -> bool {
+fn default_true() -> bool {
     true
 }
 

@@ -13,6 +13,7 @@ pub mod priority;
 pub mod relay;
 pub mod session;
 pub mod stats;
+pub mod tick_order;
 
 use std::{
     collections::BTreeMap,
@@ -42,6 +43,7 @@ use zenoh::{
 pub use launch::Launch;
 pub use node_main::{NodeArgs, run_node};
 use stats::Latency;
+use tick_order::Turn;
 
 /// Wall-clock time [ns since the Unix epoch].
 pub fn wall_ns() -> u64 {
@@ -346,14 +348,60 @@ impl NodeContext {
         }
     }
 
+    /// Realtime: waits for step k's turn. A node that shares its process
+    /// starts when the node before it in the tick order has finished step k
+    /// ([`tick_order`]); the first, or a node on its own, sleeps to the tick.
+    pub fn wait_tick(&self, pacer: &Pacer, k: u64) -> Result<()> {
+        let Some(order) = self.process.as_ref().map(|p| &p.order) else {
+            pacer.wait(k);
+            return Ok(());
+        };
+        let timeout = Duration::from_secs_f64(self.launch.file.input_timeout_s);
+        let start = Instant::now();
+        loop {
+            // In slices, so that an abort reaches a node held up by one that
+            // stopped stepping.
+            match order.wait_turn(&self.name, k, Duration::from_millis(20)) {
+                Turn::After(_) => return Ok(()),
+                Turn::Pace => {
+                    pacer.wait(k);
+                    return Ok(());
+                }
+                Turn::TimedOut(before) if start.elapsed() >= timeout => {
+                    return Err(RunFault(format!(
+                        "node {}: node {before}, which runs before it in this process, has not finished step {k} within {:.1} s (input_timeout_s)",
+                        self.name,
+                        timeout.as_secs_f64()
+                    ))
+                    .into());
+                }
+                Turn::TimedOut(_) => self.check_abort()?,
+            }
+        }
+    }
+
+    /// The node no longer holds up the nodes after it in its process's tick
+    /// order.
+    fn leave_tick_order(&self) {
+        if let Some(p) = &self.process {
+            p.order.leave(&self.name);
+        }
+    }
+
     /// Ends step k: counts it (and, in realtime, a deadline miss when the
-    /// work ran past the next tick) and looks for an abort every 256 steps
-    /// (lockstep inputs check while they wait).
+    /// work ran past the next tick), hands the tick to the next node of the
+    /// process and looks for an abort every 256 steps (lockstep inputs check
+    /// while they wait).
     pub fn end_step(&self, k: u64, mode: Mode, pacer: &Pacer) -> Result<()> {
         let realtime = mode == Mode::Realtime;
         self.step_done(realtime && pacer.missed(k));
-        if realtime && k.is_multiple_of(256) {
-            self.check_abort()?;
+        if realtime {
+            if let Some(p) = &self.process {
+                p.order.done(&self.name, k);
+            }
+            if k.is_multiple_of(256) {
+                self.check_abort()?;
+            }
         }
         Ok(())
     }
@@ -370,6 +418,7 @@ impl NodeContext {
     /// Publishes the final status (Done, or Failed with the reason) and
     /// closes the session if it is the node's own.
     pub fn finish(mut self, outcome: &Result<()>) {
+        self.leave_tick_order();
         let state = match outcome {
             Ok(()) => NodeState::Done,
             Err(e) => {
@@ -416,6 +465,14 @@ impl NodeContext {
 
     pub fn set_detail(&self, d: String) {
         self.shared().detail = d;
+    }
+}
+
+/// A node that stops, however it stops, no longer holds up the nodes after
+/// it in its process's tick order.
+impl Drop for NodeContext {
+    fn drop(&mut self) {
+        self.leave_tick_order();
     }
 }
 

@@ -9,14 +9,15 @@ use std::{
 
 use anyhow::Result;
 
-use crate::{Launch, NodeContext, exit, launch::NodeEntry};
+use crate::{Launch, NodeContext, exit, launch::NodeEntry, tick_order::TickOrder};
 
-/// What the nodes of one process share ([`run_process`]): the session, and
-/// the first of them that failed, so the others do not wait for a start
-/// that the launcher will never send.
+/// What the nodes of one process share ([`run_process`]): the session, the
+/// order they run in each realtime tick, and the first of them that failed,
+/// so the others do not wait for a start that the launcher will never send.
 #[derive(Debug, Clone)]
 pub struct Process {
     pub session: zenoh::Session,
+    pub order: Arc<TickOrder>,
     failed: Arc<OnceLock<(String, i32)>>,
 }
 
@@ -101,7 +102,8 @@ pub type NodeMain = fn(&NodeArgs) -> i32;
 
 /// Runs the nodes `names` as one process: the nodes of the launch file that
 /// share a listen endpoint, each on its own thread, sharing one Zenoh
-/// session, so the samples between them are handed over in memory. The
+/// session, so the samples between them are handed over in memory, and
+/// running in dataflow order each realtime tick ([`TickOrder`]). The
 /// session is opened here, before any node thread starts, so its threads
 /// keep this thread's priority whatever a node sets for its own. `main_of`
 /// gives each node's entry point. Returns the worst exit code (3 over 2
@@ -129,6 +131,11 @@ pub fn run_process(names: &[String], args: &NodeArgs, main_of: fn(&str) -> NodeM
     };
     let process = Process {
         session: session.clone(),
+        order: Arc::new(TickOrder::new(if launch.file.ordered_ticks {
+            names
+        } else {
+            &[]
+        })),
         failed: Arc::default(),
     };
     let threads: Vec<_> = names
