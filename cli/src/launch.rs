@@ -211,7 +211,11 @@ pub fn run(args: &Args) -> Result<()> {
         .collect();
 
     // This site's TLS identities, checked before anything starts.
-    for name in local.iter().cloned().chain([format!("launcher-{site}")]) {
+    let identities = eff
+        .processes(&site)
+        .into_iter()
+        .map(|p| eff.process_name(p[0]));
+    for name in identities.chain([format!("launcher-{site}")]) {
         if let Some(id) = eff.identity(&name) {
             id.check().map_err(bad_input)?;
         }
@@ -223,7 +227,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut children = Children { procs: Vec::new() };
     for nodes in eff.processes(&site) {
         let names: Vec<&str> = nodes.iter().map(|n| n.name.as_str()).collect();
-        let label = names.join("+");
+        let label = eff.process_name(nodes[0]);
         let log_path = out.join(format!("{run}.{label}.log"));
         let logf =
             File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;

@@ -555,15 +555,25 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
                 "one process, on one site",
             ],
         ),
+        // A process of several nodes has one certificate, named after it.
         case(
-            "launch: a shared process with [security]",
+            "launch: [security] without a shared process's certificate",
             &[
                 "launch",
                 &launch(&d, "l-proc-tls", "all-simulated-by-site", |t| {
-                    format!("{t}\n[security]\nca = \"ca.pem\"\ncerts = \"certs\"\n")
+                    let _ = std::fs::write(d.join("ca.pem"), "");
+                    let _ = std::fs::create_dir_all(d.join("certs"));
+                    format!(
+                        "{}\n[security]\nca = \"ca.pem\"\ncerts = \"certs\"\n",
+                        t.replace("\"tcp/", "\"tls/")
+                    )
                 }),
             ],
-            &["l-proc-tls.toml", "nodes[1].listen", "its own certificate"],
+            &[
+                "security.certs",
+                "ground-motion+numerical+damper+logger.pem",
+                "not found",
+            ],
         ),
         case(
             "launch: realtime_priority out of range",

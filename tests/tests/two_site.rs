@@ -464,7 +464,16 @@ fn certificates(dir: &Path, names: &[&str]) -> PathBuf {
             &[
                 &["req"][..],
                 &ec,
-                &["-keyout", &key, "-out", &csr, "-subj", &format!("/CN={n}")],
+                // `+` joins the names of a shared process; openssl reads it
+                // as a multi-valued RDN unless escaped.
+                &[
+                    "-keyout",
+                    &key,
+                    "-out",
+                    &csr,
+                    "-subj",
+                    &format!("/CN={}", n.replace('+', "\\+")),
+                ],
             ]
             .concat(),
         );
@@ -489,7 +498,9 @@ fn certificates(dir: &Path, names: &[&str]) -> PathBuf {
     d
 }
 
-/// `[security]` over the veth: mutual TLS and the ACL, in lockstep at 1 kHz.
+/// `[security]` over the veth: mutual TLS and the ACL, in lockstep at 1 kHz,
+/// with the physical site as one process (`actuator+plant`, one certificate
+/// of that name) and the numerical site as one process per node.
 /// A rogue peer with a certificate from the same CA (a lab machine that is
 /// not part of the run) connects to the plant's endpoint and publishes forged
 /// actuator commands beyond the stroke limit and damper voltages —
@@ -509,17 +520,31 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(4);
     let dir = tmp("two-site-secure");
-    let names: Vec<&str> = rths_node_runtime::launch::NODE_NAMES
-        .into_iter()
-        .chain(["launcher-numerical", "launcher-physical", "rogue"])
-        .collect();
+    let names = [
+        "ground-motion",
+        "numerical",
+        "damper",
+        "logger",
+        "actuator+plant",
+        "launcher-numerical",
+        "launcher-physical",
+        "rogue",
+    ];
     let certs = certificates(&dir, &names);
     let model = model_variant(
         &dir,
         "rths-sa-1khz.toml",
         &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
     );
-    let launch = two_site_variant(&dir, "tls", false, Some(&model), &[]);
+    // The plant listens on the actuator's endpoint: one process.
+    let plant = "tls/10.77.0.2:47503".to_string();
+    let launch = two_site_variant(
+        &dir,
+        "tls",
+        false,
+        Some(&model),
+        &[("\"tls/10.77.0.2:47505\"", &format!("{plant:?}"))],
+    );
     let mut text = std::fs::read_to_string(&launch).unwrap();
     text += &format!(
         "\n[security]\nca = {:?}\ncerts = {:?}\nacl = true\n",
@@ -548,7 +573,6 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
         &extra,
     );
     let c = |f: &str| certs.join(f).display().to_string();
-    let plant = "tls/10.77.0.2:47505".to_string();
     let signed = rogue(&[
         plant.clone(),
         "twosite".into(),

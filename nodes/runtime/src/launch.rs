@@ -96,16 +96,19 @@ pub struct LaunchFile {
 }
 
 /// `[security]`: every link is `tls/` with mutual authentication against one
-/// root CA, and (with `acl`) each process may publish only its own topics,
-/// so only the actuator commands the plant and only the plant measures.
+/// root CA, and (with `acl`) each process may publish only its own nodes'
+/// topics, so only the actuator commands the plant and only the plant
+/// measures.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Security {
     /// Root CA certificate (PEM), relative to the launch file.
     pub ca: String,
-    /// Folder with `<name>.pem` and `<name>.key` for every node name and for
-    /// `launcher-<site>`; the certificate's common name must be that name
-    /// (the ACL's subject) and its subject alternative names the host.
+    /// Folder with `<name>.pem` and `<name>.key` for every process (its
+    /// [`Launch::process_name`]: `numerical`, or `actuator+plant` for nodes
+    /// sharing an endpoint) and for `launcher-<site>`; the certificate's
+    /// common name must be that name (the ACL's subject) and its subject
+    /// alternative names the host.
     pub certs: String,
     #[serde(default = "default_true")]
     pub acl: bool,
@@ -254,12 +257,6 @@ impl Launch {
                         n.listen, first.name, first.site
                     ));
                 }
-                if f.security.is_some() {
-                    return Err(format!(
-                        "nodes[{i}].listen: {:?} is also {}'s; with [security] every node has its own certificate, so its own process and endpoint",
-                        n.listen, first.name
-                    ));
-                }
             }
             if let Some((s, _)) = f.sites.iter().find(|(_, s)| s.launcher == n.listen) {
                 return Err(format!(
@@ -325,7 +322,7 @@ impl Launch {
         self.relative(&self.file.out_dir)
     }
 
-    /// The TLS identity of process `name` (a node name or
+    /// The TLS identity of process `name` (a [`Launch::process_name`] or
     /// `launcher-<site>`), when `[security]` is set.
     pub fn identity(&self, name: &str) -> Option<crate::session::Identity> {
         let s = self.file.security.as_ref()?;
@@ -336,6 +333,14 @@ impl Launch {
             cert: dir.join(format!("{name}.pem")),
             key: dir.join(format!("{name}.key")),
             acl: s.acl,
+            processes: self
+                .all_processes()
+                .into_iter()
+                .map(|p| {
+                    let nodes = p.iter().map(|n| n.name.clone()).collect();
+                    (self.process_name(p[0]), nodes)
+                })
+                .collect(),
             launchers: self
                 .file
                 .sites
@@ -359,14 +364,35 @@ impl Launch {
     /// The processes of `site`, each as its nodes (in file order), in the
     /// order of their first node.
     pub fn processes(&self, site: &str) -> Vec<Vec<&NodeEntry>> {
+        let mut procs = self.all_processes();
+        procs.retain(|p| p[0].site == site);
+        procs
+    }
+
+    /// Every process of the deployment, as [`Launch::processes`].
+    pub fn all_processes(&self) -> Vec<Vec<&NodeEntry>> {
         let mut procs: Vec<Vec<&NodeEntry>> = Vec::new();
-        for n in self.file.nodes.iter().filter(|n| n.site == site) {
+        for n in &self.file.nodes {
             match procs.iter_mut().find(|p| p[0].listen == n.listen) {
                 Some(p) => p.push(n),
                 None => procs.push(vec![n]),
             }
         }
         procs
+    }
+
+    /// The name of the process `node` runs in: its nodes in file order,
+    /// joined by `+` (`actuator+plant`), or the node's own name. Its log file
+    /// and, with `[security]`, its certificate are named so.
+    pub fn process_name(&self, node: &NodeEntry) -> String {
+        let names: Vec<&str> = self
+            .file
+            .nodes
+            .iter()
+            .filter(|n| n.listen == node.listen)
+            .map(|n| n.name.as_str())
+            .collect();
+        names.join("+")
     }
 
     pub fn coordinator_site(&self) -> &str {

@@ -7,11 +7,7 @@ use anyhow::{Result, anyhow};
 use rths_messages::keys::{self, Topic};
 use zenoh::{Config, Session, Wait};
 
-use crate::{
-    Launch,
-    exit::bad_input,
-    launch::{NODE_NAMES, NodeEntry},
-};
+use crate::{Launch, exit::bad_input, launch::NodeEntry};
 
 /// Zenoh's runtimes for each node: all of its tasks on one worker thread
 /// instead of six threads in five runtimes. A step's samples then cross
@@ -24,12 +20,15 @@ pub const NODE_ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app)
 /// (`[security]` in the launch file).
 #[derive(Debug, Clone)]
 pub struct Identity {
-    /// Node name, or `launcher-<site>`: the certificate's common name.
+    /// Process name (`numerical`, `actuator+plant`), or `launcher-<site>`:
+    /// the certificate's common name.
     pub name: String,
     pub ca: PathBuf,
     pub cert: PathBuf,
     pub key: PathBuf,
     pub acl: bool,
+    /// Every node process of the run: its name and its nodes.
+    pub processes: Vec<(String, Vec<String>)>,
     /// Every site launcher's name (`launcher-<site>`).
     pub launchers: Vec<String>,
 }
@@ -70,9 +69,10 @@ impl Identity {
 
     /// Deny by default; every process (by certificate common name) may
     /// subscribe to the run and send to the others, but each may put only
-    /// on its own keys: its topics, their log batches and its status, the control topic for the
-    /// launchers. So only `actuator` commands the plant and only `plant`
-    /// publishes measurements, and a peer outside the run gets nothing.
+    /// on its own nodes' keys: their topics, log batches and status, the
+    /// control topic for the launchers. So only the actuator's process
+    /// commands the plant and only the plant's publishes measurements, and a
+    /// peer outside the run gets nothing.
     fn acl(&self, run: &str) -> String {
         let q = |v: &[String]| {
             let items: Vec<String> = v.iter().map(|s| format!("{s:?}")).collect();
@@ -90,24 +90,28 @@ impl Identity {
         let mut subjects = Vec::new();
         let mut policies = Vec::new();
         let mut all = Vec::new();
-        for node in NODE_NAMES {
-            let mut own: Vec<String> = Topic::ALL
+        for (process, nodes) in &self.processes {
+            let own: Vec<String> = nodes
                 .iter()
-                .filter(|t| t.publisher() == node)
-                .flat_map(|t| [keys::topic(run, *t), keys::log(run, *t)])
+                .flat_map(|node| {
+                    Topic::ALL
+                        .iter()
+                        .filter(move |t| t.publisher() == node)
+                        .flat_map(|t| [keys::topic(run, *t), keys::log(run, *t)])
+                        .chain([keys::status(run, node)])
+                })
                 .collect();
-            own.push(keys::status(run, node));
             rules.push(format!(
-                "{{id: \"put-{node}\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", key_exprs: {}}}",
+                "{{id: \"put-{process}\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", key_exprs: {}}}",
                 q(&own)
             ));
             subjects.push(format!(
-                "{{id: \"{node}\", cert_common_names: [\"{node}\"]}}"
+                "{{id: \"{process}\", cert_common_names: [\"{process}\"]}}"
             ));
             policies.push(format!(
-                "{{rules: [\"put-{node}\"], subjects: [\"{node}\"]}}"
+                "{{rules: [\"put-{process}\"], subjects: [\"{process}\"]}}"
             ));
-            all.push(node.to_string());
+            all.push(process.clone());
         }
         rules.push(format!(
             "{{id: \"put-control\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", key_exprs: {}}}",
@@ -196,7 +200,7 @@ impl Launch {
     /// ([`Launch::connect_endpoints`]) and, with `[security]`, its identity.
     pub fn open_session(&self, node: &NodeEntry, run: &str) -> Result<Session> {
         let connect = self.connect_endpoints(&node.site, &node.listen);
-        let identity = self.identity(&node.name);
+        let identity = self.identity(&self.process_name(node));
         open(
             std::slice::from_ref(&node.listen),
             &connect,
