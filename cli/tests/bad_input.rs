@@ -576,6 +576,32 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             ],
         ),
         case(
+            "launch: two CPUs for one process",
+            &[
+                "launch",
+                &launch(&d, "l-cpus", "all-simulated-by-site", |t| {
+                    t.replace("name = \"plant\"", "name = \"plant\"\ncpu = 0")
+                }),
+            ],
+            &["l-cpus.toml", "nodes[5].cpu", "actuator's 1"],
+        ),
+        case(
+            "node: a CPU this host does not have",
+            &[
+                "node",
+                "actuator",
+                "plant",
+                "--launch",
+                &launch(&d, "l-cpu-absent", "all-simulated-by-site", |t| {
+                    t.replace("cpu = 1", "cpu = 1000")
+                        .replace("mode = \"lockstep\"", "mode = \"realtime\"")
+                }),
+                "--run",
+                "r",
+            ],
+            &["l-cpu-absent.toml", "actuator", "cpu = 1000", "online"],
+        ),
+        case(
             "launch: realtime_priority out of range",
             &[
                 "launch",

@@ -437,14 +437,22 @@ fn main() {
     }
     println!("lockstep, one process per site / one per node, by round: {ratios:.2?}");
 
-    // Realtime: each deployment at normal priority and at SCHED_FIFO 50.
+    // Realtime: each deployment at normal priority and at SCHED_FIFO 50;
+    // one process per site also without its CPUs, and without the tick
+    // order.
+    let unpinned = tmp("bench-unpinned").join("by-site-unpinned.toml");
+    let text = std::fs::read_to_string(root().join(PER_SITE)).expect("launch file");
+    let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with("cpu =")).collect();
+    std::fs::write(&unpinned, lines.join("\n")).expect("write launch file");
+    let unpinned = unpinned.to_str().expect("path");
     for (template, extra) in [
         (PER_NODE, &[("realtime_priority", "0")][..]),
         (PER_NODE, &[("realtime_priority", "50")][..]),
         (PER_SITE, &[("realtime_priority", "0")][..]),
         (PER_SITE, &[("realtime_priority", "50")][..]),
+        (unpinned, &[("realtime_priority", "50")][..]),
         (
-            PER_SITE,
+            unpinned,
             &[("realtime_priority", "50"), ("ordered_ticks", "false")][..],
         ),
     ] {

@@ -300,7 +300,8 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
 /// `realtime_priority`: every thread of the loop's processes runs SCHED_FIFO
 /// at that priority (Zenoh's too), while the logger's thread, in the same
 /// process, runs the normal scheduler at nice +10. Read from /proc while the
-/// run goes on; the run still completes. And the nodes of one process run
+/// run goes on; the run still completes. Each process's threads run on the
+/// CPU the launch file gives it. And the nodes of one process run
 /// each tick in dataflow order: the numerical node integrates step k with
 /// ground sample k, never an older one, so the logged `ag` is the record's.
 #[test]
@@ -325,7 +326,7 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     let run = format!("rt-priority-{}", std::process::id());
     let mut child = spawn_launch(&launch, &run);
     // (thread name, policy, rt priority, nice) of every node thread.
-    let mut seen: Vec<(String, u64, u64, i64)> = Vec::new();
+    let mut seen: Vec<(String, u64, u64, i64, String)> = Vec::new();
     let t = Instant::now();
     while t.elapsed() < Duration::from_secs(30) && matches!(child.try_wait(), Ok(None)) {
         seen = node_threads(&run);
@@ -345,12 +346,32 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
             .clone()
     };
     const SCHED_FIFO: u64 = 1;
-    for node in ["ground-motion", "numerical", "damper", "actuator", "plant"] {
-        let (_, policy, prio, _) = find(node);
-        assert_eq!((policy, prio), (SCHED_FIFO, 40), "{node}: {seen:?}");
+    // On the launch file's CPUs: the numerical site's on 0, the physical's on 1.
+    for (node, cpu) in [
+        ("ground-motion", "0"),
+        ("numerical", "0"),
+        ("damper", "0"),
+        ("actuator", "1"),
+        ("plant", "1"),
+    ] {
+        let (_, policy, prio, _, cpus) = find(node);
+        assert_eq!(
+            (policy, prio, cpus.as_str()),
+            (SCHED_FIFO, 40, cpu),
+            "{node}: {seen:?}"
+        );
     }
-    let (_, policy, prio, nice) = find("logger");
+    let (_, policy, prio, nice, cpus) = find("logger");
     assert_eq!((policy, prio, nice), (0, 0, 10), "logger: {seen:?}");
+    let own = std::fs::read_to_string("/proc/self/status").unwrap();
+    let own = own
+        .lines()
+        .find_map(|l| l.strip_prefix("Cpus_allowed_list:"));
+    assert_eq!(
+        Some(cpus.as_str()),
+        own.map(str::trim),
+        "the logger runs on any CPU: {seen:?}"
+    );
     let s = summary(&dir.join("out"));
     assert_eq!(s["nodes"]["numerical"]["counters"]["steps"], 4001, "{s}");
     assert_eq!(s["vs_in_process"]["ag"], 0.0, "{}", s["vs_in_process"]);
@@ -364,9 +385,9 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     );
 }
 
-/// (name, policy, rt_priority, nice) of every thread of the node processes
-/// of run `run`, from /proc/<pid>/task/<tid>/stat.
-fn node_threads(run: &str) -> Vec<(String, u64, u64, i64)> {
+/// (name, policy, rt_priority, nice, allowed CPUs) of every thread of the
+/// node processes of run `run`, from /proc/<pid>/task/<tid>/stat and status.
+fn node_threads(run: &str) -> Vec<(String, u64, u64, i64, String)> {
     let mut out = Vec::new();
     for p in std::fs::read_dir("/proc").into_iter().flatten().flatten() {
         let cmd = std::fs::read(p.path().join("cmdline")).unwrap_or_default();
@@ -391,7 +412,14 @@ fn node_threads(run: &str) -> Vec<(String, u64, u64, i64)> {
                     .and_then(|v| v.parse::<i64>().ok())
                     .unwrap_or(-1)
             };
-            out.push((name, num(41) as u64, num(40) as u64, num(19)));
+            let status = std::fs::read_to_string(t.path().join("status")).unwrap_or_default();
+            let cpus = status
+                .lines()
+                .find_map(|l| l.strip_prefix("Cpus_allowed_list:"))
+                .unwrap_or("")
+                .trim()
+                .to_string();
+            out.push((name, num(41) as u64, num(40) as u64, num(19), cpus));
         }
     }
     out

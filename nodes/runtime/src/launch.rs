@@ -174,6 +174,13 @@ pub struct NodeEntry {
     pub listen: String,
     /// Plant backend: `sim` (default).
     pub backend: Option<String>,
+    /// Realtime: the CPU the process's threads run on (its loop nodes,
+    /// Zenoh's threads; not the logger). A process's nodes then hand each
+    /// tick to one another on one core instead of waking a thread on the
+    /// other, which on a VM waits for the host to run that vCPU. Nodes of one
+    /// process give the same CPU or none.
+    #[serde(default)]
+    pub cpu: Option<usize>,
 }
 
 /// A launch file with its location (for relative paths).
@@ -250,7 +257,24 @@ impl Launch {
             }
         }
         for (i, n) in f.nodes.iter().enumerate() {
+            if n.cpu.is_some_and(|c| c >= libc::CPU_SETSIZE as usize) {
+                return Err(format!(
+                    "nodes[{i}].cpu: a CPU number below {}, got {}",
+                    libc::CPU_SETSIZE,
+                    n.cpu.unwrap_or_default()
+                ));
+            }
             if let Some(first) = f.nodes[..i].iter().find(|m| m.listen == n.listen) {
+                if let Some(other) = f.nodes[..i].iter().find(|m| {
+                    m.listen == n.listen && m.cpu.is_some() && n.cpu.is_some() && m.cpu != n.cpu
+                }) {
+                    return Err(format!(
+                        "nodes[{i}].cpu: {} differs from {}'s {} in the same process; its nodes give one CPU",
+                        n.cpu.unwrap_or_default(),
+                        other.name,
+                        other.cpu.unwrap_or_default()
+                    ));
+                }
                 if first.site != n.site {
                     return Err(format!(
                         "nodes[{i}].listen: {:?} is {}'s endpoint on site {:?}; nodes that share an endpoint are one process, on one site",

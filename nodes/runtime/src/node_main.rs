@@ -81,8 +81,12 @@ pub fn run_node<T>(
         Ok(s) => s,
         Err(e) => return report(&e),
     };
-    if args.process.is_none() && name != "logger" {
-        crate::priority::enter_realtime(&launch, name);
+    if args.process.is_none()
+        && name != "logger"
+        && let Some(entry) = launch.node(name)
+        && let Err(e) = crate::priority::enter_realtime(&launch, &[entry])
+    {
+        return report(&e);
     }
     let mut ctx = match NodeContext::open(name, launch, &args.run, args.process.clone()) {
         Ok(c) => c,
@@ -124,7 +128,9 @@ pub fn run_process(names: &[String], args: &NodeArgs, main_of: fn(&str) -> NodeM
     if let [only] = names {
         return main_of(only)(args);
     }
-    crate::priority::enter_realtime(&launch, &names.join("+"));
+    if let Err(e) = crate::priority::enter_realtime(&launch, &entries) {
+        return report(&e);
+    }
     let session = match launch.open_session(entries[0], &args.run) {
         Ok(s) => s,
         Err(e) => return report(&e.context(format!("process {}", names.join("+")))),

@@ -2,23 +2,73 @@
 //! threads run SCHED_FIFO, so on a shared host an ordinary thread (a build,
 //! the logger's MCAP writing) never delays a tick; the logger yields instead.
 
-use crate::Launch;
+use crate::{Launch, exit::bad_input, launch::ModeName, launch::NodeEntry};
 
 /// Puts the calling thread, and every thread it starts from now on, in
-/// SCHED_FIFO at the launch file's `realtime_priority`, when the run is
-/// realtime and the priority is set. Call it before the Zenoh session opens,
-/// so Zenoh's threads inherit it. Without the privilege (CAP_SYS_NICE or an
-/// rtprio limit) the run goes on at normal priority, and the node's log
-/// says so.
-pub fn enter_realtime(launch: &Launch, who: &str) {
-    let Some(prio) = launch.fifo_priority() else {
-        return;
-    };
-    if let Err(e) = set_fifo(prio) {
+/// SCHED_FIFO at the launch file's `realtime_priority` and on the process's
+/// `cpu`, when the run is realtime and they are set. Call it before the
+/// Zenoh session opens, so Zenoh's threads inherit it. Without the privilege
+/// (CAP_SYS_NICE or an rtprio limit) the run goes on at normal priority, and
+/// the node's log says so; a CPU this host does not give is bad input.
+pub fn enter_realtime(launch: &Launch, nodes: &[&NodeEntry]) -> anyhow::Result<()> {
+    if launch.file.mode != ModeName::Realtime {
+        return Ok(());
+    }
+    let who: Vec<&str> = nodes.iter().map(|n| n.name.as_str()).collect();
+    if let Some(n) = nodes.iter().find(|n| n.cpu.is_some()) {
+        let cpu = n.cpu.unwrap_or_default();
+        pin(&[cpu]).map_err(|e| {
+            bad_input(format!(
+                "{}: node {}: cpu = {cpu}: not a CPU this process may run on ({e}; online: {})",
+                launch.path.display(),
+                n.name,
+                online_cpus()
+            ))
+        })?;
+    }
+    if let Some(prio) = launch.fifo_priority()
+        && let Err(e) = set_fifo(prio)
+    {
         eprintln!(
-            "{who}: warning: realtime_priority = {prio}: SCHED_FIFO refused ({e}); running at normal priority"
+            "{}: warning: realtime_priority = {prio}: SCHED_FIFO refused ({e}); running at normal priority",
+            who.join("+")
         );
     }
+    Ok(())
+}
+
+/// Runs the calling thread (and the threads it starts from now on) on
+/// `cpus` only; every CPU the process may use when `cpus` is empty.
+fn pin(cpus: &[usize]) -> std::io::Result<()> {
+    // SAFETY: cpu_set_t is plain data; CPU_ZERO/CPU_SET write only into the
+    // set we own (cpu < CPU_SETSIZE, checked by the launch file and below),
+    // and sched_setaffinity reads it; pid 0 is the calling thread.
+    let rc = unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_ZERO(&mut set);
+        let all = 0..libc::CPU_SETSIZE as usize;
+        for c in if cpus.is_empty() {
+            all.collect()
+        } else {
+            cpus.to_vec()
+        } {
+            if c < libc::CPU_SETSIZE as usize {
+                libc::CPU_SET(c, &mut set);
+            }
+        }
+        libc::sched_setaffinity(0, std::mem::size_of::<libc::cpu_set_t>(), &set)
+    };
+    if rc == 0 {
+        Ok(())
+    } else {
+        Err(std::io::Error::last_os_error())
+    }
+}
+
+/// The host's online CPUs, as the kernel lists them (`0-1`).
+fn online_cpus() -> String {
+    std::fs::read_to_string("/sys/devices/system/cpu/online")
+        .map_or_else(|_| "unknown".to_string(), |s| s.trim().to_string())
 }
 
 /// Puts the calling thread (and the threads it starts from now on) in
@@ -38,7 +88,7 @@ pub fn set_fifo(prio: u8) -> std::io::Result<()> {
 }
 
 /// The logger is not in the loop: on a shared host it yields the cores to
-/// the loop nodes (the normal scheduler at nice +10), so decoding and
+/// the loop nodes (the normal scheduler at nice +10, on any CPU), so decoding and
 /// writing a burst of batches never delays a step. It still has every idle
 /// cycle, and its queue is unbounded, so it only finishes later. It applies
 /// to the calling thread and the threads it starts: called before the
@@ -53,6 +103,7 @@ pub fn yield_to_the_loop() {
         let _ = libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
         libc::setpriority(libc::PRIO_PROCESS as _, 0, 10)
     };
+    let _ = pin(&[]);
     if rc != 0 {
         eprintln!(
             "logger: could not lower its priority: {}",
