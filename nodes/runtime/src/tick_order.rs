@@ -7,7 +7,9 @@
 //! inside one host, which the tracking compensation cannot lead. Like the
 //! single real-time task of a lab's controller, a process runs its nodes in
 //! dataflow order: the first sleeps to the tick, each next one starts step k
-//! when the one before it has finished step k. Zenoh hands a sample to a
+//! when the one before it has finished step k, and the first starts step
+//! k + 1 only when the last has finished step k, so after a late tick the
+//! process catches up one whole step at a time. Zenoh hands a sample to a
 //! subscriber of the same session inside `put`, so what a node published is
 //! in its successor's input when the successor starts. Between processes
 //! (sites) the newest sample still wins.
@@ -33,6 +35,31 @@ struct Slot {
     name: &'static str,
     state: Mutex<SlotState>,
     finished: Condvar,
+}
+
+impl Slot {
+    /// Waits until this node has finished `steps` steps (`Some(true)`), has
+    /// stopped (`Some(false)`), or `deadline` passes (`None`).
+    fn wait_for(&self, steps: u64, deadline: Instant) -> Option<bool> {
+        let mut st = self.state.lock().unwrap_or_else(|p| p.into_inner());
+        loop {
+            if st.steps >= steps {
+                return Some(true);
+            }
+            if st.gone {
+                return Some(false);
+            }
+            let left = deadline.saturating_duration_since(Instant::now());
+            if left.is_zero() {
+                return None;
+            }
+            st = self
+                .finished
+                .wait_timeout(st, left)
+                .unwrap_or_else(|p| p.into_inner())
+                .0;
+        }
+    }
 }
 
 #[derive(Debug, Default)]
@@ -79,31 +106,34 @@ impl TickOrder {
         self.slots.iter().position(|s| s.name == name)
     }
 
-    /// Waits until the nearest node before `name` that is still running has
-    /// finished step `k`, at most `timeout`.
+    /// Waits until `name` may run step `k`: the nearest node before it that
+    /// is still running has finished step k. The first node waits until the
+    /// last has finished step k − 1 (then sleeps to the tick), so that after
+    /// a late tick no node runs ahead of the others: the process catches up
+    /// one whole step at a time, as a cyclic executive would. At most
+    /// `timeout`.
     pub fn wait_turn(&self, name: &str, k: u64, timeout: Duration) -> Turn {
         let Some(i) = self.index(name) else {
             return Turn::Pace;
         };
         let deadline = Instant::now() + timeout;
+        if i == 0 {
+            if k > 0 {
+                for last in self.slots[1..].iter().rev() {
+                    match last.wait_for(k, deadline) {
+                        Some(true) => break,
+                        Some(false) => {} // stopped: the one before it
+                        None => return Turn::TimedOut(last.name),
+                    }
+                }
+            }
+            return Turn::Pace;
+        }
         for before in self.slots[..i].iter().rev() {
-            let mut st = before.state.lock().unwrap_or_else(|p| p.into_inner());
-            loop {
-                if st.steps > k {
-                    return Turn::After(before.name);
-                }
-                if st.gone {
-                    break; // wait on the one before it
-                }
-                let left = deadline.saturating_duration_since(Instant::now());
-                if left.is_zero() {
-                    return Turn::TimedOut(before.name);
-                }
-                st = before
-                    .finished
-                    .wait_timeout(st, left)
-                    .unwrap_or_else(|p| p.into_inner())
-                    .0;
+            match before.wait_for(k + 1, deadline) {
+                Some(true) => return Turn::After(before.name),
+                Some(false) => {}
+                None => return Turn::TimedOut(before.name),
             }
         }
         Turn::Pace
@@ -153,8 +183,9 @@ mod tests {
         assert_eq!(site.wait_turn("logger", 0, Duration::ZERO), Turn::Pace);
     }
 
-    /// Three threads that each would run at once: every step runs in order,
-    /// 2000 times, with no sleeps to hide a race.
+    /// Three threads that each would run at once: the steps run one whole
+    /// step at a time, each in order, 2000 times, with no sleeps to hide a
+    /// race.
     #[test]
     fn each_step_runs_after_the_one_before_it_finished() {
         let names = ["ground-motion", "numerical", "damper"];
@@ -180,17 +211,10 @@ mod tests {
             t.join().unwrap();
         }
         let trace = trace.lock().unwrap();
-        // Step k of a node comes after step k of every node before it.
-        for (i, &(k, name)) in trace.iter().enumerate() {
-            let pos = names.iter().position(|n| *n == name).unwrap();
-            for before in &names[..pos] {
-                assert!(
-                    trace[..i].contains(&(k, *before)),
-                    "{name} ran step {k} before {before}"
-                );
-            }
-        }
-        assert_eq!(trace.len(), 3 * steps as usize);
+        let want: Vec<(u64, &str)> = (0..steps)
+            .flat_map(|k| names.iter().map(move |n| (k, *n)))
+            .collect();
+        assert_eq!(*trace, want);
     }
 
     #[test]
@@ -209,6 +233,16 @@ mod tests {
         assert_eq!(
             chain.wait_turn("damper", 0, Duration::ZERO),
             Turn::After("ground-motion")
+        );
+        // The first node waits for the last to finish the step before.
+        assert_eq!(
+            chain.wait_turn("ground-motion", 1, Duration::ZERO),
+            Turn::TimedOut("damper")
+        );
+        chain.done("damper", 0);
+        assert_eq!(
+            chain.wait_turn("ground-motion", 1, Duration::ZERO),
+            Turn::Pace
         );
         chain.leave("ground-motion");
         assert_eq!(chain.wait_turn("damper", 1, Duration::ZERO), Turn::Pace);
