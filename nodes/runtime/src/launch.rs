@@ -257,30 +257,31 @@ impl Launch {
             }
         }
         for (i, n) in f.nodes.iter().enumerate() {
-            if n.cpu.is_some_and(|c| c >= libc::CPU_SETSIZE as usize) {
-                return Err(format!(
-                    "nodes[{i}].cpu: a CPU number below {}, got {}",
-                    libc::CPU_SETSIZE,
-                    n.cpu.unwrap_or_default()
-                ));
+            if let Some(c) = n.cpu {
+                if c >= libc::CPU_SETSIZE as usize {
+                    return Err(format!(
+                        "nodes[{i}].cpu: a CPU number below {}, got {c}",
+                        libc::CPU_SETSIZE
+                    ));
+                }
+                if let Some((other, oc)) = f.nodes[..i]
+                    .iter()
+                    .filter(|m| m.listen == n.listen)
+                    .find_map(|m| m.cpu.filter(|oc| *oc != c).map(|oc| (m, oc)))
+                {
+                    return Err(format!(
+                        "nodes[{i}].cpu: {c} differs from {}'s {oc} in the same process; its nodes give one CPU",
+                        other.name
+                    ));
+                }
             }
-            if let Some(first) = f.nodes[..i].iter().find(|m| m.listen == n.listen) {
-                if let Some(other) = f.nodes[..i].iter().find(|m| {
-                    m.listen == n.listen && m.cpu.is_some() && n.cpu.is_some() && m.cpu != n.cpu
-                }) {
-                    return Err(format!(
-                        "nodes[{i}].cpu: {} differs from {}'s {} in the same process; its nodes give one CPU",
-                        n.cpu.unwrap_or_default(),
-                        other.name,
-                        other.cpu.unwrap_or_default()
-                    ));
-                }
-                if first.site != n.site {
-                    return Err(format!(
-                        "nodes[{i}].listen: {:?} is {}'s endpoint on site {:?}; nodes that share an endpoint are one process, on one site",
-                        n.listen, first.name, first.site
-                    ));
-                }
+            if let Some(first) = f.nodes[..i].iter().find(|m| m.listen == n.listen)
+                && first.site != n.site
+            {
+                return Err(format!(
+                    "nodes[{i}].listen: {:?} is {}'s endpoint on site {:?}; nodes that share an endpoint are one process, on one site",
+                    n.listen, first.name, first.site
+                ));
             }
             if let Some((s, _)) = f.sites.iter().find(|(_, s)| s.launcher == n.listen) {
                 return Err(format!(

@@ -1,6 +1,7 @@
 //! Scheduling of a node process in realtime mode (SPEC §8): the loop's
 //! threads run SCHED_FIFO, so on a shared host an ordinary thread (a build,
-//! the logger's MCAP writing) never delays a tick; the logger yields instead.
+//! the logger's MCAP writing) never delays a tick, and, with `cpu`, on one
+//! core; the logger yields instead.
 
 use crate::{Launch, exit::bad_input, launch::ModeName, launch::NodeEntry};
 
@@ -15,9 +16,8 @@ pub fn enter_realtime(launch: &Launch, nodes: &[&NodeEntry]) -> anyhow::Result<(
         return Ok(());
     }
     let who: Vec<&str> = nodes.iter().map(|n| n.name.as_str()).collect();
-    if let Some(n) = nodes.iter().find(|n| n.cpu.is_some()) {
-        let cpu = n.cpu.unwrap_or_default();
-        pin(&[cpu]).map_err(|e| {
+    if let Some((n, cpu)) = nodes.iter().find_map(|n| n.cpu.map(|c| (n, c))) {
+        pin(Some(cpu)).map_err(|e| {
             bad_input(format!(
                 "{}: node {}: cpu = {cpu}: not a CPU this process may run on ({e}; online: {})",
                 launch.path.display(),
@@ -37,22 +37,17 @@ pub fn enter_realtime(launch: &Launch, nodes: &[&NodeEntry]) -> anyhow::Result<(
     Ok(())
 }
 
-/// Runs the calling thread (and the threads it starts from now on) on
-/// `cpus` only; every CPU the process may use when `cpus` is empty.
-fn pin(cpus: &[usize]) -> std::io::Result<()> {
-    // SAFETY: cpu_set_t is plain data; CPU_ZERO/CPU_SET write only into the
-    // set we own (cpu < CPU_SETSIZE, checked by the launch file and below),
-    // and sched_setaffinity reads it; pid 0 is the calling thread.
+/// Runs the calling thread (and the threads it starts from now on) on `cpu`
+/// only, or on every CPU the process may use (`None`).
+fn pin(cpu: Option<usize>) -> std::io::Result<()> {
+    let setsize = libc::CPU_SETSIZE as usize;
+    // SAFETY: cpu_set_t is plain data; CPU_SET writes only into the set we
+    // own, for CPUs below CPU_SETSIZE; sched_setaffinity reads it; pid 0 is
+    // the calling thread.
     let rc = unsafe {
         let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_ZERO(&mut set);
-        let all = 0..libc::CPU_SETSIZE as usize;
-        for c in if cpus.is_empty() {
-            all.collect()
-        } else {
-            cpus.to_vec()
-        } {
-            if c < libc::CPU_SETSIZE as usize {
+        for c in cpu.map_or(0..setsize, |c| c..c + 1) {
+            if c < setsize {
                 libc::CPU_SET(c, &mut set);
             }
         }
@@ -103,7 +98,7 @@ pub fn yield_to_the_loop() {
         let _ = libc::sched_setscheduler(0, libc::SCHED_OTHER, &param);
         libc::setpriority(libc::PRIO_PROCESS as _, 0, 10)
     };
-    let _ = pin(&[]);
+    let _ = pin(None);
     if rc != 0 {
         eprintln!(
             "logger: could not lower its priority: {}",
