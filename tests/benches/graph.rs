@@ -5,7 +5,8 @@
 //! fall against the host's stalls.
 //!
 //! Run: `cargo bench -p rths-tests --bench graph` (builds the release `rths`).
-//! `RTHS_BENCH_REALTIME_S` sets the realtime run length (default 60 s);
+//! `RTHS_BENCH_REALTIME_S` sets the realtime run length (default 60 s; the
+//! interleaved rounds of the per-site FIFO variants run half of it);
 //! `RTHS_BENCH_FLOORS_ONLY` stops after the floors. Each run is one shipped
 //! launch file: one process per node, or one per site.
 
@@ -437,51 +438,79 @@ fn main() {
     }
     println!("lockstep, one process per site / one per node, by round: {ratios:.2?}");
 
-    // Realtime: each deployment at normal priority and at SCHED_FIFO 50;
-    // one process per site also without its CPUs, and without the tick
-    // order.
+    // Realtime: each deployment at normal priority and at SCHED_FIFO 50.
+    for (template, extra) in [
+        (PER_NODE, &[("realtime_priority", "0")][..]),
+        (PER_NODE, &[("realtime_priority", "50")][..]),
+        (PER_SITE, &[("realtime_priority", "0")][..]),
+    ] {
+        realtime(template, extra, rt_s);
+    }
+    // One process per site at FIFO 50 as shipped, without its CPUs, and
+    // without its CPUs and the tick order: interleaved rounds of half the
+    // length, since between two runs the host's stalls move the miss rate
+    // more than these settings do.
     let unpinned = tmp("bench-unpinned").join("by-site-unpinned.toml");
     let text = std::fs::read_to_string(root().join(PER_SITE)).expect("launch file");
     let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with("cpu =")).collect();
     std::fs::write(&unpinned, lines.join("\n")).expect("write launch file");
     let unpinned = unpinned.to_str().expect("path");
-    for (template, extra) in [
-        (PER_NODE, &[("realtime_priority", "0")][..]),
-        (PER_NODE, &[("realtime_priority", "50")][..]),
-        (PER_SITE, &[("realtime_priority", "0")][..]),
-        (PER_SITE, &[("realtime_priority", "50")][..]),
-        (unpinned, &[("realtime_priority", "50")][..]),
+    let variants = [
+        ("as shipped", PER_SITE, &[("realtime_priority", "50")][..]),
+        ("not pinned", unpinned, &[("realtime_priority", "50")][..]),
         (
+            "not pinned, not ordered",
             unpinned,
             &[("realtime_priority", "50"), ("ordered_ticks", "false")][..],
         ),
-    ] {
-        let (p50b, p99b) = udp_floor(20_000);
-        println!(
-            "UDP floor measured just before the next realtime run: RTT p50 {p50b:.1} µs, p99 {p99b:.1} µs"
-        );
-        let host_phase = print_stall_floor(5.0);
-        let dir = tmp("bench-realtime");
-        let s = launch(&dir, template, "realtime", rt_s, extra);
-        println!("realtime {template} {extra:?}: outcome {}", s["outcome"]);
-        let bursts = miss_bursts(&dir.join("out"));
-        let (phase, on_grid) = grid_phase(bursts.iter().copied());
-        println!(
-            "realtime {template} {extra:?}: ground-motion's deadline misses begin {} times; {on_grid} of them within ±1 ms of phase {phase} ms of a 100 ms wall-clock grid (the host stalls just before: phase {host_phase} ms)",
-            bursts.len()
-        );
-
-        let steps = s["nodes"]["numerical"]["counters"]["steps"]
-            .as_f64()
-            .unwrap_or(1.0)
-            .max(1.0);
-        for (node, v) in s["nodes"].as_object().expect("nodes") {
-            let misses = v["counters"]["deadline_misses"].as_f64().unwrap_or(0.0);
+    ];
+    for round in 0..3 {
+        let mut worst = Vec::new();
+        for i in 0..variants.len() {
+            let (label, template, extra) = variants[(i + round) % variants.len()];
+            let (lo, hi) = realtime(template, extra, rt_s / 2.0);
             println!(
-                "realtime {rt_s} s at 5 kHz, {template} {extra:?}, {node}: deadline misses {misses} ({:.3} %)",
-                100.0 * misses / steps
+                "realtime round {round}, per site FIFO 50, {label}: deadline misses per node {lo:.3}–{hi:.3} %"
             );
+            worst.push((label, hi));
         }
+        println!("realtime round {round}, worst node's misses by variant: {worst:.3?}");
     }
     std::thread::sleep(Duration::from_millis(10));
+}
+
+/// One realtime run of `template` at 5 kHz for `seconds`, after the UDP and
+/// host-stall floors; prints where ground-motion's misses fall and each
+/// node's misses, and returns the lowest and highest node's [%].
+fn realtime(template: &str, extra: &[(&str, &str)], seconds: f64) -> (f64, f64) {
+    let (p50b, p99b) = udp_floor(20_000);
+    println!(
+        "UDP floor measured just before the next realtime run: RTT p50 {p50b:.1} µs, p99 {p99b:.1} µs"
+    );
+    let host_phase = print_stall_floor(5.0);
+    let dir = tmp("bench-realtime");
+    let s = launch(&dir, template, "realtime", seconds, extra);
+    println!("realtime {template} {extra:?}: outcome {}", s["outcome"]);
+    let bursts = miss_bursts(&dir.join("out"));
+    let (phase, on_grid) = grid_phase(bursts.iter().copied());
+    println!(
+        "realtime {template} {extra:?}: ground-motion's deadline misses begin {} times; {on_grid} of them within ±1 ms of phase {phase} ms of a 100 ms wall-clock grid (the host stalls just before: phase {host_phase} ms)",
+        bursts.len()
+    );
+    let steps = s["nodes"]["numerical"]["counters"]["steps"]
+        .as_f64()
+        .unwrap_or(1.0)
+        .max(1.0);
+    let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
+    for (node, v) in s["nodes"].as_object().expect("nodes") {
+        let misses = v["counters"]["deadline_misses"].as_f64().unwrap_or(0.0);
+        let pct = 100.0 * misses / steps;
+        println!(
+            "realtime {seconds} s at 5 kHz, {template} {extra:?}, {node}: deadline misses {misses} ({pct:.3} %)"
+        );
+        if node != "logger" {
+            (lo, hi) = (lo.min(pct), hi.max(pct));
+        }
+    }
+    (lo, hi)
 }
