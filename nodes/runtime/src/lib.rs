@@ -369,7 +369,7 @@ impl NodeContext {
                 }
                 Turn::TimedOut(before) if start.elapsed() >= timeout => {
                     return Err(RunFault(format!(
-                        "node {}: node {before}, which runs before it in this process, has not finished step {k} within {:.1} s (input_timeout_s)",
+                        "node {}: node {before} of its process has not handed it step {k} within {:.1} s (input_timeout_s)",
                         self.name,
                         timeout.as_secs_f64()
                     ))

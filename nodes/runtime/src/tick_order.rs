@@ -77,7 +77,8 @@ pub enum Turn {
     After(&'static str),
     /// At the tick: no node runs before it (or all before it have stopped).
     Pace,
-    /// The node before it has not finished the step within the timeout.
+    /// The node it waits on (the one before it; for the first, the last)
+    /// has not handed it the step within the timeout.
     TimedOut(&'static str),
 }
 
