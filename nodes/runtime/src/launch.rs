@@ -406,15 +406,23 @@ impl Launch {
         procs
     }
 
+    /// The nodes of the process `node` runs in: those that share its listen
+    /// endpoint, in file order.
+    pub fn process_of(&self, node: &NodeEntry) -> Vec<&NodeEntry> {
+        self.file
+            .nodes
+            .iter()
+            .filter(|n| n.listen == node.listen)
+            .collect()
+    }
+
     /// The name of the process `node` runs in: its nodes in file order,
     /// joined by `+` (`actuator+plant`), or the node's own name. Its log file
     /// and, with `[security]`, its certificate are named so.
     pub fn process_name(&self, node: &NodeEntry) -> String {
         let names: Vec<&str> = self
-            .file
-            .nodes
+            .process_of(node)
             .iter()
-            .filter(|n| n.listen == node.listen)
             .map(|n| n.name.as_str())
             .collect();
         names.join("+")

@@ -199,14 +199,13 @@ fn process_entries<'a>(launch: &'a Launch, names: &[String]) -> Result<Vec<&'a N
         }
         entries.push(e);
     }
-    let Some(listen) = entries.first().map(|e| &e.listen) else {
+    let Some(first) = entries.first() else {
         anyhow::bail!("no node named");
     };
+    let listen = &first.listen;
     let process: Vec<&str> = launch
-        .file
-        .nodes
+        .process_of(first)
         .iter()
-        .filter(|n| n.listen == *listen)
         .map(|n| n.name.as_str())
         .collect();
     let mut asked: Vec<&str> = names.iter().map(String::as_str).collect();
