@@ -612,6 +612,24 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["l-rtprio.toml", "realtime_priority", "1–99", "120"],
         ),
         case(
+            "launch: network_priority above realtime_priority",
+            &[
+                "launch",
+                &launch(&d, "l-netprio", "all-simulated-by-site", |t| {
+                    t.replace(
+                        "realtime_priority = 50 ",
+                        "realtime_priority = 50\nnetwork_priority = 60 ",
+                    )
+                }),
+            ],
+            &[
+                "l-netprio.toml",
+                "network_priority",
+                "realtime_priority (50)",
+                "60",
+            ],
+        ),
+        case(
             "node: one node of a shared process started alone",
             &[
                 "node",

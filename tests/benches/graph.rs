@@ -446,22 +446,24 @@ fn main() {
     ] {
         realtime(template, extra, rt_s);
     }
-    // One process per site at FIFO 50 as shipped, without its CPUs, and
-    // without its CPUs and the tick order: interleaved rounds of half the
-    // length, since between two runs the host's stalls move the miss rate
-    // more than these settings do.
+    // One process per site at FIFO 50 as shipped (Zenoh's threads one
+    // below the loop's), with Zenoh's threads at the loop's priority, and
+    // session 7's layout (no CPUs, no tick order, one priority): interleaved
+    // rounds of half the length, since between two runs the host's stalls
+    // move the miss rate more than these settings do.
     let unpinned = tmp("bench-unpinned").join("by-site-unpinned.toml");
     let text = std::fs::read_to_string(root().join(PER_SITE)).expect("launch file");
     let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with("cpu =")).collect();
     std::fs::write(&unpinned, lines.join("\n")).expect("write launch file");
     let unpinned = unpinned.to_str().expect("path");
+    let one_priority = [("realtime_priority", "50"), ("network_priority", "50")];
     let variants = [
         ("as shipped", PER_SITE, &[("realtime_priority", "50")][..]),
-        ("not pinned", unpinned, &[("realtime_priority", "50")][..]),
+        ("Zenoh at the loop's priority", PER_SITE, &one_priority[..]),
         (
-            "not pinned, not ordered",
+            "not pinned, not ordered, one priority",
             unpinned,
-            &[("realtime_priority", "50"), ("ordered_ticks", "false")][..],
+            &[one_priority[0], one_priority[1], ("ordered_ticks", "false")][..],
         ),
     ];
     for round in 0..3 {

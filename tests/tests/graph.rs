@@ -297,9 +297,10 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     );
 }
 
-/// `realtime_priority`: every thread of the loop's processes runs SCHED_FIFO
-/// at that priority (Zenoh's too), while the logger's thread, in the same
-/// process, runs the normal scheduler at nice +10. Read from /proc while the
+/// `realtime_priority`: every loop node's thread runs SCHED_FIFO at that
+/// priority and the processes' other threads (Zenoh's, the heartbeats) one
+/// below it, while the logger's thread, in the same process, runs the
+/// normal scheduler at nice +10. Read from /proc while the
 /// run goes on; the run still completes. Each process's threads run on the
 /// CPU the launch file gives it. And the nodes of one process run
 /// each tick in dataflow order: the numerical node integrates step k with
@@ -376,11 +377,21 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     assert_eq!(s["nodes"]["numerical"]["counters"]["steps"], 4001, "{s}");
     assert_eq!(s["vs_in_process"]["ag"], 0.0, "{}", s["vs_in_process"]);
     // Every other thread of both processes (Zenoh's, the status heartbeats)
-    // too, but the logger's own.
+    // but the logger's own, one priority below the loop's (network_priority
+    // by default), so a sample arriving mid-tick waits for the tick's steps.
+    let loop_nodes = ["ground-motion", "numerical", "damper", "actuator", "plant"];
+    let others: Vec<_> = seen
+        .iter()
+        .filter(|(n, ..)| !n.starts_with("logger") && !loop_nodes.contains(&n.as_str()))
+        .collect();
     assert!(
-        seen.iter()
-            .filter(|(n, ..)| !n.starts_with("logger"))
-            .all(|(_, p, ..)| *p == SCHED_FIFO),
+        others.iter().any(|(n, ..)| n.ends_with("-status")) && others.len() > 5,
+        "{seen:?}"
+    );
+    assert!(
+        others
+            .iter()
+            .all(|(_, p, prio, ..)| (*p, *prio) == (SCHED_FIFO, 39)),
         "{seen:?}"
     );
 }

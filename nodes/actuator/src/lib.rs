@@ -9,7 +9,7 @@ use rths_models::{
     damper::Kinematics,
     tracking::{Lead, LoopDelay},
 };
-use rths_node_runtime::{NodeArgs, Pacer, expect_body, load, run_node};
+use rths_node_runtime::{NodeArgs, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths actuator node: tracking compensation of the actuator command";
 
@@ -29,7 +29,7 @@ pub fn main(args: &NodeArgs) -> i32 {
             let mut observed: Option<u64> = None;
             let start = ctx.wait_start()?;
             out.set_dt(1.0 / start.rate_hz);
-            let pacer = Pacer::new(&start, ctx.spin());
+            let pacer = ctx.pacer(&start);
             let max_age = ctx.launch.file.max_age_steps;
             // Realtime: the compensator's history must be the desired signal
             // itself, one entry per desired step: a repeated or skipped sample

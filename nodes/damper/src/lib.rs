@@ -3,7 +3,7 @@
 
 use rths_messages::{Body, DamperCommand, Mode, keys::Topic};
 use rths_models::control::{DamperController, Measurement};
-use rths_node_runtime::{NodeArgs, Pacer, expect_body, load, run_node};
+use rths_node_runtime::{NodeArgs, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths damper node: semi-active damper control (Eq. 4.4)";
 
@@ -18,7 +18,7 @@ pub fn main(args: &NodeArgs) -> i32 {
             let mut meas = ctx.input(Topic::Measurement)?;
             let start = ctx.wait_start()?;
             out.set_dt(1.0 / start.rate_hz);
-            let pacer = Pacer::new(&start, ctx.spin());
+            let pacer = ctx.pacer(&start);
             let max_age = ctx.launch.file.max_age_steps;
             let mut m = Measurement::default();
             for k in 0..start.steps {

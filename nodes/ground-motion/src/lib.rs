@@ -4,7 +4,7 @@
 //! node's responses); in realtime it is paced by the wall clock.
 
 use rths_messages::{Body, GroundSample, Mode, keys::Topic};
-use rths_node_runtime::{NodeArgs, Pacer, exit::bad_input, load, run_node};
+use rths_node_runtime::{NodeArgs, exit::bad_input, load, run_node};
 
 pub const ABOUT: &str = "rths ground-motion node: plays the scaled ground acceleration record";
 
@@ -46,7 +46,7 @@ pub fn main(args: &NodeArgs) -> i32 {
                     }
                 }
                 _ => {
-                    let pacer = Pacer::new(&start, ctx.spin());
+                    let pacer = ctx.pacer(&start);
                     for k in 0..start.steps {
                         ctx.wait_tick(&pacer, k)?;
                         out.publish(k, Body::Ground(GroundSample { ag: ag(k) }))?;

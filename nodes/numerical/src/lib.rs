@@ -3,7 +3,7 @@
 //! floor responses.
 
 use rths_messages::{Body, Desired, Mode, Response, keys::Topic};
-use rths_node_runtime::{NodeArgs, Pacer, RunFault, expect_body, load, run_node};
+use rths_node_runtime::{NodeArgs, RunFault, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths numerical node: the structure model (numerical substructure)";
 
@@ -20,7 +20,7 @@ pub fn main(args: &NodeArgs) -> i32 {
             let start = ctx.wait_start()?;
             desired_out.set_dt(1.0 / start.rate_hz);
             response_out.set_dt(1.0 / start.rate_hz);
-            let pacer = Pacer::new(&start, ctx.spin());
+            let pacer = ctx.pacer(&start);
             let max_age = ctx.launch.file.max_age_steps;
             // Realtime: the step of the measurement the last response used.
             let mut force_k: Option<u64> = None;

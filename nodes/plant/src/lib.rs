@@ -6,7 +6,7 @@
 
 use rths_messages::{Body, Mode, PlantMeasurement, keys::Topic};
 use rths_models::damper::Kinematics;
-use rths_node_runtime::{NodeArgs, Pacer, RunFault, expect_body, load, run_node};
+use rths_node_runtime::{NodeArgs, RunFault, expect_body, load, run_node};
 
 pub const ABOUT: &str = "rths plant node: the physical substructure (backend: sim)";
 
@@ -24,7 +24,7 @@ pub fn main(args: &NodeArgs) -> i32 {
             let mut voltage = ctx.input(Topic::DamperCommand)?;
             let start = ctx.wait_start()?;
             out.set_dt(1.0 / start.rate_hz);
-            let pacer = Pacer::new(&start, ctx.spin());
+            let pacer = ctx.pacer(&start);
             let max_age = ctx.launch.file.max_age_steps;
             let (mut c, mut v_prev) = (Kinematics::default(), v0);
             let mut held = Kinematics::default(); // the last command applied

@@ -77,12 +77,18 @@ pub struct LaunchFile {
     /// retransmissions) the extrapolated bursts can trip the velocity limit.
     #[serde(default)]
     pub lead_loop_delay: bool,
-    /// Realtime: the SCHED_FIFO priority (1–99) of the node processes (all
-    /// their threads, Zenoh's included; not the logger), so a tick is never
-    /// kept waiting behind an ordinary thread; the nodes then sleep to each
-    /// tick without spinning (`spin_us` is not used). 0: the normal scheduler.
+    /// Realtime: the SCHED_FIFO priority (1–99) of the loop nodes' threads
+    /// (not the logger's), so a tick is never kept waiting behind an ordinary
+    /// thread; the nodes then sleep to each tick without spinning (`spin_us`
+    /// is not used). 0: the normal scheduler.
     #[serde(default)]
     pub realtime_priority: u8,
+    /// Realtime, with `realtime_priority`: the SCHED_FIFO priority of the
+    /// node processes' other threads (Zenoh's, the status heartbeats).
+    /// Absent: one below `realtime_priority`, so a sample arriving while a
+    /// process runs its tick is received after that tick's steps, not in
+    /// the middle of them.
+    pub network_priority: Option<u8>,
     /// Realtime: the loop nodes of one process run each tick in dataflow
     /// order, each after the one before it ([`crate::tick_order`]), so inside
     /// a process a node always reads this step's sample. `false`: each
@@ -319,6 +325,14 @@ impl Launch {
                 f.realtime_priority
             ));
         }
+        if let Some(p) = f.network_priority
+            && !(1..=f.realtime_priority).contains(&p)
+        {
+            return Err(format!(
+                "network_priority: a SCHED_FIFO priority from 1 to realtime_priority ({}), got {p}",
+                f.realtime_priority
+            ));
+        }
         for (field, v) in [
             ("startup_timeout_s", f.startup_timeout_s),
             ("input_timeout_s", f.input_timeout_s),
@@ -379,11 +393,22 @@ impl Launch {
         self.file.nodes.iter().find(|n| n.name == name)
     }
 
-    /// The SCHED_FIFO priority the node processes run at: the launch file's
-    /// `realtime_priority`, in realtime mode, when set.
+    /// The SCHED_FIFO priority the loop nodes' threads run at: the launch
+    /// file's `realtime_priority`, in realtime mode, when set.
     pub fn fifo_priority(&self) -> Option<u8> {
         let p = self.file.realtime_priority;
         (p > 0 && self.file.mode == ModeName::Realtime).then_some(p)
+    }
+
+    /// The SCHED_FIFO priority of the node processes' other threads
+    /// (Zenoh's, the heartbeats): `network_priority`, by default one below
+    /// the loop's, when the loop runs SCHED_FIFO.
+    pub fn network_fifo_priority(&self) -> Option<u8> {
+        self.fifo_priority().map(|p| {
+            self.file
+                .network_priority
+                .unwrap_or(p.saturating_sub(1).max(1))
+        })
     }
 
     /// The processes of `site`, each as its nodes (in file order), in the

@@ -411,8 +411,15 @@ impl NodeContext {
         self.shared().counters
     }
 
-    pub fn spin(&self) -> Duration {
-        self.spin
+    /// The pacing of a run that starts with `start`. In realtime it also
+    /// raises the calling thread, the node's loop, to `realtime_priority`
+    /// ([`priority::enter_loop`]): call it from the loop's thread, after
+    /// [`Self::wait_start`], whose heartbeat thread keeps the lower one.
+    pub fn pacer(&self, start: &Start) -> Pacer {
+        if start.mode == Mode::Realtime {
+            priority::enter_loop(&self.launch, &self.name);
+        }
+        Pacer::new(start, self.spin)
     }
 
     /// Publishes the final status (Done, or Failed with the reason) and
@@ -594,7 +601,7 @@ impl Input {
         }
     }
 
-    /// Lockstep: the sample of step `k`. Waits (spinning `ctx.spin()`, then
+    /// Lockstep: the sample of step `k`. Waits (spinning `spin_us`, then
     /// blocking) up to the launch file's input timeout; checks for aborts.
     /// Samples of later steps that come first are kept for their turn, and
     /// repeats of earlier steps are ignored, so only a sample that never

@@ -1,16 +1,18 @@
 //! Scheduling of a node process in realtime mode (SPEC §8): the loop's
 //! threads run SCHED_FIFO, so on a shared host an ordinary thread (a build,
-//! the logger's MCAP writing) never delays a tick, and, with `cpu`, on one
-//! core; the logger yields instead.
+//! the logger's MCAP writing) never delays a tick, above Zenoh's own, and,
+//! with `cpu`, on one core; the logger yields instead.
 
 use crate::{Launch, exit::bad_input, launch::ModeName, launch::NodeEntry};
 
 /// Puts the calling thread, and every thread it starts from now on, in
-/// SCHED_FIFO at the launch file's `realtime_priority` and on the process's
+/// SCHED_FIFO at the launch file's `network_priority` and on the process's
 /// `cpu`, when the run is realtime and they are set. Call it before the
-/// Zenoh session opens, so Zenoh's threads inherit it. Without the privilege
-/// (CAP_SYS_NICE or an rtprio limit) the run goes on at normal priority, and
-/// the node's log says so; a CPU this host does not give is bad input.
+/// Zenoh session opens, so Zenoh's threads inherit it; each loop node then
+/// raises its own thread to `realtime_priority` ([`enter_loop`]). Without
+/// the privilege (CAP_SYS_NICE or an rtprio limit) the run goes on at normal
+/// priority, and the node's log says so; a CPU this host does not give is
+/// bad input.
 pub fn enter_realtime(launch: &Launch, nodes: &[&NodeEntry]) -> anyhow::Result<()> {
     if launch.file.mode != ModeName::Realtime {
         return Ok(());
@@ -26,15 +28,29 @@ pub fn enter_realtime(launch: &Launch, nodes: &[&NodeEntry]) -> anyhow::Result<(
             ))
         })?;
     }
-    if let Some(prio) = launch.fifo_priority()
+    if let Some(prio) = launch.network_fifo_priority()
         && let Err(e) = set_fifo(prio)
     {
         eprintln!(
-            "{}: warning: realtime_priority = {prio}: SCHED_FIFO refused ({e}); running at normal priority",
+            "{}: warning: network_priority = {prio}: SCHED_FIFO refused ({e}); running at normal priority",
             who.join("+")
         );
     }
     Ok(())
+}
+
+/// Raises the calling thread, a loop node's, to `realtime_priority`, above
+/// its process's Zenoh threads: those then receive a sample that arrives
+/// during the tick when the tick's steps are done, and a chain of nodes
+/// handing the tick over inside a process is never interleaved with them.
+pub fn enter_loop(launch: &Launch, node: &str) {
+    if let Some(prio) = launch.fifo_priority()
+        && let Err(e) = set_fifo(prio)
+    {
+        eprintln!(
+            "{node}: warning: realtime_priority = {prio}: SCHED_FIFO refused ({e}); running at normal priority"
+        );
+    }
 }
 
 /// Runs the calling thread (and the threads it starts from now on) on `cpu`
