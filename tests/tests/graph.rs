@@ -396,6 +396,55 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     );
 }
 
+/// Without the privilege for SCHED_FIFO (no CAP_SYS_NICE, rtprio limit 0) a
+/// realtime run with `realtime_priority` goes on at normal priority, and
+/// each process says so once, in its log, naming the priority it was
+/// refused: not once more for each of its loop nodes.
+#[test]
+fn realtime_without_the_privilege_runs_at_normal_priority_and_says_so_once() {
+    let _serial = serial();
+    let dir = tmp("rt-unprivileged");
+    let m = model_variant(
+        &dir,
+        "rths-sa-1khz.toml",
+        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
+    );
+    let launch = launch_file_from(
+        "launch/all-simulated-by-site.toml",
+        &dir,
+        &m,
+        &[
+            ("duration_s", "2.0"),
+            ("mode", "\"realtime\""),
+            ("realtime_priority", "40"),
+        ],
+    );
+    let run = format!("rt-unprivileged-{}", std::process::id());
+    let o = Command::new("setpriv")
+        .args(["--bounding-set=-sys_nice", "--inh-caps=-sys_nice"])
+        .arg(rths_bin())
+        .args(["launch", launch.to_str().unwrap(), "--run", &run])
+        .current_dir(root())
+        .output()
+        .expect("setpriv (util-linux)");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let s = summary(&dir.join("out"));
+    assert_eq!(s["nodes"]["numerical"]["counters"]["steps"], 2001, "{s}");
+    for process in ["ground-motion+numerical+damper+logger", "actuator+plant"] {
+        let log = std::fs::read_to_string(dir.join("out").join(format!("{run}.{process}.log")))
+            .unwrap_or_default();
+        let warnings: Vec<&str> = log
+            .lines()
+            .filter(|l| l.contains("SCHED_FIFO refused"))
+            .collect();
+        assert_eq!(warnings.len(), 1, "{process}: {log}");
+        assert!(
+            warnings[0].contains("network_priority = 39"),
+            "{process}: {log}"
+        );
+    }
+}
+
 /// (name, policy, rt_priority, nice, allowed CPUs) of every thread of the
 /// node processes of run `run`, from /proc/<pid>/task/<tid>/stat and status.
 fn node_threads(run: &str) -> Vec<(String, u64, u64, i64, String)> {

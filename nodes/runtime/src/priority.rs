@@ -43,8 +43,13 @@ pub fn enter_realtime(launch: &Launch, nodes: &[&NodeEntry]) -> anyhow::Result<(
 /// its process's Zenoh threads: those then receive a sample that arrives
 /// during the tick when the tick's steps are done, and a chain of nodes
 /// handing the tick over inside a process is never interleaved with them.
+/// When the process could not enter SCHED_FIFO at all, [`enter_realtime`]
+/// has said so already and this stays silent.
 pub fn enter_loop(launch: &Launch, node: &str) {
+    // SAFETY: sched_getscheduler takes a thread id and touches no memory.
+    let fifo = unsafe { libc::sched_getscheduler(0) } == libc::SCHED_FIFO;
     if let Some(prio) = launch.fifo_priority()
+        && fifo
         && let Err(e) = set_fifo(prio)
     {
         eprintln!(
