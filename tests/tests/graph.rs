@@ -297,6 +297,27 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     );
 }
 
+/// `launch/all-simulated-by-site.toml` in realtime at 1 kHz for `seconds`,
+/// at `realtime_priority = 40`, written to `dir`.
+fn by_site_realtime_1khz(dir: &std::path::Path, seconds: f64) -> std::path::PathBuf {
+    let m = model_variant(
+        dir,
+        "rths-sa-1khz.toml",
+        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
+    );
+    let duration = format!("{seconds:.1}");
+    launch_file_from(
+        "launch/all-simulated-by-site.toml",
+        dir,
+        &m,
+        &[
+            ("duration_s", duration.as_str()),
+            ("mode", "\"realtime\""),
+            ("realtime_priority", "40"),
+        ],
+    )
+}
+
 /// `realtime_priority`: every loop node's thread runs SCHED_FIFO at that
 /// priority and the processes' other threads (Zenoh's, the heartbeats) one
 /// below it, while the logger's thread, in the same process, runs the
@@ -309,21 +330,7 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
 fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     let _serial = serial();
     let dir = tmp("rt-priority");
-    let m = model_variant(
-        &dir,
-        "rths-sa-1khz.toml",
-        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
-    );
-    let launch = launch_file_from(
-        "launch/all-simulated-by-site.toml",
-        &dir,
-        &m,
-        &[
-            ("duration_s", "4.0"),
-            ("mode", "\"realtime\""),
-            ("realtime_priority", "40"),
-        ],
-    );
+    let launch = by_site_realtime_1khz(&dir, 4.0);
     let run = format!("rt-priority-{}", std::process::id());
     let mut child = spawn_launch(&launch, &run);
     // (thread name, policy, rt priority, nice) of every node thread.
@@ -404,21 +411,7 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
 fn realtime_without_the_privilege_runs_at_normal_priority_and_says_so_once() {
     let _serial = serial();
     let dir = tmp("rt-unprivileged");
-    let m = model_variant(
-        &dir,
-        "rths-sa-1khz.toml",
-        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
-    );
-    let launch = launch_file_from(
-        "launch/all-simulated-by-site.toml",
-        &dir,
-        &m,
-        &[
-            ("duration_s", "2.0"),
-            ("mode", "\"realtime\""),
-            ("realtime_priority", "40"),
-        ],
-    );
+    let launch = by_site_realtime_1khz(&dir, 2.0);
     let run = format!("rt-unprivileged-{}", std::process::id());
     let o = Command::new("setpriv")
         .args(["--bounding-set=-sys_nice", "--inh-caps=-sys_nice"])
