@@ -19,7 +19,7 @@ use rths_models::sim::{Sample, Simulation};
 use rths_node_runtime::{
     Launch,
     exit::{Fault, bad_input, print_stdout},
-    launch::{ModeName, NODE_NAMES},
+    launch::{ModeName, NODE_NAMES, process_label},
     load, session, wall_ns,
 };
 use zenoh::Wait;
@@ -211,10 +211,7 @@ pub fn run(args: &Args) -> Result<()> {
         .collect();
 
     // This site's TLS identities, checked before anything starts.
-    let identities = eff
-        .processes(&site)
-        .into_iter()
-        .map(|p| eff.process_name(p[0]));
+    let identities = eff.processes(&site).into_iter().map(|p| process_label(&p));
     for name in identities.chain([format!("launcher-{site}")]) {
         if let Some(id) = eff.identity(&name) {
             id.check().map_err(bad_input)?;
@@ -227,7 +224,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut children = Children { procs: Vec::new() };
     for nodes in eff.processes(&site) {
         let names: Vec<&str> = nodes.iter().map(|n| n.name.as_str()).collect();
-        let label = eff.process_name(nodes[0]);
+        let label = process_label(&nodes);
         let log_path = out.join(format!("{run}.{label}.log"));
         let logf =
             File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;

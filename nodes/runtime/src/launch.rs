@@ -189,6 +189,15 @@ pub struct NodeEntry {
     pub cpu: Option<usize>,
 }
 
+/// The name of a process (its nodes, as [`Launch::processes`] gives them):
+/// its nodes in file order joined by `+` (`actuator+plant`), or the node's
+/// own name. Its log file and, with `[security]`, its certificate are named
+/// so.
+pub fn process_label(nodes: &[&NodeEntry]) -> String {
+    let names: Vec<&str> = nodes.iter().map(|n| n.name.as_str()).collect();
+    names.join("+")
+}
+
 /// A launch file with its location (for relative paths).
 #[derive(Debug, Clone)]
 pub struct Launch {
@@ -377,7 +386,7 @@ impl Launch {
                 .into_iter()
                 .map(|p| {
                     let nodes = p.iter().map(|n| n.name.clone()).collect();
-                    (self.process_name(p[0]), nodes)
+                    (process_label(&p), nodes)
                 })
                 .collect(),
             launchers: self
@@ -441,16 +450,9 @@ impl Launch {
             .collect()
     }
 
-    /// The name of the process `node` runs in: its nodes in file order,
-    /// joined by `+` (`actuator+plant`), or the node's own name. Its log file
-    /// and, with `[security]`, its certificate are named so.
+    /// The name of the process `node` runs in ([`process_label`]).
     pub fn process_name(&self, node: &NodeEntry) -> String {
-        let names: Vec<&str> = self
-            .process_of(node)
-            .iter()
-            .map(|n| n.name.as_str())
-            .collect();
-        names.join("+")
+        process_label(&self.process_of(node))
     }
 
     pub fn coordinator_site(&self) -> &str {

@@ -46,10 +46,9 @@ pub fn enter_realtime(launch: &Launch, nodes: &[&NodeEntry]) -> anyhow::Result<(
 /// When the process could not enter SCHED_FIFO at all, [`enter_realtime`]
 /// has said so already and this stays silent.
 pub fn enter_loop(launch: &Launch, node: &str) {
-    // SAFETY: sched_getscheduler takes a thread id and touches no memory.
-    let fifo = unsafe { libc::sched_getscheduler(0) } == libc::SCHED_FIFO;
     if let Some(prio) = launch.fifo_priority()
-        && fifo
+        // SAFETY: sched_getscheduler takes a thread id and touches no memory.
+        && unsafe { libc::sched_getscheduler(0) } == libc::SCHED_FIFO
         && let Err(e) = set_fifo(prio)
     {
         eprintln!(
