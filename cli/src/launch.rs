@@ -83,6 +83,10 @@ fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<Pa
     Ok(path)
 }
 
+/// How long `rths launch` waits at most for a logger that is still writing
+/// when the run has ended.
+const LOG_DRAIN_LIMIT: Duration = Duration::from_secs(60);
+
 struct Children {
     procs: Vec<(String, Child)>,
 }
@@ -104,9 +108,23 @@ impl Children {
             .iter_mut()
             .all(|(_, c)| matches!(c.try_wait(), Ok(Some(_))))
     }
-    fn wait_all(&mut self, limit: Duration) {
+    /// Waits up to `limit` for every child to exit, then longer while the
+    /// run's `log` still grows (the logger writing out the samples it had
+    /// queued; it flushes at least every second), up to [`LOG_DRAIN_LIMIT`].
+    /// Kills what is left.
+    fn wait_all(&mut self, limit: Duration, log: Option<&Path>) {
+        let size = || log.and_then(|p| std::fs::metadata(p).ok()).map(|m| m.len());
         let t = Instant::now();
-        while !self.all_exited() && t.elapsed() < limit {
+        let (mut last, mut grew) = (size(), t);
+        while !self.all_exited() {
+            let now = size();
+            if now != last {
+                (last, grew) = (now, Instant::now());
+            }
+            let writing = grew.elapsed() < Duration::from_millis(1500);
+            if t.elapsed() >= limit && !(writing && t.elapsed() < LOG_DRAIN_LIMIT) {
+                break;
+            }
             thread::sleep(Duration::from_millis(20));
         }
         self.kill_remaining();
@@ -411,13 +429,22 @@ pub fn run(args: &Args) -> Result<()> {
         });
     }
     // A clean finish lets the logger close its file; after a fault, nodes
-    // get 3 s to reach their safe state before they are killed.
-    children.wait_all(Duration::from_secs(if fault.is_some() { 3 } else { 10 }));
+    // get 3 s to reach their safe state before they are killed. Either way
+    // a logger still writing its backlog (an overloaded run queues samples
+    // faster than it writes them) gets the time to finish the file.
+    let mcap = out.join(format!("{run}.mcap"));
+    let log = local
+        .iter()
+        .any(|n| n == "logger")
+        .then_some(mcap.as_path());
+    children.wait_all(
+        Duration::from_secs(if fault.is_some() { 3 } else { 10 }),
+        log,
+    );
     drain(&mut statuses, &mut last_seen);
     drop(session);
 
-    let mcap = out.join(format!("{run}.mcap"));
-    let summary = if local.iter().any(|n| n == "logger") {
+    let summary = if log.is_some() {
         Some(write_summary(
             &out,
             &run,
@@ -638,7 +665,7 @@ fn write_summary(
         "nodes": nodes,
         "vs_in_process": comparison,
         "loops": loops.iter().map(|(n, l)| (n.clone(), serde_json::to_value(l).unwrap_or_default())).collect::<serde_json::Map<_, _>>(),
-        "pacing": "realtime: sleep to each tick (busy-waiting its last spin_us unless realtime_priority is set), the nodes of one process one after the other in dataflow order (ordered_ticks); lockstep: spin spin_us, then block",
+        "pacing": "realtime: sleep to each tick (busy-waiting its last spin_us unless realtime_priority is set), the loop nodes of one process on one thread in dataflow order (ordered_ticks); lockstep: spin spin_us, then block",
         "tick_lateness": pacing.iter().map(|p| (p.lateness.topic.clone(), serde_json::json!({
             "samples": p.lateness.count,
             "p50_ns": p.lateness.p50_ns,

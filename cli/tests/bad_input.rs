@@ -511,6 +511,19 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["l-endpoint.toml", "listen"],
         ),
         case(
+            "launch: a Unix socket at a relative path",
+            &[
+                "launch",
+                &launch(&d, "l-socket", "all-simulated-by-site", |t| {
+                    t.replace(
+                        "unixsock-stream//tmp/rths-by-site-physical.sock",
+                        "unixsock-stream/physical.sock",
+                    )
+                }),
+            ],
+            &["l-socket.toml", "nodes[4].listen", "absolute socket path"],
+        ),
+        case(
             "launch: model missing",
             &[
                 "launch",
@@ -566,6 +579,14 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
                     format!(
                         "{}\n[security]\nca = \"ca.pem\"\ncerts = \"certs\"\n",
                         t.replace("\"tcp/", "\"tls/")
+                            .replace(
+                                "unixsock-stream//tmp/rths-by-site-numerical.sock",
+                                "tls/127.0.0.1:47411"
+                            )
+                            .replace(
+                                "unixsock-stream//tmp/rths-by-site-physical.sock",
+                                "tls/127.0.0.1:47412"
+                            )
                     )
                 }),
             ],
@@ -610,6 +631,16 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
                 }),
             ],
             &["l-rtprio.toml", "realtime_priority", "1–99", "120"],
+        ),
+        case(
+            "launch: max_lag_s not a positive time",
+            &[
+                "launch",
+                &launch(&d, "l-lag", "all-simulated", |t| {
+                    t.replace("max_lag_s = 0.5 ", "max_lag_s = -1.0 ")
+                }),
+            ],
+            &["l-lag.toml", "max_lag_s", "positive time in s", "-1"],
         ),
         case(
             "launch: network_priority above realtime_priority",

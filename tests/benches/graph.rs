@@ -420,23 +420,50 @@ fn main() {
         return;
     }
 
-    // Lockstep: one process per node against one per site, interleaved
+    // Lockstep: one process per node, one per site (the sites over a Unix
+    // socket, as shipped) and one per site over TCP loopback, interleaved
     // (this machine's speed drifts; only ratios within a round count).
     const PER_NODE: &str = "launch/all-simulated.toml";
     const PER_SITE: &str = "launch/all-simulated-by-site.toml";
+    let dir = tmp("bench-variants");
+    let shipped = std::fs::read_to_string(root().join(PER_SITE)).expect("launch file");
+    let tcp_text = shipped
+        .replace(
+            "unixsock-stream//tmp/rths-by-site-numerical.sock",
+            "tcp/127.0.0.1:47411",
+        )
+        .replace(
+            "unixsock-stream//tmp/rths-by-site-physical.sock",
+            "tcp/127.0.0.1:47412",
+        );
+    assert!(
+        tcp_text.contains("tcp/127.0.0.1:47412"),
+        "{PER_SITE} changed"
+    );
+    let variant = |name: &str, text: &str| {
+        let p = dir.join(name);
+        std::fs::write(&p, text).expect("write launch file");
+        p.to_str().expect("path").to_string()
+    };
+    let over_tcp = variant("by-site-tcp.toml", &tcp_text);
+    let layouts = [PER_NODE, PER_SITE, over_tcp.as_str()];
     let mut ratios = Vec::new();
     for round in 0..3 {
-        let mut sps = [0.0; 2];
-        let order = if round % 2 == 0 { [0, 1] } else { [1, 0] };
-        for i in order {
-            let template = [PER_NODE, PER_SITE][i];
-            let s = launch(&tmp("bench-lockstep"), template, "lockstep", 10.0, &[]);
-            sps[i] = s["steps_per_s"].as_f64().unwrap_or(0.0);
-            println!("lockstep 10 s at 5 kHz, {template}: {:.0} steps/s", sps[i]);
+        let mut sps = [0.0; 3];
+        for i in 0..3 {
+            let j = (i + round) % 3;
+            let s = launch(&tmp("bench-lockstep"), layouts[j], "lockstep", 10.0, &[]);
+            sps[j] = s["steps_per_s"].as_f64().unwrap_or(0.0);
+            println!(
+                "lockstep 10 s at 5 kHz, {}: {:.0} steps/s",
+                layouts[j], sps[j]
+            );
         }
-        ratios.push(sps[1] / sps[0]);
+        ratios.push((sps[1] / sps[0], sps[1] / sps[2]));
     }
-    println!("lockstep, one process per site / one per node, by round: {ratios:.2?}");
+    println!(
+        "lockstep by round, one process per site / one per node, and the sites over a Unix socket / over TCP: {ratios:.2?}"
+    );
 
     // Realtime: each deployment at normal priority and at SCHED_FIFO 50.
     for (template, extra) in [
@@ -446,24 +473,30 @@ fn main() {
     ] {
         realtime(template, extra, rt_s);
     }
-    // One process per site at FIFO 50 as shipped (Zenoh's threads one
-    // below the loop's), with Zenoh's threads at the loop's priority, and
-    // session 7's layout (no CPUs, no tick order, one priority): interleaved
-    // rounds of half the length, since between two runs the host's stalls
-    // move the miss rate more than these settings do.
-    let unpinned = tmp("bench-unpinned").join("by-site-unpinned.toml");
-    let text = std::fs::read_to_string(root().join(PER_SITE)).expect("launch file");
-    let lines: Vec<&str> = text.lines().filter(|l| !l.starts_with("cpu =")).collect();
-    std::fs::write(&unpinned, lines.join("\n")).expect("write launch file");
-    let unpinned = unpinned.to_str().expect("path");
-    let one_priority = [("realtime_priority", "50"), ("network_priority", "50")];
+    // One process per site at FIFO 50 as shipped (Unix socket between the
+    // sites, Zenoh's threads one below the loop's), over TCP loopback
+    // (session 9's file), and session 7's layout (TCP, no CPUs, no tick
+    // order, one priority): interleaved rounds of half the length, since
+    // between two runs the host's stalls move the miss rate more than these
+    // settings do.
+    let unpinned: Vec<&str> = tcp_text
+        .lines()
+        .filter(|l| !l.starts_with("cpu ="))
+        .collect();
+    let unpinned = variant("by-site-tcp-unpinned.toml", &unpinned.join("\n"));
+    let fifo = [("realtime_priority", "50")];
+    let session7 = [
+        ("realtime_priority", "50"),
+        ("network_priority", "50"),
+        ("ordered_ticks", "false"),
+    ];
     let variants = [
-        ("as shipped", PER_SITE, &[("realtime_priority", "50")][..]),
-        ("Zenoh at the loop's priority", PER_SITE, &one_priority[..]),
+        ("as shipped", PER_SITE, &fifo[..]),
+        ("over TCP loopback", over_tcp.as_str(), &fifo[..]),
         (
-            "not pinned, not ordered, one priority",
-            unpinned,
-            &[one_priority[0], one_priority[1], ("ordered_ticks", "false")][..],
+            "TCP, not pinned, not ordered, one priority",
+            unpinned.as_str(),
+            &session7[..],
         ),
     ];
     for round in 0..3 {
@@ -493,12 +526,18 @@ fn realtime(template: &str, extra: &[(&str, &str)], seconds: f64) -> (f64, f64) 
     let dir = tmp("bench-realtime");
     let s = launch(&dir, template, "realtime", seconds, extra);
     println!("realtime {template} {extra:?}: outcome {}", s["outcome"]);
-    let bursts = miss_bursts(&dir.join("out"));
-    let (phase, on_grid) = grid_phase(bursts.iter().copied());
-    println!(
-        "realtime {template} {extra:?}: ground-motion's deadline misses begin {} times; {on_grid} of them within ±1 ms of phase {phase} ms of a 100 ms wall-clock grid (the host stalls just before: phase {host_phase} ms)",
-        bursts.len()
-    );
+    // An aborted run's log may end mid-chunk (`rths log recover` reads it);
+    // its counters are still the summary's.
+    if s["log_complete"].as_bool() == Some(true) {
+        let bursts = miss_bursts(&dir.join("out"));
+        let (phase, on_grid) = grid_phase(bursts.iter().copied());
+        println!(
+            "realtime {template} {extra:?}: ground-motion's deadline misses begin {} times; {on_grid} of them within ±1 ms of phase {phase} ms of a 100 ms wall-clock grid (the host stalls just before: phase {host_phase} ms)",
+            bursts.len()
+        );
+    } else {
+        println!("realtime {template} {extra:?}: the log ends early; miss bursts not analysed");
+    }
     let steps = s["nodes"]["numerical"]["counters"]["steps"]
         .as_f64()
         .unwrap_or(1.0)

@@ -75,8 +75,9 @@ pub fn launch_file(dir: &Path, model: &Path, overrides: &[(&str, &str)]) -> Path
     launch_file_from("launch/all-simulated.toml", dir, model, overrides)
 }
 
-/// [`launch_file`] from the shipped launch file `template`: each endpoint
-/// gets a fresh port, the same for every node that shares it (one process).
+/// [`launch_file`] from the shipped launch file `template`: each TCP endpoint
+/// gets a fresh port and each Unix socket a path in `dir`, the same for every
+/// node that shares it (one process), so parallel runs never meet.
 pub fn launch_file_from(
     template: &str,
     dir: &Path,
@@ -93,6 +94,12 @@ pub fn launch_file_from(
                 .entry(line.trim().to_string())
                 .or_insert_with(free_port);
             format!("{key} = \"tcp/127.0.0.1:{port}\"")
+        } else if key == "listen"
+            && let Some((_, path)) = line.split_once("\"unixsock-stream/")
+        {
+            let file = Path::new(path.split('"').next().unwrap_or(path)).file_name();
+            let socket = dir.join(file.expect("socket file name"));
+            format!("{key} = \"unixsock-stream/{}\"", socket.display())
         } else if key == "model" {
             format!("model = {:?}", model.display().to_string())
         } else if key == "out_dir" {
@@ -116,6 +123,33 @@ pub fn launch_file_from(
     let p = dir.join("launch.toml");
     std::fs::write(&p, out).expect("write launch file");
     p
+}
+
+/// `launch/all-simulated-by-site.toml` in realtime for `seconds` with the
+/// model at `rate_hz`, at `realtime_priority = 40`, written to `dir`.
+pub fn by_site_realtime(dir: &Path, rate_hz: f64, seconds: f64) -> PathBuf {
+    let rate = format!("rate_hz = {rate_hz:.1}");
+    let m = model_variant(
+        dir,
+        &format!("rths-sa-{rate_hz:.0}hz.toml"),
+        &[("rate_hz = 5000.0", rate.as_str())],
+    );
+    by_site_realtime_of(dir, &m, seconds)
+}
+
+/// [`by_site_realtime`] with the model file `model`.
+pub fn by_site_realtime_of(dir: &Path, model: &Path, seconds: f64) -> PathBuf {
+    let duration = format!("{seconds:.1}");
+    launch_file_from(
+        "launch/all-simulated-by-site.toml",
+        dir,
+        model,
+        &[
+            ("duration_s", duration.as_str()),
+            ("mode", "\"realtime\""),
+            ("realtime_priority", "40"),
+        ],
+    )
 }
 
 /// The only `*.summary.json` in `out`.

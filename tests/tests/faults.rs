@@ -182,3 +182,87 @@ fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
         }
     }
 }
+
+/// A realtime rate this host cannot hold (50 kHz, one process per site at
+/// SCHED_FIFO when permitted): the nodes fall behind their ticks, and the
+/// first to end a step more than `max_lag_s` (0.5 s) after its deadline
+/// stops the run, exit 3, naming the overrun. Without the limit the loop
+/// would catch up step after step at its priority, starve its process's
+/// heartbeats and end on "node … is silent", its log cut short. Here the
+/// plant reaches its safe state, every node reports its end (a loop behind
+/// its ticks rests 1 ms in 20 so its process's Zenoh threads read the
+/// abort) and the logger finishes the MCAP.
+#[test]
+fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
+    let dir = tmp("overrun");
+    let launch = by_site_realtime(&dir, 50_000.0, 4.0);
+    let o = spawn_launch(&launch, "overrun").wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    println!("exit {:?}: {}", o.status.code(), err.trim());
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    let s = summary(&dir.join("out"));
+    let outcome = s["outcome"].as_str().unwrap();
+    assert!(
+        outcome.starts_with("aborted") && outcome.contains("overrun"),
+        "{outcome}"
+    );
+    assert_eq!(s["log_complete"], true, "{}", s["log_complete"]);
+    // Every node reported its end, none was killed: a site still catching
+    // up at its SCHED_FIFO priority read the abort.
+    for (n, v) in s["nodes"].as_object().unwrap() {
+        assert!(
+            matches!(v["state"].as_str(), Some("Done" | "Failed")),
+            "{n} did not finish: {v}"
+        );
+    }
+    let safe = s["nodes"]["plant"]["detail"].as_str().unwrap_or("");
+    assert!(safe.contains("returned to 0"), "plant: {safe:?}");
+    let ks = steps(&logged(&mcap_file(&dir.join("out")), "numerical/response"));
+    assert!(ks.len() > 1000, "{} steps logged", ks.len());
+    assert!(contiguous_from_zero(&ks), "gaps in the log");
+}
+
+/// The plant's stroke interlock trips in the physical site's process
+/// (actuator and plant on its executive), in realtime: the plant leaves
+/// the executive at once, reaches its safe state and reports the trip, and
+/// the run stops on it within a second, not when the actuator, still
+/// stepping on the same thread, has run its 10 s.
+#[test]
+fn an_interlock_inside_a_site_process_stops_the_run_at_once() {
+    let dir = tmp("site-interlock");
+    // El Centro at 50 % needs ~7 mm of stroke; the limit is 2 mm.
+    let model = model_variant(
+        &dir,
+        "rths-sa-1khz-2mm.toml",
+        &[
+            ("rate_hz = 5000.0", "rate_hz = 1000.0"),
+            ("stroke_m = 0.075", "stroke_m = 0.002"),
+        ],
+    );
+    let launch = by_site_realtime_of(&dir, &model, 10.0);
+    let o = spawn_launch(&launch, "site-interlock")
+        .wait_with_output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(3), "{err}");
+    let s = summary(&dir.join("out"));
+    let outcome = s["outcome"].as_str().unwrap();
+    assert!(outcome.contains("limits.stroke_m"), "{outcome}");
+    let plant = &s["nodes"]["plant"];
+    assert_eq!(plant["state"], "Failed", "{plant}");
+    let detail = plant["detail"].as_str().unwrap_or("");
+    assert!(detail.contains("returned to 0"), "plant: {detail:?}");
+    let tripped = plant["counters"]["steps"].as_u64().unwrap();
+    let actuator = &s["nodes"]["actuator"];
+    let after = actuator["counters"]["steps"].as_u64().unwrap() - tripped;
+    println!("plant tripped after {tripped} steps; the actuator stepped {after} more");
+    assert!(tripped < 9_000, "the limit did not trip: {plant}");
+    assert_eq!(actuator["state"], "Failed", "{actuator}");
+    assert!(
+        after < 1_000,
+        "the site went on {after} steps after the trip"
+    );
+    let ks = steps(&logged(&mcap_file(&dir.join("out")), "plant/measurement"));
+    assert_eq!(ks.len() as u64, tripped);
+    assert!(contiguous_from_zero(&ks), "gaps in the log");
+}

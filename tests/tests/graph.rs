@@ -297,40 +297,20 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     );
 }
 
-/// `launch/all-simulated-by-site.toml` in realtime at 1 kHz for `seconds`,
-/// at `realtime_priority = 40`, written to `dir`.
-fn by_site_realtime_1khz(dir: &std::path::Path, seconds: f64) -> std::path::PathBuf {
-    let m = model_variant(
-        dir,
-        "rths-sa-1khz.toml",
-        &[("rate_hz = 5000.0", "rate_hz = 1000.0")],
-    );
-    let duration = format!("{seconds:.1}");
-    launch_file_from(
-        "launch/all-simulated-by-site.toml",
-        dir,
-        &m,
-        &[
-            ("duration_s", duration.as_str()),
-            ("mode", "\"realtime\""),
-            ("realtime_priority", "40"),
-        ],
-    )
-}
-
-/// `realtime_priority`: every loop node's thread runs SCHED_FIFO at that
-/// priority and the processes' other threads (Zenoh's, the heartbeats) one
-/// below it, while the logger's thread, in the same process, runs the
-/// normal scheduler at nice +10. Read from /proc while the
-/// run goes on; the run still completes. Each process's threads run on the
-/// CPU the launch file gives it. And the nodes of one process run
-/// each tick in dataflow order: the numerical node integrates step k with
-/// ground sample k, never an older one, so the logged `ag` is the record's.
+/// `realtime_priority`: each process's loop thread, which runs its loop
+/// nodes' steps, runs SCHED_FIFO at that priority and the processes' other
+/// threads (Zenoh's, the heartbeats) one below it, while the logger's
+/// thread, in the same process, runs the normal scheduler at nice +10. Read
+/// from /proc while the run goes on; the run still completes. Each
+/// process's threads run on the CPU the launch file gives it. And the nodes
+/// of one process run each tick in dataflow order: the numerical node
+/// integrates step k with ground sample k, never an older one, so the
+/// logged `ag` is the record's.
 #[test]
 fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     let _serial = serial();
     let dir = tmp("rt-priority");
-    let launch = by_site_realtime_1khz(&dir, 4.0);
+    let launch = by_site_realtime(&dir, 1000.0, 4.0);
     let run = format!("rt-priority-{}", std::process::id());
     let mut child = spawn_launch(&launch, &run);
     // (thread name, policy, rt priority, nice) of every node thread.
@@ -354,20 +334,21 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
             .clone()
     };
     const SCHED_FIFO: u64 = 1;
-    // On the launch file's CPUs: the numerical site's on 0, the physical's on 1.
-    for (node, cpu) in [
-        ("ground-motion", "0"),
-        ("numerical", "0"),
-        ("damper", "0"),
-        ("actuator", "1"),
-        ("plant", "1"),
-    ] {
-        let (_, policy, prio, _, cpus) = find(node);
-        assert_eq!(
-            (policy, prio, cpus.as_str()),
-            (SCHED_FIFO, 40, cpu),
-            "{node}: {seen:?}"
-        );
+    // Each site's loop nodes run on its process's one loop thread, on the
+    // launch file's CPU: the numerical site's on 0, the physical's on 1.
+    let mut loops: Vec<_> = seen
+        .iter()
+        .filter(|(n, ..)| n == "loop")
+        .map(|(_, policy, prio, _, cpus)| (*policy, *prio, cpus.as_str()))
+        .collect();
+    loops.sort_by_key(|l| l.2);
+    assert_eq!(
+        loops,
+        [(SCHED_FIFO, 40, "0"), (SCHED_FIFO, 40, "1")],
+        "{seen:?}"
+    );
+    for node in ["ground-motion", "numerical", "damper", "actuator", "plant"] {
+        find(node);
     }
     let (_, policy, prio, nice, cpus) = find("logger");
     assert_eq!((policy, prio, nice), (0, 0, 10), "logger: {seen:?}");
@@ -383,13 +364,13 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     let s = summary(&dir.join("out"));
     assert_eq!(s["nodes"]["numerical"]["counters"]["steps"], 4001, "{s}");
     assert_eq!(s["vs_in_process"]["ag"], 0.0, "{}", s["vs_in_process"]);
-    // Every other thread of both processes (Zenoh's, the status heartbeats)
-    // but the logger's own, one priority below the loop's (network_priority
-    // by default), so a sample arriving mid-tick waits for the tick's steps.
-    let loop_nodes = ["ground-motion", "numerical", "damper", "actuator", "plant"];
+    // Every other thread of both processes (Zenoh's, the status heartbeats,
+    // the nodes' own, which wait for the loop to return them) but the
+    // logger's, one priority below the loop's (network_priority by
+    // default), so a sample arriving mid-tick waits for the tick's steps.
     let others: Vec<_> = seen
         .iter()
-        .filter(|(n, ..)| !n.starts_with("logger") && !loop_nodes.contains(&n.as_str()))
+        .filter(|(n, ..)| !n.starts_with("logger") && n != "loop")
         .collect();
     assert!(
         others.iter().any(|(n, ..)| n.ends_with("-status")) && others.len() > 5,
@@ -411,7 +392,7 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
 fn realtime_without_the_privilege_runs_at_normal_priority_and_says_so_once() {
     let _serial = serial();
     let dir = tmp("rt-unprivileged");
-    let launch = by_site_realtime_1khz(&dir, 2.0);
+    let launch = by_site_realtime(&dir, 1000.0, 2.0);
     let run = format!("rt-unprivileged-{}", std::process::id());
     let o = Command::new("setpriv")
         .args(["--bounding-set=-sys_nice", "--inh-caps=-sys_nice"])

@@ -100,6 +100,15 @@ fn two_site_variant(
     p
 }
 
+/// Edits of `launch/two-site.toml` that give each site one process: the
+/// nodes of a site listen on its first node's endpoint.
+const ONE_PROCESS_PER_SITE: [(&str, &str); 4] = [
+    ("tcp/10.77.0.1:47502\"", "tcp/10.77.0.1:47501\""),
+    ("tcp/10.77.0.1:47504\"", "tcp/10.77.0.1:47501\""),
+    ("tcp/10.77.0.1:47506\"", "tcp/10.77.0.1:47501\""),
+    ("tcp/10.77.0.2:47505\"", "tcp/10.77.0.2:47503\""),
+];
+
 /// `rths launch <launch> --site <name>` inside namespace `ns`.
 fn site(ns: &str, launch: &Path, name: &str, out: &Path, extra: &[&str]) -> Child {
     Command::new("ip")
@@ -629,7 +638,14 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
 /// age on arrival plus the age of the force it was computed from), reports
 /// it in the run summary, and leads the desired motion by it. The RTHS
 /// response then tracks the in-process run (the virtual shake table of the
-/// same model) much more closely than with the lead switched off.
+/// same model) much more closely than with the lead switched off: by half
+/// on a quiet host; on one whose stalls make the loop miss more than 5 % of
+/// its deadlines, the lead must still lower the error.
+///
+/// Each site runs as one process (its nodes share a `listen` endpoint, as
+/// in `launch/all-simulated-by-site.toml`): the delay under test is the
+/// one between the sites, and two processes load the two cores less than
+/// six, whose jitter no lead can absorb.
 #[test]
 fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
@@ -651,19 +667,21 @@ fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
         reference.to_str().unwrap(),
     ]);
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let mut errors = Vec::new();
+    let (mut errors, mut worst_misses) = (Vec::new(), 0.0_f64);
     for lead in [true, false] {
         let sub = dir.join(format!("lead-{lead}"));
         std::fs::create_dir_all(&sub).unwrap();
+        let lead_line = format!("spin_us = 50\nlead_loop_delay = {lead}");
         let launch = two_site_variant(
             &sub,
             "tcp",
             true,
             Some(&model),
-            &[(
-                "spin_us = 50",
-                &format!("spin_us = 50\nlead_loop_delay = {lead}"),
-            )],
+            &[
+                &[("spin_us = 50", lead_line.as_str())],
+                &ONE_PROCESS_PER_SITE[..],
+            ]
+            .concat(),
         );
         let relay = Relay::start(&hosts, &launch, &["--delay-ms", "3"]);
         let (on, op) = run_sites(
@@ -693,6 +711,21 @@ fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
         };
         let (a, b) = (steps("desired "), steps("force "));
         assert!((3..=6).contains(&a) && (3..=6).contains(&b), "{detail}");
+        if lead {
+            // The lead in force at the end is the loop delay it measured.
+            let led: f64 = detail
+                .split("led by ")
+                .nth(1)
+                .and_then(|r| r.split_whitespace().next())
+                .and_then(|x| x.parse().ok())
+                .unwrap_or_else(|| panic!("no lead reported: {detail}"));
+            assert!((led - (a + b) as f64).abs() <= 1.0, "{detail}");
+        }
+        for n in ["ground-motion", "numerical", "actuator", "damper", "plant"] {
+            let c = &s["nodes"][n]["counters"];
+            let missed = c["deadline_misses"].as_f64().unwrap() / c["steps"].as_f64().unwrap();
+            worst_misses = worst_misses.max(missed);
+        }
         let csv = sub.join("rths.csv");
         let o = rths(&[
             "log",
@@ -719,9 +752,21 @@ fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
         errors.push(v["error"].as_f64().unwrap());
     }
     let (with, without) = (errors[0], errors[1]);
-    println!("RTHS vs in-process, criteria average: lead on {with:.2} %, lead off {without:.2} %");
+    println!(
+        "RTHS vs in-process, criteria average: lead on {with:.2} %, lead off {without:.2} %; \
+         worst node missed {:.1} % of its deadlines",
+        worst_misses * 1e2
+    );
+    // The lead absorbs the loop's steady delay, not the host's jitter. When
+    // the host stalls the loop (a node missing more than 5 % of its
+    // deadlines; 0.1–0.2 % on a quiet host, 15–65 % on a busy CI VM), the
+    // jitter's error, the same in both runs, hides what the lead removed,
+    // and the lead must only reduce the error.
+    let bound = if worst_misses <= 0.05 { 0.5 } else { 1.0 };
     assert!(
-        with < 0.5 * without,
-        "the lead did not absorb the loop delay: {with:.2} % vs {without:.2} %"
+        with < bound * without,
+        "the lead did not absorb the loop delay: {with:.2} % vs {without:.2} % \
+         (required: < {bound} x; worst node missed {:.1} % of its deadlines)",
+        worst_misses * 1e2
     );
 }

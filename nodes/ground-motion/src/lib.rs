@@ -3,13 +3,17 @@
 //! most `ground_window` steps ahead of the loop (it watches the numerical
 //! node's responses); in realtime it is paced by the wall clock.
 
+use anyhow::Result;
 use rths_messages::{Body, GroundSample, Mode, keys::Topic};
-use rths_node_runtime::{NodeArgs, exit::bad_input, load, run_node};
+use rths_node_runtime::{
+    Input, LoopNode, NodeArgs, NodeContext, Start, TopicPublisher, exit::bad_input, load,
+    run_loop_node,
+};
 
 pub const ABOUT: &str = "rths ground-motion node: plays the scaled ground acceleration record";
 
 pub fn main(args: &NodeArgs) -> i32 {
-    run_node(
+    run_loop_node(
         "ground-motion",
         args,
         |launch| {
@@ -23,38 +27,39 @@ pub fn main(args: &NodeArgs) -> i32 {
             Ok(record.accel)
         },
         |ctx, accel| {
-            let mut out = ctx.publisher(Topic::Ground)?;
-            // Lockstep flow control: responses tell how far the loop has come.
-            let mut responses = match Mode::from(ctx.launch.file.mode) {
-                Mode::Lockstep => Some(ctx.input(Topic::Response)?),
-                Mode::Realtime => None,
-            };
-            let start = ctx.wait_start()?;
-            out.set_dt(1.0 / start.rate_hz);
-            let ag = |k: u64| accel.get(k as usize).copied().unwrap_or(0.0);
-            match (start.mode, responses.as_mut()) {
-                (Mode::Lockstep, Some(responses)) => {
-                    let window = ctx.launch.file.ground_window.max(1);
-                    let mut acked = 0u64; // responses received so far
-                    for k in 0..start.steps {
-                        while k >= acked + window {
-                            responses.wait_step(acked, ctx)?;
-                            acked += 1;
-                        }
-                        out.publish(k, Body::Ground(GroundSample { ag: ag(k) }))?;
-                        ctx.step_done(false);
-                    }
-                }
-                _ => {
-                    let pacer = ctx.pacer(&start);
-                    for k in 0..start.steps {
-                        ctx.wait_tick(&pacer, k)?;
-                        out.publish(k, Body::Ground(GroundSample { ag: ag(k) }))?;
-                        ctx.end_step(k, Mode::Realtime, &pacer)?;
-                    }
-                }
-            }
-            Ok::<(), anyhow::Error>(())
+            Ok(Player {
+                out: ctx.publisher(Topic::Ground)?,
+                // Lockstep flow control: responses tell how far the loop has come.
+                responses: match Mode::from(ctx.launch.file.mode) {
+                    Mode::Lockstep => Some(ctx.input(Topic::Response)?),
+                    Mode::Realtime => None,
+                },
+                accel,
+                acked: 0,
+            })
         },
     )
+}
+
+struct Player {
+    out: TopicPublisher,
+    responses: Option<Input>,
+    /// The record at the run rate [m/s²]; 0 after its end.
+    accel: Vec<f64>,
+    /// Lockstep: responses received so far.
+    acked: u64,
+}
+
+impl LoopNode for Player {
+    fn step(&mut self, ctx: &NodeContext, start: &Start, k: u64) -> Result<()> {
+        if let (Mode::Lockstep, Some(responses)) = (start.mode, self.responses.as_mut()) {
+            let window = ctx.launch.file.ground_window.max(1);
+            while k >= self.acked + window {
+                responses.wait_step(self.acked, ctx)?;
+                self.acked += 1;
+            }
+        }
+        let ag = self.accel.get(k as usize).copied().unwrap_or(0.0);
+        self.out.publish(k, Body::Ground(GroundSample { ag }))
+    }
 }

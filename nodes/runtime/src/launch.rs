@@ -61,6 +61,13 @@ pub struct LaunchFile {
     /// Lockstep: a node waiting longer than this for an input aborts the run.
     #[serde(default = "default_watchdog")]
     pub input_timeout_s: f64,
+    /// Realtime: a loop node whose step ends this long after its deadline
+    /// stops the run [s]. The host cannot hold the rate then: the loop no
+    /// longer runs at the record's time scale, and catching up step after
+    /// step at its priority it would keep its process's other threads
+    /// (Zenoh's, the heartbeats) from the CPU.
+    #[serde(default = "default_max_lag")]
+    pub max_lag_s: f64,
     /// Realtime: an input older than this many steps is stale.
     #[serde(default = "default_max_age")]
     pub max_age_steps: u64,
@@ -77,10 +84,10 @@ pub struct LaunchFile {
     /// retransmissions) the extrapolated bursts can trip the velocity limit.
     #[serde(default)]
     pub lead_loop_delay: bool,
-    /// Realtime: the SCHED_FIFO priority (1–99) of the loop nodes' threads
-    /// (not the logger's), so a tick is never kept waiting behind an ordinary
-    /// thread; the nodes then sleep to each tick without spinning (`spin_us`
-    /// is not used). 0: the normal scheduler.
+    /// Realtime: the SCHED_FIFO priority (1–99) of the loop's thread (a
+    /// process's executive, or a node's own; not the logger's), so a tick is
+    /// never kept waiting behind an ordinary thread; the loop then sleeps to
+    /// each tick without spinning (`spin_us` is not used). 0: the normal scheduler.
     #[serde(default)]
     pub realtime_priority: u8,
     /// Realtime, with `realtime_priority`: the SCHED_FIFO priority of the
@@ -89,10 +96,11 @@ pub struct LaunchFile {
     /// process runs its tick is received after that tick's steps, not in
     /// the middle of them.
     pub network_priority: Option<u8>,
-    /// Realtime: the loop nodes of one process run each tick in dataflow
-    /// order, each after the one before it ([`crate::tick_order`]), so inside
+    /// Realtime: the loop nodes of one process run their steps on one
+    /// thread, each tick in dataflow order ([`crate::executive`]), so inside
     /// a process a node always reads this step's sample. `false`: each
-    /// sleeps to the tick on its own, and the newest sample wins there too.
+    /// sleeps to the tick on its own thread, and the newest sample wins
+    /// there too.
     #[serde(default = "default_true")]
     pub ordered_ticks: bool,
     pub sites: BTreeMap<String, Site>,
@@ -129,6 +137,9 @@ fn default_startup() -> f64 {
 }
 fn default_watchdog() -> f64 {
     5.0
+}
+fn default_max_lag() -> f64 {
+    0.5
 }
 fn default_max_age() -> u64 {
     2
@@ -247,6 +258,9 @@ impl Launch {
                 ));
             }
         }
+        for (name, site) in &f.sites {
+            check_endpoint(&format!("sites.{name}.launcher"), &site.launcher)?;
+        }
         for (i, n) in f.nodes.iter().enumerate() {
             if !NODE_NAMES.contains(&n.name.as_str()) {
                 return Err(format!(
@@ -257,12 +271,7 @@ impl Launch {
             if !f.sites.contains_key(&n.site) {
                 return Err(format!("nodes[{i}].site: no site {:?} in [sites]", n.site));
             }
-            if !n.listen.contains('/') {
-                return Err(format!(
-                    "nodes[{i}].listen: {:?} is not a Zenoh endpoint like tcp/127.0.0.1:47401",
-                    n.listen
-                ));
-            }
+            check_endpoint(&format!("nodes[{i}].listen"), &n.listen)?;
             if let Some(b) = &n.backend
                 && b != "sim"
             {
@@ -305,6 +314,16 @@ impl Launch {
                 ));
             }
         }
+        if f.sites.len() > 1
+            && let Some((what, e)) = self
+                .all_endpoints()
+                .into_iter()
+                .find(|(_, e)| e.starts_with("unixsock-stream/"))
+        {
+            return Err(format!(
+                "sites: {e:?} (site {what}) is a Unix socket, which reaches only its own host; a launch file of several sites needs tcp/, udp/ or tls/ endpoints"
+            ));
+        }
         if f.security.is_some() {
             for (what, e) in self.all_endpoints() {
                 if !e.starts_with("tls/") {
@@ -345,6 +364,7 @@ impl Launch {
         for (field, v) in [
             ("startup_timeout_s", f.startup_timeout_s),
             ("input_timeout_s", f.input_timeout_s),
+            ("max_lag_s", f.max_lag_s),
         ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(format!("{field}: must be a positive time in s, got {v}"));
@@ -402,7 +422,7 @@ impl Launch {
         self.file.nodes.iter().find(|n| n.name == name)
     }
 
-    /// The SCHED_FIFO priority the loop nodes' threads run at: the launch
+    /// The SCHED_FIFO priority the loops' threads run at: the launch
     /// file's `realtime_priority`, in realtime mode, when set.
     pub fn fifo_priority(&self) -> Option<u8> {
         let p = self.file.realtime_priority;
@@ -499,6 +519,34 @@ impl Launch {
                 _ => (e > own).then(|| e.to_string()),
             })
             .collect()
+    }
+}
+
+/// The link protocols this build of Zenoh carries.
+const PROTOCOLS: [&str; 4] = ["tcp", "udp", "tls", "unixsock-stream"];
+
+/// An endpoint `proto/address` of a protocol this build carries; a Unix
+/// socket's address is an absolute path (every process of the site resolves
+/// it alike) that fits `sockaddr_un` (107 bytes and the NUL).
+fn check_endpoint(field: &str, e: &str) -> Result<(), String> {
+    let bad = |why: String| {
+        Err(format!(
+            "{field}: {e:?} {why}; expected a Zenoh endpoint like tcp/127.0.0.1:47401 or unixsock-stream//tmp/rths-site.sock"
+        ))
+    };
+    match e.split_once('/') {
+        Some((proto, _)) if !PROTOCOLS.contains(&proto) => {
+            bad(format!("has protocol {proto:?}, not one of {PROTOCOLS:?}"))
+        }
+        Some(("unixsock-stream", path)) if !path.starts_with('/') => {
+            bad("is not an absolute socket path".to_string())
+        }
+        Some(("unixsock-stream", path)) if path.len() > 107 => bad(format!(
+            "has a socket path of {} bytes, more than a Unix socket's 107",
+            path.len()
+        )),
+        Some((_, address)) if !address.is_empty() => Ok(()),
+        _ => bad("is not protocol/address".to_string()),
     }
 }
 
@@ -640,6 +688,44 @@ listen = "udp/10.0.0.2:202"
             .map(|(site, own)| l.connect_endpoints(site, own).len())
             .sum();
         assert_eq!(links, 3);
+    }
+
+    #[test]
+    fn endpoints_name_a_protocol_of_this_build_and_unix_sockets_an_absolute_path() {
+        for e in [
+            "tcp/127.0.0.1:47401",
+            "udp/10.0.0.1:100",
+            "tls/host.lab:7447",
+            "unixsock-stream//tmp/rths.sock",
+        ] {
+            assert_eq!(check_endpoint("f", e), Ok(()), "{e}");
+        }
+        let long = format!("unixsock-stream//{}", "s".repeat(107));
+        for (e, why) in [
+            ("47401", "is not protocol/address"),
+            ("tcp/", "is not protocol/address"),
+            ("quic/127.0.0.1:1", "has protocol \"quic\""),
+            ("unixsock-stream/rths.sock", "not an absolute socket path"),
+            (long.as_str(), "socket path of 108 bytes"),
+        ] {
+            let err = check_endpoint("nodes[2].listen", e).unwrap_err();
+            assert!(
+                err.starts_with("nodes[2].listen: ") && err.contains(why),
+                "{err}"
+            );
+        }
+    }
+
+    #[test]
+    fn a_unix_socket_in_a_file_of_several_sites_is_refused() {
+        let l = two_site("");
+        let mut file = l.file.clone();
+        file.nodes[4].listen = "unixsock-stream//tmp/phy.sock".to_string();
+        let e = Launch { file, ..l }.validate().unwrap_err();
+        assert!(
+            e.starts_with("sites: \"unixsock-stream//tmp/phy.sock\" (site phy)"),
+            "{e}"
+        );
     }
 
     #[test]

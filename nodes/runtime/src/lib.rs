@@ -5,6 +5,7 @@
 //! the newest sample (realtime), wall-clock pacing, status heartbeats with
 //! counters and latency, and abort handling.
 
+pub mod executive;
 pub mod exit;
 pub mod launch;
 pub mod load;
@@ -13,12 +14,12 @@ pub mod priority;
 pub mod relay;
 pub mod session;
 pub mod stats;
-pub mod tick_order;
 
 use std::{
+    cell::Cell,
     collections::BTreeMap,
     sync::{
-        Arc, Mutex,
+        Arc, Mutex, OnceLock,
         atomic::{AtomicBool, Ordering},
     },
     thread,
@@ -34,16 +35,15 @@ use rths_messages::{
 };
 use zenoh::{
     Session, Wait,
-    handlers::FifoChannelHandler,
+    handlers::{FifoChannelHandler, RingChannelHandler},
     pubsub::{Publisher, Subscriber},
     qos::{CongestionControl, Priority},
     sample::Sample,
 };
 
 pub use launch::Launch;
-pub use node_main::{NodeArgs, run_node};
+pub use node_main::{LoopNode, NodeArgs, run_loop_node, run_node};
 use stats::Latency;
-use tick_order::Turn;
 
 /// Wall-clock time [ns since the Unix epoch].
 pub fn wall_ns() -> u64 {
@@ -89,7 +89,9 @@ pub struct NodeContext {
     state: Arc<Mutex<NodeState>>,
     heartbeat_stop: Arc<AtomicBool>,
     heartbeat: Option<thread::JoinHandle<()>>,
-    spin: Duration,
+    pub(crate) spin: Duration,
+    /// The run's step period [s], set by the start (a sample's `t` = k·dt).
+    dt_s: Arc<OnceLock<f64>>,
 }
 
 fn status_envelope(name: &str, run: &str, state: NodeState, shared: &Shared, seq: u64) -> Envelope {
@@ -166,6 +168,7 @@ impl NodeContext {
             heartbeat_stop: Arc::new(AtomicBool::new(false)),
             heartbeat: None,
             spin,
+            dt_s: Arc::default(),
         };
         Ok(ctx)
     }
@@ -235,17 +238,24 @@ impl NodeContext {
             },
             buf: Vec::with_capacity(256),
             shared: self.shared.clone(),
-            dt: 0.0,
+            dt_s: self.dt_s.clone(),
         })
     }
 
-    /// An input on one topic, buffered without loss (the publisher blocks
-    /// when the buffer is full).
+    /// An input on one topic, queued in a ring of 16 384 samples that drops
+    /// the oldest when full, so Zenoh's receive path never blocks on it. A
+    /// blocked receive would stall every delivery of the process, and with
+    /// Zenoh's low-latency transport, whose runtime thread also completes
+    /// the process's sends, its publishing too: a realtime consumer behind
+    /// its producer by a full queue, across sites, deadlocked both. In
+    /// realtime the newest sample wins and a dropped one counts as missing;
+    /// in lockstep the ground window keeps every queue far below the ring's
+    /// size, and a sample lost anyway stops the run as lost, never misread.
     pub fn input(&self, topic: Topic) -> Result<Input> {
         let sub = self
             .session
             .declare_subscriber(keys::topic(&self.run, topic))
-            .with(zenoh::handlers::FifoChannel::new(16_384))
+            .with(zenoh::handlers::RingChannel::new(16_384))
             .wait()
             .map_err(|e| anyhow!("declaring subscriber {}: {e}", topic.suffix()))?;
         Ok(Input {
@@ -300,6 +310,7 @@ impl NodeContext {
                         ..
                     }) => {
                         self.set_state(NodeState::Running);
+                        let _ = self.dt_s.set(1.0 / rate_hz);
                         return Ok(Start {
                             steps,
                             rate_hz,
@@ -348,56 +359,28 @@ impl NodeContext {
         }
     }
 
-    /// Realtime: waits for step k's turn. A node that shares its process
-    /// starts when the node before it in the tick order has finished step k
-    /// ([`tick_order`]); the first, or a node on its own, sleeps to the tick.
-    pub fn wait_tick(&self, pacer: &Pacer, k: u64) -> Result<()> {
-        let Some(order) = self.process.as_ref().map(|p| &p.order) else {
-            pacer.wait(k);
-            return Ok(());
-        };
-        let timeout = Duration::from_secs_f64(self.launch.file.input_timeout_s);
-        let start = Instant::now();
-        loop {
-            // In slices, so that an abort reaches a node held up by one that
-            // stopped stepping.
-            match order.wait_turn(&self.name, k, Duration::from_millis(20)) {
-                Turn::After(_) => return Ok(()),
-                Turn::Pace => {
-                    pacer.wait(k);
-                    return Ok(());
-                }
-                Turn::TimedOut(before) if start.elapsed() >= timeout => {
-                    return Err(RunFault(format!(
-                        "node {}: node {before} of its process has not handed it step {k} within {:.1} s (input_timeout_s)",
-                        self.name,
-                        timeout.as_secs_f64()
-                    ))
-                    .into());
-                }
-                Turn::TimedOut(_) => self.check_abort()?,
-            }
-        }
-    }
-
-    /// The node no longer holds up the nodes after it in its process's tick
-    /// order.
-    fn leave_tick_order(&self) {
-        if let Some(p) = &self.process {
-            p.order.leave(&self.name);
-        }
-    }
-
     /// Ends step k: counts it (and, in realtime, a deadline miss when the
-    /// work ran past the next tick), hands the tick to the next node of the
-    /// process and looks for an abort every 256 steps (lockstep inputs check
-    /// while they wait).
+    /// work ran past the next tick) and looks for an abort every 256 steps
+    /// (lockstep inputs check while they wait). In realtime, a step that ends more than
+    /// `max_lag_s` after its deadline is a fault: the host cannot hold the
+    /// rate.
     pub fn end_step(&self, k: u64, mode: Mode, pacer: &Pacer) -> Result<()> {
         let realtime = mode == Mode::Realtime;
-        self.step_done(realtime && pacer.missed(k));
+        let now = wall_ns();
+        self.step_done(realtime && pacer.past_deadline(k, now));
         if realtime {
-            if let Some(p) = &self.process {
-                p.order.done(&self.name, k);
+            let lag_s = now.saturating_sub(pacer.due(k + 1)) as f64 * 1e-9;
+            if lag_s > self.launch.file.max_lag_s {
+                return Err(RunFault(format!(
+                    "node {}: overrun: step {k} ended {:.0} ms after its deadline \
+                     (max_lag_s = {} s): this host cannot hold {:.0} Hz, or its clock \
+                     runs ahead of the coordinator's",
+                    self.name,
+                    lag_s * 1e3,
+                    self.launch.file.max_lag_s,
+                    pacer.rate_hz()
+                ))
+                .into());
             }
             if k.is_multiple_of(256) {
                 self.check_abort()?;
@@ -425,7 +408,6 @@ impl NodeContext {
     /// Publishes the final status (Done, or Failed with the reason) and
     /// closes the session if it is the node's own.
     pub fn finish(mut self, outcome: &Result<()>) {
-        self.leave_tick_order();
         let state = match outcome {
             Ok(()) => NodeState::Done,
             Err(e) => {
@@ -475,11 +457,11 @@ impl NodeContext {
     }
 }
 
-/// A node that stops, however it stops, no longer holds up the nodes after
-/// it in its process's tick order.
+/// A context dropped without [`NodeContext::finish`] (a panic) stops its
+/// heartbeats, so the run's supervisor sees the node fall silent.
 impl Drop for NodeContext {
     fn drop(&mut self) {
-        self.leave_tick_order();
+        self.heartbeat_stop.store(true, Ordering::Relaxed);
     }
 }
 
@@ -498,19 +480,14 @@ pub struct TopicPublisher {
     header: Header,
     buf: Vec<u8>,
     shared: Arc<Mutex<Shared>>,
-    dt: f64,
+    dt_s: Arc<OnceLock<f64>>,
 }
 
 impl TopicPublisher {
-    /// Sets the step period used for the header's simulation time.
-    pub fn set_dt(&mut self, dt: f64) {
-        self.dt = dt;
-    }
-
-    /// Publishes `body` as the sample of step `k`.
+    /// Publishes `body` as the sample of step `k` (at t = k·dt of the run).
     pub fn publish(&mut self, k: u64, body: Body) -> Result<()> {
         self.header.k = k;
-        self.header.t = k as f64 * self.dt;
+        self.header.t = k as f64 * self.dt_s.get().copied().unwrap_or(0.0);
         let now = wall_ns();
         self.header.wall_ns = now;
         let env = Envelope {
@@ -563,7 +540,7 @@ impl Drop for TopicPublisher {
 /// One input topic.
 pub struct Input {
     pub topic: Topic,
-    sub: Subscriber<FifoChannelHandler<Sample>>,
+    sub: Subscriber<RingChannelHandler<Sample>>,
     run: String,
     shared: Arc<Mutex<Shared>>,
     next_seq: u64,
@@ -711,7 +688,19 @@ pub struct Pacer {
     t0_ns: u64,
     period_ns: f64,
     spin: Duration,
+    /// When the loop last waited for a tick or rested [wall ns].
+    rested_ns: Cell<u64>,
 }
+
+/// A loop behind its ticks for this long without a break...
+const CATCH_UP_SLICE_NS: u64 = 20_000_000;
+/// ...rests this long before the next step, so that its process's other
+/// threads, below the loop's SCHED_FIFO priority and on its CPU (Zenoh's
+/// receive path, which carries the abort and the other site's samples, and
+/// the heartbeats), keep about 5 % of the CPU, as the kernel's RT
+/// throttling keeps for ordinary threads. Without it an overloaded site
+/// catching up step after step never reads an abort.
+const CATCH_UP_REST: Duration = Duration::from_millis(1);
 
 impl Pacer {
     pub fn new(start: &Start, spin: Duration) -> Self {
@@ -728,6 +717,7 @@ impl Pacer {
             t0_ns: t0_wall_ns,
             period_ns: 1e9 / rate_hz,
             spin: Duration::ZERO,
+            rested_ns: Cell::new(t0_wall_ns),
         }
     }
 
@@ -736,9 +726,19 @@ impl Pacer {
         self.t0_ns + (k as f64 * self.period_ns) as u64
     }
 
-    /// Waits for tick k.
+    /// Waits for tick k; behind the ticks, rests [`CATCH_UP_REST`] after
+    /// each [`CATCH_UP_SLICE_NS`] without a wait.
     pub fn wait(&self, k: u64) {
         let due = self.due(k);
+        let now = wall_ns();
+        if now >= due {
+            if now.saturating_sub(self.rested_ns.get()) > CATCH_UP_SLICE_NS {
+                thread::sleep(CATCH_UP_REST);
+                self.rested_ns.set(wall_ns());
+            }
+            return;
+        }
+        self.rested_ns.set(now);
         loop {
             let now = wall_ns();
             if now >= due {
@@ -756,6 +756,11 @@ impl Pacer {
     /// Whether the work of step k ended after step k+1 was due.
     pub fn missed(&self, k: u64) -> bool {
         self.past_deadline(k, wall_ns())
+    }
+
+    /// The tick rate [Hz].
+    pub fn rate_hz(&self) -> f64 {
+        1e9 / self.period_ns
     }
 
     /// Whether `wall_ns` is after step k's deadline (step k+1 due).

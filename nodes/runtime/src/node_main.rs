@@ -8,24 +8,55 @@ use std::{
 };
 
 use anyhow::Result;
+use rths_messages::Mode;
 
-use crate::{Launch, NodeContext, exit, launch::NodeEntry, tick_order::TickOrder};
+use crate::{
+    Launch, NodeContext, Start,
+    executive::{self, Seats},
+    exit,
+    launch::NodeEntry,
+};
 
 /// What the nodes of one process share ([`run_process`]): the session, the
-/// order they run in each realtime tick, and the first of them that failed,
-/// so the others do not wait for a start that the launcher will never send.
+/// executive that runs their realtime ticks, and the first of them that
+/// failed, so the others do not wait for a start that the launcher will
+/// never send.
 #[derive(Debug, Clone)]
 pub struct Process {
     pub session: zenoh::Session,
-    pub order: Arc<TickOrder>,
+    /// Realtime with `ordered_ticks`: the loop nodes' seats in the process's
+    /// cyclic executive ([`executive`]).
+    seats: Option<Seats>,
     failed: Arc<OnceLock<(String, i32)>>,
 }
 
 impl Process {
+    /// The nodes of one process: their session and, in realtime with
+    /// `ordered_ticks`, their seats in its executive.
+    pub fn new(session: zenoh::Session, seats: Option<Seats>) -> Self {
+        Self {
+            session,
+            seats,
+            failed: Arc::default(),
+        }
+    }
+
     /// The node of this process that failed first, and its exit code.
     pub fn failed(&self) -> Option<&(String, i32)> {
         self.failed.get()
     }
+}
+
+/// A node that runs the run's steps ([`run_loop_node`]): one call per step,
+/// so that the nodes of one process can run on one thread in realtime.
+pub trait LoopNode: Send {
+    /// Step k: read the inputs (lockstep: wait for step k's; realtime: the
+    /// newest), compute, publish.
+    fn step(&mut self, ctx: &NodeContext, start: &Start, k: u64) -> Result<()>;
+
+    /// After the last step or the fault that stopped the steps (`outcome`):
+    /// a safe state, the node's closing detail.
+    fn finish(&mut self, _ctx: &NodeContext, _start: &Start, _outcome: &Result<()>) {}
 }
 
 /// A node stopped before the run because another node of its process
@@ -62,42 +93,122 @@ pub fn run_node<T>(
     setup: impl FnOnce(&Launch) -> Result<T>,
     body: impl FnOnce(&mut NodeContext, T) -> Result<()>,
 ) -> i32 {
-    let report = |e: &anyhow::Error| {
-        if let Some(s) = e.downcast_ref::<SiblingFailed>() {
-            return s.code;
+    let (mut ctx, state) = match open_node(name, args, setup) {
+        Ok(o) => o,
+        Err(code) => return code,
+    };
+    let outcome = body(&mut ctx, state);
+    conclude(name, args, ctx, &outcome)
+}
+
+/// Runs loop node `name`: `setup` loads its configuration, `build` declares
+/// its inputs and outputs and makes the [`LoopNode`]; then the node waits for
+/// the start and runs its steps, in realtime paced by the wall clock, on the
+/// process's executive when it shares one. Returns the exit code.
+pub fn run_loop_node<T, N: LoopNode + 'static>(
+    name: &str,
+    args: &NodeArgs,
+    setup: impl FnOnce(&Launch) -> Result<T>,
+    build: impl FnOnce(&mut NodeContext, T) -> Result<N>,
+) -> i32 {
+    // Held from here, so that on any early end the executive stops waiting.
+    let seat = args
+        .process
+        .as_ref()
+        .and_then(|p| p.seats.as_ref())
+        .and_then(|s| s.seat(name));
+    let (mut ctx, state) = match open_node(name, args, setup) {
+        Ok(o) => o,
+        Err(code) => return code,
+    };
+    let ready = build(&mut ctx, state).and_then(|node| Ok((node, ctx.wait_start()?)));
+    let (ctx, outcome) = match ready {
+        Err(e) => (ctx, Err(e)),
+        Ok((node, start)) => {
+            let node: Box<dyn LoopNode> = Box::new(node);
+            // Lockstep: every node steps on its own thread, waiting for its
+            // inputs.
+            let seat = seat.filter(|_| start.mode == Mode::Realtime);
+            let (ctx, mut node, outcome) = match seat {
+                Some(seat) => match seat.run(ctx, node, start) {
+                    Some(r) => r,
+                    None => {
+                        eprintln!("{name}: error: the process's executive failed");
+                        return 3;
+                    }
+                },
+                None => {
+                    let mut node = node;
+                    let outcome = run_steps(&mut ctx, &mut *node, &start);
+                    (ctx, node, outcome)
+                }
+            };
+            node.finish(&ctx, &start, &outcome);
+            (ctx, outcome)
         }
-        eprintln!("{name}: error: {}", exit::describe(e));
-        let code = exit::code(e);
-        if let Some(p) = &args.process {
-            let _ = p.failed.set((name.to_string(), code));
+    };
+    conclude(name, args, ctx, &outcome)
+}
+
+/// A node's steps on its own thread: in realtime each after its tick.
+pub(crate) fn run_steps(
+    ctx: &mut NodeContext,
+    node: &mut dyn LoopNode,
+    start: &Start,
+) -> Result<()> {
+    let pacer = ctx.pacer(start);
+    for k in 0..start.steps {
+        if start.mode == Mode::Realtime {
+            pacer.wait(k);
         }
-        code
-    };
-    let launch = match Launch::load(&args.launch) {
-        Ok(l) => l,
-        Err(e) => return report(&exit::bad_input(e)),
-    };
-    let state = match setup(&launch) {
-        Ok(s) => s,
-        Err(e) => return report(&e),
-    };
+        node.step(ctx, start, k)?;
+        ctx.end_step(k, start.mode, &pacer)?;
+    }
+    Ok(())
+}
+
+/// Reports a node's error and returns its exit code; a node of a shared
+/// process also records it for its siblings.
+fn report(name: &str, args: &NodeArgs, e: &anyhow::Error) -> i32 {
+    if let Some(s) = e.downcast_ref::<SiblingFailed>() {
+        return s.code;
+    }
+    eprintln!("{name}: error: {}", exit::describe(e));
+    let code = exit::code(e);
+    if let Some(p) = &args.process {
+        let _ = p.failed.set((name.to_string(), code));
+    }
+    code
+}
+
+/// Loads the launch file and the node's configuration, enters realtime
+/// scheduling (a node on its own) and joins the run; or the exit code.
+fn open_node<T>(
+    name: &str,
+    args: &NodeArgs,
+    setup: impl FnOnce(&Launch) -> Result<T>,
+) -> Result<(NodeContext, T), i32> {
+    let launch = Launch::load(&args.launch).map_err(|e| report(name, args, &exit::bad_input(e)))?;
+    let state = setup(&launch).map_err(|e| report(name, args, &e))?;
     if args.process.is_none()
         && name != "logger"
         && let Some(entry) = launch.node(name)
         && let Err(e) = crate::priority::enter_realtime(&launch, &[entry])
     {
-        return report(&e);
+        return Err(report(name, args, &e));
     }
-    let mut ctx = match NodeContext::open(name, launch, &args.run, args.process.clone()) {
-        Ok(c) => c,
-        Err(e) => return report(&e),
-    };
-    let outcome = body(&mut ctx, state);
-    let code = match &outcome {
+    let ctx = NodeContext::open(name, launch, &args.run, args.process.clone())
+        .map_err(|e| report(name, args, &e))?;
+    Ok((ctx, state))
+}
+
+/// The node's final report: its exit code, and its last status.
+fn conclude(name: &str, args: &NodeArgs, ctx: NodeContext, outcome: &Result<()>) -> i32 {
+    let code = match outcome {
         Ok(()) => 0,
-        Err(e) => report(e),
+        Err(e) => report(name, args, e),
     };
-    ctx.finish(&outcome);
+    ctx.finish(outcome);
     code
 }
 
@@ -106,12 +217,12 @@ pub type NodeMain = fn(&NodeArgs) -> i32;
 
 /// Runs the nodes `names` as one process: the nodes of the launch file that
 /// share a listen endpoint, each on its own thread, sharing one Zenoh
-/// session, so the samples between them are handed over in memory, and
-/// running in dataflow order each realtime tick ([`TickOrder`]). The
-/// session is opened here, before any node thread starts, so its threads
-/// keep this thread's priority whatever a node sets for its own. `main_of`
-/// gives each node's entry point. Returns the worst exit code (3 over 2
-/// over 1 over 0).
+/// session, so the samples between them are handed over in memory; in
+/// realtime with `ordered_ticks`, their steps run on one thread, the
+/// process's cyclic executive ([`executive`]). The session is opened here,
+/// before any node thread starts, so its threads keep this thread's
+/// priority whatever a node sets for its own. `main_of` gives each node's
+/// entry point. Returns the worst exit code (3 over 2 over 1 over 0).
 pub fn run_process(names: &[String], args: &NodeArgs, main_of: fn(&str) -> NodeMain) -> i32 {
     let report = |e: &anyhow::Error| {
         eprintln!("{}: error: {}", names.join("+"), exit::describe(e));
@@ -135,15 +246,24 @@ pub fn run_process(names: &[String], args: &NodeArgs, main_of: fn(&str) -> NodeM
         Ok(s) => s,
         Err(e) => return report(&e.context(format!("process {}", names.join("+")))),
     };
-    let process = Process {
-        session: session.clone(),
-        order: Arc::new(TickOrder::new(if launch.file.ordered_ticks {
-            names
-        } else {
-            &[]
-        })),
-        failed: Arc::default(),
+    let loop_nodes = executive::loop_nodes(names);
+    let (seats, executive) = if launch.file.ordered_ticks
+        && launch.file.mode == crate::launch::ModeName::Realtime
+        && !loop_nodes.is_empty()
+    {
+        let (seats, run) = executive::executive(loop_nodes);
+        let launch = launch.clone();
+        let t = std::thread::Builder::new()
+            .name("loop".into())
+            .spawn(move || {
+                run(&launch);
+                0
+            });
+        (Some(seats), Some(("loop".to_string(), t)))
+    } else {
+        (None, None)
     };
+    let process = Process::new(session.clone(), seats);
     let threads: Vec<_> = names
         .iter()
         .map(|name| {
@@ -157,9 +277,9 @@ pub fn run_process(names: &[String], args: &NodeArgs, main_of: fn(&str) -> NodeM
                 .spawn(move || main(&args));
             (name, t)
         })
-        .collect();
+        .collect::<Vec<_>>();
     let mut worst = 0;
-    for (name, t) in threads {
+    for (name, t) in threads.into_iter().chain(executive) {
         let code = match t.map(|h| h.join()) {
             Ok(Ok(c)) => c,
             Ok(Err(_)) => {

@@ -8,8 +8,8 @@ use crate::{Launch, exit::bad_input, launch::ModeName, launch::NodeEntry};
 /// Puts the calling thread, and every thread it starts from now on, in
 /// SCHED_FIFO at the launch file's `network_priority` and on the process's
 /// `cpu`, when the run is realtime and they are set. Call it before the
-/// Zenoh session opens, so Zenoh's threads inherit it; each loop node then
-/// raises its own thread to `realtime_priority` ([`enter_loop`]). Without
+/// Zenoh session opens, so Zenoh's threads inherit it; the loop's thread
+/// then raises itself to `realtime_priority` ([`enter_loop`]). Without
 /// the privilege (CAP_SYS_NICE or an rtprio limit) the run goes on at normal
 /// priority, and the node's log says so; a CPU this host does not give is
 /// bad input.
@@ -39,10 +39,10 @@ pub fn enter_realtime(launch: &Launch, nodes: &[&NodeEntry]) -> anyhow::Result<(
     Ok(())
 }
 
-/// Raises the calling thread, a loop node's, to `realtime_priority`, above
-/// its process's Zenoh threads: those then receive a sample that arrives
-/// during the tick when the tick's steps are done, and a chain of nodes
-/// handing the tick over inside a process is never interleaved with them.
+/// Raises the calling thread, a loop's (a process's executive, or a node's
+/// own), to `realtime_priority`, above its process's Zenoh threads: those
+/// then receive a sample that arrives during the tick when the tick's steps
+/// are done, never between two nodes' steps.
 /// When the process could not enter SCHED_FIFO at all, [`enter_realtime`]
 /// has said so already and this stays silent.
 pub fn enter_loop(launch: &Launch, node: &str) {

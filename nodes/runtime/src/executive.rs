@@ -1,0 +1,380 @@
+//! The cyclic executive of one process: in realtime, the loop nodes that
+//! share a process (one process per site) run each tick on one thread, one
+//! after the other in dataflow order, like the single real-time task of a
+//! lab's controller (the seed's xPC targets).
+//!
+//! Each node would otherwise sleep to the same tick on its own thread and
+//! race its neighbours: whether the numerical node integrates with ground
+//! sample k or k − 1, whether the plant applies command k or k − 1, would
+//! change from tick to tick, a loop delay that jitters by a step inside one
+//! host, which the tracking compensation cannot lead. On one thread the
+//! order is fixed, and a tick costs no hand-over between threads (a futex
+//! wake and a context switch each, about five a tick per site when each node
+//! had its own thread). Zenoh hands a sample to a subscriber of the same
+//! session inside `put`, so what a node published is in its successor's
+//! input when the successor's step starts. After a late tick the process
+//! catches up one whole step at a time. Between processes (sites) the
+//! newest sample still wins.
+//!
+//! Each loop node sets itself up on its own thread (inputs, outputs, the
+//! start), hands its context and its [`LoopNode`] to the executive, and gets
+//! them back with the outcome when its steps end, to report its end there.
+
+use std::{
+    panic::{AssertUnwindSafe, catch_unwind},
+    sync::mpsc,
+};
+
+use anyhow::Result;
+
+use crate::{Launch, NodeContext, Pacer, RunFault, Start, node_main::LoopNode, priority};
+
+/// The dataflow order of one step (the in-process simulation's): the ground
+/// sample, the structure's desired motion, the actuator command, the
+/// plant's measurement, then the damper command from that measurement.
+pub const LOOP_ORDER: [&str; 5] = ["ground-motion", "numerical", "actuator", "plant", "damper"];
+
+/// The loop nodes among `names`, in [`LOOP_ORDER`]; others (the logger) are
+/// not paced.
+pub fn loop_nodes(names: &[String]) -> Vec<&'static str> {
+    LOOP_ORDER
+        .into_iter()
+        .filter(|n| names.iter().any(|m| m == n))
+        .collect()
+}
+
+/// A loop node handed to the executive, and where it goes back.
+pub(crate) struct Member {
+    name: &'static str,
+    ctx: NodeContext,
+    node: Box<dyn LoopNode>,
+    start: Start,
+    back: mpsc::Sender<Returned>,
+}
+
+/// A member after the run: its context, its node and how its steps ended.
+pub(crate) type Returned = (NodeContext, Box<dyn LoopNode>, Result<()>);
+
+enum Arrival {
+    Member(Box<Member>),
+    /// The node will not come: it stopped before its start, or runs its
+    /// steps on its own thread.
+    Gone,
+}
+
+/// The executive's seats, one per loop node of the process ([`Self::seat`]).
+#[derive(Debug, Clone)]
+pub struct Seats {
+    tx: mpsc::Sender<Arrival>,
+    names: Vec<&'static str>,
+}
+
+/// A loop node's place in the executive. Dropped without [`Seat::run`], on
+/// any path (an error, a panic), it tells the executive not to wait for it.
+#[derive(Debug)]
+pub struct Seat {
+    name: &'static str,
+    tx: Option<mpsc::Sender<Arrival>>,
+}
+
+impl Seats {
+    /// The seat of `name`, if it is one of the process's loop nodes.
+    pub fn seat(&self, name: &str) -> Option<Seat> {
+        let name = *self.names.iter().find(|n| **n == name)?;
+        Some(Seat {
+            name,
+            tx: Some(self.tx.clone()),
+        })
+    }
+}
+
+impl Seat {
+    /// Runs the node's steps on the executive, with the process's other
+    /// loop nodes, and returns them when the run is over for it. `None`: the
+    /// executive itself failed and the context is lost (a bug; the run's
+    /// supervisor sees the node fall silent).
+    pub(crate) fn run(
+        mut self,
+        ctx: NodeContext,
+        node: Box<dyn LoopNode>,
+        start: Start,
+    ) -> Option<Returned> {
+        let tx = self.tx.take()?;
+        let (back, returned) = mpsc::channel();
+        let member = Box::new(Member {
+            name: self.name,
+            ctx,
+            node,
+            start,
+            back,
+        });
+        match tx.send(Arrival::Member(member)) {
+            Ok(()) => returned.recv().ok(),
+            // The executive is gone (it cannot be, while the process runs):
+            // the node runs its own steps.
+            Err(mpsc::SendError(Arrival::Member(m))) => {
+                let Member {
+                    mut ctx,
+                    mut node,
+                    start,
+                    ..
+                } = *m;
+                let outcome = crate::node_main::run_steps(&mut ctx, &mut *node, &start);
+                Some((ctx, node, outcome))
+            }
+            Err(_) => None,
+        }
+    }
+}
+
+impl Drop for Seat {
+    fn drop(&mut self) {
+        if let Some(tx) = self.tx.take() {
+            let _ = tx.send(Arrival::Gone);
+        }
+    }
+}
+
+/// The seats of the loop nodes `names` and the executive that runs them:
+/// call `run` on the executive's thread.
+pub fn executive(names: Vec<&'static str>) -> (Seats, impl FnOnce(&Launch)) {
+    let (tx, rx) = mpsc::channel();
+    let order = names.clone();
+    (Seats { tx, names }, move |launch: &Launch| {
+        run(&rx, &order, launch)
+    })
+}
+
+/// Waits until each of the loop nodes `order` has arrived or gone, then runs
+/// the arrived ones' steps, tick after tick, in that order. Each goes back with
+/// its outcome as soon as its steps end: a node whose step fails or panics
+/// leaves the schedule at once, so that it reports its fault (and the
+/// plant reaches its safe state) while the others go on until the run's
+/// supervisor aborts them.
+fn run(rx: &mpsc::Receiver<Arrival>, order: &[&'static str], launch: &Launch) {
+    let mut members: Vec<Member> = Vec::new();
+    for _ in order {
+        match rx.recv() {
+            Ok(Arrival::Member(m)) => members.push(*m),
+            Ok(Arrival::Gone) => {}
+            Err(_) => break,
+        }
+    }
+    let Some(first) = members.first() else {
+        return;
+    };
+    let pacer = Pacer::new(&first.start, first.ctx.spin);
+    members.sort_by_key(|m| order.iter().position(|n| *n == m.name));
+    priority::enter_loop(launch, "loop");
+    let mut live: Vec<Option<Member>> = members.into_iter().map(Some).collect();
+    let mut k = 0;
+    while live.iter().any(Option::is_some) {
+        pacer.wait(k);
+        for slot in &mut live {
+            let Some(m) = slot else { continue };
+            let ended = if k >= m.start.steps {
+                Some(Ok(()))
+            } else {
+                match step(m, k, &pacer) {
+                    Ok(()) if k + 1 < m.start.steps => None,
+                    outcome => Some(outcome),
+                }
+            };
+            if let Some(outcome) = ended
+                && let Some(m) = slot.take()
+            {
+                let _ = m.back.send((m.ctx, m.node, outcome));
+            }
+        }
+        k += 1;
+    }
+}
+
+/// Step k of member `m`, and its end ([`NodeContext::end_step`]); a panic
+/// is the node's fault.
+fn step(m: &mut Member, k: u64, pacer: &Pacer) -> Result<()> {
+    catch_unwind(AssertUnwindSafe(|| m.node.step(&m.ctx, &m.start, k)))
+        .unwrap_or_else(|panic| {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_default();
+            Err(RunFault(format!("node {}: panicked at step {k}: {what}", m.name)).into())
+        })
+        .and_then(|()| m.ctx.end_step(k, m.start.mode, pacer))
+}
+
+#[cfg(test)]
+mod tests {
+    use std::{
+        path::Path,
+        sync::{Arc, Mutex},
+        thread,
+    };
+
+    use rths_messages::Mode;
+
+    use super::*;
+    use crate::{node_main::Process, session, wall_ns};
+
+    #[test]
+    fn a_process_runs_its_loop_nodes_in_dataflow_order() {
+        let names = |v: &[&str]| v.iter().map(|n| n.to_string()).collect::<Vec<_>>();
+        assert_eq!(
+            loop_nodes(&names(&["logger", "damper", "numerical", "ground-motion"])),
+            ["ground-motion", "numerical", "damper"]
+        );
+        assert_eq!(
+            loop_nodes(&names(&["plant", "actuator"])),
+            ["actuator", "plant"]
+        );
+        let (seats, _run) = executive(vec!["actuator", "plant"]);
+        assert!(seats.seat("plant").is_some());
+        assert!(seats.seat("logger").is_none());
+    }
+
+    type Trace = Arc<Mutex<Vec<(u64, &'static str)>>>;
+    /// A probe's outcome, its step count and when it came back.
+    type Ended = (Result<()>, u64, std::time::Instant);
+
+    /// A loop node that records its steps, and fails or panics at a step.
+    struct Probe {
+        name: &'static str,
+        trace: Trace,
+        fail_at: Option<u64>,
+        panic_at: Option<u64>,
+    }
+
+    impl LoopNode for Probe {
+        fn step(&mut self, _: &NodeContext, _: &Start, k: u64) -> Result<()> {
+            if self.panic_at == Some(k) {
+                panic!("probe {} panics", self.name);
+            }
+            if self.fail_at == Some(k) {
+                anyhow::bail!("probe {} fails", self.name);
+            }
+            self.trace.lock().unwrap().push((k, self.name));
+            Ok(())
+        }
+    }
+
+    /// Runs the probes `(name, fail_at, panic_at)` of one process on its
+    /// executive, each handed over from its own thread, started in reverse
+    /// order; `absent` have a seat but never come. Returns the trace and
+    /// each probe's outcome and step count.
+    fn run_probes(
+        probes: &[(&'static str, Option<u64>, Option<u64>)],
+        absent: &[&'static str],
+        steps: u64,
+    ) -> (Vec<(u64, &'static str)>, Vec<Ended>) {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
+        let mut launch = Launch::load(&root.join("all-simulated-by-site.toml")).unwrap();
+        // A panic's report (a backtrace, in a debug build) takes longer than
+        // the default: the nodes after it would stop on the overrun.
+        launch.file.max_lag_s = 30.0;
+        let names: Vec<&'static str> = probes.iter().map(|p| p.0).chain(absent.to_vec()).collect();
+        let (seats, exec) = executive(
+            LOOP_ORDER
+                .into_iter()
+                .filter(|n| names.contains(n))
+                .collect(),
+        );
+        let exec = {
+            let launch = launch.clone();
+            thread::spawn(move || exec(&launch))
+        };
+        let process = Process::new(session::open(&[], &[], None).unwrap(), Some(seats.clone()));
+        drop(absent.iter().map(|n| seats.seat(n)).collect::<Vec<_>>());
+        // Far enough ahead that the threads have joined (an overrun of
+        // max_lag_s would fault every node).
+        let start = Start {
+            steps,
+            rate_hz: 2_000.0,
+            mode: Mode::Realtime,
+            t0_wall_ns: wall_ns() + 300_000_000,
+        };
+        let trace = Trace::default();
+        let threads: Vec<_> = probes
+            .iter()
+            .rev()
+            .map(|&(name, fail_at, panic_at)| {
+                let (launch, process, trace) = (launch.clone(), process.clone(), trace.clone());
+                let seat = seats.seat(name).unwrap();
+                thread::spawn(move || {
+                    let ctx = NodeContext::open(name, launch, "probe", Some(process)).unwrap();
+                    let probe = Probe {
+                        name,
+                        trace,
+                        fail_at,
+                        panic_at,
+                    };
+                    let (ctx, _, outcome) = seat.run(ctx, Box::new(probe), start).unwrap();
+                    (outcome, ctx.counters().steps, std::time::Instant::now())
+                })
+            })
+            .collect();
+        let mut outcomes: Vec<_> = threads.into_iter().map(|t| t.join().unwrap()).collect();
+        outcomes.reverse();
+        exec.join().unwrap();
+        let trace = trace.lock().unwrap().clone();
+        (trace, outcomes)
+    }
+
+    /// Three nodes handed over from three threads: each tick runs them one
+    /// after the other in dataflow order, 400 times, and each counts its
+    /// 400 steps.
+    #[test]
+    fn the_executive_runs_each_tick_in_dataflow_order() {
+        let (trace, outcomes) = run_probes(
+            &[
+                ("ground-motion", None, None),
+                ("numerical", None, None),
+                ("damper", None, None),
+            ],
+            &[],
+            400,
+        );
+        let order = ["ground-motion", "numerical", "damper"];
+        let want: Vec<(u64, &str)> = (0..400)
+            .flat_map(|k| order.iter().map(move |n| (k, *n)))
+            .collect();
+        assert_eq!(trace, want);
+        for (outcome, steps, _) in outcomes {
+            assert!(outcome.is_ok());
+            assert_eq!(steps, 400);
+        }
+    }
+
+    /// A node that fails leaves the schedule with its fault, at once, one
+    /// that panics with a fault naming the step, one that never comes holds
+    /// nobody up, and the others run every step.
+    #[test]
+    fn a_failed_or_panicked_node_leaves_and_the_others_go_on() {
+        let (trace, outcomes) = run_probes(
+            &[
+                ("ground-motion", None, None),
+                ("numerical", Some(5), None),
+                ("damper", None, Some(7)),
+            ],
+            &["actuator"],
+            50,
+        );
+        let count = |n: &str| trace.iter().filter(|(_, m)| *m == n).count();
+        assert_eq!(
+            (count("ground-motion"), count("numerical"), count("damper")),
+            (50, 5, 7)
+        );
+        assert!(outcomes[0].0.is_ok() && outcomes[0].1 == 50);
+        let fault = |i: usize| format!("{:#}", outcomes[i].0.as_ref().unwrap_err());
+        assert_eq!(fault(1), "probe numerical fails");
+        assert!(
+            fault(2).contains("node damper: panicked at step 7: probe damper panics"),
+            "{}",
+            fault(2)
+        );
+        assert_eq!((outcomes[1].1, outcomes[2].1), (5, 7));
+        // Each stopped node came back when it stopped, to report at once.
+        assert!(outcomes[1].2 < outcomes[2].2 && outcomes[2].2 < outcomes[0].2);
+    }
+}
