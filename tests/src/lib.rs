@@ -5,6 +5,7 @@ use std::{
     net::TcpListener,
     path::{Path, PathBuf},
     process::{Command, Output},
+    sync::{PoisonError, RwLock, RwLockReadGuard, RwLockWriteGuard},
 };
 
 /// The workspace root.
@@ -34,6 +35,27 @@ pub fn rths(args: &[&str]) -> Output {
         .current_dir(root())
         .output()
         .expect("run rths")
+}
+
+/// The host, shared by the tests of one binary, which cargo runs in
+/// parallel (the binaries it runs one after another).
+static HOST: RwLock<()> = RwLock::new(());
+
+/// Held by a test that runs a realtime graph: it runs alone in its binary.
+///
+/// A realtime run is judged by its timing, and one at `realtime_priority`
+/// holds both CPUs at SCHED_FIFO. Side by side, two such runs starve each
+/// other's Zenoh threads (CI saw the interlock test stop on a 543 ms
+/// overrun beside the overrun test's 50 kHz graph), and a lockstep run's
+/// CPU shows up as the realtime run's misses.
+pub fn realtime_alone() -> RwLockWriteGuard<'static, ()> {
+    HOST.write().unwrap_or_else(PoisonError::into_inner)
+}
+
+/// Held by a test that runs a lockstep graph: such tests run side by side,
+/// never beside a realtime one ([`realtime_alone`]).
+pub fn beside_others() -> RwLockReadGuard<'static, ()> {
+    HOST.read().unwrap_or_else(PoisonError::into_inner)
 }
 
 /// A fresh temporary folder for one test.

@@ -14,6 +14,7 @@ use rths_tests::*;
 
 #[test]
 fn killing_or_stopping_any_node_aborts_the_run_and_keeps_the_log() {
+    let _host = beside_others();
     let model = root().join("configs/models/rths-sa.toml");
     let mut matrix = String::from(
         "signal  node           abort after [s]   response steps kept   plant return to zero\n",
@@ -128,6 +129,7 @@ fn signal_mid_run(
 /// the plant, in the other process, to its safe state.
 #[test]
 fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
+    let _host = beside_others();
     let model = root().join("configs/models/rths-sa.toml");
     for (signal, nodes) in [
         ("KILL", "actuator plant"),
@@ -194,6 +196,7 @@ fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
 /// abort) and the logger finishes the MCAP.
 #[test]
 fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
+    let _host = realtime_alone();
     let dir = tmp("overrun");
     let launch = by_site_realtime(&dir, 50_000.0, 4.0);
     let o = spawn_launch(&launch, "overrun").wait_with_output().unwrap();
@@ -229,6 +232,7 @@ fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
 /// stepping on the same thread, has run its 10 s.
 #[test]
 fn an_interlock_inside_a_site_process_stops_the_run_at_once() {
+    let _host = realtime_alone();
     let dir = tmp("site-interlock");
     // El Centro at 50 % needs ~7 mm of stroke; the limit is 2 mm.
     let model = model_variant(

@@ -61,6 +61,7 @@ fn model() -> std::path::PathBuf {
 
 #[test]
 fn lockstep_graph_equals_in_process_simulation() {
+    let _host = beside_others();
     lockstep_10_s_equals_in_process("launch/all-simulated.toml", "lockstep");
 }
 
@@ -68,6 +69,7 @@ fn lockstep_graph_equals_in_process_simulation() {
 /// session): the same numbers as one process per node, and as in-process.
 #[test]
 fn lockstep_graph_of_one_process_per_site_equals_in_process_simulation() {
+    let _host = beside_others();
     let out = lockstep_10_s_equals_in_process("launch/all-simulated-by-site.toml", "by-site");
     let logs: Vec<String> = std::fs::read_dir(&out)
         .unwrap()
@@ -144,6 +146,7 @@ fn lockstep_10_s_equals_in_process(template: &str, name: &str) -> std::path::Pat
 /// RIAC) see it in the actuator node exactly as in-process.
 #[test]
 fn lockstep_graph_with_measurement_fed_tracking_equals_in_process() {
+    let _host = beside_others();
     for model in ["rths-sa-inverse", "rths-sa-riac"] {
         lockstep_equals_in_process(model);
     }
@@ -177,6 +180,7 @@ fn lockstep_equals_in_process(model: &str) {
 /// nominal one. Recorded-channel effects are refused (exit 2).
 #[test]
 fn lockstep_graph_applies_structure_and_plant_effects() {
+    let _host = beside_others();
     let _serial = serial();
     let dir = tmp("effects");
     let effects = "[[effects]]\neffect = \"story_stiffness\"\nstory = 2\nfactor = 0.9\n\n\
@@ -221,6 +225,7 @@ fn lockstep_graph_applies_structure_and_plant_effects() {
 
 #[test]
 fn realtime_graph_at_1_khz_completes_with_counts() {
+    let _host = realtime_alone();
     let _serial = serial();
     let dir = tmp("realtime");
     // The RTHS model at a 1 kHz run rate.
@@ -308,6 +313,7 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
 /// logged `ag` is the record's.
 #[test]
 fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
+    let _host = realtime_alone();
     let _serial = serial();
     let dir = tmp("rt-priority");
     let launch = by_site_realtime(&dir, 1000.0, 4.0);
@@ -390,6 +396,7 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
 /// refused: not once more for each of its loop nodes.
 #[test]
 fn realtime_without_the_privilege_runs_at_normal_priority_and_says_so_once() {
+    let _host = realtime_alone();
     let _serial = serial();
     let dir = tmp("rt-unprivileged");
     let launch = by_site_realtime(&dir, 1000.0, 2.0);
@@ -461,6 +468,7 @@ fn node_threads(run: &str) -> Vec<(String, u64, u64, i64, String)> {
 
 #[test]
 fn killed_logger_leaves_a_recoverable_log() {
+    let _host = beside_others();
     let _serial = serial();
     let dir = tmp("kill-logger");
     let launch = launch_file(
@@ -543,6 +551,7 @@ fn killed_logger_leaves_a_recoverable_log() {
 
 #[test]
 fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
+    let _host = beside_others();
     use rths_messages::{Body, Envelope, Header, PlantMeasurement, encode, keys};
     use zenoh::Wait;
     let _serial = serial();
@@ -623,6 +632,7 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
 
 #[test]
 fn interlock_aborts_the_run_keeps_the_log_and_names_the_limit() {
+    let _host = beside_others();
     let _serial = serial();
     let dir = tmp("interlock");
     // The RTHS model with a 2 mm stroke limit: El Centro at 50 % needs ~7 mm.
@@ -686,6 +696,7 @@ fn interlock_aborts_the_run_keeps_the_log_and_names_the_limit() {
 
 #[test]
 fn stopped_node_is_detected_and_the_run_aborts_cleanly() {
+    let _host = beside_others();
     let _serial = serial();
     let dir = tmp("sigstop");
     let launch = launch_file(

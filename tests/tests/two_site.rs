@@ -233,6 +233,7 @@ impl Drop for Hosts {
 
 #[test]
 fn two_site_lockstep_over_veth_equals_in_process() {
+    let _host = beside_others();
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(0);
     let dir = tmp("two-site");
@@ -250,6 +251,7 @@ fn two_site_lockstep_over_veth_equals_in_process() {
 /// slow and jittery, but lockstep waits for step k, so the results are equal.
 #[test]
 fn lockstep_through_a_delaying_relay_equals_in_process() {
+    let _host = beside_others();
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(1);
     let dir = tmp("two-site-relay-tcp");
@@ -286,6 +288,7 @@ fn lockstep_through_a_delaying_relay_equals_in_process() {
 /// in-process run. Never a silently wrong result.
 #[test]
 fn lockstep_over_lossy_udp_completes_equal_or_aborts_cleanly() {
+    let _host = beside_others();
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(2);
     let dir = tmp("two-site-relay-udp");
@@ -364,6 +367,7 @@ fn lockstep_over_lossy_udp_completes_equal_or_aborts_cleanly() {
 /// TCP loses nothing, so the log has no gaps.
 #[test]
 fn realtime_through_a_delaying_lossy_relay_counts_late_and_stale_samples() {
+    let _host = realtime_alone();
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(3);
     let dir = tmp("two-site-relay-realtime");
@@ -526,6 +530,7 @@ fn certificates(dir: &Path, names: &[&str]) -> PathBuf {
 /// the stream; this test is what shows the patch holds.
 #[test]
 fn secure_two_site_run_rejects_a_rogue_peer() {
+    let _host = beside_others();
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(4);
     let dir = tmp("two-site-secure");
@@ -648,6 +653,7 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
 /// six, whose jitter no lead can absorb.
 #[test]
 fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
+    let _host = realtime_alone();
     let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
     let hosts = Hosts::new(5);
     let dir = tmp("two-site-loop-delay");
