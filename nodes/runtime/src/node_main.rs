@@ -125,7 +125,7 @@ pub fn run_loop_node<T, N: LoopNode + 'static>(
     let (ctx, outcome) = match ready {
         Err(e) => (ctx, Err(e)),
         Ok((node, start)) => {
-            let node: Box<dyn LoopNode> = Box::new(node);
+            let mut node: Box<dyn LoopNode> = Box::new(node);
             // Lockstep: every node steps on its own thread, waiting for its
             // inputs.
             let seat = seat.filter(|_| start.mode == Mode::Realtime);
@@ -138,7 +138,6 @@ pub fn run_loop_node<T, N: LoopNode + 'static>(
                     }
                 },
                 None => {
-                    let mut node = node;
                     let outcome = run_steps(&mut ctx, &mut *node, &start);
                     (ctx, node, outcome)
                 }
