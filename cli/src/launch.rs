@@ -20,7 +20,7 @@ use rths_node_runtime::{
     Launch,
     exit::{Fault, bad_input, print_stdout},
     launch::{ModeName, NODE_NAMES, process_label},
-    load, session, wall_ns,
+    load, session, steal, wall_ns,
 };
 use zenoh::Wait;
 
@@ -371,6 +371,7 @@ pub fn run(args: &Args) -> Result<()> {
         });
     }
     let started = Instant::now();
+    let steal_before = steal::read();
     eprintln!(
         "rths launch: run {run}, site {site}{}, {steps} steps at {rate} Hz, {:?}",
         if coordinator { " (coordinator)" } else { "" },
@@ -423,6 +424,9 @@ pub fn run(args: &Args) -> Result<()> {
         thread::sleep(Duration::from_millis(10));
     };
     let elapsed = started.elapsed();
+    let host_steal = steal_before
+        .zip(steal::read())
+        .map(|(before, after)| steal::since(&before, &after));
     if let Some(reason) = &fault {
         publish(Control::Abort {
             reason: reason.clone(),
@@ -457,8 +461,14 @@ pub fn run(args: &Args) -> Result<()> {
             mode,
             &model,
             &record,
+            host_steal.as_deref(),
         )?)
     } else {
+        // This site writes no summary: its host's steal goes to its
+        // operator, as the coordinator reports its own.
+        if let (Some(s), ModeName::Realtime) = (&host_steal, mode) {
+            eprintln!("site {site}: {}", steal::describe(s, rate, steps));
+        }
         None
     };
     if let Some(text) = &summary {
@@ -523,6 +533,7 @@ fn write_summary(
     mode: ModeName,
     model: &load::Model,
     record: &rths_models::ground_motion::Record,
+    host_steal: Option<&[steal::CpuSteal]>,
 ) -> Result<String> {
     use std::fmt::Write as _;
     let bytes = std::fs::read(mcap).with_context(|| format!("reading {}", mcap.display()))?;
@@ -605,6 +616,10 @@ fn write_summary(
     for p in &pacing {
         let _ = writeln!(text, "{p}");
     }
+    // The host's part in the misses: a vCPU its hypervisor held ran nothing.
+    if let (Some(s), ModeName::Realtime) = (host_steal, mode) {
+        let _ = writeln!(text, "{}", steal::describe(s, rate, steps));
+    }
     // The in-process run of the same model, for the comparison.
     let mut comparison = serde_json::Map::new();
     if let Ok(table) = log::table(&logged, "log") {
@@ -665,6 +680,8 @@ fn write_summary(
         "nodes": nodes,
         "vs_in_process": comparison,
         "loops": loops.iter().map(|(n, l)| (n.clone(), serde_json::to_value(l).unwrap_or_default())).collect::<serde_json::Map<_, _>>(),
+        "host_steal_ms": host_steal.map(|s| s.iter().map(|c| (format!("cpu{}", c.cpu), serde_json::json!(c.ns as f64 / 1e6))).collect::<serde_json::Map<_, _>>()),
+        "host_steal_resolution_ms": steal::tick_ns() as f64 / 1e6,
         "pacing": "realtime: sleep to each tick (busy-waiting its last spin_us unless realtime_priority is set), the loop nodes of one process on one thread in dataflow order (ordered_ticks); lockstep: spin spin_us, then block",
         "tick_lateness": pacing.iter().map(|p| (p.lateness.topic.clone(), serde_json::json!({
             "samples": p.lateness.count,

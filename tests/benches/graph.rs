@@ -1,6 +1,7 @@
 //! Distributed-graph benchmark (SPEC §7), written to stdout for BENCHMARKS.md:
 //! the floors (a raw UDP loopback ping-pong, Zenoh ping-pong, one paced
-//! thread, the host's vCPU stalls), lockstep steps/s at 5 kHz, and realtime
+//! thread, the host's vCPU stalls, a paced loop on every vCPU beside the
+//! host's steal), lockstep steps/s at 5 kHz, and realtime
 //! runs at 5 kHz with deadline misses, per-hop latency and where the misses
 //! fall against the host's stalls.
 //!
@@ -128,41 +129,101 @@ fn pong(args: &str) {
     }
 }
 
-/// The pacing floor: one thread paced by the nodes' own [`Pacer`] at
-/// 5 kHz for `seconds` with nothing else of the project running, at normal
-/// priority or SCHED_FIFO 50 (no spinning, as the nodes under
-/// `realtime_priority`). Returns (ticks, ticks woken more than one period
-/// late, wake-up lateness p50, p99, max [µs]).
-fn tick_floor(seconds: f64, fifo: bool) -> (u64, u64, f64, f64, f64) {
-    std::thread::spawn(move || {
-        let spin = if fifo {
-            rths_node_runtime::priority::set_fifo(50).expect("SCHED_FIFO");
-            Duration::ZERO
-        } else {
-            Duration::from_micros(50)
-        };
-        let rate_hz = 5000.0;
-        let steps = (seconds * rate_hz) as u64;
-        let start = rths_node_runtime::Start {
-            steps,
-            rate_hz,
-            mode: rths_messages::Mode::Realtime,
-            t0_wall_ns: rths_node_runtime::wall_ns() + 10_000_000,
-        };
-        let pacer = rths_node_runtime::Pacer::new(&start, spin);
-        let mut late = Vec::with_capacity(steps as usize);
-        let mut misses = 0;
-        for k in 0..steps {
-            pacer.wait(k);
-            late.push(rths_node_runtime::wall_ns().saturating_sub(pacer.due(k)) as f64 / 1e3);
-            misses += u64::from(pacer.missed(k));
+/// A loop paced by the nodes' own [`Pacer`] at 5 kHz for `seconds` on this
+/// thread, busy for `work` each step, at normal priority (spinning the last
+/// 50 µs before a tick) or SCHED_FIFO 50 (no spinning, as the nodes under
+/// `realtime_priority`), pinned to `cpu` if given. Returns (ticks, ticks
+/// whose step ended more than one period late, wake-up lateness p50, p99,
+/// max [µs]).
+fn paced_loop(
+    seconds: f64,
+    fifo: bool,
+    cpu: Option<usize>,
+    work: Duration,
+) -> (u64, u64, f64, f64, f64) {
+    if let Some(cpu) = cpu {
+        pin_to(cpu);
+    }
+    let spin = if fifo {
+        rths_node_runtime::priority::set_fifo(50).expect("SCHED_FIFO");
+        Duration::ZERO
+    } else {
+        Duration::from_micros(50)
+    };
+    let rate_hz = 5000.0;
+    let steps = (seconds * rate_hz) as u64;
+    let start = rths_node_runtime::Start {
+        steps,
+        rate_hz,
+        mode: rths_messages::Mode::Realtime,
+        t0_wall_ns: rths_node_runtime::wall_ns() + 10_000_000,
+    };
+    let pacer = rths_node_runtime::Pacer::new(&start, spin);
+    let mut late = Vec::with_capacity(steps as usize);
+    let mut misses = 0;
+    for k in 0..steps {
+        pacer.wait(k);
+        let woke = Instant::now();
+        late.push(rths_node_runtime::wall_ns().saturating_sub(pacer.due(k)) as f64 / 1e3);
+        while woke.elapsed() < work {
+            std::hint::spin_loop();
         }
-        late.sort_by(f64::total_cmp);
-        let q = |f: f64| late[((late.len() - 1) as f64 * f) as usize];
-        (steps, misses, q(0.5), q(0.99), q(1.0))
-    })
-    .join()
-    .expect("tick floor")
+        misses += u64::from(pacer.missed(k));
+    }
+    late.sort_by(f64::total_cmp);
+    let q = |f: f64| late[((late.len() - 1) as f64 * f) as usize];
+    (steps, misses, q(0.5), q(0.99), q(1.0))
+}
+
+/// The pacing floor: one paced thread with no work and nothing else of the
+/// project running.
+fn tick_floor(seconds: f64, fifo: bool) -> (u64, u64, f64, f64, f64) {
+    std::thread::spawn(move || paced_loop(seconds, fifo, None, Duration::ZERO))
+        .join()
+        .expect("tick floor")
+}
+
+/// The floor under the shipped layout: one SCHED_FIFO 50 loop pinned to each
+/// vCPU at once (as each site's loop is), busy `work` each step, and the
+/// host's steal on each vCPU meanwhile. Prints each vCPU's misses beside the
+/// ticks its steal covers.
+fn vcpu_loop_floor(seconds: f64, work: Duration) {
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let before = rths_node_runtime::steal::read();
+    let loops: Vec<_> = (0..cpus)
+        .map(|cpu| std::thread::spawn(move || paced_loop(seconds, true, Some(cpu), work)))
+        .collect();
+    let results: Vec<_> = loops
+        .into_iter()
+        .map(|t| t.join().expect("vCPU loop floor"))
+        .collect();
+    let steal = before
+        .zip(rths_node_runtime::steal::read())
+        .map(|(b, a)| rths_node_runtime::steal::since(&b, &a));
+    for (cpu, (n, m, p50, p99, max)) in results.into_iter().enumerate() {
+        let stolen = steal
+            .as_ref()
+            .and_then(|s| s.iter().find(|c| c.cpu == cpu))
+            .map_or(f64::NAN, |c| c.ns as f64 / 1e6);
+        println!(
+            "loop floor, vCPU {cpu}, one SCHED_FIFO 50 loop pinned to each vCPU at 5 kHz for {seconds} s, {} µs of work a step: {m} of {n} ticks missed ({:.3} %); wake-up lateness p50 {p50:.1} µs, p99 {p99:.1} µs, max {max:.1} µs; host steal meanwhile {stolen:.0} ms ≈ {:.0} ticks ({:.3} %)",
+            work.as_micros(),
+            100.0 * m as f64 / n as f64,
+            stolen * 5.0,
+            100.0 * stolen * 5.0 / n as f64
+        );
+    }
+}
+
+/// Pins this thread to `cpu`.
+fn pin_to(cpu: usize) {
+    // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET and
+    // sched_setaffinity read and write only the set we pass.
+    unsafe {
+        let mut set: libc::cpu_set_t = std::mem::zeroed();
+        libc::CPU_SET(cpu, &mut set);
+        libc::sched_setaffinity(0, std::mem::size_of_val(&set), &set);
+    }
 }
 
 /// The host's floor: one SCHED_FIFO 50 thread pinned to each vCPU reads the
@@ -177,13 +238,7 @@ fn stall_floor(seconds: f64) -> Vec<Vec<(u64, u64)>> {
     let threads: Vec<_> = (0..cpus)
         .map(|cpu| {
             std::thread::spawn(move || {
-                // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET and
-                // sched_setaffinity read and write only the set we pass.
-                unsafe {
-                    let mut set: libc::cpu_set_t = std::mem::zeroed();
-                    libc::CPU_SET(cpu, &mut set);
-                    libc::sched_setaffinity(0, std::mem::size_of_val(&set), &set);
-                }
+                pin_to(cpu);
                 rths_node_runtime::priority::set_fifo(50).expect("SCHED_FIFO");
                 let mut stalls = Vec::new();
                 for _ in 0..(seconds / 0.4).ceil() as u32 {
@@ -416,6 +471,11 @@ fn main() {
         );
     }
     let _ = print_stall_floor(10.0);
+    // No work, the site loop's own (about 40 µs a tick), and the loop with its
+    // process's receive thread (about 80 µs a tick on its vCPU).
+    for work_us in [0, 40, 80] {
+        vcpu_loop_floor(10.0, Duration::from_micros(work_us));
+    }
     if std::env::var_os("RTHS_BENCH_FLOORS_ONLY").is_some() {
         return;
     }

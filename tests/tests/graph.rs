@@ -257,6 +257,20 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
         }
         println!("{node}: {c}");
     }
+    // The host's steal beside the misses: every CPU of this host, each a
+    // small share of the run (this graph leaves each CPU idle most of the
+    // time: idle time read by mistake would be more than half of it).
+    let steal = s["host_steal_ms"].as_object().expect("host_steal_ms");
+    let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
+    assert!(steal.len() >= cpus, "{steal:?}");
+    for (cpu, ms) in steal {
+        let ms = ms.as_f64().unwrap();
+        let run_ms = 1e3 * s["elapsed_s"].as_f64().unwrap();
+        assert!(
+            (0.0..=0.25 * run_ms).contains(&ms),
+            "{cpu}: {ms} of {run_ms} ms"
+        );
+    }
     // The loop really ran: the structure responded to the ground motion.
     let lat = s["nodes"]["numerical"]["latency"].as_array().unwrap();
     assert!(

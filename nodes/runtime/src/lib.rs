@@ -14,6 +14,7 @@ pub mod priority;
 pub mod relay;
 pub mod session;
 pub mod stats;
+pub mod steal;
 
 use std::{
     cell::Cell,
