@@ -228,6 +228,19 @@ pub fn run(args: &Args) -> Result<()> {
         .map(|n| n.name.clone())
         .collect();
 
+    // More SCHED_FIFO loops than CPUs leave Zenoh's threads, one priority
+    // below them, only what the loops do not use: samples wait in the
+    // kernel, and every loop misses (BENCHMARKS.md, session 13's per node).
+    let loops = eff.fifo_loop_threads(&site);
+    let cpus = thread::available_parallelism().map_or(1, |n| n.get());
+    if loops > cpus {
+        eprintln!(
+            "rths launch: warning: site {site} runs {loops} SCHED_FIFO loop threads on {cpus} CPUs; \
+             put a site's loop nodes in one process (one `listen` endpoint, as in \
+             launch/all-simulated-by-site.toml) so that each CPU has at most one"
+        );
+    }
+
     // This site's TLS identities, checked before anything starts.
     let identities = eff.processes(&site).into_iter().map(|p| process_label(&p));
     for name in identities.chain([format!("launcher-{site}")]) {

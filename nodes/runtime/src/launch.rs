@@ -440,6 +440,27 @@ impl Launch {
         })
     }
 
+    /// How many SCHED_FIFO loop threads `site` runs in realtime: one per
+    /// process that holds loop nodes (its executive), or one per loop node
+    /// without `ordered_ticks`; 0 when the loops are not SCHED_FIFO.
+    pub fn fifo_loop_threads(&self, site: &str) -> usize {
+        if self.fifo_priority().is_none() {
+            return 0;
+        }
+        self.processes(site)
+            .iter()
+            .map(|p| {
+                let names: Vec<String> = p.iter().map(|n| n.name.clone()).collect();
+                let loops = crate::executive::loop_nodes(&names).len();
+                if self.file.ordered_ticks {
+                    loops.min(1)
+                } else {
+                    loops
+                }
+            })
+            .sum()
+    }
+
     /// The processes of `site`, each as its nodes (in file order), in the
     /// order of their first node.
     pub fn processes(&self, site: &str) -> Vec<Vec<&NodeEntry>> {
@@ -611,6 +632,30 @@ listen = "udp/10.0.0.2:202"
         };
         l.validate().unwrap();
         l
+    }
+
+    #[test]
+    fn a_site_runs_one_fifo_loop_per_process_with_loop_nodes_or_per_node_unordered() {
+        let mut l = two_site("");
+        assert_eq!(l.fifo_loop_threads("num"), 0, "lockstep");
+        l.file.mode = ModeName::Realtime;
+        assert_eq!(l.fifo_loop_threads("num"), 0, "not SCHED_FIFO");
+        l.file.realtime_priority = 50;
+        // One process per node: ground-motion, numerical, damper (not the
+        // logger); actuator, plant.
+        assert_eq!(l.fifo_loop_threads("num"), 3);
+        assert_eq!(l.fifo_loop_threads("phy"), 2);
+        // The numerical site's nodes in one process: its executive.
+        for n in l.file.nodes.iter_mut().filter(|n| n.site == "num") {
+            n.listen = "udp/10.0.0.1:101".into();
+        }
+        assert_eq!(l.fifo_loop_threads("num"), 1);
+        l.file.ordered_ticks = false;
+        assert_eq!(
+            l.fifo_loop_threads("num"),
+            3,
+            "each node paces its own thread"
+        );
     }
 
     #[test]
