@@ -450,8 +450,10 @@ impl Launch {
         self.processes(site)
             .iter()
             .map(|p| {
-                let names: Vec<String> = p.iter().map(|n| n.name.clone()).collect();
-                let loops = crate::executive::loop_nodes(&names).len();
+                let loops = p
+                    .iter()
+                    .filter(|n| crate::executive::LOOP_ORDER.contains(&n.name.as_str()))
+                    .count();
                 if self.file.ordered_ticks {
                     loops.min(1)
                 } else {
