@@ -142,7 +142,7 @@ fn paced_loop(
     work: Duration,
 ) -> (u64, u64, f64, f64, f64) {
     if let Some(cpu) = cpu {
-        pin_to(cpu);
+        let _ = rths_node_runtime::priority::pin(Some(cpu));
     }
     let spin = if fifo {
         rths_node_runtime::priority::set_fifo(50).expect("SCHED_FIFO");
@@ -185,8 +185,8 @@ fn tick_floor(seconds: f64, fifo: bool) -> (u64, u64, f64, f64, f64) {
 
 /// The floor under the shipped layout: one SCHED_FIFO 50 loop pinned to each
 /// vCPU at once (as each site's loop is), busy `work` each step, and the
-/// host's steal on each vCPU meanwhile. Prints each vCPU's misses beside the
-/// ticks its steal covers.
+/// host's steal on each vCPU meanwhile. Prints each vCPU's misses, then the
+/// ticks each vCPU's steal covered.
 fn vcpu_loop_floor(seconds: f64, work: Duration) {
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     let before = rths_node_runtime::steal::read();
@@ -200,29 +200,19 @@ fn vcpu_loop_floor(seconds: f64, work: Duration) {
     let steal = before
         .zip(rths_node_runtime::steal::read())
         .map(|(b, a)| rths_node_runtime::steal::since(&b, &a));
-    for (cpu, (n, m, p50, p99, max)) in results.into_iter().enumerate() {
-        let stolen = steal
-            .as_ref()
-            .and_then(|s| s.iter().find(|c| c.cpu == cpu))
-            .map_or(f64::NAN, |c| c.ns as f64 / 1e6);
+    for (cpu, (n, m, p50, p99, max)) in results.iter().enumerate() {
         println!(
-            "loop floor, vCPU {cpu}, one SCHED_FIFO 50 loop pinned to each vCPU at 5 kHz for {seconds} s, {} µs of work a step: {m} of {n} ticks missed ({:.3} %); wake-up lateness p50 {p50:.1} µs, p99 {p99:.1} µs, max {max:.1} µs; host steal meanwhile {stolen:.0} ms ≈ {:.0} ticks ({:.3} %)",
+            "loop floor, vCPU {cpu}, one SCHED_FIFO 50 loop pinned to each vCPU at 5 kHz for {seconds} s, {} µs of work a step: {m} of {n} ticks missed ({:.3} %); wake-up lateness p50 {p50:.1} µs, p99 {p99:.1} µs, max {max:.1} µs",
             work.as_micros(),
-            100.0 * m as f64 / n as f64,
-            stolen * 5.0,
-            100.0 * stolen * 5.0 / n as f64
+            100.0 * *m as f64 / *n as f64,
         );
     }
-}
-
-/// Pins this thread to `cpu`.
-fn pin_to(cpu: usize) {
-    // SAFETY: a zeroed cpu_set_t is the empty set; CPU_SET and
-    // sched_setaffinity read and write only the set we pass.
-    unsafe {
-        let mut set: libc::cpu_set_t = std::mem::zeroed();
-        libc::CPU_SET(cpu, &mut set);
-        libc::sched_setaffinity(0, std::mem::size_of_val(&set), &set);
+    if let (Some(s), Some((n, ..))) = (steal, results.first()) {
+        println!(
+            "loop floor, {} µs of work a step, meanwhile: {}",
+            work.as_micros(),
+            rths_node_runtime::steal::describe(&s, 5000.0, *n)
+        );
     }
 }
 
@@ -238,7 +228,7 @@ fn stall_floor(seconds: f64) -> Vec<Vec<(u64, u64)>> {
     let threads: Vec<_> = (0..cpus)
         .map(|cpu| {
             std::thread::spawn(move || {
-                pin_to(cpu);
+                let _ = rths_node_runtime::priority::pin(Some(cpu));
                 rths_node_runtime::priority::set_fifo(50).expect("SCHED_FIFO");
                 let mut stalls = Vec::new();
                 for _ in 0..(seconds / 0.4).ceil() as u32 {

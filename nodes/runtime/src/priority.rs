@@ -59,7 +59,7 @@ pub fn enter_loop(launch: &Launch, node: &str) {
 
 /// Runs the calling thread (and the threads it starts from now on) on `cpu`
 /// only, or on every CPU the process may use (`None`).
-fn pin(cpu: Option<usize>) -> std::io::Result<()> {
+pub fn pin(cpu: Option<usize>) -> std::io::Result<()> {
     let setsize = libc::CPU_SETSIZE as usize;
     // SAFETY: cpu_set_t is plain data; CPU_SET writes only into the set we
     // own, for CPUs below CPU_SETSIZE; sched_setaffinity reads it; pid 0 is
