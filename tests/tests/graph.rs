@@ -263,9 +263,9 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     let steal = s["host_steal_ms"].as_object().expect("host_steal_ms");
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     assert!(steal.len() >= cpus, "{steal:?}");
+    let run_ms = 1e3 * s["elapsed_s"].as_f64().unwrap();
     for (cpu, ms) in steal {
         let ms = ms.as_f64().unwrap();
-        let run_ms = 1e3 * s["elapsed_s"].as_f64().unwrap();
         assert!(
             (0.0..=0.25 * run_ms).contains(&ms),
             "{cpu}: {ms} of {run_ms} ms"
