@@ -9,7 +9,7 @@ use rths_analysis::{
     criteria::{FloorCriteria, moving_normalized_rms_error},
     filter::Butterworth,
 };
-use rths_node_runtime::exit::{bad_input, print_stdout};
+use rths_app::error::{bad_input, print_stdout};
 use rths_recording::table::{SIMULATE_TOPIC, Table, read_csv, read_mcap};
 
 use crate::log;
@@ -136,9 +136,43 @@ fn resample(t: &[f64], y: &[f64], at: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-pub fn run(args: &Args) -> Result<()> {
-    use std::fmt::Write as _;
-    let (rt, ct) = (read_table(&args.reference)?, read_table(&args.candidate)?);
+/// The post-processed channels two tables share, and the criteria of
+/// each floor (Table 3.1 after Sec. 5.2's post-processing).
+pub struct Comparison {
+    /// The compared window [s].
+    pub window_s: (f64, f64),
+    pub fs_hz: f64,
+    /// Samples in the window.
+    pub samples: usize,
+    /// The floor channels both have.
+    pub channels: Vec<String>,
+    /// (floor, J1–J6, J7 max, J8 max).
+    pub floors: Vec<(usize, FloorCriteria, f64, f64)>,
+    /// Criteria average over the floors (a fraction).
+    pub overall: f64,
+    /// Each channel both have, filtered and windowed: (reference, candidate).
+    pairs: Vec<(&'static str, Pair)>,
+    /// The candidate's floor-1 velocity on the window, when it has one.
+    v1: Option<Vec<f64>>,
+    t0_s: f64,
+    filtered: Option<(usize, f64)>,
+    tau_s: f64,
+}
+
+/// Every channel a comparison may post-process.
+const CHANNELS: [&str; 8] = ["x1", "x2", "x3", "a1", "a2", "a3", "xd", "fd"];
+
+/// Compares `candidate` with `reference` (both with a uniform `t`) on the
+/// window (default: their overlap), after the low-pass of `post`; J7/J8
+/// over `tau_s`. `names` label them in messages.
+pub fn compare(
+    reference: &Table,
+    candidate: &Table,
+    names: (&str, &str),
+    post: &PostProcessing,
+    tau_s: f64,
+) -> Result<Comparison> {
+    let (rt, ct) = (reference, candidate);
     let (rtime, ctime) = (
         rt.column("t").unwrap_or_default(),
         ct.column("t").unwrap_or_default(),
@@ -146,7 +180,7 @@ pub fn run(args: &Args) -> Result<()> {
     let fs = 1.0 / (rtime[1] - rtime[0]);
     let lo = rtime[0].max(ctime[0]);
     let hi = rtime[rtime.len() - 1].min(ctime[ctime.len() - 1]);
-    let (w0, w1) = args.post.window.unwrap_or((lo, hi));
+    let (w0, w1) = post.window.unwrap_or((lo, hi));
     if w0 < lo - 1e-9 || w1 > hi + 1e-9 {
         return Err(bad_input(format!(
             "--window {w0},{w1}: outside the overlap of the two records ({lo:.3}–{hi:.3} s)"
@@ -160,7 +194,6 @@ pub fn run(args: &Args) -> Result<()> {
             "the compared window has fewer than 16 samples".to_string(),
         ));
     }
-    let post = &args.post;
     let filter = match post.lowpass() {
         None => None,
         Some((order, cutoff)) => Some(
@@ -189,168 +222,156 @@ pub fn run(args: &Args) -> Result<()> {
             idx.iter().map(|&i| c[i]).collect(),
         )
     };
-    let pair = |name: &str| match (rt.column(name), ct.column(name)) {
-        (Some(r), Some(c)) => Some(prepare(r, c)),
-        _ => None,
-    };
-    let tau_n = ((args.tau * fs).round() as usize).max(1);
+    let pairs: Vec<(&'static str, Pair)> = CHANNELS
+        .into_iter()
+        .filter_map(|n| Some((n, prepare(rt.column(n)?, ct.column(n)?))))
+        .collect();
+    let pair = |name: &str| pairs.iter().find(|(n, _)| *n == name).map(|(_, p)| p);
+    let tau_n = ((tau_s * fs).round() as usize).max(1);
     let mut floors = Vec::new();
-    let mut supported = Vec::new();
+    let mut channels = Vec::new();
     for f in 1..=3 {
         let d = pair(&format!("x{f}"));
         let a = pair(&format!("a{f}"));
         if d.is_some() {
-            supported.push(format!("x{f}"));
+            channels.push(format!("x{f}"));
         }
         if a.is_some() {
-            supported.push(format!("a{f}"));
+            channels.push(format!("a{f}"));
         }
         if d.is_none() && a.is_none() {
             continue;
         }
         let c = FloorCriteria::new(
-            d.as_ref().map(|(r, c)| (c.as_slice(), r.as_slice())),
-            a.as_ref().map(|(r, c)| (c.as_slice(), r.as_slice())),
+            d.map(|(r, c)| (c.as_slice(), r.as_slice())),
+            a.map(|(r, c)| (c.as_slice(), r.as_slice())),
         );
-        let max_of = |p: &Option<(Vec<f64>, Vec<f64>)>| {
-            p.as_ref().map_or(f64::NAN, |(r, c)| {
+        let max_of = |p: Option<&Pair>| {
+            p.map_or(f64::NAN, |(r, c)| {
                 moving_normalized_rms_error(c, r, tau_n)
                     .into_iter()
                     .filter(|v| v.is_finite())
                     .fold(0.0, f64::max)
             })
         };
-        floors.push((f, c, max_of(&d), max_of(&a)));
+        floors.push((f, c, max_of(d), max_of(a)));
     }
     if floors.is_empty() {
         return Err(bad_input(format!(
             "{} and {} share no floor channel (x1..x3, a1..a3): nothing to compare",
-            args.reference.display(),
-            args.candidate.display()
+            names.0, names.1
         )));
     }
-    let pct = |v: f64| {
-        if v.is_finite() {
-            format!("{:8.2}", 100.0 * v)
-        } else {
-            format!("{:>8}", "-")
-        }
-    };
-    let mut t = String::new();
-    let _ = writeln!(
-        t,
-        "rths compare: reference {} vs candidate {}\nwindow {w0:.3}–{w1:.3} s ({} samples at {fs:.0} Hz), {}; J7/J8 over τ = {} s",
-        args.reference.display(),
-        args.candidate.display(),
-        idx.len(),
-        filter
-            .as_ref()
-            .map_or("unfiltered".to_string(), |_| format!(
-                "{}th-order Butterworth {} Hz, zero-phase",
-                post.order, post.cutoff
-            )),
-        args.tau
-    );
-    let _ = writeln!(t, "channels compared: {}", supported.join(", "));
-    let header: String = floors
-        .iter()
-        .map(|(f, ..)| format!("  floor {f}"))
-        .collect();
-    let _ = writeln!(t, "{:<14}{header}", "criterion [%]");
-    let names = [
-        "J1 rms disp",
-        "J2 peak disp",
-        "J3 rms accel",
-        "J4 peak accel",
-        "J5 disp/range",
-        "J6 accel/range",
-    ];
-    for (j, name) in names.iter().enumerate() {
-        let row: String = floors
-            .iter()
-            .map(|(_, c, ..)| format!(" {}", pct(c.j[j])))
-            .collect();
-        let _ = writeln!(t, "{name:<14}{row}");
-    }
-    let row: String = floors
-        .iter()
-        .map(|(_, _, d, _)| format!(" {}", pct(*d)))
-        .collect();
-    let _ = writeln!(t, "{:<14}{row}", "J7 max");
-    let row: String = floors
-        .iter()
-        .map(|(_, _, _, a)| format!(" {}", pct(*a)))
-        .collect();
-    let _ = writeln!(t, "{:<14}{row}", "J8 max");
-    let row: String = floors
-        .iter()
-        .map(|(_, c, ..)| format!(" {}", pct(c.average())))
-        .collect();
-    let _ = writeln!(t, "{:<14}{row}", "average");
     let overall: Vec<f64> = floors
         .iter()
         .map(|(_, c, ..)| c.average())
         .filter(|v| v.is_finite())
         .collect();
     let overall = overall.iter().sum::<f64>() / overall.len().max(1) as f64;
-    let _ = writeln!(t, "criteria average over floors: {:.2} %", 100.0 * overall);
-    print_stdout(&t);
-    if let Some(p) = &args.json {
-        let num = |v: f64| {
+    // Floor-1 velocity of the candidate (an `rths simulate` table has it).
+    let v1 = ct.column("v1").map(|c| prepare(rtime, c).1);
+    Ok(Comparison {
+        window_s: (w0, w1),
+        fs_hz: fs,
+        samples: idx.len(),
+        channels,
+        floors,
+        overall,
+        pairs,
+        v1,
+        t0_s: rtime[idx[0]],
+        filtered: post.lowpass(),
+        tau_s,
+    })
+}
+
+impl Comparison {
+    /// The criteria table, as `rths compare` prints it.
+    pub fn table(&self, names: (&str, &str)) -> String {
+        use std::fmt::Write as _;
+        let pct = |v: f64| {
             if v.is_finite() {
-                serde_json::json!(100.0 * v)
+                format!("{:8.2}", 100.0 * v)
             } else {
-                serde_json::Value::Null
+                format!("{:>8}", "-")
             }
         };
-        let json = serde_json::json!({
-            "reference": args.reference.display().to_string(),
-            "candidate": args.candidate.display().to_string(),
-            "window_s": [w0, w1],
-            "filter": filter.as_ref().map(|_| serde_json::json!({"kind": "butterworth", "order": post.order, "cutoff_hz": post.cutoff, "zero_phase": true})),
-            "tau_s": args.tau,
-            "channels": supported,
-            "floors": floors.iter().map(|(f, c, d, a)| serde_json::json!({
-                "floor": f,
-                "J1": num(c.j[0]), "J2": num(c.j[1]), "J3": num(c.j[2]),
-                "J4": num(c.j[3]), "J5": num(c.j[4]), "J6": num(c.j[5]),
-                "J7_max": num(*d), "J8_max": num(*a),
-                "average": num(c.average()),
-            })).collect::<Vec<_>>(),
-            "error": num(overall),
-        });
-        std::fs::write(p, serde_json::to_string_pretty(&json)?)
-            .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
-    }
-    if let Some(dir) = &args.report {
-        let prepared: Vec<(&str, Pair)> = crate::report::FLOOR_CHANNELS
+        let (w0, w1) = self.window_s;
+        let mut t = String::new();
+        let _ = writeln!(
+            t,
+            "rths compare: reference {} vs candidate {}\nwindow {w0:.3}–{w1:.3} s ({} samples at {:.0} Hz), {}; J7/J8 over τ = {} s",
+            names.0,
+            names.1,
+            self.samples,
+            self.fs_hz,
+            self.filtered
+                .map_or("unfiltered".to_string(), |(order, cutoff)| format!(
+                    "{order}th-order Butterworth {cutoff} Hz, zero-phase"
+                )),
+            self.tau_s
+        );
+        let _ = writeln!(t, "channels compared: {}", self.channels.join(", "));
+        let header: String = self
+            .floors
             .iter()
-            .filter_map(|n| pair(n).map(|p| (*n, p)))
+            .map(|(f, ..)| format!("  floor {f}"))
             .collect();
-        let (xd, fd) = (pair("xd"), pair("fd"));
-        // Floor-1 velocity of the candidate (an `rths simulate` table has it).
-        let v1 = ct.column("v1").map(|c| prepare(rtime, c));
+        let _ = writeln!(t, "{:<14}{header}", "criterion [%]");
+        let names = [
+            "J1 rms disp",
+            "J2 peak disp",
+            "J3 rms accel",
+            "J4 peak accel",
+            "J5 disp/range",
+            "J6 accel/range",
+        ];
+        let row = |v: &dyn Fn(&(usize, FloorCriteria, f64, f64)) -> f64| -> String {
+            self.floors
+                .iter()
+                .map(|f| format!(" {}", pct(v(f))))
+                .collect()
+        };
+        for (j, name) in names.iter().enumerate() {
+            let _ = writeln!(t, "{name:<14}{}", row(&|f| f.1.j[j]));
+        }
+        let _ = writeln!(t, "{:<14}{}", "J7 max", row(&|f| f.2));
+        let _ = writeln!(t, "{:<14}{}", "J8 max", row(&|f| f.3));
+        let _ = writeln!(t, "{:<14}{}", "average", row(&|f| f.1.average()));
+        let _ = writeln!(
+            t,
+            "criteria average over floors: {:.2} %",
+            100.0 * self.overall
+        );
+        t
+    }
+
+    /// The HTML report of the comparison in `dir` (its `index.html`);
+    /// returns how many plots it drew.
+    pub fn write_report(&self, dir: &Path, title: &str, table: &str) -> Result<usize> {
+        let pair = |name: &str| self.pairs.iter().find(|(n, _)| *n == name).map(|(_, p)| p);
         let mut damper = Vec::new();
-        if let (Some((xr, xc)), Some((fr, fc))) = (&xd, &fd) {
+        if let (Some((xr, xc)), Some((fr, fc))) = (pair("xd"), pair("fd")) {
             damper.push(("reference", xr.as_slice(), fr.as_slice()));
             damper.push(("candidate", xc.as_slice(), fc.as_slice()));
         }
-        let plots = crate::report::write(
+        let f_max_hz = self
+            .filtered
+            .map_or(self.fs_hz / 2.0, |(_, cutoff)| cutoff.min(self.fs_hz / 2.0));
+        crate::report::write(
             dir,
             &crate::report::Report {
-                title: &format!(
-                    "rths compare: {} vs {}",
-                    args.reference.display(),
-                    args.candidate.display()
-                ),
+                title,
                 reference_label: "reference",
                 text: Vec::new(),
-                table: t.clone(),
-                fs_hz: fs,
-                f_max_hz: post.f_max_hz(fs),
-                t0_s: rtime[idx[0]],
-                channels: prepared
+                table: table.to_string(),
+                fs_hz: self.fs_hz,
+                f_max_hz,
+                t0_s: self.t0_s,
+                channels: self
+                    .pairs
                     .iter()
+                    .filter(|(n, _)| crate::report::FLOOR_CHANNELS.contains(n))
                     .map(|(n, (r, c))| crate::report::Channel {
                         name: n,
                         unit: crate::report::unit(n),
@@ -359,22 +380,68 @@ pub fn run(args: &Args) -> Result<()> {
                     })
                     .collect(),
                 damper,
-                velocity: v1.as_ref().map(|v| v.1.as_slice()),
+                velocity: self.v1.as_deref(),
             },
-        )?;
+        )
+    }
+
+    /// The criteria as JSON (percent; `null` where a floor lacks a channel).
+    pub fn json(&self, names: (&str, &str)) -> serde_json::Value {
+        let num = |v: f64| {
+            if v.is_finite() {
+                serde_json::json!(100.0 * v)
+            } else {
+                serde_json::Value::Null
+            }
+        };
+        serde_json::json!({
+            "reference": names.0,
+            "candidate": names.1,
+            "window_s": [self.window_s.0, self.window_s.1],
+            "filter": self.filtered.map(|(order, cutoff)| serde_json::json!({"kind": "butterworth", "order": order, "cutoff_hz": cutoff, "zero_phase": true})),
+            "tau_s": self.tau_s,
+            "channels": self.channels,
+            "floors": self.floors.iter().map(|(f, c, d, a)| serde_json::json!({
+                "floor": f,
+                "J1": num(c.j[0]), "J2": num(c.j[1]), "J3": num(c.j[2]),
+                "J4": num(c.j[3]), "J5": num(c.j[4]), "J6": num(c.j[5]),
+                "J7_max": num(*d), "J8_max": num(*a),
+                "average": num(c.average()),
+            })).collect::<Vec<_>>(),
+            "error": num(self.overall),
+        })
+    }
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let (rt, ct) = (read_table(&args.reference)?, read_table(&args.candidate)?);
+    let (rname, cname) = (
+        args.reference.display().to_string(),
+        args.candidate.display().to_string(),
+    );
+    let names = (rname.as_str(), cname.as_str());
+    let c = compare(&rt, &ct, names, &args.post, args.tau)?;
+    let t = c.table(names);
+    print_stdout(&t);
+    if let Some(p) = &args.json {
+        std::fs::write(p, serde_json::to_string_pretty(&c.json(names))?)
+            .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
+    }
+    if let Some(dir) = &args.report {
+        let plots = c.write_report(dir, &format!("rths compare: {rname} vs {cname}"), &t)?;
         print_stdout(&format!(
             "report: {} ({plots} plots)\n",
             dir.join("index.html").display()
         ));
     }
     if let Some(m) = &args.model {
-        let model = rths_node_runtime::load::model(m)?;
+        let model = rths_app::load::model(m)?;
         crate::history::append(
             m,
             &model.file,
             &args.reference,
             "compare",
-            100.0 * overall,
+            100.0 * c.overall,
             None,
         )?;
     }

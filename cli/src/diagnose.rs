@@ -9,8 +9,8 @@ use std::{
 };
 
 use anyhow::Result;
-use rths_node_runtime::{
-    exit::{bad_input, print_stdout},
+use rths_app::{
+    error::{bad_input, print_stdout},
     load,
 };
 use rths_validation::{
@@ -181,7 +181,7 @@ type Columns<'a> = (&'a str, Vec<f64>, Vec<f64>, Option<Vec<f64>>);
 fn report(dir: &Path, d: &Diagnosis, data: &Measured, opts: &Options, args: &Args) -> Result<()> {
     let filter = opts.filter(data.fs_hz).map_err(bad_input)?;
     let prep = |x: &[f64]| filter.as_ref().map_or(x.to_vec(), |f| f.filtfilt(x));
-    let model_col = |runs: &[rths_models::sim::Sample], c: &str| -> Vec<f64> {
+    let model_col = |runs: &[rths_models::sample::Sample], c: &str| -> Vec<f64> {
         prep(&runs.iter().filter_map(|s| s.channel(c)).collect::<Vec<_>>())
     };
     let names: Vec<&str> = if d.mode == "damper" {
@@ -286,7 +286,7 @@ pub fn run(args: &Args) -> Result<()> {
         only: args.only.clone(),
     };
     let d = diagnose(&model.file, &model.structure, &data, &opts).map_err(|e| match e {
-        rths_validation::Error::Run(m) => anyhow::Error::new(rths_node_runtime::exit::Fault(m)),
+        rths_validation::Error::Run(m) => rths_app::fault(m),
         other => bad_input(other),
     })?;
     print(&d, args);

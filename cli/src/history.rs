@@ -9,8 +9,8 @@ use std::{
 };
 
 use anyhow::Result;
+use rths_app::error::{bad_input, print_stdout};
 use rths_models::config::ModelFile;
-use rths_node_runtime::exit::{bad_input, print_stdout};
 use serde::{Deserialize, Serialize};
 
 pub const LEDGER: &str = "rths-history.jsonl";

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use rths_node_runtime::exit::{bad_input, print_stdout};
+use rths_app::error::{bad_input, print_stdout};
 use rths_validation::{damper_fit, identify};
 
 use crate::diagnose::measured;
@@ -120,7 +120,7 @@ pub fn run(cmd: &Command) -> Result<()> {
                 .ok_or_else(|| {
                     bad_input(format!("{}: no command column v_cmd or i_cmd", m.source))
                 })?;
-            let kin = rths_validation::diagnose::kinematics(xd, m.fs_hz, Some(50.0));
+            let kin = rths_validation::damper_fit::kinematics(xd, m.fs_hz, Some(50.0));
             let filter = rths_analysis::filter::Butterworth::low_pass(5, 50.0, m.fs_hz).ok();
             let (params, err) =
                 damper_fit::fit_spencer(&kin, fd, &cmd, 1.0 / m.fs_hz, *eta, filter.as_ref());

@@ -14,7 +14,9 @@ mod svg;
 mod synth;
 
 use clap::{Parser, Subcommand};
-use rths_node_runtime::{NodeArgs, exit};
+use rths_app::error::{describe, exit_code};
+use rths_messages::NodeKind;
+use rths_node_runtime::{NodeArgs, process::NodeMain};
 
 /// Real-time hybrid simulation of a three-story frame with an MR damper
 /// (seed: HIT–Purdue RTHS verification). SI units throughout.
@@ -50,7 +52,7 @@ enum Command {
     /// Run one node by hand (what `rths launch` starts), or the nodes of one
     /// process (those sharing a listen endpoint) together.
     Node {
-        #[arg(required = true, num_args = 1.., value_parser = clap::builder::PossibleValuesParser::new(rths_node_runtime::launch::NODE_NAMES))]
+        #[arg(required = true, num_args = 1.., value_parser = clap::builder::PossibleValuesParser::new(NodeKind::NAMES))]
         names: Vec<String>,
         #[command(flatten)]
         args: NodeArgs,
@@ -60,15 +62,15 @@ enum Command {
     Log(log::Command),
 }
 
-/// The entry point of node `name` (one of `NODE_NAMES`).
-fn node_main(name: &str) -> rths_node_runtime::node_main::NodeMain {
-    match name {
-        "ground-motion" => rths_node_ground_motion::main,
-        "numerical" => rths_node_numerical::main,
-        "actuator" => rths_node_actuator::main,
-        "damper" => rths_node_damper::main,
-        "plant" => rths_node_plant::main,
-        _ => rths_node_logger::main,
+/// The entry point of each node kind.
+fn node_main(kind: NodeKind) -> NodeMain {
+    match kind {
+        NodeKind::GroundMotion => rths_node_ground_motion::main,
+        NodeKind::Numerical => rths_node_numerical::main,
+        NodeKind::Actuator => rths_node_actuator::main,
+        NodeKind::Damper => rths_node_damper::main,
+        NodeKind::Plant => rths_node_plant::main,
+        NodeKind::Logger => rths_node_logger::main,
     }
 }
 
@@ -85,12 +87,19 @@ fn main() {
         Command::History(args) => history::run(&args),
         Command::Log(cmd) => log::run(&cmd),
         Command::Relay(args) => relay::run(&args),
-        Command::Node { names, args } => std::process::exit(
-            rths_node_runtime::node_main::run_process(&names, &args, node_main),
-        ),
+        Command::Node { names, args } => {
+            // clap has checked each name against NodeKind::NAMES.
+            let kinds: Vec<NodeKind> = names
+                .iter()
+                .filter_map(|n| NodeKind::from_name(n))
+                .collect();
+            std::process::exit(rths_node_runtime::process::run_process(
+                &kinds, &args, node_main,
+            ))
+        }
     };
     if let Err(e) = result {
-        eprintln!("error: {}", exit::describe(&e));
-        std::process::exit(exit::code(&e));
+        eprintln!("error: {}", describe(&e));
+        std::process::exit(exit_code(&e));
     }
 }

@@ -12,11 +12,11 @@ use std::{
 };
 
 use anyhow::{Result, anyhow};
-use rths_node_runtime::{
+use rths_app::{
     Launch,
-    exit::{bad_input, print_stdout},
-    relay::{self, Impairment, RelayCounts},
+    error::{bad_input, print_stdout},
 };
+use rths_host::relay::{self, Impairment, RelayCounts};
 
 #[derive(clap::Args)]
 pub struct Args {

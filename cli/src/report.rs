@@ -7,7 +7,7 @@ use std::path::Path;
 
 use anyhow::Result;
 use rths_analysis::{criteria::moving_normalized_rms_error, spectral::welch};
-use rths_node_runtime::exit::bad_input;
+use rths_app::bad_input;
 
 use crate::svg::{Plot, Series, render};
 

@@ -10,13 +10,10 @@ use std::{
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use rths_models::sim::{Sample, Simulation};
+use rths_models::{sample::Sample, sim::Simulation};
 use rths_recording::table::{CsvWriter, McapTableWriter, SIMULATE_TOPIC};
 
-use rths_node_runtime::{
-    exit::{Fault, bad_input},
-    load,
-};
+use rths_app::{bad_input, fault, load};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -227,10 +224,10 @@ pub fn run(args: &Args) -> Result<()> {
         };
         let values = s.values();
         if values.iter().any(|v| !v.is_finite()) {
-            return Err(anyhow::Error::new(Fault(format!(
+            return Err(fault(format!(
                 "the simulation diverged at t = {:.4} s (non-finite response); nothing was written as complete",
                 s.t
-            ))));
+            )));
         }
         samples.push(s);
         if let Some((w, _)) = sink.as_mut()
@@ -275,9 +272,7 @@ pub fn run(args: &Args) -> Result<()> {
             }
             None => String::new(),
         };
-        return Err(anyhow::Error::new(Fault(format!(
-            "run aborted by the {reason}{where_}"
-        ))));
+        return Err(fault(format!("run aborted by the {reason}{where_}")));
     }
     if let (Some((w, partial)), Some(out)) = (sink, &args.out) {
         w.finish().context("finishing the output table")?;
@@ -330,6 +325,6 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(out) = &args.out {
         let _ = writeln!(text, "wrote {}", out.display());
     }
-    rths_node_runtime::exit::print_stdout(&text);
+    rths_app::error::print_stdout(&text);
     Ok(())
 }

@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 use clap::Parser;
-use rths_node_runtime::exit::{bad_input, print_stdout};
+use rths_app::error::{bad_input, print_stdout};
 
 #[derive(clap::Args)]
 pub struct Args {
@@ -203,10 +203,10 @@ pub fn run(args: &Args) -> Result<()> {
                 }
                 // A run aborted by an interlock or divergence is reported as
                 // such, never as a result; the study goes on and exits 3.
-                Err(e) if rths_node_runtime::exit::code(&e) == 3 => {
+                Err(e) if rths_app::error::exit_code(&e) == 3 => {
                     table.push_str(&format!(
                         "| {record} | {case} | aborted | aborted | aborted | aborted: {} |\n",
-                        rths_node_runtime::exit::describe(&e).replace('|', "/")
+                        rths_app::error::describe(&e).replace('|', "/")
                     ));
                     aborted += 1;
                     continue;
@@ -258,10 +258,10 @@ pub fn run(args: &Args) -> Result<()> {
         args.out.join("table.md").display()
     ));
     if aborted > 0 {
-        return Err(anyhow::Error::new(rths_node_runtime::exit::Fault(format!(
+        return Err(rths_app::fault(format!(
             "{aborted} run(s) aborted (see {})",
             args.out.join("table.md").display()
-        ))));
+        )));
     }
     Ok(())
 }

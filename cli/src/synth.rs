@@ -5,11 +5,11 @@
 use std::path::PathBuf;
 
 use anyhow::Result;
-use rths_models::effects::Effect;
-use rths_node_runtime::{
-    exit::{bad_input, print_stdout},
+use rths_app::{
+    error::{bad_input, print_stdout},
     load,
 };
+use rths_models::effects::Effect;
 use rths_recording::table::CsvWriter;
 use rths_validation::lab;
 
@@ -70,7 +70,7 @@ pub struct Args {
 
 /// The open-loop actuator test table.
 fn actuator_table(args: &Args, name: &str) -> Result<()> {
-    let tf = rths_models::plant::actuator_by_name(name)
+    let tf = rths_models::actuator::by_name(name)
         .map_err(|e| bad_input(format!("--actuator-test: {e}")))?
         .ok_or_else(|| bad_input("--actuator-test: name an actuator model, not \"none\""))?;
     let rate = args.rate.unwrap_or(1000.0);
@@ -167,7 +167,7 @@ pub fn run(args: &Args) -> Result<()> {
         return Err(bad_input(format!("--rate: must be positive, got {rate}")));
     }
     let wrap = |e: rths_validation::Error| match e {
-        rths_validation::Error::Run(m) => anyhow::Error::new(rths_node_runtime::exit::Fault(m)),
+        rths_validation::Error::Run(m) => rths_app::fault(m),
         other => bad_input(format!("{}: {other}", model_path.display())),
     };
     let (mut samples, columns, what): (_, Vec<&str>, String) = if args.damper_test {

@@ -5,7 +5,7 @@
 
 use std::{path::Path, process::Command};
 
-use rths_models::plant::actuator_by_name;
+use rths_models::actuator::by_name as actuator_by_name;
 
 #[test]
 fn identify_actuator_recovers_each_transfer_function() {

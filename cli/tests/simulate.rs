@@ -9,7 +9,8 @@ use std::{
 use rths_models::{
     config::{ModelFile, StructureFile},
     ground_motion,
-    sim::{Sample, Simulation},
+    sample::Sample,
+    sim::Simulation,
 };
 use rths_recording::table::{Table, read_csv, read_mcap};
 

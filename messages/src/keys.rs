@@ -1,5 +1,7 @@
 //! Every key expression of the graph, defined once: `rths/<run>/<topic>`.
 
+use crate::graph::NodeKind;
+
 /// The data topics, with the node that publishes each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Topic {
@@ -39,14 +41,14 @@ impl Topic {
         }
     }
 
-    /// The node name that publishes this topic.
-    pub fn publisher(self) -> &'static str {
+    /// The node kind that publishes this topic.
+    pub const fn publisher(self) -> NodeKind {
         match self {
-            Topic::Ground => "ground-motion",
-            Topic::Desired | Topic::Response => "numerical",
-            Topic::Command => "actuator",
-            Topic::Measurement => "plant",
-            Topic::DamperCommand => "damper",
+            Topic::Ground => NodeKind::GroundMotion,
+            Topic::Desired | Topic::Response => NodeKind::Numerical,
+            Topic::Command => NodeKind::Actuator,
+            Topic::Measurement => NodeKind::Plant,
+            Topic::DamperCommand => NodeKind::Damper,
         }
     }
 

@@ -19,14 +19,20 @@
 use serde::{Deserialize, Serialize};
 
 pub mod batch;
+pub mod graph;
 pub mod keys;
+pub mod ticks;
+
+pub use graph::NodeKind;
+pub use ticks::Ticks;
 
 /// Two bytes that open every rths sample ("RT").
 pub const MAGIC: [u8; 2] = *b"RT";
 /// Wire version: bump on any change of [`Envelope`]'s encoding or of the
 /// graph's protocol (3: the logger takes samples in [`batch`]es on the `log`
-/// keys instead of subscribing to the data topics).
-pub const WIRE_VERSION: u16 = 3;
+/// keys instead of subscribing to the data topics; 4: the start carries the
+/// nodes' [`RunParams`]).
+pub const WIRE_VERSION: u16 = 4;
 /// Largest sample accepted from the wire [bytes]: a status message with its
 /// detail text is the largest legitimate one, far below this.
 pub const MAX_SAMPLE_BYTES: usize = 64 * 1024;
@@ -53,7 +59,7 @@ pub struct Header {
 }
 
 /// Ground acceleration for step k [m/s²] (`ground-motion` → `numerical`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct GroundSample {
     pub ag: f64,
 }
@@ -63,7 +69,7 @@ pub struct GroundSample {
 /// computed from: steps between k − 1 (the force lockstep uses) and the
 /// measurement realtime had. 0 in lockstep; the actuator adds it to the
 /// loop delay it compensates.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Desired {
     pub x: f64,
     pub v: f64,
@@ -71,14 +77,14 @@ pub struct Desired {
 }
 
 /// Actuator command: displacement [m] and velocity [m/s] (`actuator` → `plant`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct ActuatorCommand {
     pub x: f64,
     pub v: f64,
 }
 
 /// Measured damper force [N] and displacement [m] (`plant` → `numerical`, `damper`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct PlantMeasurement {
     pub fd: f64,
     pub xm: f64,
@@ -86,7 +92,7 @@ pub struct PlantMeasurement {
 
 /// Damper command voltage [V] and the desired force behind it [N]
 /// (`damper` → `plant`).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct DamperCommand {
     pub v: f64,
     pub fc: f64,
@@ -95,7 +101,7 @@ pub struct DamperCommand {
 /// Floor responses at step k (`numerical` → `damper`, logger): relative
 /// displacements [m] and velocities [m/s], absolute accelerations [m/s²], and
 /// the ground acceleration and damper force they were computed with.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Response {
     pub x: [f64; 3],
     pub v: [f64; 3],
@@ -165,16 +171,32 @@ pub enum Mode {
     Realtime,
 }
 
+/// What the nodes' own code needs of the launch file, sent with the start
+/// so that every node of every site runs with the coordinator's values.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct RunParams {
+    /// Realtime: an input whose newest sample is older than this many steps
+    /// is stale (it is held, and counted).
+    pub max_age_steps: u64,
+    /// Lockstep: how many steps the ground-motion player may run ahead of
+    /// the loop.
+    pub ground_window: u64,
+    /// Realtime: the actuator leads the desired motion by the loop delay it
+    /// measures.
+    pub lead_loop_delay: bool,
+}
+
 /// Run control from the coordinating launcher.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Control {
     /// Begin: `steps` steps at `rate_hz`; in realtime, step 0 is due at
-    /// `t0_wall_ns`.
+    /// `t0_wall_ns` ([`Ticks`]).
     Start {
         steps: u64,
         rate_hz: f64,
         mode: Mode,
         t0_wall_ns: u64,
+        params: RunParams,
     },
     /// Stop now and go to a safe state.
     Abort { reason: String },
@@ -207,6 +229,42 @@ impl Body {
             Body::Control(_) => "Control",
         }
     }
+}
+
+/// The payload type of a data topic: each topic carries one, so a node's
+/// inputs and outputs are typed by what they carry.
+pub trait Payload: Sized {
+    /// The topic that carries it.
+    const TOPIC: keys::Topic;
+    fn into_body(self) -> Body;
+    /// The payload, or the body back when it is another topic's.
+    fn from_body(body: Body) -> Result<Self, Body>;
+}
+
+macro_rules! payload {
+    ($($ty:ty => $topic:ident / $variant:ident),* $(,)?) => {$(
+        impl Payload for $ty {
+            const TOPIC: keys::Topic = keys::Topic::$topic;
+            fn into_body(self) -> Body {
+                Body::$variant(self)
+            }
+            fn from_body(body: Body) -> Result<Self, Body> {
+                match body {
+                    Body::$variant(v) => Ok(v),
+                    other => Err(other),
+                }
+            }
+        }
+    )*};
+}
+
+payload! {
+    GroundSample => Ground / Ground,
+    Desired => Desired / Desired,
+    ActuatorCommand => Command / Command,
+    PlantMeasurement => Measurement / Measurement,
+    DamperCommand => DamperCommand / DamperCommand,
+    Response => Response / Response,
 }
 
 /// A sample: header and body.
@@ -306,6 +364,35 @@ mod tests {
                 xm: 0.0042,
             }),
         }
+    }
+
+    #[test]
+    fn each_topic_has_one_payload_type() {
+        fn topic_of<T: Payload>(v: T) -> (keys::Topic, &'static str) {
+            (T::TOPIC, v.into_body().kind())
+        }
+        let all = [
+            topic_of(GroundSample { ag: 0.0 }),
+            topic_of(Desired {
+                x: 0.0,
+                v: 0.0,
+                force_age: 0,
+            }),
+            topic_of(Response {
+                x: [0.0; 3],
+                v: [0.0; 3],
+                a: [0.0; 3],
+                ag: 0.0,
+                fd: 0.0,
+            }),
+            topic_of(ActuatorCommand { x: 0.0, v: 0.0 }),
+            topic_of(PlantMeasurement { fd: 0.0, xm: 0.0 }),
+            topic_of(DamperCommand { v: 0.0, fc: 0.0 }),
+        ];
+        let topics: Vec<keys::Topic> = all.iter().map(|(t, _)| *t).collect();
+        assert_eq!(topics, keys::Topic::ALL);
+        let wrong = PlantMeasurement::from_body(Body::Ground(GroundSample { ag: 1.0 }));
+        assert_eq!(wrong, Err(Body::Ground(GroundSample { ag: 1.0 })));
     }
 
     #[test]

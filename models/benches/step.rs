@@ -3,12 +3,13 @@
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};
 use rths_models::{
+    assembly::Parts,
     control::{ClippedOptimal, DamperController, LqgDesign, LqgWeights, Passive},
     damper::{DEFAULT_SUBSTEPS, DamperModel, Spencer, SpencerParams},
     ground_motion,
     numerical::NumericalSubstructure,
-    plant::SimPlant,
-    sim::{Parts, Simulation},
+    plant::{Interlocked, SimPlant},
+    sim::Simulation,
     structure::Structure,
     tracking::Tracking,
 };
@@ -29,7 +30,12 @@ fn bench(c: &mut Criterion) {
         Simulation::new(Parts {
             numerical: NumericalSubstructure::new(&s, dt).expect("structure"),
             tracking: Tracking::None,
-            plant: SimPlant::new(None, Some(DamperModel::Spencer(d)), None, dt).expect("plant"),
+            plant: Interlocked::new(
+                SimPlant::new(None, Some(DamperModel::Spencer(d)), None, dt).expect("plant"),
+                None,
+                dt,
+            )
+            .expect("plant"),
             controller,
         })
     };

@@ -16,6 +16,35 @@ pub struct TransferFunction {
     pub den: Vec<f64>,
 }
 
+/// The actuator models a model file names (`[actuator] model = …`).
+pub const NAMES: [&str; 5] = [
+    "none",
+    "hit-eq-6.1",
+    "purdue-off-eq-6.2a",
+    "purdue-on-eq-6.2b",
+    "purdue-avg-eq-6.2c",
+];
+
+/// The actuator model `name` (one of [`NAMES`]); `None` for `none`, ideal
+/// tracking.
+pub fn by_name(name: &str) -> Result<Option<TransferFunction>> {
+    Ok(match name {
+        "none" => None,
+        "hit-eq-6.1" => Some(TransferFunction::hit_eq_6_1()),
+        "purdue-off-eq-6.2a" => Some(TransferFunction::purdue_off_eq_6_2a()),
+        "purdue-on-eq-6.2b" => Some(TransferFunction::purdue_on_eq_6_2b()),
+        "purdue-avg-eq-6.2c" => Some(TransferFunction::purdue_avg_eq_6_2c()),
+        other => {
+            return Err(Error::invalid(
+                "actuator.model",
+                format!(
+                    "unknown actuator {other:?}; expected none, hit-eq-6.1, purdue-off-eq-6.2a, purdue-on-eq-6.2b or purdue-avg-eq-6.2c"
+                ),
+            ));
+        }
+    })
+}
+
 impl TransferFunction {
     /// A strictly proper or proper rational function; normalizes `den` to monic.
     pub fn new(num: Vec<f64>, den: Vec<f64>) -> Result<Self> {

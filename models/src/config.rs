@@ -246,7 +246,7 @@ impl ModelFile {
             ));
         }
         if let Some(a) = &self.actuator
-            && let Some(tf) = crate::plant::actuator_by_name(&a.model)?
+            && let Some(tf) = crate::actuator::by_name(&a.model)?
         {
             tf.perturbed(a.perturbation, a.perturbation_seed)?;
         }

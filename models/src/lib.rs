@@ -19,6 +19,7 @@
 //! ```
 
 pub mod actuator;
+pub mod assembly;
 pub mod config;
 pub mod control;
 pub mod damper;
@@ -30,6 +31,7 @@ pub mod linalg;
 pub mod numerical;
 pub mod plant;
 pub mod riac;
+pub mod sample;
 pub mod sim;
 pub mod state_space;
 pub mod structure;

@@ -368,14 +368,18 @@ mod tests {
         let t = q + a * a - 1.0;
         let exact = (t + (t * t + 4.0 * q).sqrt()) / 2.0;
         assert!((x - exact).abs() < 1e-12, "{x} vs {exact}");
-        // A 4-state actuator at 5 kHz: the residual of the equation itself.
-        let ss = crate::actuator::TransferFunction::purdue_avg_eq_6_2c()
-            .state_space()
-            .unwrap();
-        let (ad, bd) = zoh(&ss.a, &ss.b, 2e-4);
+        // A 4-state actuator at 5 kHz (the Purdue average, Eq. 6.2c, in
+        // controllable canonical form): the residual of the equation itself.
+        let den = [578.51, 3.25e5, 6.50e7, 3.98e9];
+        let a = DMatrix::from_fn(4, 4, |i, j| match i {
+            0 => -den[j],
+            _ => f64::from(u8::from(j + 1 == i)),
+        });
+        let b = DMatrix::from_fn(4, 1, |i, _| f64::from(u8::from(i == 0)));
+        let (ad, bd) = zoh(&a, &b, 2e-4);
         let a4 = SMatrix::<f64, 4, 4>::from_fn(|i, j| ad[(i, j)]);
         let b4 = SVector::<f64, 4>::from_fn(|i, _| bd[(i, 0)]);
-        let c4 = SVector::<f64, 4>::from_fn(|i, _| ss.c[(0, i)]);
+        let c4 = SVector::<f64, 4>::new(0.0, 0.0, 0.0, 3.91e9);
         let q4 = c4 * c4.transpose() * 1e3 + SMatrix::<f64, 4, 4>::identity() * 1e-9;
         let x = dare(&a4, &b4, &q4, 1.0).unwrap();
         let xb = x * b4;

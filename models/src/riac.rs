@@ -172,9 +172,10 @@ mod tests {
             let (u, v) = riac.command(d);
             let (u_ff, _) = ff.command(d);
             worst = worst.max((u - u_ff).abs());
-            let m = plant
-                .measure(crate::damper::Kinematics { x: u, v }, 0.0)
-                .unwrap();
+            let m = plant.measure(crate::plant::Trial {
+                actuator: crate::damper::Kinematics { x: u, v },
+                damper_command: 0.0,
+            });
             riac.observe(m.xm);
         }
         assert!(

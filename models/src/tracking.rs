@@ -71,7 +71,7 @@ pub enum Tracking {
 
 /// An `[actuator]` model by name, for a model-based compensator.
 fn design_model(model: &str) -> Result<crate::actuator::TransferFunction> {
-    crate::plant::actuator_by_name(model)?.ok_or_else(|| {
+    crate::actuator::by_name(model)?.ok_or_else(|| {
         Error::invalid(
             "tracking.model",
             "a model-based compensator needs an actuator model, not \"none\"",

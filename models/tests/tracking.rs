@@ -9,7 +9,7 @@ use rths_analysis::{filter::Butterworth, spectral::xcorr_delay};
 use rths_models::{
     actuator::TransferFunction,
     damper::Kinematics,
-    plant::{SensorNoise, SimPlant},
+    plant::{SensorNoise, SimPlant, Trial},
     tracking::{Tracking, TrackingSpec},
 };
 
@@ -51,7 +51,10 @@ fn track_with(
     let mut x = Vec::with_capacity(d.len());
     for &dk in &d {
         let c = tracking.command(Kinematics { x: dk, v: 0.0 });
-        let m = plant.measure(c, 0.0).unwrap();
+        let m = plant.measure(Trial {
+            actuator: c,
+            damper_command: 0.0,
+        });
         let measured = match sensor.as_mut() {
             Some((n, rng)) => {
                 let u = (rng.next_u64() >> 11) as f64 / (1u64 << 53) as f64;
@@ -173,7 +176,14 @@ fn max_command_rate(plant_tf: &TransferFunction, spec: &TrackingSpec, noise: Sen
         let d = fade * 2e-3 * (2.0 * std::f64::consts::PI * 2.9 * t_s).sin();
         let c = t.command(Kinematics { x: d, v: 0.0 });
         rate = rate.max(c.v.abs());
-        t.observe(plant.measure(c, 0.0).unwrap().xm);
+        t.observe(
+            plant
+                .measure(Trial {
+                    actuator: c,
+                    damper_command: 0.0,
+                })
+                .xm,
+        );
     }
     rate
 }

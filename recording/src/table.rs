@@ -11,28 +11,7 @@ use std::{
     io::{Seek, Write},
 };
 
-/// What can go wrong reading or writing a table.
-#[derive(Debug, thiserror::Error)]
-pub enum Error {
-    #[error("{source_name}: {message}")]
-    Format {
-        source_name: String,
-        message: String,
-    },
-    #[error("{0}")]
-    Io(#[from] std::io::Error),
-    #[error("MCAP: {0}")]
-    Mcap(#[from] mcap::McapError),
-}
-
-pub type Result<T, E = Error> = std::result::Result<T, E>;
-
-fn format_err(source: &str, message: impl Into<String>) -> Error {
-    Error::Format {
-        source_name: source.to_string(),
-        message: message.into(),
-    }
-}
+use crate::{Result, format_err};
 
 /// Columns of equal length.
 #[derive(Debug, Clone, PartialEq, Default)]

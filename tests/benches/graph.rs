@@ -142,10 +142,10 @@ fn paced_loop(
     work: Duration,
 ) -> (u64, u64, f64, f64, f64) {
     if let Some(cpu) = cpu {
-        let _ = rths_node_runtime::priority::pin(Some(cpu));
+        let _ = rths_host::sched::pin(Some(cpu));
     }
     let spin = if fifo {
-        rths_node_runtime::priority::set_fifo(50).expect("SCHED_FIFO");
+        rths_host::sched::set_fifo(50).expect("SCHED_FIFO");
         Duration::ZERO
     } else {
         Duration::from_micros(50)
@@ -157,6 +157,11 @@ fn paced_loop(
         rate_hz,
         mode: rths_messages::Mode::Realtime,
         t0_wall_ns: rths_node_runtime::wall_ns() + 10_000_000,
+        params: rths_messages::RunParams {
+            max_age_steps: 2,
+            ground_window: 64,
+            lead_loop_delay: false,
+        },
     };
     let pacer = rths_node_runtime::Pacer::new(&start, spin);
     let mut late = Vec::with_capacity(steps as usize);
@@ -164,11 +169,11 @@ fn paced_loop(
     for k in 0..steps {
         pacer.wait(k);
         let woke = Instant::now();
-        late.push(rths_node_runtime::wall_ns().saturating_sub(pacer.due(k)) as f64 / 1e3);
+        late.push(rths_node_runtime::wall_ns().saturating_sub(pacer.ticks().due(k)) as f64 / 1e3);
         while woke.elapsed() < work {
             std::hint::spin_loop();
         }
-        misses += u64::from(pacer.missed(k));
+        misses += u64::from(pacer.ticks().past_deadline(k, rths_node_runtime::wall_ns()));
     }
     late.sort_by(f64::total_cmp);
     let q = |f: f64| late[((late.len() - 1) as f64 * f) as usize];
@@ -189,7 +194,7 @@ fn tick_floor(seconds: f64, fifo: bool) -> (u64, u64, f64, f64, f64) {
 /// ticks each vCPU's steal covered.
 fn vcpu_loop_floor(seconds: f64, work: Duration) {
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
-    let before = rths_node_runtime::steal::read();
+    let before = rths_host::steal::read();
     let loops: Vec<_> = (0..cpus)
         .map(|cpu| std::thread::spawn(move || paced_loop(seconds, true, Some(cpu), work)))
         .collect();
@@ -198,8 +203,8 @@ fn vcpu_loop_floor(seconds: f64, work: Duration) {
         .map(|t| t.join().expect("vCPU loop floor"))
         .collect();
     let steal = before
-        .zip(rths_node_runtime::steal::read())
-        .map(|(b, a)| rths_node_runtime::steal::since(&b, &a));
+        .zip(rths_host::steal::read())
+        .map(|(b, a)| rths_host::steal::since(&b, &a));
     for (cpu, (n, m, p50, p99, max)) in results.iter().enumerate() {
         println!(
             "loop floor, vCPU {cpu}, one SCHED_FIFO 50 loop pinned to each vCPU at 5 kHz for {seconds} s, {} µs of work a step: {m} of {n} ticks missed ({:.3} %); wake-up lateness p50 {p50:.1} µs, p99 {p99:.1} µs, max {max:.1} µs",
@@ -211,7 +216,7 @@ fn vcpu_loop_floor(seconds: f64, work: Duration) {
         println!(
             "loop floor, {} µs of work a step, meanwhile: {}",
             work.as_micros(),
-            rths_node_runtime::steal::describe(&s, 5000.0, *n)
+            rths_host::steal::describe(&s, 5000.0, *n)
         );
     }
 }
@@ -228,8 +233,8 @@ fn stall_floor(seconds: f64) -> Vec<Vec<(u64, u64)>> {
     let threads: Vec<_> = (0..cpus)
         .map(|cpu| {
             std::thread::spawn(move || {
-                let _ = rths_node_runtime::priority::pin(Some(cpu));
-                rths_node_runtime::priority::set_fifo(50).expect("SCHED_FIFO");
+                let _ = rths_host::sched::pin(Some(cpu));
+                rths_host::sched::set_fifo(50).expect("SCHED_FIFO");
                 let mut stalls = Vec::new();
                 for _ in 0..(seconds / 0.4).ceil() as u32 {
                     let mut last = rths_node_runtime::wall_ns();
@@ -313,14 +318,8 @@ fn print_stall_floor(seconds: f64) -> usize {
 /// player has no inputs, so its lateness is the pacing's alone.
 fn miss_bursts(out: &std::path::Path) -> Vec<u64> {
     let mcap = mcap_file(out);
-    let start = logged(&mcap, "control")
-        .into_iter()
-        .find_map(|m| m.get("Start").cloned())
-        .expect("a Start in the log");
-    let pacer = rths_node_runtime::Pacer::ticks(
-        start["t0_wall_ns"].as_u64().expect("t0_wall_ns"),
-        start["rate_hz"].as_f64().expect("rate_hz"),
-    );
+    let ticks = rths_recording::runlog::analysis::realtime_ticks(&run_log(&mcap))
+        .expect("a realtime Start in the log");
     let mut late_before = false;
     let mut bursts = Vec::new();
     for m in logged(&mcap, "ground/accel") {
@@ -328,9 +327,9 @@ fn miss_bursts(out: &std::path::Path) -> Vec<u64> {
             m["k"].as_u64().unwrap_or(0),
             m["wall_ns"].as_u64().unwrap_or(0),
         );
-        let late = pacer.past_deadline(k, wall);
+        let late = ticks.past_deadline(k, wall);
         if late && !late_before {
-            bursts.push(pacer.due(k));
+            bursts.push(ticks.due(k));
         }
         late_before = late;
     }
@@ -388,7 +387,7 @@ fn launch(
     mode: &str,
     seconds: f64,
     extra: &[(&str, &str)],
-) -> serde_json::Value {
+) -> rths_recording::summary::RunSummary {
     let model = root().join("configs/models/rths-sa.toml");
     let (duration, mode_q) = (format!("{seconds:.1}"), format!("{mode:?}"));
     let mut settings = vec![("duration_s", duration.as_str()), ("mode", mode_q.as_str())];
@@ -503,7 +502,7 @@ fn main() {
         for i in 0..3 {
             let j = (i + round) % 3;
             let s = launch(&tmp("bench-lockstep"), layouts[j], "lockstep", 10.0, &[]);
-            sps[j] = s["steps_per_s"].as_f64().unwrap_or(0.0);
+            sps[j] = s.steps_per_s;
             println!(
                 "lockstep 10 s at 5 kHz, {}: {:.0} steps/s",
                 layouts[j], sps[j]
@@ -575,10 +574,10 @@ fn realtime(template: &str, extra: &[(&str, &str)], seconds: f64) -> (f64, f64) 
     let host_phase = print_stall_floor(5.0);
     let dir = tmp("bench-realtime");
     let s = launch(&dir, template, "realtime", seconds, extra);
-    println!("realtime {template} {extra:?}: outcome {}", s["outcome"]);
+    println!("realtime {template} {extra:?}: outcome {}", s.outcome);
     // An aborted run's log may end mid-chunk (`rths log recover` reads it);
     // its counters are still the summary's.
-    if s["log_complete"].as_bool() == Some(true) {
+    if s.log_complete {
         let bursts = miss_bursts(&dir.join("out"));
         let (phase, on_grid) = grid_phase(bursts.iter().copied());
         println!(
@@ -588,13 +587,14 @@ fn realtime(template: &str, extra: &[(&str, &str)], seconds: f64) -> (f64, f64) 
     } else {
         println!("realtime {template} {extra:?}: the log ends early; miss bursts not analysed");
     }
-    let steps = s["nodes"]["numerical"]["counters"]["steps"]
-        .as_f64()
-        .unwrap_or(1.0)
+    let steps = s
+        .nodes
+        .get("numerical")
+        .map_or(1.0, |n| n.counters.steps as f64)
         .max(1.0);
     let (mut lo, mut hi) = (f64::INFINITY, 0.0f64);
-    for (node, v) in s["nodes"].as_object().expect("nodes") {
-        let misses = v["counters"]["deadline_misses"].as_f64().unwrap_or(0.0);
+    for (node, v) in &s.nodes {
+        let misses = v.counters.deadline_misses as f64;
         let pct = 100.0 * misses / steps;
         println!(
             "realtime {seconds} s at 5 kHz, {template} {extra:?}, {node}: deadline misses {misses} ({pct:.3} %)"

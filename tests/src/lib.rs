@@ -1,6 +1,11 @@
 //! Helpers for the graph tests: locate the `rths` binary, write launch files
-//! with free ports, run commands with a deadline.
+//! with free ports, run commands with a deadline, read a run's summary and
+//! log through `rths_recording`.
 
+use rths_recording::{
+    runlog::{Message, RunLog},
+    summary::RunSummary,
+};
 use std::{
     net::TcpListener,
     path::{Path, PathBuf},
@@ -122,6 +127,14 @@ pub fn launch_file_from(
             let file = Path::new(path.split('"').next().unwrap_or(path)).file_name();
             let socket = dir.join(file.expect("socket file name"));
             format!("{key} = \"unixsock-stream/{}\"", socket.display())
+        } else if key == "shake_table" {
+            let rel = line.split('"').nth(1).expect("shake_table path");
+            let abs = root()
+                .join(template)
+                .parent()
+                .expect("launch dir")
+                .join(rel);
+            format!("shake_table = {:?}", abs.display().to_string())
         } else if key == "model" {
             format!("model = {:?}", model.display().to_string())
         } else if key == "out_dir" {
@@ -174,15 +187,16 @@ pub fn by_site_realtime_of(dir: &Path, model: &Path, seconds: f64) -> PathBuf {
     )
 }
 
-/// The only `*.summary.json` in `out`.
-pub fn summary(out: &Path) -> serde_json::Value {
+/// The run summary of the only run in `out`.
+pub fn summary(out: &Path) -> RunSummary {
     let p = std::fs::read_dir(out)
         .expect("out dir")
         .filter_map(Result::ok)
         .map(|e| e.path())
         .find(|p| p.to_string_lossy().ends_with(".summary.json"))
         .unwrap_or_else(|| panic!("no summary in {}", out.display()));
-    serde_json::from_str(&std::fs::read_to_string(p).expect("summary")).expect("summary JSON")
+    let text = std::fs::read_to_string(&p).expect("summary");
+    RunSummary::from_json(&text, &p.display().to_string()).expect("a run summary")
 }
 
 /// The only `*.mcap` in `out`.
@@ -248,19 +262,26 @@ pub fn model_variant(dir: &Path, name: &str, edits: &[(&str, &str)]) -> PathBuf 
     p
 }
 
-/// Every message of the channel whose topic ends with `suffix`, as JSON.
-pub fn logged(mcap_path: &Path, suffix: &str) -> Vec<serde_json::Value> {
+/// The run log at `mcap_path`, read as `rths log` reads it.
+pub fn run_log(mcap_path: &Path) -> RunLog {
     let bytes = std::fs::read(mcap_path).expect("read mcap");
-    mcap::MessageStream::new(&bytes)
-        .expect("mcap stream")
-        .map(|m| m.expect("readable message"))
-        .filter(|m| m.channel.topic.ends_with(suffix))
-        .map(|m| serde_json::from_slice(&m.data).expect("JSON message"))
+    rths_recording::runlog::read(&bytes, &mcap_path.display().to_string()).expect("a run log")
+}
+
+/// Every message of the channel whose topic ends with `suffix`, in log
+/// order; the log must be complete.
+pub fn logged(mcap_path: &Path, suffix: &str) -> Vec<Message> {
+    let log = run_log(mcap_path);
+    assert!(log.complete, "{}: {:?}", mcap_path.display(), log.problem);
+    log.channels
+        .into_iter()
+        .filter(|(k, _)| k.ends_with(suffix))
+        .flat_map(|(_, c)| c.messages)
         .collect()
 }
 
 /// The step indices `k` of logged messages.
-pub fn steps(messages: &[serde_json::Value]) -> Vec<u64> {
+pub fn steps(messages: &[Message]) -> Vec<u64> {
     messages
         .iter()
         .map(|m| m["k"].as_u64().expect("k"))

@@ -10,6 +10,7 @@ use std::{
     time::{Duration, Instant},
 };
 
+use rths_messages::NodeState;
 use rths_tests::*;
 
 #[test]
@@ -47,17 +48,10 @@ fn killing_or_stopping_any_node_aborts_the_run_and_keeps_the_log() {
             "{signal} {node}: took {took:?}"
         );
         let s = summary(&dir.join("out"));
-        assert!(
-            s["outcome"].as_str().unwrap().starts_with("aborted"),
-            "{node}: {}",
-            s["outcome"]
-        );
+        assert!(s.outcome.starts_with("aborted"), "{node}: {}", s.outcome);
         // The plant (when it is not the node at fault) reached its safe
         // state: damper off, the actuator back at zero at a bounded speed.
-        let safe = s["nodes"]["plant"]["detail"]
-            .as_str()
-            .unwrap_or("")
-            .to_string();
+        let safe = s.nodes["plant"].detail.clone();
         if node != "plant" {
             assert!(
                 safe.contains("returned to 0"),
@@ -165,18 +159,14 @@ fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
             "SIG{signal} {nodes}: took {took:?}"
         );
         let s = summary(&dir.join("out"));
-        assert!(
-            s["outcome"].as_str().unwrap().starts_with("aborted"),
-            "{nodes}: {}",
-            s["outcome"]
-        );
+        assert!(s.outcome.starts_with("aborted"), "{nodes}: {}", s.outcome);
         if nodes.contains("plant") {
             // The logger lived: every response up to the fault, from step 0.
             let ks = steps(&logged(&mcap, "numerical/response"));
             assert!(ks.len() > 100, "{nodes}: {} steps", ks.len());
             assert!(contiguous_from_zero(&ks), "{nodes}: gaps in the log");
         } else {
-            let safe = s["nodes"]["plant"]["detail"].as_str().unwrap_or("");
+            let safe = s.nodes["plant"].detail.as_str();
             assert!(
                 safe.contains("returned to 0"),
                 "SIG{signal} {nodes}: plant: {safe:?}"
@@ -204,21 +194,21 @@ fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
     println!("exit {:?}: {}", o.status.code(), err.trim());
     assert_eq!(o.status.code(), Some(3), "{err}");
     let s = summary(&dir.join("out"));
-    let outcome = s["outcome"].as_str().unwrap();
+    let outcome = s.outcome.as_str();
     assert!(
         outcome.starts_with("aborted") && outcome.contains("overrun"),
         "{outcome}"
     );
-    assert_eq!(s["log_complete"], true, "{}", s["log_complete"]);
+    assert!(s.log_complete);
     // Every node reported its end, none was killed: a site still catching
     // up at its SCHED_FIFO priority read the abort.
-    for (n, v) in s["nodes"].as_object().unwrap() {
+    for (n, v) in &s.nodes {
         assert!(
-            matches!(v["state"].as_str(), Some("Done" | "Failed")),
-            "{n} did not finish: {v}"
+            matches!(v.state, NodeState::Done | NodeState::Failed),
+            "{n} did not finish: {v:?}"
         );
     }
-    let safe = s["nodes"]["plant"]["detail"].as_str().unwrap_or("");
+    let safe = s.nodes["plant"].detail.as_str();
     assert!(safe.contains("returned to 0"), "plant: {safe:?}");
     let ks = steps(&logged(&mcap_file(&dir.join("out")), "numerical/response"));
     assert!(ks.len() > 1000, "{} steps logged", ks.len());
@@ -250,18 +240,18 @@ fn an_interlock_inside_a_site_process_stops_the_run_at_once() {
     let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(3), "{err}");
     let s = summary(&dir.join("out"));
-    let outcome = s["outcome"].as_str().unwrap();
+    let outcome = s.outcome.as_str();
     assert!(outcome.contains("limits.stroke_m"), "{outcome}");
-    let plant = &s["nodes"]["plant"];
-    assert_eq!(plant["state"], "Failed", "{plant}");
-    let detail = plant["detail"].as_str().unwrap_or("");
+    let plant = &s.nodes["plant"];
+    assert_eq!(plant.state, NodeState::Failed, "{plant:?}");
+    let detail = plant.detail.as_str();
     assert!(detail.contains("returned to 0"), "plant: {detail:?}");
-    let tripped = plant["counters"]["steps"].as_u64().unwrap();
-    let actuator = &s["nodes"]["actuator"];
-    let after = actuator["counters"]["steps"].as_u64().unwrap() - tripped;
+    let tripped = plant.counters.steps;
+    let actuator = &s.nodes["actuator"];
+    let after = actuator.counters.steps - tripped;
     println!("plant tripped after {tripped} steps; the actuator stepped {after} more");
-    assert!(tripped < 9_000, "the limit did not trip: {plant}");
-    assert_eq!(actuator["state"], "Failed", "{actuator}");
+    assert!(tripped < 9_000, "the limit did not trip: {plant:?}");
+    assert_eq!(actuator.state, NodeState::Failed, "{actuator:?}");
     assert!(
         after < 1_000,
         "the site went on {after} steps after the trip"

@@ -7,6 +7,7 @@ use std::{
     time::{Duration, Instant},
 };
 
+use rths_messages::{Mode, NodeState};
 use rths_tests::*;
 
 /// Graph runs use every core: run them one at a time.
@@ -100,17 +101,14 @@ fn lockstep_10_s_equals_in_process(template: &str, name: &str) -> std::path::Pat
     println!("{}", launch_ok(&launch));
     let out = dir.join("out");
     let s = summary(&out);
-    assert_eq!(s["steps"], 50_001);
+    assert_eq!(s.steps, 50_001);
     // Every data topic: one sample per step, no sequence gaps.
-    let topics = s["topics"].as_object().unwrap();
-    let data: Vec<_> = topics
-        .iter()
-        .filter(|(_, v)| v.get("gaps").is_some())
-        .collect();
+    let topics = &s.topics;
+    let data: Vec<_> = topics.iter().filter(|(_, v)| v.gaps.is_some()).collect();
     assert_eq!(data.len(), 6, "{topics:?}");
     for (k, v) in data {
-        assert_eq!(v["samples"], 50_001, "{k}");
-        assert_eq!(v["gaps"], 0, "{k}");
+        assert_eq!(v.samples, 50_001, "{k}");
+        assert_eq!(v.gaps, Some(0), "{k}");
     }
     // Independently of the launcher's own comparison: export the log and
     // compare it with `rths simulate` of the same model, channel by channel.
@@ -122,7 +120,7 @@ fn lockstep_10_s_equals_in_process(template: &str, name: &str) -> std::path::Pat
     for (name, rel) in max_relative_difference(&simulated, &exported) {
         assert!(rel <= 1e-9, "channel {name}: relative difference {rel:e}");
     }
-    assert!(s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9);
+    assert!(s.vs_in_process["max_relative"] <= 1e-9);
 
     // The MCAP reads back with the mcap crate: summary, statistics and
     // chunk indexes present and consistent with the messages.
@@ -160,12 +158,7 @@ fn lockstep_equals_in_process(model: &str) {
     let launch = launch_file(&dir, &m, &[("duration_s", "3.0"), ("mode", "\"lockstep\"")]);
     launch_ok(&launch);
     let out = dir.join("out");
-    assert!(
-        summary(&out)["vs_in_process"]["max_relative"]
-            .as_f64()
-            .unwrap()
-            <= 1e-9
-    );
+    assert!(summary(&out).vs_in_process["max_relative"] <= 1e-9);
     let (exported, simulated) = (dir.join("rths.csv"), dir.join("sim.csv"));
     export_csv(&mcap_file(&out), &exported);
     simulate_csv(&m, 3.0, &simulated);
@@ -192,7 +185,7 @@ fn lockstep_graph_applies_structure_and_plant_effects() {
     launch_ok(&launch);
     let out = dir.join("out");
     let s = summary(&out);
-    assert!(s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9);
+    assert!(s.vs_in_process["max_relative"] <= 1e-9);
     let exported = dir.join("rths.csv");
     let mcap = mcap_file(&out);
     export_csv(&mcap, &exported);
@@ -241,41 +234,33 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     );
     println!("{}", launch_ok(&launch));
     let s = summary(&dir.join("out"));
-    assert_eq!(s["mode"], "realtime");
-    assert_eq!(s["steps"], 10_001);
+    assert_eq!(s.mode, Mode::Realtime);
+    assert_eq!(s.steps, 10_001);
     // Wall-clock paced: 10 s of simulated time take at least 10 s.
-    assert!(
-        s["elapsed_s"].as_f64().unwrap() >= 9.9,
-        "{}",
-        s["elapsed_s"]
-    );
+    assert!(s.elapsed_s >= 9.9, "{}", s.elapsed_s);
     for node in ["ground-motion", "numerical", "actuator", "damper", "plant"] {
-        let c = &s["nodes"][node]["counters"];
-        assert_eq!(c["steps"], 10_001, "{node}");
-        for k in ["late", "stale", "missing", "deadline_misses"] {
-            assert!(c[k].is_u64(), "{node}.{k} missing from the summary");
-        }
-        println!("{node}: {c}");
+        let c = &s.nodes[node].counters;
+        assert_eq!(c.steps, 10_001, "{node}");
+        println!("{node}: {c:?}");
     }
     // The host's steal beside the misses: every CPU of this host, each a
     // small share of the run (this graph leaves each CPU idle most of the
     // time: idle time read by mistake would be more than half of it).
-    let steal = s["host_steal_ms"].as_object().expect("host_steal_ms");
+    let steal = s.host_steal_ms.as_ref().expect("host_steal_ms");
     let cpus = std::thread::available_parallelism().map_or(1, |n| n.get());
     assert!(steal.len() >= cpus, "{steal:?}");
-    let run_ms = 1e3 * s["elapsed_s"].as_f64().unwrap();
-    for (cpu, ms) in steal {
-        let ms = ms.as_f64().unwrap();
+    let run_ms = 1e3 * s.elapsed_s;
+    for (cpu, &ms) in steal {
         assert!(
             (0.0..=0.25 * run_ms).contains(&ms),
             "{cpu}: {ms} of {run_ms} ms"
         );
     }
     // The loop really ran: the structure responded to the ground motion.
-    let lat = s["nodes"]["numerical"]["latency"].as_array().unwrap();
+    let lat = &s.nodes["numerical"].latency;
     assert!(
         lat.iter()
-            .any(|l| l["topic"] == "plant/measurement" && l["count"].as_u64().unwrap() > 9000)
+            .any(|l| l.topic == "plant/measurement" && l.count > 9000)
     );
     // Tick lateness from the log: every sample of every data topic, most
     // published within their period, and a sample published a period late
@@ -288,17 +273,15 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
         ("damper/command", "damper"),
         ("plant/measurement", "plant"),
     ] {
-        let t = &s["tick_lateness"][topic];
-        println!("tick lateness {topic}: {t}");
-        assert_eq!(t["samples"], 10_001, "{topic}");
-        assert!(t["p50_ns"].as_u64().unwrap() < 1_000_000, "{topic}: {t}");
-        let (late, bursts) = (t["late"].as_u64().unwrap(), t["bursts"].as_u64().unwrap());
-        let misses = s["nodes"][node]["counters"]["deadline_misses"]
-            .as_u64()
-            .unwrap();
+        let t = &s.tick_lateness[topic];
+        println!("tick lateness {topic}: {t:?}");
+        assert_eq!(t.samples, 10_001, "{topic}");
+        assert!(t.p50_ns < 1_000_000, "{topic}: {t:?}");
+        let (late, bursts) = (t.late, t.bursts);
+        let misses = s.nodes[node].counters.deadline_misses;
         assert!(
             bursts <= late && late <= misses,
-            "{topic}: {t}, {node} missed {misses}"
+            "{topic}: {t:?}, {node} missed {misses}"
         );
     }
     // `rths log info` prints the same table from the MCAP alone.
@@ -306,11 +289,11 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     let o = rths(&["log", "info", mcap.to_str().unwrap()]);
     let info = String::from_utf8_lossy(&o.stdout);
     assert_eq!(info.matches("tick lateness ").count(), 6, "{info}");
-    let t = &s["tick_lateness"]["plant/measurement"];
+    let t = &s.tick_lateness["plant/measurement"];
     assert!(
         info.contains(&format!(
             "tick lateness plant/measurement: p50 {:.0} µs",
-            t["p50_ns"].as_f64().unwrap() / 1e3
+            t.p50_ns as f64 / 1e3
         )),
         "{info}"
     );
@@ -382,8 +365,8 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
         "the logger runs on any CPU: {seen:?}"
     );
     let s = summary(&dir.join("out"));
-    assert_eq!(s["nodes"]["numerical"]["counters"]["steps"], 4001, "{s}");
-    assert_eq!(s["vs_in_process"]["ag"], 0.0, "{}", s["vs_in_process"]);
+    assert_eq!(s.nodes["numerical"].counters.steps, 4001, "{s:?}");
+    assert_eq!(s.vs_in_process["ag"], 0.0, "{:?}", s.vs_in_process);
     // Every other thread of both processes (Zenoh's, the status heartbeats,
     // the nodes' own, which wait for the loop to return them) but the
     // logger's, one priority below the loop's (network_priority by
@@ -424,7 +407,7 @@ fn realtime_without_the_privilege_runs_at_normal_priority_and_says_so_once() {
         .expect("setpriv (util-linux)");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = summary(&dir.join("out"));
-    assert_eq!(s["nodes"]["numerical"]["counters"]["steps"], 2001, "{s}");
+    assert_eq!(s.nodes["numerical"].counters.steps, 2001, "{s:?}");
     for process in ["ground-motion+numerical+damper+logger", "actuator+plant"] {
         let log = std::fs::read_to_string(dir.join("out").join(format!("{run}.{process}.log")))
             .unwrap_or_default();
@@ -632,16 +615,14 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
     let o = child.wait_with_output().unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = summary(&dir.join("out"));
-    let rejected = s["nodes"]["numerical"]["counters"]["rejected"]
-        .as_u64()
-        .unwrap();
+    let rejected = s.nodes["numerical"].counters.rejected;
     println!("sent {sent} foreign samples; numerical rejected {rejected}");
     assert!(
         rejected > 0,
         "the numerical node counted no rejected samples"
     );
     // Nothing foreign was used: the run still equals the in-process one.
-    assert!(s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9);
+    assert!(s.vs_in_process["max_relative"] <= 1e-9);
 }
 
 #[test]
@@ -665,15 +646,11 @@ fn interlock_aborts_the_run_keeps_the_log_and_names_the_limit() {
     assert_eq!(o.status.code(), Some(3), "{err}");
     assert!(err.contains("limits.stroke_m"), "{err}");
     let s = summary(&dir.join("out"));
-    assert!(
-        s["outcome"].as_str().unwrap().contains("limits.stroke_m"),
-        "{}",
-        s["outcome"]
-    );
-    let plant = &s["nodes"]["plant"];
-    assert_eq!(plant["state"], "Failed");
+    assert!(s.outcome.contains("limits.stroke_m"), "{}", s.outcome);
+    let plant = &s.nodes["plant"];
+    assert_eq!(plant.state, NodeState::Failed);
     // The plant's report says what tripped and where it left the actuator.
-    let detail = plant["detail"].as_str().unwrap();
+    let detail = plant.detail.as_str();
     println!("plant: {detail}");
     assert!(detail.contains("safe state: damper 0 V"), "{detail}");
     // Every sample up to the trip is in the log, without a hole.
@@ -752,7 +729,7 @@ fn stopped_node_is_detected_and_the_run_aborts_cleanly() {
     assert!(err.contains("actuator"), "{err}");
     assert!(took < Duration::from_secs(20), "took {took:?}");
     let s = summary(&dir.join("out"));
-    assert!(s["outcome"].as_str().unwrap().starts_with("aborted"));
+    assert!(s.outcome.starts_with("aborted"));
     // The log holds the run up to the fault, contiguous from step 0.
     let ks = steps(&logged(&mcap, "numerical/response"));
     assert!(ks.len() > 100 && contiguous_from_zero(&ks));

@@ -10,6 +10,8 @@ use std::{
     process::{Child, Command, Output, Stdio},
 };
 
+use rths_messages::Mode;
+use rths_recording::summary::RunSummary;
 use rths_tests::*;
 
 /// Two namespaces and a veth pair, removed on drop.
@@ -208,15 +210,15 @@ fn assert_sites_ok(numerical: &Output, physical: &Output) {
 
 /// Every data topic complete and gap-free, and the run equal to the
 /// in-process one.
-fn assert_complete_and_equal(s: &serde_json::Value, steps: u64) {
-    assert_eq!(s["steps"], steps);
-    for (k, v) in s["topics"].as_object().unwrap() {
-        if v.get("gaps").is_some() {
-            assert_eq!(v["samples"], steps, "{k}");
-            assert_eq!(v["gaps"], 0, "{k}");
+fn assert_complete_and_equal(s: &RunSummary, steps: u64) {
+    assert_eq!(s.steps, steps);
+    for (k, v) in &s.topics {
+        if v.gaps.is_some() {
+            assert_eq!(v.samples as u64, steps, "{k}");
+            assert_eq!(v.gaps, Some(0), "{k}");
         }
     }
-    let rel = s["vs_in_process"]["max_relative"].as_f64().unwrap();
+    let rel = s.vs_in_process["max_relative"];
     assert!(
         rel <= 1e-9,
         "two-site run differs from the in-process run by {rel:e}"
@@ -243,8 +245,8 @@ fn two_site_lockstep_over_veth_equals_in_process() {
     let s = summary(&dir.join("numerical"));
     assert_complete_and_equal(&s, 20_001);
     // The plant really ran on the other host: its measurements crossed the veth.
-    let plant = &s["nodes"]["plant"]["counters"];
-    assert_eq!(plant["steps"], 20_001);
+    let plant = &s.nodes["plant"].counters;
+    assert_eq!(plant.steps, 20_001);
 }
 
 /// TCP through a relay adding 1 ms ± 1 ms each way: every cross-site hop is
@@ -269,12 +271,9 @@ fn lockstep_through_a_delaying_relay_equals_in_process() {
         "relay forwarded only {forwarded}: {text}"
     );
     // Measured on the numerical side: plant → numerical crosses the relay.
-    let lat = s["nodes"]["numerical"]["latency"].as_array().unwrap();
-    let hop = lat
-        .iter()
-        .find(|l| l["topic"] == "plant/measurement")
-        .unwrap();
-    let p50 = hop["p50_ns"].as_f64().unwrap() * 1e-3;
+    let lat = &s.nodes["numerical"].latency;
+    let hop = lat.iter().find(|l| l.topic == "plant/measurement").unwrap();
+    let p50 = hop.p50_ns as f64 * 1e-3;
     assert!(
         p50 >= 1000.0,
         "plant → numerical p50 {p50} µs through a 1–2 ms relay"
@@ -339,7 +338,7 @@ fn lockstep_over_lossy_udp_completes_equal_or_aborts_cleanly() {
         }
         Some(3) => {
             let s = summary(&dir.join("numerical"));
-            assert!(s["outcome"].as_str().unwrap().starts_with("aborted"), "{s}");
+            assert!(s.outcome.starts_with("aborted"), "{s:?}");
             assert!(
                 err.contains("lost") || err.contains("silent") || err.contains("no "),
                 "the abort must say what went missing: {err}"
@@ -405,21 +404,21 @@ fn realtime_through_a_delaying_lossy_relay_counts_late_and_stale_samples() {
     assert_sites_ok(&on, &op);
     assert!(retransmitted > 0, "{text}");
     let s = summary(&dir.join("numerical"));
-    assert_eq!(s["mode"], "realtime");
-    assert_eq!(s["steps"], 3_001);
+    assert_eq!(s.mode, Mode::Realtime);
+    assert_eq!(s.steps, 3_001);
     // numerical ← plant/measurement and actuator ← numerical/desired cross
     // the relay: 2–4 ms is 2–4 steps at 1 kHz, beyond max_age_steps = 2.
     for node in ["numerical", "actuator"] {
-        let c = &s["nodes"][node]["counters"];
-        println!("{node}: {c}");
-        assert!(c["stale"].as_u64().unwrap() > 300, "{node}: {c}");
-        assert!(c["late"].as_u64().unwrap() > 300, "{node}: {c}");
-        assert_eq!(c["missing"], 0, "{node}: TCP loses nothing: {c}");
+        let c = &s.nodes[node].counters;
+        println!("{node}: {c:?}");
+        assert!(c.stale > 300, "{node}: {c:?}");
+        assert!(c.late > 300, "{node}: {c:?}");
+        assert_eq!(c.missing, 0, "{node}: TCP loses nothing: {c:?}");
     }
     // Every sample that crossed the relay is in the log.
-    for (k, v) in s["topics"].as_object().unwrap() {
-        if v.get("gaps").is_some() {
-            assert_eq!(v["gaps"], 0, "{k}");
+    for (k, v) in &s.topics {
+        if v.gaps.is_some() {
+            assert_eq!(v.gaps, Some(0), "{k}");
         }
     }
 }
@@ -622,18 +621,18 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
         "the signed rogue did not get to publish: {so}"
     );
     let s = summary(&dir.join("numerical"));
-    assert_eq!(s["steps"], 3_001);
-    let p = &s["nodes"]["plant"]["counters"];
-    assert_eq!(p["steps"], 3_001, "{p}");
+    assert_eq!(s.steps, 3_001);
+    let p = &s.nodes["plant"].counters;
+    assert_eq!(p.steps, 3_001, "{p:?}");
     assert!(
-        p["received"].as_u64().unwrap() <= 2 * 3_001,
-        "the plant took samples that were not the run's: {p}"
+        p.received <= 2 * 3_001,
+        "the plant took samples that were not the run's: {p:?}"
     );
-    assert_eq!(p["rejected"], 0, "{p}");
+    assert_eq!(p.rejected, 0, "{p:?}");
     assert!(
-        s["vs_in_process"]["max_relative"].as_f64().unwrap() <= 1e-9,
-        "{}",
-        s["vs_in_process"]
+        s.vs_in_process["max_relative"] <= 1e-9,
+        "{:?}",
+        s.vs_in_process
     );
 }
 
@@ -699,10 +698,7 @@ fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
         relay.stop();
         assert_sites_ok(&on, &op);
         let s = summary(&sub.join("numerical"));
-        let detail = s["nodes"]["actuator"]["detail"]
-            .as_str()
-            .unwrap()
-            .to_string();
+        let detail = s.nodes["actuator"].detail.clone();
         println!("lead {lead}: {detail}");
         // "desired A steps old … + force B steps old …": each crossing is
         // 3 ms = 3 steps plus the pacing and processing.
@@ -728,8 +724,8 @@ fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
             assert!((led - (a + b) as f64).abs() <= 1.0, "{detail}");
         }
         for n in ["ground-motion", "numerical", "actuator", "damper", "plant"] {
-            let c = &s["nodes"][n]["counters"];
-            let missed = c["deadline_misses"].as_f64().unwrap() / c["steps"].as_f64().unwrap();
+            let c = &s.nodes[n].counters;
+            let missed = c.deadline_misses as f64 / c.steps as f64;
             worst_misses = worst_misses.max(missed);
         }
         let csv = sub.join("rths.csv");

@@ -1,27 +1,17 @@
-//! Damper-only data (`t, xd, fd` and `v_cmd` or `i_cmd`): the damper model driven by the
-//! measured displacement, and the `damper_hysteresis` candidate — the Spencer
-//! model (Eq. 4.1–4.2) fitted per command level, then made linear in the
-//! command (α = α_a + α_b·u, c0, c1 likewise, Eq. 4.2a–c), the way Spencer
-//! et al. identified it. The shape parameters (γ, β, A, n, k0, k1, x0) start
-//! from the seed's Table 4.1 device, the same family of damper.
+//! The MR damper from measured data: its kinematics from a noisy LVDT
+//! signal, the model driven by measured displacement and command, and the
+//! Spencer model (Eq. 4.1–4.2) fitted per command level, then made linear
+//! in the command (α = α_a + α_b·u, c0, c1 likewise, Eq. 4.2a–c), the way
+//! Spencer et al. identified it. The shape parameters (γ, β, A, n, k0, k1,
+//! x0) start from the seed's Table 4.1 device, the same family of damper.
 
-use rths_analysis::{criteria::rms, filter::Butterworth};
+use rths_analysis::{criteria::rms, filter::Butterworth, spectral::welch};
 use rths_models::{
     config::{ControllerSection, ModelFile},
-    damper::{DamperModel, Kinematics, Spencer, SpencerParams},
-    effects::Effect,
-    sim::damper_from_model,
+    damper::{Damper, DamperModel, Kinematics, Spencer, SpencerParams},
 };
 
-use crate::{
-    Error,
-    diagnose::{
-        Attribution, Candidate, Diagnosis, EVIDENCE_THRESHOLD, Localization, MIN_IMPROVEMENT,
-        Options, channel_report, command_of, damper_replay, kinematics, params_json,
-    },
-    fit,
-    measured::Measured,
-};
+use crate::{fit, measured::Measured};
 
 /// Parameters the hysteresis fit adds (α, c0, c1, each at 0 V and per volt).
 pub const FITTED: usize = 6;
@@ -29,7 +19,8 @@ pub const FITTED: usize = 6;
 /// Start of the fit, after the voltage lag and the z build-up [s].
 const SETTLE_S: f64 = 0.2;
 
-fn nrmse(m: &[f64], y: &[f64]) -> f64 {
+/// Force NRMSE of `y` against `m` (a fraction).
+pub(crate) fn nrmse(m: &[f64], y: &[f64]) -> f64 {
     let r: Vec<f64> = m.iter().zip(y).map(|(a, b)| a - b).collect();
     rms(&r) / rms(m).max(1e-300)
 }
@@ -149,177 +140,112 @@ pub fn fit_spencer(
     (params, err)
 }
 
-/// Damper-test rows (t, xd, fd, v_cmd) of a replay, for plots.
-fn as_samples(kin: &[Kinematics], f: &[f64], cmd: &[f64]) -> Vec<rths_models::sim::Sample> {
-    kin.iter()
-        .zip(f)
-        .zip(cmd)
-        .map(|((k, f), u)| rths_models::sim::Sample {
-            xd: k.x,
-            fd: *f,
-            v_cmd: *u,
-            ..Default::default()
+/// The damper displacement and velocity from a measured (noisy) LVDT
+/// signal. Differentiating amplifies noise as f^1.5 over the kept band, so
+/// the velocity comes from a zero-phase low-pass at five times the
+/// displacement's dominant frequency (at least 10 Hz, at most `cutoff_hz`),
+/// then central differences.
+pub fn kinematics(x: &[f64], fs: f64, cutoff_hz: Option<f64>) -> Vec<Kinematics> {
+    let dt = 1.0 / fs;
+    let spec = welch(x, x, fs, 8192.min(x.len() / 2).max(64));
+    let (k, _) = spec
+        .pxx
+        .iter()
+        .enumerate()
+        .skip(1)
+        .fold((1, -1.0), |b, (k, v)| if *v > b.1 { (k, *v) } else { b });
+    let fc = (5.0 * spec.f[k])
+        .max(10.0)
+        .min(cutoff_hz.unwrap_or(f64::INFINITY));
+    let xf = match Butterworth::low_pass(4, fc, fs) {
+        Ok(f) if fc < 0.45 * fs => f.filtfilt(x),
+        _ => x.to_vec(),
+    };
+    let n = xf.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (i.saturating_sub(1), (i + 1).min(n - 1));
+            Kinematics {
+                x: xf[i],
+                v: (xf[b] - xf[a]) / ((b - a).max(1) as f64 * dt),
+            }
         })
         .collect()
 }
 
-/// Diagnosis of damper-only data: the force of the model's damper driven by
-/// the measured displacement and command against the measured force.
-pub fn diagnose_damper(
-    model: &ModelFile,
-    data: &Measured,
-    opts: &Options,
-) -> Result<Diagnosis, Error> {
-    let (Some(xd), Some(fd)) = (data.get("xd"), data.get("fd")) else {
-        return Err(Error::Data(format!(
-            "{}: neither floor channels (x1..x3, a1..a3) nor damper channels (xd and fd): nothing to diagnose",
-            data.source
-        )));
-    };
-    let cmd = command_of(model, data).ok_or_else(|| {
-        Error::Data(format!(
-            "{}: damper-only data needs a command column, v_cmd or i_cmd (the model's controller is not passive)",
-            data.source
-        ))
-    })?;
-    let fs = data.fs_hz;
-    let dt = 1.0 / fs;
-    let filter = opts.filter(fs)?;
-    let band_fraction = opts.band_fraction(fs);
-    let n_eff = data.len() as f64 * band_fraction;
-    let kin = kinematics(xd, fs, opts.lowpass.map(|(_, fc)| fc));
-    let fm = filter.as_ref().map_or(fd.to_vec(), |f| f.filtfilt(fd));
-    let u0 = cmd[0];
-    let mut damper = damper_from_model(model, u0)?.ok_or_else(|| {
-        Error::Data(format!(
-            "{}: the model has no damper (damper.model = \"none\")",
-            data.source
-        ))
-    })?;
-    let f0 = damper_replay(&mut damper, &kin, &cmd, dt);
-    let f0f = filter.as_ref().map_or(f0.clone(), |f| f.filtfilt(&f0));
-    let e0 = nrmse(&fm, &f0f);
-    let raw_r: Vec<f64> = fd.iter().zip(&f0).map(|(a, b)| a - b).collect();
-    let (report, _) = channel_report("fd", &fm, &f0f, &raw_r, fs, 0.0, band_fraction * fs / 2.0);
-
-    let force_error = |m: &ModelFile| -> f64 {
-        match damper_from_model(m, u0) {
-            Ok(Some(mut d)) => {
-                let f = damper_replay(&mut d, &kin, &cmd, dt);
-                let f = filter.as_ref().map_or(f.clone(), |flt| flt.filtfilt(&f));
-                nrmse(&fm, &f)
-            }
-            _ => f64::INFINITY,
+/// The model's damper driven by measured kinematics and command: the force.
+pub fn damper_replay(
+    damper: &mut DamperModel,
+    kin: &[Kinematics],
+    command: &[f64],
+    dt: f64,
+) -> Vec<f64> {
+    let mut out = Vec::with_capacity(kin.len());
+    for i in 0..kin.len() {
+        if i > 0 {
+            damper.advance(kin[i - 1], kin[i], command[i - 1], dt);
         }
-    };
-    let with = |e: &Effect| {
-        let mut m = model.clone();
-        m.effects.push(e.clone());
-        m
-    };
-    let mut found: Vec<(Effect, usize)> = Vec::new();
-    let wanted = |name: &str| opts.only.is_empty() || opts.only.iter().any(|o| o == name);
-    let eta = match &damper {
-        DamperModel::Spencer(s) => s.params.eta,
-        DamperModel::Viscous(v) => v.params.eta,
-    };
-    if wanted("damper_hysteresis") && !matches!(damper, DamperModel::Spencer(_)) {
-        let (p, _) = fit_spencer(&kin, fd, &cmd, dt, eta, filter.as_ref());
-        found.push((Effect::DamperHysteresis { parameters: p }, FITTED));
+        out.push(damper.force(kin[i]));
     }
-    let varies = cmd.iter().any(|v| (v - u0).abs() > 1e-6)
-        || !matches!(model.controller, ControllerSection::Passive { .. });
-    if wanted("damper_voltage_lag") && varies {
-        let make = |l: f64| Effect::DamperVoltageLag { eta: l.exp() };
-        let (l, _) = fit::scan_then_golden(
-            |l| force_error(&with(&make(l))),
-            3f64.ln(),
-            1000f64.ln(),
-            12,
-            16,
-        );
-        found.push((make(l), 1));
+    out
+}
+
+/// The command the damper saw: measured `v_cmd` [V], else `i_cmd` [A] (a
+/// current-driven damper: the Spencer parameters are then linear in the
+/// current), else the model's constant voltage.
+pub fn command_of(model: &ModelFile, data: &Measured) -> Option<Vec<f64>> {
+    match (data.get("v_cmd").or(data.get("i_cmd")), &model.controller) {
+        (Some(v), _) => Some(v.to_vec()),
+        (None, ControllerSection::Passive { voltage_v }) => Some(vec![*voltage_v; data.len()]),
+        _ => None,
     }
-    let mut candidates: Vec<Candidate> = found
-        .into_iter()
-        .map(|(e, k)| {
-            let err = force_error(&with(&e));
-            let score = n_eff * (e0 * e0 / (err * err)).ln() - k as f64 * n_eff.ln();
-            Candidate {
-                effect: e.name().to_string(),
-                params: params_json(&e),
-                error: 100.0 * err,
-                objective: err * err,
-                score,
-                parameters: k,
-                evidence: format!(
-                    "the {} damper model driven by the measured displacement is off by {:.2} % in force (error {:.2} % at small |force|, {:.2} % at large); {} cuts it to {:.2} %",
-                    model.damper.model,
-                    100.0 * e0,
-                    report.small_amplitude_error_pct,
-                    report.large_amplitude_error_pct,
-                    e.name(),
-                    100.0 * err
-                ),
-                fitted: e,
-            }
-        })
-        .collect();
-    candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let verdict = candidates
-        .first()
-        .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * 100.0 * e0)
-        .map_or("none".to_string(), |c| c.effect.clone());
-    let best = candidates
-        .iter()
-        .find(|c| c.effect == verdict)
-        .and_then(|c| {
-            let mut d = damper_from_model(&with(&c.fitted), u0).ok()??;
-            Some(as_samples(
-                &kin,
-                &damper_replay(&mut d, &kin, &cmd, dt),
-                &cmd,
-            ))
-        });
-    let statement = format!(
-        "Damper-only data: the model's {} damper driven by the measured displacement and command is off by {:.2} % in force.",
-        model.damper.model,
-        100.0 * e0
-    );
-    let mut explanation = vec![statement.clone()];
-    if let Some(c) = candidates.first() {
-        explanation.push(if verdict == "none" {
-            format!(
-                "Verdict: none; the best, {}, reaches {:.2} % (ΔBIC {:.1}).",
-                c.effect, c.error, c.score
-            )
-        } else {
-            format!("Verdict: {}. {}.", c.effect, c.evidence)
-        });
+}
+
+#[cfg(test)]
+mod tests {
+    use rths_models::assembly::damper_from_model;
+
+    use super::*;
+    use crate::lab;
+
+    #[test]
+    fn kinematics_of_a_smooth_displacement_are_accurate() {
+        let fs = 1000.0;
+        let x: Vec<f64> = (0..16000)
+            .map(|k| {
+                let t = k as f64 / fs;
+                4e-3 * (2.0 * std::f64::consts::PI * t).sin()
+                    + 1e-3 * (2.0 * std::f64::consts::PI * 4.1 * t).sin()
+            })
+            .collect();
+        let kin = kinematics(&x, fs, Some(50.0));
+        for k in [2000usize, 8000, 12000] {
+            let t = k as f64 / fs;
+            let w1 = 2.0 * std::f64::consts::PI;
+            let w2 = w1 * 4.1;
+            let v = 4e-3 * w1 * (w1 * t).cos() + 1e-3 * w2 * (w2 * t).cos();
+            assert!(
+                (kin[k].v - v).abs() < 1e-3 * 0.05,
+                "{k}: {} vs {v}",
+                kin[k].v
+            );
+            assert!((kin[k].x - x[k]).abs() < 1e-6);
+        }
     }
-    Ok(Diagnosis {
-        mode: "damper".into(),
-        channels: vec!["fd".into()],
-        baseline_error: 100.0 * e0,
-        candidates,
-        verdict,
-        localization: Localization {
-            model_modes_hz: Vec::new(),
-            channels: vec![report],
-            bands: Vec::new(),
-            slow_error_pct: f64::NAN,
-            fast_error_pct: f64::NAN,
-        },
-        attribution: Attribution {
-            structure_error: None,
-            damper_force_error: Some(100.0 * e0),
-            command_error_v: None,
-            statement,
-        },
-        explanation,
-        simulations: 0,
-        refined: None,
-        nominal: as_samples(&kin, &f0, &cmd),
-        best,
-    })
+
+    #[test]
+    fn damper_replay_of_the_true_model_reproduces_a_damper_test() {
+        let text = include_str!("../../configs/models/shake-table-poff.toml");
+        let model = ModelFile::from_toml(text, "poff").unwrap();
+        let fs = 1000.0;
+        let s = lab::damper_test(&model, fs, &[0.0, 1.0], 4.0).unwrap();
+        let xd: Vec<f64> = s.iter().map(|s| s.xd).collect();
+        let fd: Vec<f64> = s.iter().map(|s| s.fd).collect();
+        let cmd: Vec<f64> = s.iter().map(|s| s.v_cmd).collect();
+        let kin = kinematics(&xd, fs, Some(50.0));
+        let mut d = damper_from_model(&model, 0.0).unwrap().unwrap();
+        let f = damper_replay(&mut d, &kin, &cmd, 1.0 / fs);
+        let e = rms(&fd.iter().zip(&f).map(|(a, b)| a - b).collect::<Vec<_>>()) / rms(&fd);
+        assert!(e < 0.005, "replay error {e}");
+    }
 }

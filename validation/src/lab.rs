@@ -7,10 +7,7 @@ use rand_core::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use rths_models::{
-    config::ModelFile,
-    effects,
-    sim::{Sample, Simulation},
-    structure::Structure,
+    config::ModelFile, effects, sample::Sample, sim::Simulation, structure::Structure,
 };
 
 use crate::Error;
@@ -130,7 +127,7 @@ pub fn damper_test(
     let dt = 1.0 / rate_hz;
     let per = (segment_s * rate_hz).round() as usize;
     let u0 = levels_v.first().copied().unwrap_or(0.0);
-    let mut damper = rths_models::sim::damper_from_model(model, u0)?
+    let mut damper = rths_models::assembly::damper_from_model(model, u0)?
         .ok_or_else(|| Error::Data("the model has no damper (damper.model = \"none\")".into()))?;
     let sines = [(1.0, 4e-3), (2.5, 2e-3), (4.1, 1e-3)];
     // 1-s cosine ramps in and out, as a test rig runs: no step in velocity.

@@ -12,8 +12,8 @@ struct Cli {
 fn main() {
     let cli = Cli::parse();
     // Through `run_process`: it refuses a node that shares its process.
-    std::process::exit(rths_node_runtime::node_main::run_process(
-        &["damper".to_string()],
+    std::process::exit(rths_node_runtime::process::run_process(
+        &[rths_messages::NodeKind::Damper],
         &cli.args,
         |_| rths_node_damper::main,
     ));

@@ -4,17 +4,15 @@
 //! node's responses); in realtime it is paced by the wall clock.
 
 use anyhow::Result;
-use rths_messages::{Body, GroundSample, Mode, keys::Topic};
-use rths_node_runtime::{
-    Input, LoopNode, NodeArgs, NodeContext, Start, TopicPublisher, exit::bad_input, load,
-    run_loop_node,
-};
+use rths_app::{bad_input, load};
+use rths_messages::{GroundSample, Mode, NodeKind, Response};
+use rths_node_runtime::{Input, LoopNode, NodeArgs, Output, Step, run_loop_node};
 
 pub const ABOUT: &str = "rths ground-motion node: plays the scaled ground acceleration record";
 
 pub fn main(args: &NodeArgs) -> i32 {
     run_loop_node(
-        "ground-motion",
+        NodeKind::GroundMotion,
         args,
         |launch| {
             let model = load::model(&launch.model_path())?;
@@ -28,10 +26,10 @@ pub fn main(args: &NodeArgs) -> i32 {
         },
         |ctx, accel| {
             Ok(Player {
-                out: ctx.publisher(Topic::Ground)?,
+                out: ctx.output()?,
                 // Lockstep flow control: responses tell how far the loop has come.
-                responses: match Mode::from(ctx.launch.file.mode) {
-                    Mode::Lockstep => Some(ctx.input(Topic::Response)?),
+                responses: match ctx.mode() {
+                    Mode::Lockstep => Some(ctx.input(Response::default())?),
                     Mode::Realtime => None,
                 },
                 accel,
@@ -42,8 +40,8 @@ pub fn main(args: &NodeArgs) -> i32 {
 }
 
 struct Player {
-    out: TopicPublisher,
-    responses: Option<Input>,
+    out: Output<GroundSample>,
+    responses: Option<Input<Response>>,
     /// The record at the run rate [m/s²]; 0 after its end.
     accel: Vec<f64>,
     /// Lockstep: responses received so far.
@@ -51,15 +49,15 @@ struct Player {
 }
 
 impl LoopNode for Player {
-    fn step(&mut self, ctx: &NodeContext, start: &Start, k: u64) -> Result<()> {
-        if let (Mode::Lockstep, Some(responses)) = (start.mode, self.responses.as_mut()) {
-            let window = ctx.launch.file.ground_window.max(1);
-            while k >= self.acked + window {
-                responses.wait_step(self.acked, ctx)?;
+    fn step(&mut self, step: &Step) -> Result<()> {
+        if let (Mode::Lockstep, Some(responses)) = (step.start.mode, self.responses.as_mut()) {
+            let window = step.start.params.ground_window.max(1);
+            while step.k >= self.acked + window {
+                responses.wait_for(step.ctx, self.acked)?;
                 self.acked += 1;
             }
         }
-        let ag = self.accel.get(k as usize).copied().unwrap_or(0.0);
-        self.out.publish(k, Body::Ground(GroundSample { ag }))
+        let ag = self.accel.get(step.k as usize).copied().unwrap_or(0.0);
+        step.publish(&mut self.out, GroundSample { ag })
     }
 }

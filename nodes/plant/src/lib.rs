@@ -1,103 +1,93 @@
-//! The plant node: the physical substructure. Backend `sim`: the actuator
-//! transfer function moving the Spencer damper, with seeded sensor noise
-//! (the same `SimPlant` the in-process simulation uses). On any stop the
-//! plant goes to its safe state: damper command 0 V, the actuator held, then
-//! returned to zero at the limits' bounded speed.
+//! The plant node: the physical substructure behind its backend
+//! ([`rths_models::plant::PlantBackend`]) with the `[limits]` interlocks
+//! around it. Backend `sim`: the actuator transfer function moving the
+//! Spencer damper, with seeded sensor noise (the same `SimPlant` the
+//! in-process simulation uses). On any stop the plant goes to its safe
+//! state: damper command 0 V, the actuator held, then returned to zero at
+//! the limits' bounded speed, then the backend's own safe state.
 
 use anyhow::Result;
-use rths_messages::{Body, Mode, PlantMeasurement, keys::Topic};
-use rths_models::{damper::Kinematics, plant::SimPlant};
+use rths_app::{Launch, bad_input, fault, launch::PLANT_BACKENDS, load};
+use rths_messages::{ActuatorCommand, DamperCommand, NodeKind, PlantMeasurement};
+use rths_models::{
+    damper::Kinematics,
+    plant::{Interlocked, PlantBackend, Trial},
+};
 use rths_node_runtime::{
-    Input, LoopNode, NodeArgs, NodeContext, RunFault, Start, TopicPublisher, expect_body, load,
-    run_loop_node,
+    Input, LoopNode, NodeArgs, NodeContext, Output, Start, Step, run_loop_node,
 };
 
 pub const ABOUT: &str = "rths plant node: the physical substructure (backend: sim)";
 
+/// The plant of the launch file's model behind the backend its plant node
+/// names, with the model's interlocks.
+fn plant(launch: &Launch) -> Result<(Interlocked<Box<dyn PlantBackend>>, f64)> {
+    let parts = load::parts(launch)?;
+    let v0 = parts.controller.initial_voltage();
+    let backend = launch
+        .node(NodeKind::Plant.name())
+        .and_then(|n| n.backend.as_deref())
+        .unwrap_or("sim");
+    match backend {
+        "sim" => Ok((parts.plant.boxed(), v0)),
+        other => Err(bad_input(format!(
+            "{}: plant backend {other:?}: expected one of {PLANT_BACKENDS:?}",
+            launch.path.display()
+        ))),
+    }
+}
+
 pub fn main(args: &NodeArgs) -> i32 {
-    run_loop_node(
-        "plant",
-        args,
-        |launch| {
-            let parts = load::parts(launch)?;
-            Ok((parts.plant, parts.controller.initial_voltage()))
-        },
-        |ctx, (plant, v0)| {
-            Ok(Plant {
-                plant,
-                out: ctx.publisher(Topic::Measurement)?,
-                command: ctx.input(Topic::Command)?,
-                voltage: ctx.input(Topic::DamperCommand)?,
-                c: Kinematics::default(),
-                v_prev: v0,
-                held: Kinematics::default(),
-            })
-        },
-    )
+    run_loop_node(NodeKind::Plant, args, plant, |ctx, (plant, v0)| {
+        Ok(Plant {
+            plant,
+            out: ctx.output()?,
+            command: ctx.input(ActuatorCommand::default())?,
+            // The damper's command of step k − 1 is in force at step k: the
+            // damper computes it from this step's measurement.
+            voltage: ctx.input(DamperCommand { v: v0, fc: 0.0 })?.lagging(1),
+            held: Kinematics::default(),
+        })
+    })
 }
 
 struct Plant {
-    plant: SimPlant,
-    out: TopicPublisher,
-    command: Input,
-    voltage: Input,
-    /// The actuator command of this step.
-    c: Kinematics,
-    /// The damper voltage in force (the previous step's command) [V].
-    v_prev: f64,
+    plant: Interlocked<Box<dyn PlantBackend>>,
+    out: Output<PlantMeasurement>,
+    command: Input<ActuatorCommand>,
+    voltage: Input<DamperCommand>,
     /// The last command applied.
     held: Kinematics,
 }
 
 impl LoopNode for Plant {
-    fn step(&mut self, ctx: &NodeContext, start: &Start, k: u64) -> Result<()> {
-        match start.mode {
-            Mode::Lockstep => {
-                let cmd = expect_body!(
-                    self.command.wait_step(k, ctx)?,
-                    Body::Command,
-                    Topic::Command
-                )?;
-                self.c = Kinematics { x: cmd.x, v: cmd.v };
-                if k > 0 {
-                    let v = expect_body!(
-                        self.voltage.wait_step(k - 1, ctx)?,
-                        Body::DamperCommand,
-                        Topic::DamperCommand
-                    )?;
-                    self.v_prev = v.v;
-                }
-            }
-            Mode::Realtime => {
-                let max_age = ctx.launch.file.max_age_steps;
-                if let Some((_, Body::Command(cmd))) = self.command.newest(k, max_age) {
-                    self.c = Kinematics { x: cmd.x, v: cmd.v };
-                }
-                if let Some((_, Body::DamperCommand(v))) = self.voltage.newest(k, max_age) {
-                    self.v_prev = v.v;
-                }
-            }
-        }
-        let m = self.plant.measure(self.c, self.v_prev).map_err(|e| {
-            RunFault(format!(
-                "plant at step {k} (t = {:.4} s): {e}",
-                k as f64 / start.rate_hz
-            ))
-        })?;
-        self.held = self.c;
-        self.out.publish(
-            k,
-            Body::Measurement(PlantMeasurement { fd: m.fd, xm: m.xm }),
-        )
+    fn step(&mut self, step: &Step) -> Result<()> {
+        let cmd = *step.read(&mut self.command)?;
+        let v = step.read(&mut self.voltage)?.v;
+        let c = Kinematics { x: cmd.x, v: cmd.v };
+        let m = self
+            .plant
+            .step(Trial {
+                actuator: c,
+                damper_command: v,
+            })
+            .map_err(|e| {
+                fault(format!(
+                    "plant at step {} (t = {:.4} s): {e}",
+                    step.k,
+                    step.k as f64 / step.start.rate_hz
+                ))
+            })?;
+        self.held = c;
+        step.publish(&mut self.out, PlantMeasurement { fd: m.fd, xm: m.xm })
     }
 
     /// Safe state, however the steps ended: the damper switched off, the
     /// actuator held at its last position, then ramped back to zero at a
-    /// bounded speed; a hardware backend does the same here.
+    /// bounded speed, then the backend's own safe state.
     fn finish(&mut self, ctx: &NodeContext, _start: &Start, _outcome: &Result<()>) {
-        let speed = self.plant.return_speed();
         let held = self.held.x;
-        let detail = match self.plant.return_to_zero(held, speed) {
+        let detail = match self.plant.return_to_zero(held) {
             Ok(r) => format!(
                 "safe state: damper 0 V; actuator held at {:.6} m after {} steps, returned to 0 at ≤ {:.4} m/s in {:.3} s (final {:.2e} m)",
                 r.from_m,

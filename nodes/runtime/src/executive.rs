@@ -26,26 +26,14 @@ use std::{
 };
 
 use anyhow::Result;
+use rths_app::{Launch, fault};
+use rths_messages::NodeKind;
 
-use crate::{Launch, NodeContext, Pacer, RunFault, Start, node_main::LoopNode, priority};
-
-/// The dataflow order of one step (the in-process simulation's): the ground
-/// sample, the structure's desired motion, the actuator command, the
-/// plant's measurement, then the damper command from that measurement.
-pub const LOOP_ORDER: [&str; 5] = ["ground-motion", "numerical", "actuator", "plant", "damper"];
-
-/// The loop nodes among `names`, in [`LOOP_ORDER`]; others (the logger) are
-/// not paced.
-pub fn loop_nodes(names: &[String]) -> Vec<&'static str> {
-    LOOP_ORDER
-        .into_iter()
-        .filter(|n| names.iter().any(|m| m == n))
-        .collect()
-}
+use crate::{LoopNode, NodeContext, Pacer, Start, Step, priority};
 
 /// A loop node handed to the executive, and where it goes back.
 pub(crate) struct Member {
-    name: &'static str,
+    kind: NodeKind,
     ctx: NodeContext,
     node: Box<dyn LoopNode>,
     start: Start,
@@ -66,23 +54,22 @@ enum Arrival {
 #[derive(Debug, Clone)]
 pub struct Seats {
     tx: mpsc::Sender<Arrival>,
-    names: Vec<&'static str>,
+    kinds: Vec<NodeKind>,
 }
 
 /// A loop node's place in the executive. Dropped without [`Seat::run`], on
 /// any path (an error, a panic), it tells the executive not to wait for it.
 #[derive(Debug)]
 pub struct Seat {
-    name: &'static str,
+    kind: NodeKind,
     tx: Option<mpsc::Sender<Arrival>>,
 }
 
 impl Seats {
-    /// The seat of `name`, if it is one of the process's loop nodes.
-    pub fn seat(&self, name: &str) -> Option<Seat> {
-        let name = *self.names.iter().find(|n| **n == name)?;
-        Some(Seat {
-            name,
+    /// The seat of `kind`, if it is one of the process's loop nodes.
+    pub fn seat(&self, kind: NodeKind) -> Option<Seat> {
+        self.kinds.contains(&kind).then(|| Seat {
+            kind,
             tx: Some(self.tx.clone()),
         })
     }
@@ -102,7 +89,7 @@ impl Seat {
         let tx = self.tx.take()?;
         let (back, returned) = mpsc::channel();
         let member = Box::new(Member {
-            name: self.name,
+            kind: self.kind,
             ctx,
             node,
             start,
@@ -119,7 +106,7 @@ impl Seat {
                     start,
                     ..
                 } = *m;
-                let outcome = crate::node_main::run_steps(&mut ctx, &mut *node, &start);
+                let outcome = crate::node::run_steps(&mut ctx, &mut *node, &start);
                 Some((ctx, node, outcome))
             }
             Err(_) => None,
@@ -135,12 +122,12 @@ impl Drop for Seat {
     }
 }
 
-/// The seats of the loop nodes `names` and the executive that runs them:
+/// The seats of the loop nodes `kinds` and the executive that runs them:
 /// call `run` on the executive's thread.
-pub fn executive(names: Vec<&'static str>) -> (Seats, impl FnOnce(&Launch)) {
+pub fn executive(kinds: Vec<NodeKind>) -> (Seats, impl FnOnce(&Launch)) {
     let (tx, rx) = mpsc::channel();
-    let order = names.clone();
-    (Seats { tx, names }, move |launch: &Launch| {
+    let order = kinds.clone();
+    (Seats { tx, kinds }, move |launch: &Launch| {
         run(&rx, &order, launch)
     })
 }
@@ -151,7 +138,7 @@ pub fn executive(names: Vec<&'static str>) -> (Seats, impl FnOnce(&Launch)) {
 /// leaves the schedule at once, so that it reports its fault (and the
 /// plant reaches its safe state) while the others go on until the run's
 /// supervisor aborts them.
-fn run(rx: &mpsc::Receiver<Arrival>, order: &[&'static str], launch: &Launch) {
+fn run(rx: &mpsc::Receiver<Arrival>, order: &[NodeKind], launch: &Launch) {
     let mut members: Vec<Member> = Vec::new();
     for _ in order {
         match rx.recv() {
@@ -164,7 +151,7 @@ fn run(rx: &mpsc::Receiver<Arrival>, order: &[&'static str], launch: &Launch) {
         return;
     };
     let pacer = Pacer::new(&first.start, first.ctx.spin);
-    members.sort_by_key(|m| order.iter().position(|n| *n == m.name));
+    members.sort_by_key(|m| m.kind.loop_position());
     priority::enter_loop(launch, "loop");
     let mut live: Vec<Option<Member>> = members.into_iter().map(Some).collect();
     let mut k = 0;
@@ -193,14 +180,22 @@ fn run(rx: &mpsc::Receiver<Arrival>, order: &[&'static str], launch: &Launch) {
 /// Step k of member `m`, and its end ([`NodeContext::end_step`]); a panic
 /// is the node's fault.
 fn step(m: &mut Member, k: u64, pacer: &Pacer) -> Result<()> {
-    catch_unwind(AssertUnwindSafe(|| m.node.step(&m.ctx, &m.start, k)))
+    let step = Step {
+        ctx: &m.ctx,
+        start: &m.start,
+        k,
+    };
+    catch_unwind(AssertUnwindSafe(|| m.node.step(&step)))
         .unwrap_or_else(|panic| {
             let what = panic
                 .downcast_ref::<&str>()
                 .map(|s| s.to_string())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_default();
-            Err(RunFault(format!("node {}: panicked at step {k}: {what}", m.name)).into())
+            Err(fault(format!(
+                "node {}: panicked at step {k}: {what}",
+                m.kind
+            )))
         })
         .and_then(|()| m.ctx.end_step(k, m.start.mode, pacer))
 }
@@ -216,45 +211,38 @@ mod tests {
     use rths_messages::Mode;
 
     use super::*;
-    use crate::{node_main::Process, session, wall_ns};
+    use crate::{process::Process, session, wall_ns};
 
     #[test]
-    fn a_process_runs_its_loop_nodes_in_dataflow_order() {
-        let names = |v: &[&str]| v.iter().map(|n| n.to_string()).collect::<Vec<_>>();
-        assert_eq!(
-            loop_nodes(&names(&["logger", "damper", "numerical", "ground-motion"])),
-            ["ground-motion", "numerical", "damper"]
-        );
-        assert_eq!(
-            loop_nodes(&names(&["plant", "actuator"])),
-            ["actuator", "plant"]
-        );
-        let (seats, _run) = executive(vec!["actuator", "plant"]);
-        assert!(seats.seat("plant").is_some());
-        assert!(seats.seat("logger").is_none());
+    fn only_the_process_loop_nodes_have_a_seat() {
+        let (seats, _run) = executive(vec![NodeKind::Actuator, NodeKind::Plant]);
+        assert!(seats.seat(NodeKind::Plant).is_some());
+        assert!(seats.seat(NodeKind::Damper).is_none());
+        assert!(seats.seat(NodeKind::Logger).is_none());
     }
 
-    type Trace = Arc<Mutex<Vec<(u64, &'static str)>>>;
+    type Trace = Arc<Mutex<Vec<(u64, NodeKind)>>>;
     /// A probe's outcome, its step count and when it came back.
     type Ended = (Result<()>, u64, std::time::Instant);
 
     /// A loop node that records its steps, and fails or panics at a step.
     struct Probe {
-        name: &'static str,
+        kind: NodeKind,
         trace: Trace,
         fail_at: Option<u64>,
         panic_at: Option<u64>,
     }
 
     impl LoopNode for Probe {
-        fn step(&mut self, _: &NodeContext, _: &Start, k: u64) -> Result<()> {
+        fn step(&mut self, step: &Step) -> Result<()> {
+            let k = step.k;
             if self.panic_at == Some(k) {
-                panic!("probe {} panics", self.name);
+                panic!("probe {} panics", self.kind);
             }
             if self.fail_at == Some(k) {
-                anyhow::bail!("probe {} fails", self.name);
+                anyhow::bail!("probe {} fails", self.kind);
             }
-            self.trace.lock().unwrap().push((k, self.name));
+            self.trace.lock().unwrap().push((k, self.kind));
             Ok(())
         }
     }
@@ -264,20 +252,20 @@ mod tests {
     /// order; `absent` have a seat but never come. Returns the trace and
     /// each probe's outcome and step count.
     fn run_probes(
-        probes: &[(&'static str, Option<u64>, Option<u64>)],
-        absent: &[&'static str],
+        probes: &[(NodeKind, Option<u64>, Option<u64>)],
+        absent: &[NodeKind],
         steps: u64,
-    ) -> (Vec<(u64, &'static str)>, Vec<Ended>) {
+    ) -> (Vec<(u64, NodeKind)>, Vec<Ended>) {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
         let mut launch = Launch::load(&root.join("all-simulated-by-site.toml")).unwrap();
         // A panic's report (a backtrace, in a debug build) takes longer than
         // the default: the nodes after it would stop on the overrun.
         launch.file.max_lag_s = 30.0;
-        let names: Vec<&'static str> = probes.iter().map(|p| p.0).chain(absent.to_vec()).collect();
+        let kinds: Vec<NodeKind> = probes.iter().map(|p| p.0).chain(absent.to_vec()).collect();
         let (seats, exec) = executive(
-            LOOP_ORDER
+            NodeKind::LOOP
                 .into_iter()
-                .filter(|n| names.contains(n))
+                .filter(|n| kinds.contains(n))
                 .collect(),
         );
         let exec = {
@@ -285,7 +273,7 @@ mod tests {
             thread::spawn(move || exec(&launch))
         };
         let process = Process::new(session::open(&[], &[], None).unwrap(), Some(seats.clone()));
-        drop(absent.iter().map(|n| seats.seat(n)).collect::<Vec<_>>());
+        drop(absent.iter().map(|n| seats.seat(*n)).collect::<Vec<_>>());
         // Far enough ahead that the threads have joined (an overrun of
         // max_lag_s would fault every node).
         let start = Start {
@@ -293,18 +281,19 @@ mod tests {
             rate_hz: 2_000.0,
             mode: Mode::Realtime,
             t0_wall_ns: wall_ns() + 300_000_000,
+            params: launch.run_params(),
         };
         let trace = Trace::default();
         let threads: Vec<_> = probes
             .iter()
             .rev()
-            .map(|&(name, fail_at, panic_at)| {
+            .map(|&(kind, fail_at, panic_at)| {
                 let (launch, process, trace) = (launch.clone(), process.clone(), trace.clone());
-                let seat = seats.seat(name).unwrap();
+                let seat = seats.seat(kind).unwrap();
                 thread::spawn(move || {
-                    let ctx = NodeContext::open(name, launch, "probe", Some(process)).unwrap();
+                    let ctx = NodeContext::open(kind, launch, "probe", Some(process)).unwrap();
                     let probe = Probe {
-                        name,
+                        kind,
                         trace,
                         fail_at,
                         panic_at,
@@ -328,15 +317,19 @@ mod tests {
     fn the_executive_runs_each_tick_in_dataflow_order() {
         let (trace, outcomes) = run_probes(
             &[
-                ("ground-motion", None, None),
-                ("numerical", None, None),
-                ("damper", None, None),
+                (NodeKind::GroundMotion, None, None),
+                (NodeKind::Numerical, None, None),
+                (NodeKind::Damper, None, None),
             ],
             &[],
             400,
         );
-        let order = ["ground-motion", "numerical", "damper"];
-        let want: Vec<(u64, &str)> = (0..400)
+        let order = [
+            NodeKind::GroundMotion,
+            NodeKind::Numerical,
+            NodeKind::Damper,
+        ];
+        let want: Vec<(u64, NodeKind)> = (0..400)
             .flat_map(|k| order.iter().map(move |n| (k, *n)))
             .collect();
         assert_eq!(trace, want);
@@ -353,16 +346,20 @@ mod tests {
     fn a_failed_or_panicked_node_leaves_and_the_others_go_on() {
         let (trace, outcomes) = run_probes(
             &[
-                ("ground-motion", None, None),
-                ("numerical", Some(5), None),
-                ("damper", None, Some(7)),
+                (NodeKind::GroundMotion, None, None),
+                (NodeKind::Numerical, Some(5), None),
+                (NodeKind::Damper, None, Some(7)),
             ],
-            &["actuator"],
+            &[NodeKind::Actuator],
             50,
         );
-        let count = |n: &str| trace.iter().filter(|(_, m)| *m == n).count();
+        let count = |n: NodeKind| trace.iter().filter(|(_, m)| *m == n).count();
         assert_eq!(
-            (count("ground-motion"), count("numerical"), count("damper")),
+            (
+                count(NodeKind::GroundMotion),
+                count(NodeKind::Numerical),
+                count(NodeKind::Damper)
+            ),
             (50, 5, 7)
         );
         assert!(outcomes[0].0.is_ok() && outcomes[0].1 == 50);

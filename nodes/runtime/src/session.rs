@@ -7,7 +7,10 @@ use anyhow::{Result, anyhow};
 use rths_messages::keys::{self, Topic};
 use zenoh::{Config, Session, Wait};
 
-use crate::{Launch, exit::bad_input, launch::NodeEntry};
+use rths_app::{
+    Launch, bad_input,
+    launch::{NodeEntry, process_label},
+};
 
 /// Zenoh's runtimes for each node: all of its tasks on one worker thread
 /// instead of six threads in five runtimes. A step's samples then cross
@@ -17,7 +20,7 @@ use crate::{Launch, exit::bad_input, launch::NodeEntry};
 pub const NODE_ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app), app: (worker_threads: 1))";
 
 /// A process's TLS identity and the run's access-control policy
-/// (`[security]` in the launch file).
+/// (`[security]` in the launch file, [`identity`]).
 #[derive(Debug, Clone)]
 pub struct Identity {
     /// Process name (`numerical`, `actuator+plant`), or `launcher-<site>`:
@@ -96,7 +99,7 @@ impl Identity {
                 .flat_map(|node| {
                     Topic::ALL
                         .iter()
-                        .filter(move |t| t.publisher() == node)
+                        .filter(move |t| t.publisher().name() == node)
                         .flat_map(|t| [keys::topic(run, *t), keys::log(run, *t)])
                         .chain([keys::status(run, node)])
                 })
@@ -194,17 +197,43 @@ pub fn open(
         .map_err(|e| anyhow!("zenoh open (listen {listen:?}): {e}"))
 }
 
-impl Launch {
-    /// Opens the session of the process that `node` runs in, as the launch
-    /// file describes it: its listen endpoint, the connections it opens
-    /// ([`Launch::connect_endpoints`]) and, with `[security]`, its identity.
-    pub fn open_session(&self, node: &NodeEntry, run: &str) -> Result<Session> {
-        let connect = self.connect_endpoints(&node.site, &node.listen);
-        let identity = self.identity(&self.process_name(node));
-        open(
-            std::slice::from_ref(&node.listen),
-            &connect,
-            identity.as_ref().map(|i| (i, run)),
-        )
-    }
+/// Opens the session of the process that `node` runs in, as the launch
+/// file describes it: its listen endpoint, the connections it opens
+/// ([`Launch::connect_endpoints`]) and, with `[security]`, its identity.
+pub fn open_for(launch: &Launch, node: &NodeEntry, run: &str) -> Result<Session> {
+    let connect = launch.connect_endpoints(&node.site, &node.listen);
+    let identity = identity(launch, &launch.process_name(node));
+    open(
+        std::slice::from_ref(&node.listen),
+        &connect,
+        identity.as_ref().map(|i| (i, run)),
+    )
+}
+
+/// The TLS identity of process `name` (a [`Launch::process_name`] or
+/// `launcher-<site>`), when the launch file has `[security]`.
+pub fn identity(launch: &Launch, name: &str) -> Option<Identity> {
+    let s = launch.file.security.as_ref()?;
+    let dir = launch.relative(&s.certs);
+    Some(Identity {
+        name: name.to_string(),
+        ca: launch.relative(&s.ca),
+        cert: dir.join(format!("{name}.pem")),
+        key: dir.join(format!("{name}.key")),
+        acl: s.acl,
+        processes: launch
+            .all_processes()
+            .into_iter()
+            .map(|p| {
+                let nodes = p.iter().map(|n| n.name.clone()).collect();
+                (process_label(&p), nodes)
+            })
+            .collect(),
+        launchers: launch
+            .file
+            .sites
+            .keys()
+            .map(|s| format!("launcher-{s}"))
+            .collect(),
+    })
 }

@@ -13,6 +13,9 @@
 //!   `extra_mode`: the measurement chain, applied to the recorded channels
 //!   ([`apply_sensors`]) and never fed back.
 //!
+//! This module holds the effects and their parameters; [`structure`] and
+//! [`sensors`] apply them where they act.
+//!
 //! ```toml
 //! [[effects]]
 //! effect = "story_stiffness"
@@ -20,10 +23,15 @@
 //! factor = 0.9
 //! ```
 
-use nalgebra::{DMatrix, DVector};
 use serde::{Deserialize, Serialize};
 
-use crate::{Error, Result, damper::SpencerParams, linalg, sim::Sample, structure::Structure};
+use crate::{Error, Result, damper::SpencerParams};
+
+mod sensors;
+mod structure;
+
+pub use sensors::{apply_sensors, backlash, column, extra_mode_response, set_column, shift};
+pub use structure::{apply_structure, story_stiffnesses};
 
 /// The effect names of SPEC §5, in the order the diagnosis tries them.
 pub const NAMES: [&str; 12] = [
@@ -359,7 +367,7 @@ impl Effect {
                 )?;
                 finite_pos("gain", *gain)?;
                 if let Some(tf) = transfer_function {
-                    crate::plant::actuator_by_name(tf).map_err(|_| {
+                    crate::actuator::by_name(tf).map_err(|_| {
                         Error::invalid(
                             f("transfer_function"),
                             format!("unknown actuator model {tf:?}"),
@@ -381,319 +389,11 @@ pub fn sensor_effects(effects: &[Effect]) -> Vec<Effect> {
         .collect()
 }
 
-/// Story stiffness k_s of a shear frame read off K: k_{s+1} = −K[s][s+1],
-/// k_1 = K[0][0] − k_2 (exact for a shear building; for an identified full K
-/// the tridiagonal part).
-pub fn story_stiffnesses(k: &DMatrix<f64>) -> Vec<f64> {
-    let n = k.nrows();
-    let mut ks = vec![0.0; n];
-    for s in 1..n {
-        ks[s] = -k[(s - 1, s)];
-    }
-    ks[0] = k[(0, 0)] - if n > 1 { ks[1] } else { 0.0 };
-    ks
-}
-
-/// Adds (factor − 1)·k_s·b bᵀ for story s (b = e_s − e_{s−1}).
-fn scale_story(k: &mut DMatrix<f64>, story: usize, factor: f64) {
-    let ks = story_stiffnesses(k)[story - 1];
-    let d = (factor - 1.0) * ks;
-    let i = story - 1;
-    k[(i, i)] += d;
-    if i > 0 {
-        k[(i - 1, i - 1)] += d;
-        k[(i - 1, i)] -= d;
-        k[(i, i - 1)] -= d;
-    }
-}
-
-/// Sets the damping ratio of mode `mode` of the undamped eigenproblem: with
-/// mass-normalized φ, C' = C + (2ζω − φᵀCφ)·Mφ φᵀM changes that mode's
-/// diagonal modal damping only (the others stay, by M-orthogonality).
-fn set_modal_damping(s: &Structure, mode: usize, ratio: f64) -> Result<DMatrix<f64>> {
-    let n = s.dofs();
-    // Symmetric form: L⁻¹ K L⁻ᵀ with M = L Lᵀ.
-    let l =
-        s.m.clone()
-            .cholesky()
-            .ok_or_else(|| Error::invalid("mass", "is not positive definite"))?
-            .l();
-    let l_inv = l
-        .clone()
-        .try_inverse()
-        .ok_or_else(|| Error::invalid("mass", "is singular"))?;
-    let ks = &l_inv * &s.k * l_inv.transpose();
-    let ks = (&ks + ks.transpose()) * 0.5;
-    let eig = ks.symmetric_eigen();
-    let mut order: Vec<usize> = (0..n).collect();
-    order.sort_by(|a, b| eig.eigenvalues[*a].total_cmp(&eig.eigenvalues[*b]));
-    let j = order[mode - 1];
-    let omega = eig.eigenvalues[j].max(0.0).sqrt();
-    let phi: DVector<f64> = l_inv.transpose() * eig.eigenvectors.column(j);
-    let current = (phi.transpose() * &s.c * &phi)[(0, 0)];
-    let mphi = &s.m * &phi;
-    Ok(&s.c + (2.0 * ratio * omega - current) * &mphi * mphi.transpose())
-}
-
-/// The structure with the structural effects applied in file order.
-pub fn apply_structure(structure: &Structure, effects: &[Effect]) -> Result<Structure> {
-    let mut s = structure.clone();
-    for e in effects {
-        match *e {
-            Effect::StoryStiffness { story, factor } => {
-                check_index("story_stiffness.story", story, "story")?;
-                scale_story(&mut s.k, story, factor);
-            }
-            Effect::FloorMass { floor, factor } => {
-                check_index("floor_mass.floor", floor, "floor")?;
-                // S M S with S = diag(…, √factor, …): symmetric, definite, and
-                // M[i][i]·factor for a lumped mass.
-                let i = floor - 1;
-                let r = factor.sqrt();
-                for j in 0..s.dofs() {
-                    s.m[(i, j)] *= r;
-                    s.m[(j, i)] *= r;
-                }
-            }
-            Effect::ModalDamping { mode, ratio } => {
-                check_index("modal_damping.mode", mode, "mode")?;
-                s.c = set_modal_damping(&s, mode, ratio)?;
-            }
-            _ => {}
-        }
-    }
-    Structure::new(s.m, s.c, s.k)
-}
-
-/// One recorded channel as a column; `None` for a name that is not one.
-pub fn column(samples: &[Sample], name: &str) -> Option<Vec<f64>> {
-    Sample::default().channel(name)?;
-    Some(samples.iter().filter_map(|s| s.channel(name)).collect())
-}
-
-/// Writes a column back into the samples.
-pub fn set_column(samples: &mut [Sample], name: &str, values: &[f64]) {
-    for (s, v) in samples.iter_mut().zip(values) {
-        if let Some(c) = s.channel_mut(name) {
-            *c = *v;
-        }
-    }
-}
-
-/// The backlash (play) operator of total width `w`: the output moves only
-/// when the input pushes it from one side of the gap, starting centred.
-pub fn backlash(x: &[f64], width: f64) -> Vec<f64> {
-    let h = width / 2.0;
-    let mut y = x.first().copied().unwrap_or(0.0);
-    x.iter()
-        .map(|&v| {
-            y = y.clamp(v - h, v + h);
-            y
-        })
-        .collect()
-}
-
-/// Response of the extra mode q̈ + 2ζωq̇ + ω²q = −Γ·ẍg, exact ZOH at `dt`:
-/// returns (q, q̈) per sample.
-pub fn extra_mode_response(
-    ag: &[f64],
-    frequency_hz: f64,
-    damping: f64,
-    participation: f64,
-    dt: f64,
-) -> (Vec<f64>, Vec<f64>) {
-    let w = 2.0 * std::f64::consts::PI * frequency_hz;
-    let a = DMatrix::from_row_slice(2, 2, &[0.0, 1.0, -w * w, -2.0 * damping * w]);
-    let b = DMatrix::from_row_slice(2, 1, &[0.0, -participation]);
-    let (ad, bd) = linalg::zoh(&a, &b, dt);
-    let (mut q, mut qd) = (0.0, 0.0);
-    let mut xs = Vec::with_capacity(ag.len());
-    let mut accs = Vec::with_capacity(ag.len());
-    for &g in ag {
-        xs.push(q);
-        accs.push(-w * w * q - 2.0 * damping * w * qd - participation * g);
-        let nq = ad[(0, 0)] * q + ad[(0, 1)] * qd + bd[0] * g;
-        qd = ad[(1, 0)] * q + ad[(1, 1)] * qd + bd[1] * g;
-        q = nq;
-    }
-    (xs, accs)
-}
-
-/// Cubic (4-point Lagrange) interpolation of a uniformly sampled signal at a
-/// fractional index, holding the end values outside.
-fn interpolate(y: &[f64], pos: f64) -> f64 {
-    let n = y.len();
-    if n == 0 {
-        return 0.0;
-    }
-    if pos <= 0.0 {
-        return y[0];
-    }
-    if pos >= (n - 1) as f64 {
-        return y[n - 1];
-    }
-    let i = pos.floor() as isize;
-    let t = pos - i as f64;
-    let at = |k: isize| y[k.clamp(0, n as isize - 1) as usize];
-    let (p0, p1, p2, p3) = (at(i - 1), at(i), at(i + 1), at(i + 2));
-    // Lagrange basis on nodes −1, 0, 1, 2.
-    p0 * (-t * (t - 1.0) * (t - 2.0) / 6.0)
-        + p1 * ((t + 1.0) * (t - 1.0) * (t - 2.0) / 2.0)
-        + p2 * (-(t + 1.0) * t * (t - 2.0) / 2.0)
-        + p3 * ((t + 1.0) * t * (t - 1.0) / 6.0)
-}
-
-/// `y` shifted later by `delay` seconds: y(t − delay), cubic interpolation.
-pub fn shift(y: &[f64], delay: f64, dt: f64) -> Vec<f64> {
-    let d = delay / dt;
-    (0..y.len()).map(|k| interpolate(y, k as f64 - d)).collect()
-}
-
-/// Applies the measurement-chain effects to recorded samples (whole run, in
-/// place), in the physical order: extra modes (motion the sensors see),
-/// backlash (mechanical), high-pass (electronics), gain (calibration), time
-/// offset (the DAQ clock). `ag` is never altered: it is the excitation the
-/// simulation ran on.
-pub fn apply_sensors(effects: &[Effect], dt: f64, samples: &mut [Sample]) -> Result<()> {
-    let ag: Vec<f64> = samples.iter().map(|s| s.ag).collect();
-    let mut apply = |name: &str, f: &dyn Fn(&[f64]) -> Vec<f64>| {
-        if let Some(c) = column(samples, name) {
-            set_column(samples, name, &f(&c));
-        }
-    };
-    for e in effects {
-        if let Effect::ExtraMode {
-            frequency_hz,
-            damping,
-            floor,
-            participation,
-        } = *e
-        {
-            let (q, qdd) = extra_mode_response(&ag, frequency_hz, damping, participation, dt);
-            apply(&format!("x{floor}"), &|c| {
-                c.iter().zip(&q).map(|(a, b)| a + b).collect()
-            });
-            apply(&format!("a{floor}"), &|c| {
-                c.iter().zip(&qdd).map(|(a, b)| a + b).collect()
-            });
-        }
-    }
-    for e in effects {
-        if let Effect::SensorBacklash { channel, width } = e {
-            apply(channel, &|c| backlash(c, *width));
-        }
-    }
-    for e in effects {
-        if let Effect::SensorHighpass {
-            channels,
-            cutoff_hz,
-            order,
-        } = e
-        {
-            let hp = rths_analysis::filter::Butterworth::high_pass(*order, *cutoff_hz, 1.0 / dt)
-                .map_err(|err| Error::invalid("sensor_highpass.cutoff_hz", err.to_string()))?;
-            for ch in channels {
-                apply(ch, &|c| hp.filter(c));
-            }
-        }
-    }
-    for e in effects {
-        if let Effect::SensorGain { channel, gain } = e {
-            apply(channel, &|c| c.iter().map(|v| v * gain).collect());
-        }
-    }
-    let offset: f64 = effects
-        .iter()
-        .filter_map(|e| match e {
-            Effect::TimeOffset { seconds } => Some(*seconds),
-            _ => None,
-        })
-        .sum();
-    if offset != 0.0 {
-        for ch in SENSOR_CHANNELS {
-            apply(ch, &|c| shift(c, offset, dt));
-        }
-    }
-    Ok(())
-}
-
 #[cfg(test)]
 mod tests {
+    use serde::Deserialize;
+
     use super::*;
-
-    #[test]
-    fn story_stiffness_of_a_shear_building_scales_that_story_only() {
-        let (k1, k2, k3) = (3.0, 2.0, 1.0);
-        let k =
-            DMatrix::from_row_slice(3, 3, &[k1 + k2, -k2, 0.0, -k2, k2 + k3, -k3, 0.0, -k3, k3]);
-        assert_eq!(story_stiffnesses(&k), vec![k1, k2, k3]);
-        let mut k2x = k.clone();
-        scale_story(&mut k2x, 2, 0.5);
-        assert_eq!(story_stiffnesses(&k2x), vec![k1, 1.0, k3]);
-    }
-
-    #[test]
-    fn modal_damping_sets_the_ratio_of_one_mode() {
-        let s = Structure::baseline_eq_3_39();
-        let before = s.modes().unwrap();
-        let e = [Effect::ModalDamping {
-            mode: 1,
-            ratio: 0.03,
-        }];
-        let after = apply_structure(&s, &e).unwrap().modes().unwrap();
-        assert!((after[0].damping_ratio - 0.03).abs() < 2e-4, "{after:?}");
-        for i in 1..3 {
-            assert!((after[i].damping_ratio - before[i].damping_ratio).abs() < 2e-4);
-            assert!((after[i].frequency_hz - before[i].frequency_hz).abs() < 1e-3);
-        }
-    }
-
-    #[test]
-    fn floor_mass_lowers_the_frequencies() {
-        let s = Structure::mck_eq_3_41();
-        let heavier = apply_structure(
-            &s,
-            &[Effect::FloorMass {
-                floor: 3,
-                factor: 1.2,
-            }],
-        )
-        .unwrap();
-        assert!((heavier.m[(2, 2)] - 1.2 * s.m[(2, 2)]).abs() < 1e-9);
-        assert!(heavier.modes().unwrap()[0].frequency_hz < s.modes().unwrap()[0].frequency_hz);
-    }
-
-    #[test]
-    fn backlash_holds_inside_the_gap_and_follows_outside() {
-        let y = backlash(&[0.0, 0.4, 1.0, 0.8, 0.0], 1.0);
-        assert_eq!(y, vec![0.0, 0.0, 0.5, 0.5, 0.5]);
-    }
-
-    #[test]
-    fn shift_by_a_whole_sample_is_exact_and_cubic_is_accurate_between() {
-        let dt = 1e-3;
-        let y: Vec<f64> = (0..2000)
-            .map(|k| (2.0 * 3.0 * k as f64 * dt).sin())
-            .collect();
-        let s = shift(&y, 3.0 * dt, dt);
-        assert_eq!(s[100], y[97]);
-        let s = shift(&y, 2.5 * dt, dt);
-        let exact = (2.0 * 3.0 * (100.0 - 2.5) * dt).sin();
-        assert!((s[100] - exact).abs() < 1e-9, "{}", s[100] - exact);
-    }
-
-    #[test]
-    fn extra_mode_resonates_at_its_frequency() {
-        // Harmonic ground motion at the mode frequency: steady amplitude
-        // Γ·|ẍg|/(2ζω²) in q.
-        let (f, z, dt) = (20.0, 0.02, 1e-3);
-        let w = 2.0 * std::f64::consts::PI * f;
-        let ag: Vec<f64> = (0..20000).map(|k| (w * k as f64 * dt).sin()).collect();
-        let (q, _) = extra_mode_response(&ag, f, z, 1.0, dt);
-        let peak = q[15000..].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let expected = 1.0 / (2.0 * z * w * w);
-        assert!((peak / expected - 1.0).abs() < 0.01, "{peak} vs {expected}");
-    }
 
     #[test]
     fn effects_parse_from_toml_by_name() {

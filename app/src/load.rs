@@ -10,7 +10,7 @@ use rths_models::{
     structure::Structure,
 };
 
-use crate::exit::bad_input;
+use crate::error::bad_input;
 
 fn read(path: &Path) -> Result<String> {
     std::fs::read_to_string(path)
@@ -188,9 +188,9 @@ pub fn run_steps(m: &Model, record: &Record, launch_duration_s: Option<f64>) -> 
 }
 
 /// The parts of the launch file's model (each node takes the one it runs).
-pub fn parts(launch: &crate::Launch) -> Result<rths_models::sim::Parts> {
+pub fn parts(launch: &crate::Launch) -> Result<rths_models::assembly::Parts> {
     let path = launch.model_path();
     let m = model(&path)?;
-    rths_models::sim::Parts::from_model(&m.file, &m.structure)
+    rths_models::assembly::Parts::from_model(&m.file, &m.structure)
         .map_err(|e| bad_input(format!("{}: {e}", path.display())))
 }

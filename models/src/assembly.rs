@@ -1,0 +1,113 @@
+//! Building a run's parts from a model file: the numerical substructure,
+//! the tracking compensator, the plant with its interlocks and the damper
+//! controller, each with the effects of its place applied. The nodes of the
+//! graph and the in-process simulation build them here alike.
+
+use crate::{
+    Result, actuator,
+    config::{ControllerSection, ModelFile},
+    control::{ClippedOptimal, DamperController, LqgDesign, Passive},
+    damper::{DamperModel, Spencer, Viscous},
+    effects::{self, Effect},
+    numerical::NumericalSubstructure,
+    plant::{Interlocked, SimPlant},
+    structure::Structure,
+    tracking::{Tracking, TrackingSpec},
+};
+
+/// The parts of a run, one per node of the distributed graph.
+#[derive(Debug, Clone)]
+pub struct Parts {
+    pub numerical: NumericalSubstructure,
+    pub tracking: Tracking,
+    pub plant: Interlocked<SimPlant>,
+    pub controller: DamperController,
+}
+
+impl Parts {
+    /// Builds what a model file describes on an already loaded structure
+    /// (the file reference is resolved by the caller).
+    pub fn from_model(model: &ModelFile, structure: &Structure) -> Result<Self> {
+        let dt = 1.0 / model.run.rate_hz;
+        let controller = match &model.controller {
+            ControllerSection::Passive { voltage_v } => DamperController::Passive(Passive {
+                voltage: *voltage_v,
+            }),
+            ControllerSection::ClippedOptimal { v_max_v, .. } => {
+                let weights = model.lqg_weights().unwrap_or_default();
+                let design = LqgDesign::new(structure, &weights)?;
+                DamperController::ClippedOptimal(Box::new(ClippedOptimal::new(
+                    &design, *v_max_v, dt,
+                )?))
+            }
+        };
+        let structure = &effects::apply_structure(structure, &model.effects)?;
+        let damper = damper_from_model(model, controller.initial_voltage())?;
+        let mut actuator = model.actuator.as_ref().map_or("none", |a| a.model.as_str());
+        let mut lag = None;
+        for e in &model.effects {
+            if let Effect::ActuatorDynamics {
+                delay_s,
+                gain,
+                transfer_function,
+            } = e
+            {
+                if let Some(tf) = transfer_function {
+                    actuator = tf.as_str();
+                }
+                lag = Some((*delay_s, *gain));
+            }
+        }
+        let mut actuator = actuator::by_name(actuator)?;
+        if let (Some(tf), Some(a)) = (actuator.as_mut(), &model.actuator) {
+            *tf = tf.perturbed(a.perturbation, a.perturbation_seed)?;
+        }
+        let tracking = Tracking::new(model.tracking.as_ref().unwrap_or(&TrackingSpec::None), dt)?;
+        let mut plant = SimPlant::new(actuator.as_ref(), damper, model.sensors, dt)?;
+        if let Some((delay, gain)) = lag {
+            plant = plant.with_actuator_lag(delay, gain)?;
+        }
+        Ok(Self {
+            numerical: NumericalSubstructure::new(structure, dt)?
+                .with_friction(structure, &model.effects)?,
+            tracking,
+            plant: Interlocked::new(plant, model.limits, dt)?,
+            controller,
+        })
+    }
+}
+
+/// The damper a model file describes, with its damper effects
+/// (`damper_hysteresis`, `damper_voltage_lag`) applied; `None` for a bare
+/// structure. `u0` is the initial (filtered) voltage.
+pub fn damper_from_model(model: &ModelFile, u0: f64) -> Result<Option<DamperModel>> {
+    let d = &model.damper;
+    let mut damper = match (d.model.as_str(), d.parameters, d.viscous) {
+        ("spencer", Some(p), _) => Some(DamperModel::Spencer(Spencer::new(p, d.substeps, u0)?)),
+        ("viscous", _, Some(p)) => Some(DamperModel::Viscous(Viscous { params: p, u: u0 })),
+        _ => None,
+    };
+    for e in &model.effects {
+        match e {
+            Effect::DamperHysteresis { parameters } => {
+                damper = Some(DamperModel::Spencer(Spencer::new(
+                    *parameters,
+                    d.substeps,
+                    u0,
+                )?));
+            }
+            Effect::DamperVoltageLag { eta } => match damper.as_mut() {
+                Some(DamperModel::Spencer(s)) => s.params.eta = *eta,
+                Some(DamperModel::Viscous(v)) => v.params.eta = *eta,
+                None => {
+                    return Err(crate::Error::invalid(
+                        "damper_voltage_lag",
+                        "the model has no damper (damper.model = \"none\")",
+                    ));
+                }
+            },
+            _ => {}
+        }
+    }
+    Ok(damper)
+}

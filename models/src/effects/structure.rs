@@ -1,0 +1,138 @@
+//! The structural effects (`story_stiffness`, `floor_mass`,
+//! `modal_damping`) applied to M, C and K.
+
+use nalgebra::{DMatrix, DVector};
+
+use super::{Effect, check_index};
+use crate::{Error, Result, structure::Structure};
+
+/// Story stiffness k_s of a shear frame read off K: k_{s+1} = −K[s][s+1],
+/// k_1 = K[0][0] − k_2 (exact for a shear building; for an identified full K
+/// the tridiagonal part).
+pub fn story_stiffnesses(k: &DMatrix<f64>) -> Vec<f64> {
+    let n = k.nrows();
+    let mut ks = vec![0.0; n];
+    for s in 1..n {
+        ks[s] = -k[(s - 1, s)];
+    }
+    ks[0] = k[(0, 0)] - if n > 1 { ks[1] } else { 0.0 };
+    ks
+}
+
+/// Adds (factor − 1)·k_s·b bᵀ for story s (b = e_s − e_{s−1}).
+fn scale_story(k: &mut DMatrix<f64>, story: usize, factor: f64) {
+    let ks = story_stiffnesses(k)[story - 1];
+    let d = (factor - 1.0) * ks;
+    let i = story - 1;
+    k[(i, i)] += d;
+    if i > 0 {
+        k[(i - 1, i - 1)] += d;
+        k[(i - 1, i)] -= d;
+        k[(i, i - 1)] -= d;
+    }
+}
+
+/// Sets the damping ratio of mode `mode` of the undamped eigenproblem: with
+/// mass-normalized φ, C' = C + (2ζω − φᵀCφ)·Mφ φᵀM changes that mode's
+/// diagonal modal damping only (the others stay, by M-orthogonality).
+fn set_modal_damping(s: &Structure, mode: usize, ratio: f64) -> Result<DMatrix<f64>> {
+    let n = s.dofs();
+    // Symmetric form: L⁻¹ K L⁻ᵀ with M = L Lᵀ.
+    let l =
+        s.m.clone()
+            .cholesky()
+            .ok_or_else(|| Error::invalid("mass", "is not positive definite"))?
+            .l();
+    let l_inv = l
+        .clone()
+        .try_inverse()
+        .ok_or_else(|| Error::invalid("mass", "is singular"))?;
+    let ks = &l_inv * &s.k * l_inv.transpose();
+    let ks = (&ks + ks.transpose()) * 0.5;
+    let eig = ks.symmetric_eigen();
+    let mut order: Vec<usize> = (0..n).collect();
+    order.sort_by(|a, b| eig.eigenvalues[*a].total_cmp(&eig.eigenvalues[*b]));
+    let j = order[mode - 1];
+    let omega = eig.eigenvalues[j].max(0.0).sqrt();
+    let phi: DVector<f64> = l_inv.transpose() * eig.eigenvectors.column(j);
+    let current = (phi.transpose() * &s.c * &phi)[(0, 0)];
+    let mphi = &s.m * &phi;
+    Ok(&s.c + (2.0 * ratio * omega - current) * &mphi * mphi.transpose())
+}
+
+/// The structure with the structural effects applied in file order.
+pub fn apply_structure(structure: &Structure, effects: &[Effect]) -> Result<Structure> {
+    let mut s = structure.clone();
+    for e in effects {
+        match *e {
+            Effect::StoryStiffness { story, factor } => {
+                check_index("story_stiffness.story", story, "story")?;
+                scale_story(&mut s.k, story, factor);
+            }
+            Effect::FloorMass { floor, factor } => {
+                check_index("floor_mass.floor", floor, "floor")?;
+                // S M S with S = diag(…, √factor, …): symmetric, definite, and
+                // M[i][i]·factor for a lumped mass.
+                let i = floor - 1;
+                let r = factor.sqrt();
+                for j in 0..s.dofs() {
+                    s.m[(i, j)] *= r;
+                    s.m[(j, i)] *= r;
+                }
+            }
+            Effect::ModalDamping { mode, ratio } => {
+                check_index("modal_damping.mode", mode, "mode")?;
+                s.c = set_modal_damping(&s, mode, ratio)?;
+            }
+            _ => {}
+        }
+    }
+    Structure::new(s.m, s.c, s.k)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn story_stiffness_of_a_shear_building_scales_that_story_only() {
+        let (k1, k2, k3) = (3.0, 2.0, 1.0);
+        let k =
+            DMatrix::from_row_slice(3, 3, &[k1 + k2, -k2, 0.0, -k2, k2 + k3, -k3, 0.0, -k3, k3]);
+        assert_eq!(story_stiffnesses(&k), vec![k1, k2, k3]);
+        let mut k2x = k.clone();
+        scale_story(&mut k2x, 2, 0.5);
+        assert_eq!(story_stiffnesses(&k2x), vec![k1, 1.0, k3]);
+    }
+
+    #[test]
+    fn modal_damping_sets_the_ratio_of_one_mode() {
+        let s = Structure::baseline_eq_3_39();
+        let before = s.modes().unwrap();
+        let e = [Effect::ModalDamping {
+            mode: 1,
+            ratio: 0.03,
+        }];
+        let after = apply_structure(&s, &e).unwrap().modes().unwrap();
+        assert!((after[0].damping_ratio - 0.03).abs() < 2e-4, "{after:?}");
+        for i in 1..3 {
+            assert!((after[i].damping_ratio - before[i].damping_ratio).abs() < 2e-4);
+            assert!((after[i].frequency_hz - before[i].frequency_hz).abs() < 1e-3);
+        }
+    }
+
+    #[test]
+    fn floor_mass_lowers_the_frequencies() {
+        let s = Structure::mck_eq_3_41();
+        let heavier = apply_structure(
+            &s,
+            &[Effect::FloorMass {
+                floor: 3,
+                factor: 1.2,
+            }],
+        )
+        .unwrap();
+        assert!((heavier.m[(2, 2)] - 1.2 * s.m[(2, 2)]).abs() < 1e-9);
+        assert!(heavier.modes().unwrap()[0].frequency_hz < s.modes().unwrap()[0].frequency_hz);
+    }
+}

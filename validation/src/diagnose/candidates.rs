@@ -1,0 +1,276 @@
+//! The candidate effects' fits: each one searches its parameters (scan,
+//! golden section, Nelder–Mead) for the least normalized residual.
+
+use rths_analysis::spectral::welch;
+use rths_models::effects::{self, Effect};
+
+use super::{
+    evaluator::{Channels, Evaluator, dot, median},
+    report::Localization,
+};
+use crate::{
+    damper_fit::{self, command_of, kinematics},
+    fit,
+};
+
+pub(super) fn fit_time_offset(ev: &Evaluator, loc: &Localization) -> (Effect, usize) {
+    let tau0 = 1e-3 * median(loc.channels.iter().map(|c| c.xcorr_delay_ms).collect());
+    let f = |tau: f64| ev.eval(&[Effect::TimeOffset { seconds: tau }]);
+    let (tau, _) = fit::scan_then_golden(f, tau0 - 3.0 * ev.dt, tau0 + 3.0 * ev.dt, 13, 25);
+    (Effect::TimeOffset { seconds: tau }, 1)
+}
+
+/// `y0`: the nominal model's prepared channels.
+pub(super) fn fit_gain(ev: &Evaluator, y0: &Channels) -> Option<(Effect, usize)> {
+    ev.compared
+        .iter()
+        .map(|&c| {
+            let (m, _) = &ev.meas[c];
+            let y = &y0[c];
+            let g = dot(m, y) / dot(y, y).max(1e-300);
+            let e = Effect::SensorGain {
+                channel: c.to_string(),
+                gain: g.max(1e-6),
+            };
+            (ev.eval(std::slice::from_ref(&e)), e)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, e)| (e, 1))
+}
+
+pub(super) fn fit_backlash(ev: &Evaluator) -> Option<(Effect, usize)> {
+    ev.compared
+        .iter()
+        .filter(|c| c.starts_with('x'))
+        .map(|&c| {
+            let hi = 0.5 * ev.meas[c].1.sqrt();
+            let f = |w: f64| {
+                ev.eval(&[Effect::SensorBacklash {
+                    channel: c.into(),
+                    width: w.max(0.0),
+                }])
+            };
+            let (w, j) = fit::scan_then_golden(f, 0.0, hi, 11, 20);
+            (
+                j,
+                Effect::SensorBacklash {
+                    channel: c.into(),
+                    width: w.max(0.0),
+                },
+            )
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, e)| (e, 1))
+}
+
+pub(super) fn fit_highpass(ev: &Evaluator) -> Option<(Effect, usize)> {
+    let of = |prefix: char| -> Vec<String> {
+        ev.compared
+            .iter()
+            .filter(|c| c.starts_with(prefix))
+            .map(|c| c.to_string())
+            .collect()
+    };
+    let mut groups: Vec<Vec<String>> = vec![of('a'), of('x')];
+    groups.extend(ev.compared.iter().map(|c| vec![c.to_string()]));
+    groups.retain(|g| !g.is_empty());
+    groups.dedup();
+    let nyq = ev.data.fs_hz / 2.0;
+    let search = |channels: &Vec<String>, order: usize| {
+        let make = |lf: f64| Effect::SensorHighpass {
+            channels: channels.clone(),
+            cutoff_hz: lf.exp().min(0.45 * nyq),
+            order,
+        };
+        let (lf, j) =
+            fit::scan_then_golden(|lf| ev.eval(&[make(lf)]), 0.01f64.ln(), 5f64.ln(), 12, 18);
+        (j, make(lf))
+    };
+    let (_, best) = groups
+        .iter()
+        .map(|g| search(g, 2))
+        .min_by(|a, b| a.0.total_cmp(&b.0))?;
+    let Effect::SensorHighpass { channels, .. } = &best else {
+        return None;
+    };
+    (1..=4)
+        .map(|o| search(channels, o))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, e)| (e, 2))
+}
+
+pub(super) fn fit_structural(ev: &Evaluator, name: &str) -> Option<(Effect, usize)> {
+    let make = |i: usize, p: f64| -> Effect {
+        match name {
+            "story_stiffness" => Effect::StoryStiffness {
+                story: i,
+                factor: p,
+            },
+            "floor_mass" => Effect::FloorMass {
+                floor: i,
+                factor: p,
+            },
+            "modal_damping" => Effect::ModalDamping {
+                mode: i,
+                ratio: p.exp(),
+            },
+            _ => Effect::Friction {
+                floor: i,
+                force_n: p.max(0.0),
+                smoothing_m_s: 1e-3,
+            },
+        }
+    };
+    let (_, best) = (1..=3)
+        .map(|i| {
+            let (lo, hi, grid) = match name {
+                "story_stiffness" => (0.6, 1.4, 41),
+                "floor_mass" => (0.7, 1.4, 36),
+                "modal_damping" => (3e-4f64.ln(), 0.1f64.ln(), 12),
+                _ => {
+                    let m = ev.structure.m[(i - 1, i - 1)];
+                    let a = ev
+                        .meas
+                        .get(["a1", "a2", "a3"][i - 1])
+                        .map_or(3.0, |(_, v)| v.sqrt());
+                    (0.0, 0.2 * m * a, 11)
+                }
+            };
+            let (p, j) = fit::scan_then_golden(|p| ev.eval(&[make(i, p)]), lo, hi, grid, 14);
+            (j, make(i, p))
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))?;
+    // Friction: refine the force with the smoothing velocity (the law's
+    // shape near zero velocity differs between real joints).
+    if let Effect::Friction { floor, force_n, .. } = best {
+        let dt = ev.dt;
+        let m = ev.structure.m[(floor - 1, floor - 1)];
+        // Stable explicit update needs v_s > dt·F/m.
+        let make2 = |p: &[f64]| {
+            let f = p[0].max(0.0);
+            Effect::Friction {
+                floor,
+                force_n: f,
+                smoothing_m_s: p[1].exp().max(1.5 * dt * f / m),
+            }
+        };
+        let (x, _) = fit::nelder_mead(
+            |p| ev.eval(&[make2(p)]),
+            &[force_n, 1e-3f64.ln()],
+            &[0.1 * force_n.max(1.0), 0.7],
+            30,
+        );
+        return Some((make2(&x), 2));
+    }
+    Some((best, 1))
+}
+
+/// `y0`: the nominal model's prepared channels.
+pub(super) fn fit_extra_mode(ev: &Evaluator, y0: &Channels) -> Option<(Effect, usize)> {
+    let fs = ev.data.fs_hz;
+    let top = ev.band_fraction * fs / 2.0;
+    (1..=3)
+        .filter_map(|floor| {
+            let names: Vec<&'static str> = [["x1", "a1"], ["x2", "a2"], ["x3", "a3"]][floor - 1]
+                .iter()
+                .copied()
+                .filter(|c| ev.meas.contains_key(c))
+                .collect();
+            let key = *names.last()?;
+            let (m, _) = &ev.meas[key];
+            let r: Vec<f64> = m.iter().zip(&y0[key]).map(|(a, b)| a - b).collect();
+            let spec = welch(&r, &r, fs, 4096.min(r.len() / 4).max(64));
+            let (k, _) = spec
+                .pxx
+                .iter()
+                .enumerate()
+                .filter(|(k, _)| spec.f[*k] > 0.5 && spec.f[*k] < 0.9 * top)
+                .fold((1, -1.0), |b, (k, v)| if *v > b.1 { (k, *v) } else { b });
+            let f0 = spec.f[k];
+            // Γ by least squares over the floor's channels for given (f, ζ).
+            let fit_gamma = |f: f64, z: f64| -> (f64, f64) {
+                let (q, qdd) = effects::extra_mode_response(&ev.ag, f, z, 1.0, ev.dt);
+                let (mut num, mut den) = (0.0, 0.0);
+                let mut parts = Vec::new();
+                for &c in &names {
+                    let t = ev.prepare(if c.starts_with('x') { &q } else { &qdd });
+                    let (m, var) = &ev.meas[c];
+                    let r: Vec<f64> = m.iter().zip(&y0[c]).map(|(a, b)| a - b).collect();
+                    let w = 1.0 / (m.len() as f64 * var);
+                    num += w * dot(&t, &r);
+                    den += w * dot(&t, &t);
+                    parts.push((t, r, w));
+                }
+                let g = if den > 0.0 { num / den } else { 0.0 };
+                let sse: f64 = parts
+                    .iter()
+                    .map(|(t, r, w)| {
+                        w * r
+                            .iter()
+                            .zip(t)
+                            .map(|(a, b)| (a - g * b).powi(2))
+                            .sum::<f64>()
+                    })
+                    .sum();
+                (g, sse)
+            };
+            let (x, _) = fit::nelder_mead(
+                |p| fit_gamma(p[0].exp(), p[1].exp().min(0.5)).1,
+                &[f0.ln(), 0.02f64.ln()],
+                &[0.03, 0.5],
+                80,
+            );
+            let (f, z) = (x[0].exp(), x[1].exp().min(0.5));
+            let (g, _) = fit_gamma(f, z);
+            let e = Effect::ExtraMode {
+                frequency_hz: f,
+                damping: z,
+                floor,
+                participation: g,
+            };
+            Some((ev.eval(std::slice::from_ref(&e)), e))
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, e)| (e, 3))
+}
+
+pub(super) fn fit_voltage_lag(ev: &Evaluator) -> Option<(Effect, usize)> {
+    let make = |l: f64| Effect::DamperVoltageLag { eta: l.exp() };
+    let (l, _) = fit::scan_then_golden(|l| ev.eval(&[make(l)]), 3f64.ln(), 1000f64.ln(), 12, 16);
+    Some((make(l), 1))
+}
+
+pub(super) fn fit_actuator(ev: &Evaluator) -> Option<(Effect, usize)> {
+    let make = |d: f64, g: f64| Effect::ActuatorDynamics {
+        delay_s: d.max(0.0),
+        gain: g.max(1e-3),
+        transfer_function: None,
+    };
+    let (d0, _) = fit::scan_then_golden(|d| ev.eval(&[make(d, 1.0)]), 0.0, 0.05, 11, 6);
+    let (x, _) = fit::nelder_mead(
+        |p| ev.eval(&[make(p[0], p[1])]),
+        &[d0, 1.0],
+        &[2.0 * ev.dt, 0.03],
+        30,
+    );
+    Some((make(x[0], x[1]), 2))
+}
+
+pub(super) fn fit_hysteresis_structural(ev: &Evaluator) -> Option<(Effect, usize)> {
+    let data = ev.data;
+    let (xd, fd) = (data.get("xd")?, data.get("fd")?);
+    let cmd = command_of(ev.model, data)?;
+    let kin = kinematics(
+        xd,
+        data.fs_hz,
+        ev.filter
+            .as_ref()
+            .map(|_| ev.band_fraction * data.fs_hz / 2.0),
+    );
+    let eta = ev.model.damper.viscous.map_or(60.0, |v| v.eta);
+    let (p, _) = damper_fit::fit_spencer(&kin, fd, &cmd, ev.dt, eta, ev.filter.as_ref());
+    Some((
+        Effect::DamperHysteresis { parameters: p },
+        damper_fit::FITTED,
+    ))
+}

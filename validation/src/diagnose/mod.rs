@@ -1,0 +1,275 @@
+//! `rths diagnose`: which physical effect is the model missing?
+//!
+//! 1. Run the model under the record's measured ground acceleration at the
+//!    record's rate, and replay its subsystems where the data allows (the
+//!    structure driven by the measured damper force, the damper model driven
+//!    by the measured displacement), so the error is attributed to the
+//!    subsystem that causes it.
+//! 2. Localize the error: per channel, worst time window, frequency bands
+//!    around the model's modes, delay by cross-correlation and by the slope
+//!    of the cross-spectrum phase, amplitude and velocity bins, residual
+//!    whiteness.
+//! 3. Fit each candidate effect (SPEC §5) by least squares of the normalized
+//!    residual after the seed's post-processing (zero-phase Butterworth,
+//!    Sec. 5.2) and rank the candidates by a Bayesian information criterion,
+//!    so an effect with more parameters must explain more.
+//! 4. Verdict: the best candidate when its evidence beats the noise
+//!    (ΔBIC > [`EVIDENCE_THRESHOLD`]), else `"none"`.
+//!
+//! The modules follow those steps: [`evaluator`] (the model against the
+//! data), [`localize`], [`attribute`] (the subsystem replays),
+//! [`candidates`] (the fits), [`refine`], [`explain`] (the sentences),
+//! [`report`] (what it returns); [`damper`] diagnoses damper-only data.
+
+mod attribute;
+mod candidates;
+mod damper;
+mod evaluator;
+mod explain;
+mod localize;
+mod refine;
+pub mod report;
+
+use rths_analysis::filter::Butterworth;
+use rths_models::{
+    config::{ControllerSection, ModelFile},
+    effects::{self, Effect},
+    structure::Structure,
+};
+
+pub use report::{
+    Attribution, Band, Candidate, ChannelReport, Diagnosis, Localization, Refined, params_json,
+};
+
+use crate::{Error, measured::Measured};
+use candidates::*;
+use evaluator::Evaluator;
+
+/// ΔBIC a candidate needs over the nominal model to be the verdict (Kass &
+/// Raftery: > 10 is very strong evidence).
+pub const EVIDENCE_THRESHOLD: f64 = 10.0;
+
+/// Relative cut of the criteria-average error a verdict also needs. Noise
+/// on the measured excitation drives the model with a coloured error that a
+/// tiny parameter change can partly absorb, so ΔBIC alone over-trusts
+/// noise-level gains (seen: 4.6 % gains from 1 % input noise).
+pub const MIN_IMPROVEMENT: f64 = 0.10;
+
+/// Post-processing and search settings.
+#[derive(Debug, Clone)]
+pub struct Options {
+    /// Zero-phase low-pass applied to data and model before comparing
+    /// (Sec. 5.2: 50 Hz, 5th order); `None` compares raw signals.
+    pub lowpass: Option<(usize, f64)>,
+    /// Time window [s] of the comparison; the whole record when `None`.
+    pub window_s: Option<(f64, f64)>,
+    /// Restrict the candidates to these effect names (all when empty).
+    pub only: Vec<String>,
+}
+
+impl Options {
+    /// The zero-phase low-pass at `fs` Hz; `None` when filtering is off or
+    /// the cutoff is at or above Nyquist (nothing to remove).
+    pub fn filter(&self, fs: f64) -> Result<Option<Butterworth>, Error> {
+        match self.lowpass {
+            Some((order, fc)) if fc < fs / 2.0 => Butterworth::low_pass(order, fc, fs)
+                .map(Some)
+                .map_err(|e| Error::Data(format!("low-pass filter: {e}"))),
+            _ => Ok(None),
+        }
+    }
+
+    /// Fraction of the band the low-pass keeps, 2·fc/fs (1 unfiltered).
+    pub fn band_fraction(&self, fs: f64) -> f64 {
+        self.lowpass.map_or(1.0, |(_, fc)| (2.0 * fc / fs).min(1.0))
+    }
+}
+
+impl Default for Options {
+    fn default() -> Self {
+        Self {
+            lowpass: Some((5, 50.0)),
+            window_s: None,
+            only: Vec::new(),
+        }
+    }
+}
+
+/// Runs the whole diagnosis of `data` against `model`.
+pub fn diagnose(
+    model: &ModelFile,
+    structure: &Structure,
+    data: &Measured,
+    opts: &Options,
+) -> Result<Diagnosis, Error> {
+    let floors = data.floor_channels();
+    if floors.is_empty() {
+        return damper::diagnose_damper(model, data, opts);
+    }
+    if data.get("ag").is_none() {
+        return Err(Error::Data(format!(
+            "{}: no ground acceleration column \"ag\": the model cannot be driven by the measured excitation",
+            data.source
+        )));
+    }
+    let ev = Evaluator::new(model, structure, data, opts, floors.clone())?;
+    let nominal = ev
+        .sensed(&[])
+        .ok_or_else(|| Error::Run("the nominal model cannot be run".into()))?;
+    let y0 = ev.model_channels(&nominal);
+    let j0 = ev.objective_of(&y0);
+    let e0 = ev.criteria_of(&y0);
+    let modes: Vec<f64> = effects::apply_structure(structure, &model.effects)?
+        .modes()?
+        .iter()
+        .map(|m| m.frequency_hz)
+        .collect();
+    let loc = localize::localize(&ev, &nominal, &y0, &modes);
+    let attribution = attribute::attribute(&ev, model, structure, &nominal, e0);
+
+    let wanted = |name: &str| opts.only.is_empty() || opts.only.iter().any(|o| o == name);
+    type Search<'s> = Box<dyn Fn() -> Option<(Effect, usize)> + Send + Sync + 's>;
+    let mut searches: Vec<(&str, Search)> = Vec::new();
+    let ev_ref = &ev;
+    let loc_ref = &loc;
+    let y0_ref = &y0;
+    if wanted("time_offset") {
+        searches.push((
+            "time_offset",
+            Box::new(move || Some(fit_time_offset(ev_ref, loc_ref))),
+        ));
+    }
+    if wanted("sensor_gain") {
+        searches.push(("sensor_gain", Box::new(move || fit_gain(ev_ref, y0_ref))));
+    }
+    if wanted("sensor_backlash") {
+        searches.push(("sensor_backlash", Box::new(move || fit_backlash(ev_ref))));
+    }
+    if wanted("sensor_highpass") {
+        searches.push(("sensor_highpass", Box::new(move || fit_highpass(ev_ref))));
+    }
+    if wanted("extra_mode") {
+        searches.push((
+            "extra_mode",
+            Box::new(move || fit_extra_mode(ev_ref, y0_ref)),
+        ));
+    }
+    for name in ["story_stiffness", "floor_mass", "modal_damping", "friction"] {
+        if wanted(name) {
+            searches.push((name, Box::new(move || fit_structural(ev_ref, name))));
+        }
+    }
+    let has_damper = model.damper.model != "none";
+    let varying_command = !matches!(model.controller, ControllerSection::Passive { .. });
+    if has_damper && varying_command && wanted("damper_voltage_lag") {
+        searches.push((
+            "damper_voltage_lag",
+            Box::new(move || fit_voltage_lag(ev_ref)),
+        ));
+    }
+    if has_damper && wanted("actuator_dynamics") {
+        searches.push(("actuator_dynamics", Box::new(move || fit_actuator(ev_ref))));
+    }
+    if model.damper.model == "viscous" && wanted("damper_hysteresis") {
+        searches.push((
+            "damper_hysteresis",
+            Box::new(move || fit_hysteresis_structural(ev_ref)),
+        ));
+    }
+    // The candidates are independent: search them on all cores.
+    let found: Vec<(Effect, usize)> = std::thread::scope(|scope| {
+        let workers = std::thread::available_parallelism()
+            .map_or(1, |n| n.get())
+            .max(1);
+        let chunks: Vec<Vec<&(&str, Search)>> = (0..workers)
+            .map(|w| searches.iter().skip(w).step_by(workers).collect())
+            .collect();
+        let handles: Vec<_> = chunks
+            .into_iter()
+            .map(|chunk| {
+                scope.spawn(move || chunk.iter().filter_map(|(_, f)| f()).collect::<Vec<_>>())
+            })
+            .collect();
+        handles
+            .into_iter()
+            .flat_map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    drop(searches);
+
+    let mut candidates: Vec<Candidate> = Vec::new();
+    for (effect, k) in found {
+        let Some(s) = ev.sensed(std::slice::from_ref(&effect)) else {
+            continue;
+        };
+        let y = ev.model_channels(&s);
+        let j = ev.objective_of(&y);
+        let error = ev.criteria_of(&y);
+        let score = ev.score(j0, j, k);
+        candidates.push(Candidate {
+            effect: effect.name().to_string(),
+            params: params_json(&effect),
+            error,
+            objective: j,
+            score,
+            parameters: k,
+            evidence: explain::evidence(&effect, &loc, &attribution, e0, error, &modes),
+            fitted: effect,
+        });
+    }
+    candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let verdict = candidates
+        .first()
+        .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * e0)
+        .map_or("none".to_string(), |c| c.effect.clone());
+
+    let refined = candidates
+        .iter()
+        .find(|c| c.effect == verdict)
+        .and_then(|c| refine::refine(model, structure, data, opts, &floors, &c.fitted, c.error));
+    let candidates_best = candidates
+        .iter()
+        .find(|c| c.effect == verdict)
+        .and_then(|c| ev.sensed(std::slice::from_ref(&c.fitted)));
+    let mut explanation = explain::summary(&ev, &loc, &attribution, e0);
+    match candidates.first() {
+        Some(c) if verdict != "none" => explanation.push(format!(
+            "Verdict: {} ({}). Adding it cuts the criteria-average error from {e0:.2} % to {:.2} % (ΔBIC {:.0}). {}",
+            c.effect,
+            explain::describe(&c.fitted),
+            c.error,
+            c.score,
+            c.evidence
+        )),
+        Some(c) => explanation.push(format!(
+            "Verdict: none. No effect explains the residual beyond noise: the best, {} ({}), moves the error from {e0:.2} % to {:.2} % with ΔBIC {:.1} (needs ΔBIC > {EVIDENCE_THRESHOLD} and a {:.0} % cut).",
+            c.effect,
+            explain::describe(&c.fitted),
+            c.error,
+            c.score,
+            100.0 * MIN_IMPROVEMENT
+        )),
+        None => explanation.push("Verdict: none. No candidate could be fitted.".into()),
+    }
+    if let Some(r) = &refined {
+        explanation.push(format!(
+            "Refitting the model's own effects together with {verdict} lowers the error further to {:.2} % ({}).",
+            r.error,
+            r.fitted.iter().map(|e| format!("{} {}", e.name(), explain::describe(e))).collect::<Vec<_>>().join("; ")
+        ));
+    }
+    Ok(Diagnosis {
+        mode: "structure".into(),
+        channels: floors.iter().map(|c| c.to_string()).collect(),
+        baseline_error: e0,
+        candidates,
+        verdict,
+        localization: loc,
+        attribution,
+        explanation,
+        simulations: ev.sims.load(std::sync::atomic::Ordering::Relaxed),
+        refined,
+        best: candidates_best,
+        nominal,
+    })
+}
