@@ -88,6 +88,9 @@ fn graph_run(
     doc["model"] = toml_edit::value(abs(model)?);
     doc["mode"] = toml_edit::value("lockstep");
     doc["out_dir"] = toml_edit::value(abs(&graph_dir)?);
+    // The study compares its runs itself, case by case.
+    doc.remove("shake_table");
+    doc.remove("shake_table_window_s");
     // The copy lives in `dir`: keep [security] paths pointing where they did.
     if let Some(sec) = doc.get_mut("security").and_then(|t| t.as_table_mut()) {
         for key in ["ca", "certs"] {

@@ -1,5 +1,5 @@
 //! The graph's topology, defined once: the node kinds, the order of one
-//! step, and the topics each kind publishes and reads. Launch validation,
+//! step, the data topics, and which kind publishes and reads each. Launch validation,
 //! the executive, the logger, the access-control policy and the `rths`
 //! command all read it here, so adding a node kind is a change to this enum
 //! and to the node's own crate.
@@ -11,8 +11,6 @@
 //!            (lockstep window)      ▼                             │    ▼
 //!                                 damper ──damper/command──────▶ plant
 //! ```
-
-use crate::keys::Topic;
 
 /// A kind of node; a run has exactly one node of each.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
@@ -123,6 +121,61 @@ impl NodeKind {
 impl std::fmt::Display for NodeKind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
+    }
+}
+
+/// The data topics, with the node that publishes each.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Topic {
+    /// Ground acceleration, from `ground-motion`.
+    Ground,
+    /// Desired damper kinematics, from `numerical`.
+    Desired,
+    /// Floor responses, from `numerical`.
+    Response,
+    /// Actuator command, from `actuator`.
+    Command,
+    /// Measured force and displacement, from `plant`.
+    Measurement,
+    /// Damper voltage, from `damper`.
+    DamperCommand,
+}
+
+impl Topic {
+    pub const ALL: [Topic; 6] = [
+        Topic::Ground,
+        Topic::Desired,
+        Topic::Response,
+        Topic::Command,
+        Topic::Measurement,
+        Topic::DamperCommand,
+    ];
+
+    /// The key suffix after `rths/<run>/`.
+    pub fn suffix(self) -> &'static str {
+        match self {
+            Topic::Ground => "ground/accel",
+            Topic::Desired => "numerical/desired",
+            Topic::Response => "numerical/response",
+            Topic::Command => "actuator/command",
+            Topic::Measurement => "plant/measurement",
+            Topic::DamperCommand => "damper/command",
+        }
+    }
+
+    /// The node kind that publishes this topic.
+    pub const fn publisher(self) -> NodeKind {
+        match self {
+            Topic::Ground => NodeKind::GroundMotion,
+            Topic::Desired | Topic::Response => NodeKind::Numerical,
+            Topic::Command => NodeKind::Actuator,
+            Topic::Measurement => NodeKind::Plant,
+            Topic::DamperCommand => NodeKind::Damper,
+        }
+    }
+
+    pub fn from_suffix(s: &str) -> Option<Topic> {
+        Topic::ALL.into_iter().find(|t| t.suffix() == s)
     }
 }
 

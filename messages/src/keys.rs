@@ -1,61 +1,6 @@
 //! Every key expression of the graph, defined once: `rths/<run>/<topic>`.
 
-use crate::graph::NodeKind;
-
-/// The data topics, with the node that publishes each.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Topic {
-    /// Ground acceleration, from `ground-motion`.
-    Ground,
-    /// Desired damper kinematics, from `numerical`.
-    Desired,
-    /// Floor responses, from `numerical`.
-    Response,
-    /// Actuator command, from `actuator`.
-    Command,
-    /// Measured force and displacement, from `plant`.
-    Measurement,
-    /// Damper voltage, from `damper`.
-    DamperCommand,
-}
-
-impl Topic {
-    pub const ALL: [Topic; 6] = [
-        Topic::Ground,
-        Topic::Desired,
-        Topic::Response,
-        Topic::Command,
-        Topic::Measurement,
-        Topic::DamperCommand,
-    ];
-
-    /// The key suffix after `rths/<run>/`.
-    pub fn suffix(self) -> &'static str {
-        match self {
-            Topic::Ground => "ground/accel",
-            Topic::Desired => "numerical/desired",
-            Topic::Response => "numerical/response",
-            Topic::Command => "actuator/command",
-            Topic::Measurement => "plant/measurement",
-            Topic::DamperCommand => "damper/command",
-        }
-    }
-
-    /// The node kind that publishes this topic.
-    pub const fn publisher(self) -> NodeKind {
-        match self {
-            Topic::Ground => NodeKind::GroundMotion,
-            Topic::Desired | Topic::Response => NodeKind::Numerical,
-            Topic::Command => NodeKind::Actuator,
-            Topic::Measurement => NodeKind::Plant,
-            Topic::DamperCommand => NodeKind::Damper,
-        }
-    }
-
-    pub fn from_suffix(s: &str) -> Option<Topic> {
-        Topic::ALL.into_iter().find(|t| t.suffix() == s)
-    }
-}
+pub use crate::graph::Topic;
 
 /// Key of a data topic.
 pub fn topic(run: &str, t: Topic) -> String {

@@ -163,7 +163,7 @@ fn paced_loop(
             lead_loop_delay: false,
         },
     };
-    let pacer = rths_node_runtime::Pacer::new(&start, spin);
+    let pacer = rths_node_runtime::Pacer::new(start.ticks(), spin);
     let mut late = Vec::with_capacity(steps as usize);
     let mut misses = 0;
     for k in 0..steps {

@@ -6,7 +6,7 @@
 use std::{collections::BTreeMap, fmt::Write as _, path::PathBuf, time::Duration};
 
 use anyhow::{Context, Result};
-use rths_app::{bad_input, load};
+use rths_app::{bad_input, error::describe, load};
 use rths_host::steal;
 use rths_messages::{Mode, Status, keys};
 use rths_models::{sample::Sample, sim::Simulation};
@@ -121,10 +121,21 @@ pub(super) fn write(plan: &Plan, outcome: &Outcome) -> Result<String> {
         vs_shake_table: None,
         report: None,
     };
-    if let (Some(t), Some(shake)) = (&table, plan.shake_table()) {
-        let (cmp, report) = vs_shake_table(plan, t, &shake, &mut text)?;
-        summary.vs_shake_table = Some(cmp);
-        summary.report = Some(report);
+    // An aborted run is not a case of the study: nothing to compare.
+    if let (Some(t), Some(shake), None) = (&table, plan.shake_table(), outcome.fault) {
+        match vs_shake_table(plan, t, &shake, &mut text) {
+            Ok((cmp, report)) => {
+                summary.vs_shake_table = Some(cmp);
+                summary.report = Some(report);
+            }
+            Err(e) => {
+                let _ = writeln!(
+                    text,
+                    "no comparison with the virtual shake table: {}",
+                    describe(&e)
+                );
+            }
+        }
     }
     let path = RunSummary::path(&plan.out, &plan.run);
     std::fs::write(&path, summary.to_json())
@@ -259,8 +270,22 @@ fn vs_shake_table(
     let model = load::model(&shake.model)?;
     let ag = logged.column("ag").unwrap_or_default();
     let reference = simulate_on(&model, ag)?;
+    // A run shorter than the window is compared over the part it covers.
+    let end = logged
+        .column("t")
+        .and_then(|t| t.last().copied())
+        .unwrap_or(0.0);
+    let window = match shake.window_s {
+        Some((a, _)) if a >= end => {
+            return Err(bad_input(format!(
+                "the run ends at {end:.3} s, before the window's start {a} s"
+            )));
+        }
+        Some((a, b)) => Some((a, b.min(end))),
+        None => None,
+    };
     let post = PostProcessing {
-        window: shake.window_s,
+        window,
         cutoff: 50.0,
         order: 5,
         no_filter: false,

@@ -3,22 +3,20 @@
 //! output updates.
 
 use std::{
-    collections::BTreeMap,
     sync::{
-        Arc, Mutex, MutexGuard, OnceLock,
+        Arc, Mutex, OnceLock,
         atomic::{AtomicBool, Ordering},
     },
     thread,
     time::{Duration, Instant},
 };
 
-use anyhow::{Context as _, Result, anyhow, bail, ensure};
+use anyhow::{Context as _, Result, anyhow, bail};
 use rths_app::{Launch, fault};
 use rths_messages::{
-    Body, Control, Counters, Envelope, Header, Mode, NodeKind, NodeState, Payload, RunParams,
-    Status, decode, encode_into, keys,
+    Body, Control, Counters, Envelope, Header, Mode, NodeKind, NodeState, RunParams, Status, Ticks,
+    decode, encode_into, keys,
 };
-use rths_recording::latency::Latency;
 use zenoh::{
     Session, Wait,
     handlers::FifoChannelHandler,
@@ -27,7 +25,11 @@ use zenoh::{
     sample::Sample,
 };
 
-use crate::{Input, Output, Pacer, priority, process::Process, process::SiblingFailed, wall_ns};
+use crate::{
+    Pacer,
+    counters::{Shared, SharedRef, lock},
+    priority, wall_ns,
+};
 
 /// The start command as a node sees it.
 #[derive(Debug, Clone, Copy)]
@@ -40,19 +42,29 @@ pub struct Start {
     pub params: RunParams,
 }
 
-/// Counters and latency, updated by inputs and outputs, reported in status.
-#[derive(Debug, Default)]
-pub(crate) struct Shared {
-    pub(crate) counters: Counters,
-    pub(crate) latency: BTreeMap<String, Latency>,
-    detail: String,
+impl Start {
+    /// The realtime schedule it sets.
+    pub fn ticks(&self) -> Ticks {
+        Ticks::new(self.t0_wall_ns, self.rate_hz)
+    }
 }
 
-/// The shared counters of one node, locked.
-pub(crate) type SharedRef = Arc<Mutex<Shared>>;
+/// What the nodes of one process share with each node's context: their
+/// session, and the first of them that failed (its name and exit code), so
+/// the others do not wait for a start the launcher will never send.
+#[derive(Debug, Clone)]
+pub struct Membership {
+    pub session: Session,
+    pub failed: Arc<OnceLock<(String, i32)>>,
+}
 
-pub(crate) fn lock(shared: &SharedRef) -> MutexGuard<'_, Shared> {
-    shared.lock().unwrap_or_else(|p| p.into_inner())
+/// A node stopped before the run because another node of its process
+/// failed; it exits with that node's code and leaves the report to it.
+#[derive(Debug, thiserror::Error)]
+#[error("not started: node {node} of this process failed (exit {code})")]
+pub struct SiblingFailed {
+    pub node: String,
+    pub code: i32,
 }
 
 /// A node's connection to the run.
@@ -61,19 +73,19 @@ pub struct NodeContext {
     pub name: String,
     pub run: String,
     pub launch: Launch,
-    session: Session,
+    pub(crate) session: Session,
     /// The process this node shares, if any; `None`: it opened `session`
     /// (and closes it when it finishes).
-    process: Option<Process>,
+    process: Option<Membership>,
     status: Publisher<'static>,
     control: Subscriber<FifoChannelHandler<Sample>>,
-    shared: SharedRef,
+    pub(crate) shared: SharedRef,
     state: Arc<Mutex<NodeState>>,
     heartbeat_stop: Arc<AtomicBool>,
     heartbeat: Option<thread::JoinHandle<()>>,
     pub(crate) spin: Duration,
-    /// The start, once it came (a sample's `t` is k / its rate).
-    start: Arc<OnceLock<Start>>,
+    /// The start, once it came (a sample's `t` is k · dt).
+    pub(crate) start: Arc<OnceLock<Start>>,
 }
 
 fn status_envelope(name: &str, run: &str, state: NodeState, shared: &Shared, seq: u64) -> Envelope {
@@ -103,7 +115,7 @@ impl NodeContext {
         kind: NodeKind,
         launch: Launch,
         run: &str,
-        process: Option<Process>,
+        process: Option<Membership>,
     ) -> Result<Self> {
         let name = kind.name();
         if !keys::valid_run_id(run) {
@@ -187,36 +199,6 @@ impl NodeContext {
         Ok(())
     }
 
-    /// The output of this node's topic `T::TOPIC`, with its log batches.
-    pub fn output<T: Payload>(&self) -> Result<Output<T>> {
-        ensure!(
-            T::TOPIC.publisher() == self.kind,
-            "node {} does not publish {} (its publisher is {})",
-            self.name,
-            T::TOPIC.suffix(),
-            T::TOPIC.publisher()
-        );
-        Output::declare(
-            &self.session,
-            &self.run,
-            &self.name,
-            self.shared.clone(),
-            self.start.clone(),
-        )
-    }
-
-    /// An input on topic `T::TOPIC` that reads `initial` until a sample
-    /// comes ([`Input`]).
-    pub fn input<T: Payload>(&self, initial: T) -> Result<Input<T>> {
-        ensure!(
-            self.kind.reads().contains(&T::TOPIC),
-            "node {} does not read {}",
-            self.name,
-            T::TOPIC.suffix()
-        );
-        Input::declare(&self.session, &self.run, self.shared.clone(), initial)
-    }
-
     /// Announces Ready (heartbeats start) and blocks until the coordinator's
     /// start, an abort, the failure of another node of its process, or the
     /// startup timeout. Declare every input before: samples flow as soon as
@@ -228,7 +210,7 @@ impl NodeContext {
         let deadline = Instant::now() + Duration::from_secs_f64(self.launch.file.startup_timeout_s);
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
-            if let Some((node, code)) = self.process.as_ref().and_then(|p| p.failed()) {
+            if let Some((node, code)) = self.process.as_ref().and_then(|p| p.failed.get()) {
                 return Err(SiblingFailed {
                     node: node.clone(),
                     code: *code,
@@ -298,7 +280,7 @@ impl NodeContext {
         Ok(())
     }
 
-    fn shared(&self) -> MutexGuard<'_, Shared> {
+    fn shared(&self) -> std::sync::MutexGuard<'_, Shared> {
         lock(&self.shared)
     }
 
@@ -354,7 +336,7 @@ impl NodeContext {
         if start.mode == Mode::Realtime {
             priority::enter_loop(&self.launch, &self.name);
         }
-        Pacer::new(start, self.spin)
+        Pacer::new(start.ticks(), self.spin)
     }
 
     /// Publishes the final status (Done, or Failed with the reason) and

@@ -29,7 +29,10 @@ use anyhow::Result;
 use rths_app::{Launch, fault};
 use rths_messages::NodeKind;
 
-use crate::{LoopNode, NodeContext, Pacer, Start, Step, priority};
+use crate::{
+    NodeContext, Pacer, Start, priority,
+    step::{LoopNode, Step, run_steps},
+};
 
 /// A loop node handed to the executive, and where it goes back.
 pub(crate) struct Member {
@@ -106,7 +109,7 @@ impl Seat {
                     start,
                     ..
                 } = *m;
-                let outcome = crate::node::run_steps(&mut ctx, &mut *node, &start);
+                let outcome = run_steps(&mut ctx, &mut *node, &start);
                 Some((ctx, node, outcome))
             }
             Err(_) => None,
@@ -150,7 +153,7 @@ fn run(rx: &mpsc::Receiver<Arrival>, order: &[NodeKind], launch: &Launch) {
     let Some(first) = members.first() else {
         return;
     };
-    let pacer = Pacer::new(&first.start, first.ctx.spin);
+    let pacer = Pacer::new(first.start.ticks(), first.ctx.spin);
     members.sort_by_key(|m| m.kind.loop_position());
     priority::enter_loop(launch, "loop");
     let mut live: Vec<Option<Member>> = members.into_iter().map(Some).collect();
@@ -211,7 +214,7 @@ mod tests {
     use rths_messages::Mode;
 
     use super::*;
-    use crate::{process::Process, session, wall_ns};
+    use crate::{context::Membership, session, wall_ns};
 
     #[test]
     fn only_the_process_loop_nodes_have_a_seat() {
@@ -272,7 +275,10 @@ mod tests {
             let launch = launch.clone();
             thread::spawn(move || exec(&launch))
         };
-        let process = Process::new(session::open(&[], &[], None).unwrap(), Some(seats.clone()));
+        let member = Membership {
+            session: session::open(&[], &[], None).unwrap(),
+            failed: Default::default(),
+        };
         drop(absent.iter().map(|n| seats.seat(*n)).collect::<Vec<_>>());
         // Far enough ahead that the threads have joined (an overrun of
         // max_lag_s would fault every node).
@@ -288,10 +294,10 @@ mod tests {
             .iter()
             .rev()
             .map(|&(kind, fail_at, panic_at)| {
-                let (launch, process, trace) = (launch.clone(), process.clone(), trace.clone());
+                let (launch, member, trace) = (launch.clone(), member.clone(), trace.clone());
                 let seat = seats.seat(kind).unwrap();
                 thread::spawn(move || {
-                    let ctx = NodeContext::open(kind, launch, "probe", Some(process)).unwrap();
+                    let ctx = NodeContext::open(kind, launch, "probe", Some(member)).unwrap();
                     let probe = Probe {
                         kind,
                         trace,

@@ -10,16 +10,30 @@ use std::{
     time::{Duration, Instant},
 };
 
-use anyhow::{Result, anyhow};
+use anyhow::{Result, anyhow, ensure};
 use rths_app::fault;
 use rths_messages::{Mode, Payload, decode, keys};
 use zenoh::{Session, Wait, handlers::RingChannelHandler, pubsub::Subscriber, sample::Sample};
 
 use crate::{
-    NodeContext, Step,
-    context::{SharedRef, lock},
+    NodeContext, Start,
+    counters::{SharedRef, lock},
     wall_ns,
 };
+
+impl NodeContext {
+    /// An input on topic `T::TOPIC` that reads `initial` until a sample
+    /// comes ([`Input`]).
+    pub fn input<T: Payload>(&self, initial: T) -> Result<Input<T>> {
+        ensure!(
+            self.kind.reads().contains(&T::TOPIC),
+            "node {} does not read {}",
+            self.name,
+            T::TOPIC.suffix()
+        );
+        Input::declare(&self.session, &self.run, self.shared.clone(), initial)
+    }
+}
 
 /// How many samples of later steps a lockstep input holds before it calls
 /// the stream broken.
@@ -53,12 +67,7 @@ pub struct Input<T> {
 }
 
 impl<T: Payload> Input<T> {
-    pub(crate) fn declare(
-        session: &Session,
-        run: &str,
-        shared: SharedRef,
-        initial: T,
-    ) -> Result<Self> {
+    fn declare(session: &Session, run: &str, shared: SharedRef, initial: T) -> Result<Self> {
         let sub = session
             .declare_subscriber(keys::topic(run, T::TOPIC))
             .with(zenoh::handlers::RingChannel::new(16_384))
@@ -91,13 +100,13 @@ impl<T: Payload> Input<T> {
     /// sample, counting it stale when it is more than `max_age_steps` old.
     /// A sample of another run, another wire version or another topic's
     /// type is rejected and counted in both modes.
-    pub fn read(&mut self, step: &Step) -> Result<&T> {
-        match step.start.mode {
-            Mode::Lockstep => match step.k.checked_sub(self.lag) {
-                Some(k) => self.wait_for(step.ctx, k),
+    pub fn read(&mut self, ctx: &NodeContext, start: &Start, k: u64) -> Result<&T> {
+        match start.mode {
+            Mode::Lockstep => match k.checked_sub(self.lag) {
+                Some(k) => self.wait_for(ctx, k),
                 None => Ok(&self.current),
             },
-            Mode::Realtime => Ok(self.newest(step.k, step.start.params.max_age_steps)),
+            Mode::Realtime => Ok(self.newest(k, start.params.max_age_steps)),
         }
     }
 
@@ -253,7 +262,7 @@ mod tests {
     };
 
     use super::*;
-    use crate::{Start, process::Process, session};
+    use crate::{context::Membership, session};
 
     /// A realtime input whose samples are lost and then stop holds the last
     /// one (never 0) and counts it; a sample of another topic's type is
@@ -263,8 +272,11 @@ mod tests {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
         let launch = Launch::load(&root.join("all-simulated-by-site.toml")).unwrap();
         let session = session::open(&[], &[], None).unwrap();
-        let process = Process::new(session.clone(), None);
-        let ctx = NodeContext::open(NodeKind::Numerical, launch, "held", Some(process)).unwrap();
+        let member = Membership {
+            session: session.clone(),
+            failed: Default::default(),
+        };
+        let ctx = NodeContext::open(NodeKind::Numerical, launch, "held", Some(member)).unwrap();
         let mut ground = ctx.input(GroundSample { ag: 0.0 }).unwrap();
         let publisher = session
             .declare_publisher(keys::topic("held", Topic::Ground))
@@ -298,15 +310,7 @@ mod tests {
             },
         };
         let (realtime, lockstep) = (start(Mode::Realtime), start(Mode::Lockstep));
-        let mut read = |start: &Start, k: u64| {
-            *ground
-                .read(&Step {
-                    ctx: &ctx,
-                    start,
-                    k,
-                })
-                .unwrap()
-        };
+        let mut read = |start: &Start, k: u64| *ground.read(&ctx, start, k).unwrap();
 
         // Before any sample: the initial value (at rest), counted stale.
         assert_eq!(read(&realtime, 0).ag, 0.0);

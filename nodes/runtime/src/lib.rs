@@ -7,13 +7,15 @@
 //!
 //! - [`context`]: a node's connection to the run ([`NodeContext`], [`Start`]);
 //! - [`input`], [`output`]: typed topics ([`Input`], [`Output`]);
-//! - [`node`]: the node shell ([`run_loop_node`], [`LoopNode`], [`Step`]);
+//! - [`step`]: what a node implements ([`LoopNode`], [`Step`]);
+//! - [`node`]: the node shell ([`run_loop_node`]);
 //! - [`process`]: nodes sharing a process ([`process::run_process`]);
 //! - [`executive`]: one process's loop nodes on one thread in realtime;
 //! - [`pacer`]: wall-clock ticks; [`priority`]: realtime scheduling;
 //! - [`session`]: Zenoh sessions, TLS and access control.
 
 pub mod context;
+mod counters;
 pub mod executive;
 pub mod input;
 pub mod node;
@@ -22,14 +24,17 @@ pub mod pacer;
 pub mod priority;
 pub mod process;
 pub mod session;
+pub mod step;
 
 use std::time::{SystemTime, UNIX_EPOCH};
 
 pub use context::{NodeContext, Start};
 pub use input::Input;
-pub use node::{LoopNode, NodeArgs, Step, run_loop_node, run_node};
+pub use node::{run_loop_node, run_node};
 pub use output::Output;
 pub use pacer::Pacer;
+pub use process::NodeArgs;
+pub use step::{LoopNode, Step};
 
 /// Wall-clock time [ns since the Unix epoch].
 pub fn wall_ns() -> u64 {

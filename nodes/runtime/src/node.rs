@@ -1,72 +1,15 @@
-//! The shell every node shares: arguments, config loading (bad input →
-//! exit 2), session, start, the node's steps, the final report (fault →
-//! exit 3). A node's own crate gives its setup and its [`LoopNode`].
-
-use std::path::PathBuf;
+//! The shell every node shares: config loading (bad input → exit 2),
+//! session, start, the node's steps, the final report (fault → exit 3). A
+//! node's own crate gives its setup and its [`LoopNode`].
 
 use anyhow::Result;
 use rths_app::{
     Launch,
     error::{bad_input, describe, exit_code},
 };
-use rths_messages::{Mode, NodeKind, Payload};
+use rths_messages::{Mode, NodeKind};
 
-use crate::{
-    Input, NodeContext, Output, Start,
-    process::{Process, SiblingFailed},
-};
-
-/// One step of the run as a loop node sees it: its context, the start, and
-/// the step index k.
-pub struct Step<'a> {
-    pub ctx: &'a NodeContext,
-    pub start: &'a Start,
-    pub k: u64,
-}
-
-impl Step<'_> {
-    /// The input at this step ([`Input::read`]).
-    pub fn read<'i, T: Payload>(&self, input: &'i mut Input<T>) -> Result<&'i T> {
-        input.read(self)
-    }
-
-    /// Publishes `value` as this step's sample.
-    pub fn publish<T: Payload>(&self, output: &mut Output<T>, value: T) -> Result<()> {
-        output.publish(self.k, value)
-    }
-
-    /// Simulation time of the step, k · dt [s].
-    pub fn t(&self) -> f64 {
-        self.k as f64 * (1.0 / self.start.rate_hz)
-    }
-}
-
-/// A node that runs the run's steps ([`run_loop_node`]): one call per step,
-/// so that the nodes of one process can run on one thread in realtime.
-pub trait LoopNode: Send {
-    /// Step k: read the inputs, compute, publish.
-    fn step(&mut self, step: &Step) -> Result<()>;
-
-    /// After the last step or the fault that stopped the steps (`outcome`):
-    /// a safe state, the node's closing detail.
-    fn finish(&mut self, _ctx: &NodeContext, _start: &Start, _outcome: &Result<()>) {}
-}
-
-/// `rths-<node> --launch FILE --run ID` (also `rths node <name> …`).
-#[derive(Debug, Clone, clap::Args)]
-pub struct NodeArgs {
-    /// The process this node shares with other nodes
-    /// ([`crate::process::run_process`]); `None`: the node opens its own
-    /// session.
-    #[arg(skip)]
-    pub process: Option<Process>,
-    /// Launch file describing the deployment (endpoints, model, mode).
-    #[arg(long)]
-    pub launch: PathBuf,
-    /// Run id shared by every node of the run (the `<run>` of the keys).
-    #[arg(long)]
-    pub run: String,
-}
+use crate::{LoopNode, NodeContext, context::SiblingFailed, process::NodeArgs, step::run_steps};
 
 /// Runs node `kind`: `setup` loads its configuration before it joins the
 /// run, `body` declares its inputs and outputs, calls
@@ -130,23 +73,6 @@ pub fn run_loop_node<T, N: LoopNode + 'static>(
     conclude(kind, args, ctx, &outcome)
 }
 
-/// A node's steps on its own thread: in realtime each after its tick.
-pub(crate) fn run_steps(
-    ctx: &mut NodeContext,
-    node: &mut dyn LoopNode,
-    start: &Start,
-) -> Result<()> {
-    let pacer = ctx.pacer(start);
-    for k in 0..start.steps {
-        if start.mode == Mode::Realtime {
-            pacer.wait(k);
-        }
-        node.step(&Step { ctx, start, k })?;
-        ctx.end_step(k, start.mode, &pacer)?;
-    }
-    Ok(())
-}
-
 /// Reports a node's error and returns its exit code; a node of a shared
 /// process also records it for its siblings.
 fn report(kind: NodeKind, args: &NodeArgs, e: &anyhow::Error) -> i32 {
@@ -177,8 +103,9 @@ fn open_node<T>(
     {
         return Err(report(kind, args, &e));
     }
-    let ctx = NodeContext::open(kind, launch, &args.run, args.process.clone())
-        .map_err(|e| report(kind, args, &e))?;
+    let member = args.process.as_ref().map(|p| p.member.clone());
+    let ctx =
+        NodeContext::open(kind, launch, &args.run, member).map_err(|e| report(kind, args, &e))?;
     Ok((ctx, state))
 }
 

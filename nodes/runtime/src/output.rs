@@ -6,7 +6,7 @@ use std::{
     sync::{Arc, OnceLock},
 };
 
-use anyhow::{Result, anyhow};
+use anyhow::{Result, anyhow, ensure};
 use rths_messages::{Envelope, Header, Payload, batch::Batch, encode_into, keys};
 use zenoh::{
     Session, Wait,
@@ -15,10 +15,30 @@ use zenoh::{
 };
 
 use crate::{
-    Start,
-    context::{SharedRef, lock},
+    NodeContext, Start,
+    counters::{SharedRef, lock},
     wall_ns,
 };
+
+impl NodeContext {
+    /// The output of this node's topic `T::TOPIC`, with its log batches.
+    pub fn output<T: Payload>(&self) -> Result<Output<T>> {
+        ensure!(
+            T::TOPIC.publisher() == self.kind,
+            "node {} does not publish {} (its publisher is {})",
+            self.name,
+            T::TOPIC.suffix(),
+            T::TOPIC.publisher()
+        );
+        Output::declare(
+            &self.session,
+            &self.run,
+            &self.name,
+            self.shared.clone(),
+            self.start.clone(),
+        )
+    }
+}
 
 /// How long a sample waits in its log batch at most [ns]: the samples a
 /// killed node had not yet sent to the logger.
@@ -42,7 +62,7 @@ pub struct Output<T> {
 }
 
 impl<T: Payload> Output<T> {
-    pub(crate) fn declare(
+    fn declare(
         session: &Session,
         run: &str,
         name: &str,

@@ -4,7 +4,7 @@ use std::{cell::Cell, thread, time::Duration};
 
 use rths_messages::Ticks;
 
-use crate::{Start, wall_ns};
+use crate::wall_ns;
 
 /// Waits for each tick of the run's [`Ticks`]: sleeps until `spin` before
 /// the tick, then busy-waits (waking from idle costs ~100 µs on a VM).
@@ -26,11 +26,12 @@ const CATCH_UP_SLICE_NS: u64 = 20_000_000;
 const CATCH_UP_REST: Duration = Duration::from_millis(1);
 
 impl Pacer {
-    pub fn new(start: &Start, spin: Duration) -> Self {
+    /// Pacing on `ticks`, busy-waiting the last `spin` before each.
+    pub fn new(ticks: Ticks, spin: Duration) -> Self {
         Self {
-            ticks: Ticks::new(start.t0_wall_ns, start.rate_hz),
+            ticks,
             spin,
-            rested_ns: Cell::new(start.t0_wall_ns),
+            rested_ns: Cell::new(ticks.t0_ns()),
         }
     }
 

@@ -2,8 +2,6 @@
 //! endpoint run as threads of one process, with one Zenoh session and, in
 //! realtime, one loop thread (the cyclic executive).
 
-use std::sync::{Arc, OnceLock};
-
 use anyhow::Result;
 use rths_app::{
     Launch,
@@ -12,8 +10,10 @@ use rths_app::{
 };
 use rths_messages::NodeKind;
 
+use std::path::PathBuf;
+
 use crate::{
-    NodeArgs,
+    context::Membership,
     executive::{self, Seat, Seats},
 };
 
@@ -23,11 +23,11 @@ use crate::{
 /// never send.
 #[derive(Debug, Clone)]
 pub struct Process {
-    pub session: zenoh::Session,
+    /// The session and the first failure, which each node's context sees.
+    pub(crate) member: Membership,
     /// Realtime with `ordered_ticks`: the loop nodes' seats in the process's
     /// cyclic executive ([`executive`]).
     seats: Option<Seats>,
-    failed: Arc<OnceLock<(String, i32)>>,
 }
 
 impl Process {
@@ -35,20 +35,17 @@ impl Process {
     /// `ordered_ticks`, their seats in its executive.
     pub fn new(session: zenoh::Session, seats: Option<Seats>) -> Self {
         Self {
-            session,
+            member: Membership {
+                session,
+                failed: Default::default(),
+            },
             seats,
-            failed: Arc::default(),
         }
-    }
-
-    /// The node of this process that failed first, and its exit code.
-    pub fn failed(&self) -> Option<&(String, i32)> {
-        self.failed.get()
     }
 
     /// Records that node `kind` failed with `code`, if none did before.
     pub(crate) fn record_failure(&self, kind: NodeKind, code: i32) {
-        let _ = self.failed.set((kind.name().to_string(), code));
+        let _ = self.member.failed.set((kind.name().to_string(), code));
     }
 
     /// The seat of loop node `kind` in the process's executive, if it runs one.
@@ -57,13 +54,19 @@ impl Process {
     }
 }
 
-/// A node stopped before the run because another node of its process
-/// failed; it exits with that node's code and leaves the report to it.
-#[derive(Debug, thiserror::Error)]
-#[error("not started: node {node} of this process failed (exit {code})")]
-pub struct SiblingFailed {
-    pub node: String,
-    pub code: i32,
+/// `rths-<node> --launch FILE --run ID` (also `rths node <name> …`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct NodeArgs {
+    /// The process this node shares with other nodes ([`run_process`]);
+    /// `None`: the node opens its own session.
+    #[arg(skip)]
+    pub process: Option<Process>,
+    /// Launch file describing the deployment (endpoints, model, mode).
+    #[arg(long)]
+    pub launch: PathBuf,
+    /// Run id shared by every node of the run (the `<run>` of the keys).
+    #[arg(long)]
+    pub run: String,
 }
 
 /// A node's entry point (`rths_node_<kind>::main`).

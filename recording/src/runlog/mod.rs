@@ -42,7 +42,10 @@ use std::{
 
 use rths_messages::{Body, Envelope};
 
-pub use reader::{Channel, Message, RunLog, read};
+pub use reader::{Channel, RunLog, read};
+
+/// One logged message: the sample's header and body fields.
+pub type Message = serde_json::Map<String, serde_json::Value>;
 pub use writer::RunLogWriter;
 
 /// The run-log format's version: bump on any change of the channels, the

@@ -9,11 +9,8 @@ use std::{
 use rths_messages::keys::{self, Topic};
 use rths_models::sample::Sample;
 
-use super::{FORMAT_VERSION, PROFILE_PREFIX};
+use super::{FORMAT_VERSION, Message, PROFILE_PREFIX};
 use crate::{Result, format_err, table::Table};
-
-/// One logged message: the sample's header and body fields.
-pub type Message = serde_json::Map<String, serde_json::Value>;
 
 /// One channel's messages, with the MCAP sequence numbers.
 #[derive(Debug, Clone, Default)]
