@@ -146,8 +146,8 @@ pub struct Comparison {
     pub samples: usize,
     /// The floor channels both have.
     pub channels: Vec<String>,
-    /// (floor, J1–J6, J7 max, J8 max).
-    pub floors: Vec<(usize, FloorCriteria, f64, f64)>,
+    /// Each floor both have a channel of.
+    pub floors: Vec<Floor>,
     /// Criteria average over the floors (a fraction).
     pub overall: f64,
     /// Each channel both have, filtered and windowed: (reference, candidate).
@@ -157,6 +157,15 @@ pub struct Comparison {
     t0_s: f64,
     filtered: Option<(usize, f64)>,
     tau_s: f64,
+}
+
+/// One floor's criteria: J1–J6 of Table 3.1 and the largest moving RMS
+/// errors J7/J8 (fractions; NaN where the floor lacks the channel).
+pub struct Floor {
+    pub floor: usize,
+    pub criteria: FloorCriteria,
+    pub j7_max: f64,
+    pub j8_max: f64,
 }
 
 /// Every channel a comparison may post-process.
@@ -254,7 +263,12 @@ pub fn compare(
                     .fold(0.0, f64::max)
             })
         };
-        floors.push((f, c, max_of(d), max_of(a)));
+        floors.push(Floor {
+            floor: f,
+            criteria: c,
+            j7_max: max_of(d),
+            j8_max: max_of(a),
+        });
     }
     if floors.is_empty() {
         return Err(bad_input(format!(
@@ -264,7 +278,7 @@ pub fn compare(
     }
     let overall: Vec<f64> = floors
         .iter()
-        .map(|(_, c, ..)| c.average())
+        .map(|f| f.criteria.average())
         .filter(|v| v.is_finite())
         .collect();
     let overall = overall.iter().sum::<f64>() / overall.len().max(1) as f64;
@@ -315,7 +329,7 @@ impl Comparison {
         let header: String = self
             .floors
             .iter()
-            .map(|(f, ..)| format!("  floor {f}"))
+            .map(|f| format!("  floor {}", f.floor))
             .collect();
         let _ = writeln!(t, "{:<14}{header}", "criterion [%]");
         let names = [
@@ -326,18 +340,18 @@ impl Comparison {
             "J5 disp/range",
             "J6 accel/range",
         ];
-        let row = |v: &dyn Fn(&(usize, FloorCriteria, f64, f64)) -> f64| -> String {
+        let row = |v: &dyn Fn(&Floor) -> f64| -> String {
             self.floors
                 .iter()
                 .map(|f| format!(" {}", pct(v(f))))
                 .collect()
         };
         for (j, name) in names.iter().enumerate() {
-            let _ = writeln!(t, "{name:<14}{}", row(&|f| f.1.j[j]));
+            let _ = writeln!(t, "{name:<14}{}", row(&|f| f.criteria.j[j]));
         }
-        let _ = writeln!(t, "{:<14}{}", "J7 max", row(&|f| f.2));
-        let _ = writeln!(t, "{:<14}{}", "J8 max", row(&|f| f.3));
-        let _ = writeln!(t, "{:<14}{}", "average", row(&|f| f.1.average()));
+        let _ = writeln!(t, "{:<14}{}", "J7 max", row(&|f| f.j7_max));
+        let _ = writeln!(t, "{:<14}{}", "J8 max", row(&|f| f.j8_max));
+        let _ = writeln!(t, "{:<14}{}", "average", row(&|f| f.criteria.average()));
         let _ = writeln!(
             t,
             "criteria average over floors: {:.2} %",
@@ -401,11 +415,11 @@ impl Comparison {
             "filter": self.filtered.map(|(order, cutoff)| serde_json::json!({"kind": "butterworth", "order": order, "cutoff_hz": cutoff, "zero_phase": true})),
             "tau_s": self.tau_s,
             "channels": self.channels,
-            "floors": self.floors.iter().map(|(f, c, d, a)| serde_json::json!({
+            "floors": self.floors.iter().map(|f| (f.floor, &f.criteria, f.j7_max, f.j8_max)).map(|(f, c, d, a)| serde_json::json!({
                 "floor": f,
                 "J1": num(c.j[0]), "J2": num(c.j[1]), "J3": num(c.j[2]),
                 "J4": num(c.j[3]), "J5": num(c.j[4]), "J6": num(c.j[5]),
-                "J7_max": num(*d), "J8_max": num(*a),
+                "J7_max": num(d), "J8_max": num(a),
                 "average": num(c.average()),
             })).collect::<Vec<_>>(),
             "error": num(self.overall),

@@ -237,8 +237,8 @@ pub trait Payload: Sized {
     /// The topic that carries it.
     const TOPIC: keys::Topic;
     fn into_body(self) -> Body;
-    /// The payload, or the body back when it is another topic's.
-    fn from_body(body: Body) -> Result<Self, Body>;
+    /// The payload; `None` when the body is another topic's.
+    fn from_body(body: Body) -> Option<Self>;
 }
 
 macro_rules! payload {
@@ -248,10 +248,10 @@ macro_rules! payload {
             fn into_body(self) -> Body {
                 Body::$variant(self)
             }
-            fn from_body(body: Body) -> Result<Self, Body> {
+            fn from_body(body: Body) -> Option<Self> {
                 match body {
-                    Body::$variant(v) => Ok(v),
-                    other => Err(other),
+                    Body::$variant(v) => Some(v),
+                    _ => None,
                 }
             }
         }
@@ -392,7 +392,7 @@ mod tests {
         let topics: Vec<keys::Topic> = all.iter().map(|(t, _)| *t).collect();
         assert_eq!(topics, keys::Topic::ALL);
         let wrong = PlantMeasurement::from_body(Body::Ground(GroundSample { ag: 1.0 }));
-        assert_eq!(wrong, Err(Body::Ground(GroundSample { ag: 1.0 })));
+        assert_eq!(wrong, None);
     }
 
     #[test]

@@ -312,14 +312,17 @@ fn vs_shake_table(
     let floors = c
         .floors
         .iter()
-        .map(|(floor, f, ..)| FloorCriteriaPct {
-            floor: *floor,
-            j1: 100.0 * f.j[0],
-            j2: 100.0 * f.j[1],
-            j3: 100.0 * f.j[2],
-            j4: 100.0 * f.j[3],
-            j5: 100.0 * f.j[4],
-            j6: 100.0 * f.j[5],
+        .map(|f| {
+            let j = |i: usize| 100.0 * f.criteria.j[i];
+            FloorCriteriaPct {
+                floor: f.floor,
+                j1: j(0),
+                j2: j(1),
+                j3: j(2),
+                j4: j(3),
+                j5: j(4),
+                j6: j(5),
+            }
         })
         .collect();
     Ok((

@@ -123,7 +123,7 @@ impl<T: Payload> Input<T> {
         let decoded = decode(&s.payload().to_bytes())
             .ok()
             .filter(|env| env.header.run == self.run)
-            .and_then(|env| Some((env.header, T::from_body(env.body).ok()?)));
+            .and_then(|env| Some((env.header, T::from_body(env.body)?)));
         let Some((header, value)) = decoded else {
             sh.counters.rejected += 1;
             return None;
@@ -310,35 +310,36 @@ mod tests {
             },
         };
         let (realtime, lockstep) = (start(Mode::Realtime), start(Mode::Lockstep));
-        let mut read = |start: &Start, k: u64| *ground.read(&ctx, start, k).unwrap();
+        let read = |ground: &mut Input<GroundSample>, start: &Start, k: u64| {
+            *ground.read(&ctx, start, k).unwrap()
+        };
 
         // Before any sample: the initial value (at rest), counted stale.
-        assert_eq!(read(&realtime, 0).ag, 0.0);
+        assert_eq!(read(&mut ground, &realtime, 0).ag, 0.0);
         assert_eq!(ctx.counters().stale, 1);
         for k in 0..=4 {
             send(k, k, ag(1.0 + k as f64));
         }
-        assert_eq!(read(&realtime, 4).ag, 5.0);
+        assert_eq!(read(&mut ground, &realtime, 4).ag, 5.0);
         // Sample 5 is lost on the way; 6 and 7 come.
         send(6, 6, ag(7.0));
         send(7, 7, ag(8.0));
-        assert_eq!(read(&realtime, 7).ag, 8.0);
+        assert_eq!(read(&mut ground, &realtime, 7).ag, 8.0);
         assert_eq!(ctx.counters().missing, 1);
         // Then the samples stop: step 10 reads sample 7, held and stale.
-        assert_eq!(read(&realtime, 10).ag, 8.0);
+        assert_eq!(read(&mut ground, &realtime, 10).ag, 8.0);
         let c = ctx.counters();
         assert_eq!((c.received, c.stale, c.rejected), (7, 2, 0));
         // A measurement on the ground key is rejected, not read as ground.
         let wrong = Body::Measurement(PlantMeasurement { fd: 1e3, xm: 1.0 });
         send(8, 11, wrong.clone());
-        assert_eq!(read(&realtime, 11).ag, 8.0);
+        assert_eq!(read(&mut ground, &realtime, 11).ag, 8.0);
         assert_eq!(ctx.counters().rejected, 1);
         // Lockstep waits for its step's sample and rejects the wrong type too.
         send(9, 12, wrong);
         send(10, 12, ag(13.0));
-        assert_eq!(read(&lockstep, 12).ag, 13.0);
+        assert_eq!(read(&mut ground, &lockstep, 12).ag, 13.0);
         assert_eq!(ctx.counters().rejected, 2);
-        drop(read);
         assert_eq!(ground.k(), Some(12));
     }
 }
