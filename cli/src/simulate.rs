@@ -96,11 +96,32 @@ fn open_sink(out: &Path, metadata: BTreeMap<String, String>) -> Result<(Sink, Pa
     Ok((sink, partial))
 }
 
-/// Peak and RMS of one channel.
-fn peak_rms(v: &[f64]) -> (f64, f64) {
-    let peak = v.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let rms = (v.iter().map(|x| x * x).sum::<f64>() / v.len().max(1) as f64).sqrt();
-    (peak, rms)
+/// Peak |value| and sum of squares of every column, row by row, so a run
+/// without measurement-chain effects needs no buffer of its rows.
+#[derive(Default)]
+struct Stats {
+    peak: [f64; Sample::COLUMNS.len()],
+    squares: [f64; Sample::COLUMNS.len()],
+    rows: usize,
+}
+
+impl Stats {
+    fn add(&mut self, values: &[f64; Sample::COLUMNS.len()]) {
+        for ((p, q), v) in self.peak.iter_mut().zip(&mut self.squares).zip(values) {
+            *p = p.max(v.abs());
+            *q += v * v;
+        }
+        self.rows += 1;
+    }
+
+    /// Peak and RMS of column `name`.
+    fn peak_rms(&self, name: &str) -> (f64, f64) {
+        let j = Sample::COLUMNS.iter().position(|c| *c == name).unwrap_or(0);
+        (
+            self.peak[j],
+            (self.squares[j] / self.rows.max(1) as f64).sqrt(),
+        )
+    }
 }
 
 /// The excitation of a run: the model's record or `record`, scaled, at
@@ -208,9 +229,12 @@ pub fn run(args: &Args) -> Result<()> {
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
     );
     // Measurement-chain effects need the whole run (a time offset may shift
-    // responses earlier): buffer, apply, then write.
+    // responses earlier): buffer, apply, then write. Without them each row
+    // is written and counted as it comes.
     let sensors = rths_models::effects::sensor_effects(&model.file.effects);
-    let mut samples: Vec<Sample> = Vec::with_capacity(steps);
+    let mut samples: Vec<Sample> = Vec::with_capacity(if sensors.is_empty() { 0 } else { steps });
+    let mut stats = Stats::default();
+    let mut stepped = 0;
     let started = Instant::now();
     let mut write_error = None;
     let mut tripped = None;
@@ -229,13 +253,17 @@ pub fn run(args: &Args) -> Result<()> {
                 s.t
             )));
         }
-        samples.push(s);
-        if let Some((w, _)) = sink.as_mut()
-            && sensors.is_empty()
-            && write_error.is_none()
-            && let Err(e) = w.write(&values)
-        {
-            write_error = Some(e);
+        stepped += 1;
+        if !sensors.is_empty() {
+            samples.push(s);
+        } else {
+            stats.add(&values);
+            if let Some((w, _)) = sink.as_mut()
+                && write_error.is_none()
+                && let Err(e) = w.write(&values)
+            {
+                write_error = Some(e);
+            }
         }
         if k.is_multiple_of(10_000) {
             bar.set_position(k as u64);
@@ -246,12 +274,13 @@ pub fn run(args: &Args) -> Result<()> {
     if !sensors.is_empty() {
         rths_models::effects::apply_sensors(&sensors, 1.0 / rate, &mut samples)
             .map_err(|e| bad_input(format!("{}: {e}", model.path.display())))?;
-        if let Some((w, _)) = sink.as_mut() {
-            for s in &samples {
-                if let Err(e) = w.write(&s.values()) {
-                    write_error = Some(e);
-                    break;
-                }
+        for s in &samples {
+            stats.add(&s.values());
+            if let Some((w, _)) = sink.as_mut()
+                && write_error.is_none()
+                && let Err(e) = w.write(&s.values())
+            {
+                write_error = Some(e);
             }
         }
     }
@@ -261,7 +290,7 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(reason) = tripped {
         // Keep every sample before the trip, under the .partial name: the
         // table is not presented as a complete run.
-        let kept = samples.len();
+        let kept = stepped;
         let where_ = match sink {
             Some((w, partial)) => {
                 w.finish().context("finishing the partial table")?;
@@ -280,10 +309,6 @@ pub fn run(args: &Args) -> Result<()> {
             .with_context(|| format!("renaming {} to {}", partial.display(), out.display()))?;
     }
 
-    let col = |name: &str| -> Vec<f64> {
-        let j = Sample::COLUMNS.iter().position(|c| *c == name).unwrap_or(0);
-        samples.iter().map(|s| s.values()[j]).collect()
-    };
     let sim_time = steps.saturating_sub(1) as f64 / rate;
     use std::fmt::Write as _;
     let mut text = String::new();
@@ -305,8 +330,8 @@ pub fn run(args: &Args) -> Result<()> {
         "floor  peak|x| [mm]  rms x [mm]  peak|a| [m/s²]  rms a [m/s²]"
     );
     for f in 1..=3 {
-        let (xp, xr) = peak_rms(&col(&format!("x{f}")));
-        let (ap, ar) = peak_rms(&col(&format!("a{f}")));
+        let (xp, xr) = stats.peak_rms(&format!("x{f}"));
+        let (ap, ar) = stats.peak_rms(&format!("a{f}"));
         let _ = writeln!(
             text,
             "{f:>5}  {:>13.3}  {:>10.3}  {:>14.3}  {:>12.3}",
@@ -316,8 +341,8 @@ pub fn run(args: &Args) -> Result<()> {
             ar
         );
     }
-    let (fp, fr) = peak_rms(&col("fd"));
-    let (gp, _) = peak_rms(&col("ag"));
+    let (fp, fr) = stats.peak_rms("fd");
+    let (gp, _) = stats.peak_rms("ag");
     let _ = writeln!(
         text,
         "peak |ag| {gp:.3} m/s²; damper force peak {fp:.1} N, rms {fr:.1} N"

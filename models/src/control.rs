@@ -182,8 +182,9 @@ impl ClippedOptimal {
     #[inline]
     pub fn command(&mut self, m: &Measurement) -> f64 {
         let u = SVector::<f64, 5>::new(m.accel[0], m.accel[1], m.accel[2], m.xd, m.fd);
-        let fc = self.estimator.output(&self.x_hat, &u)[0];
-        self.x_hat = self.estimator.advance(&self.x_hat, &u);
+        let (y, next) = self.estimator.output_and_advance(&self.x_hat, &u);
+        let fc = y[0];
+        self.x_hat = next;
         self.last_desired_force = fc;
         if (fc - m.fd) * m.fd > 0.0 {
             self.v_max

@@ -119,8 +119,7 @@ impl NumericalSubstructure {
     #[inline]
     pub fn respond(&mut self, fd: f64, ag: f64) -> Response {
         let u = Vector2::new(-fd, ag);
-        let mut y = self.model.output(&self.x, &u);
-        let mut next = self.model.advance(&self.x, &u);
+        let (mut y, mut next) = self.model.output_and_advance(&self.x, &u);
         for f in &self.friction {
             let force = -f.force * (self.x[3 + f.floor] / f.smoothing).tanh();
             y += f.d * force;

@@ -119,4 +119,98 @@ impl<const N: usize, const M: usize, const P: usize> Discrete<N, M, P> {
     pub fn advance(&self, x: &SVector<f64, N>, u: &SVector<f64, M>) -> SVector<f64, N> {
         self.a * x + self.b * u
     }
+
+    /// [`Self::output`] and [`Self::advance`] in one pass over x and u, the
+    /// hot loop's step. Every entry sums its terms in column order, as the
+    /// matrix products do (`c₀x₀ + c₁x₁ + …`, then the inputs', then the
+    /// two sums), so the result is the same to the bit; a column is a
+    /// contiguous run of the column-major storage, which the compiler turns
+    /// into vector operations.
+    #[inline]
+    pub fn output_and_advance(
+        &self,
+        x: &SVector<f64, N>,
+        u: &SVector<f64, M>,
+    ) -> (SVector<f64, P>, SVector<f64, N>) {
+        let (cx, ax) = columns::<P, N>(self.c.as_slice(), self.a.as_slice(), x.as_slice());
+        let (du, bu) = columns::<P, N>(self.d.as_slice(), self.b.as_slice(), u.as_slice());
+        (
+            SVector::from_fn(|i, _| cx[i] + du[i]),
+            SVector::from_fn(|i, _| ax[i] + bu[i]),
+        )
+    }
+}
+
+/// `(C v, A v)` for column-major `c` (P rows) and `a` (N rows), each entry
+/// summed over the columns in order, the first term as is (so a −0.0 stays
+/// −0.0, as in the matrix product).
+#[inline(always)]
+fn columns<const P: usize, const N: usize>(
+    c: &[f64],
+    a: &[f64],
+    v: &[f64],
+) -> ([f64; P], [f64; N]) {
+    let (mut cv, mut av) = ([0.0; P], [0.0; N]);
+    for (j, &vj) in v.iter().enumerate() {
+        let (cj, aj) = (&c[j * P..(j + 1) * P], &a[j * N..(j + 1) * N]);
+        if j == 0 {
+            for (s, c) in cv.iter_mut().zip(cj) {
+                *s = c * vj;
+            }
+            for (s, a) in av.iter_mut().zip(aj) {
+                *s = a * vj;
+            }
+        } else {
+            for (s, c) in cv.iter_mut().zip(cj) {
+                *s += c * vj;
+            }
+            for (s, a) in av.iter_mut().zip(aj) {
+                *s += a * vj;
+            }
+        }
+    }
+    (cv, av)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The fused step equals the two products to the bit, a −0.0 included.
+    #[test]
+    fn output_and_advance_is_output_and_advance_to_the_bit() {
+        let mut seed = 0x9E37_79B9_7F4A_7C15u64;
+        let mut r = || {
+            seed ^= seed << 13;
+            seed ^= seed >> 7;
+            seed ^= seed << 17;
+            (seed >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+        };
+        let d: Discrete<6, 2, 9> = Discrete {
+            a: SMatrix::from_fn(|_, _| r()),
+            b: SMatrix::from_fn(|_, _| r()),
+            c: SMatrix::from_fn(|_, _| r() * 1e3),
+            d: SMatrix::from_fn(|_, _| r() * 1e-3),
+            dt: 2e-4,
+        };
+        for _ in 0..1000 {
+            let x = SVector::from_fn(|_, _| r());
+            let u = SVector::from_fn(|_, _| r() * 1e6);
+            let (y, next) = d.output_and_advance(&x, &u);
+            assert_eq!(y, d.output(&x, &u));
+            assert_eq!(next, d.advance(&x, &u));
+        }
+        // A zero row times −0.0: the product keeps the sign.
+        let z: Discrete<1, 1, 1> = Discrete {
+            a: SMatrix::from_element(1.0),
+            b: SMatrix::from_element(0.0),
+            c: SMatrix::from_element(1.0),
+            d: SMatrix::from_element(0.0),
+            dt: 1.0,
+        };
+        let (x, u) = (SVector::from_element(-0.0), SVector::from_element(-1.0));
+        let (y, next) = z.output_and_advance(&x, &u);
+        assert_eq!(y[0].to_bits(), z.output(&x, &u)[0].to_bits());
+        assert_eq!(next[0].to_bits(), z.advance(&x, &u)[0].to_bits());
+    }
 }

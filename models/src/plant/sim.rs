@@ -189,8 +189,8 @@ impl SimPlant {
             None => command,
             Some(a) => {
                 let u = Vector1::new(command.x);
-                let y = a.model.output(&a.state, &u);
-                a.state = a.model.advance(&a.state, &u);
+                let (y, next) = a.model.output_and_advance(&a.state, &u);
+                a.state = next;
                 Kinematics { x: y[0], v: y[1] }
             }
         };
