@@ -1,5 +1,5 @@
 //! `rths diagnose <measured> --model M`: which physical effect is the model
-//! missing (SPEC §5, §6)? The work is in `rths_validation::diagnose`; this
+//! missing? The work is in `rths_validation::diagnose`; this
 //! reads the files, prints the explanation, writes the JSON, the fitted
 //! model (`--apply`) and the history ledger.
 
@@ -22,12 +22,12 @@ use crate::{compare::read_table, history};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Measured record: a measurement table (.csv, SPEC §5) or a run log (.mcap).
+    /// Measured record: a measurement table (.csv) or a run log (.mcap).
     measured: PathBuf,
     /// The model to diagnose.
     #[arg(long)]
     model: PathBuf,
-    /// Write the diagnosis as JSON (SPEC §6).
+    /// Write the diagnosis as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
     /// Write an HTML report with SVG plots (measured, nominal model, model

@@ -34,7 +34,7 @@ enum Command {
     Simulate(simulate::Args),
     /// Compare two responses with the seed's criteria (Table 3.1, J1–J8).
     Compare(compare::Args),
-    /// Which physical effect is the model missing? Fit, rank, explain (SPEC §5).
+    /// Which physical effect is the model missing? Fit, rank, explain.
     Diagnose(diagnose::Args),
     /// Fit a model to open-loop test data (actuator transfer function, Spencer damper).
     #[command(subcommand)]

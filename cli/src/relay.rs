@@ -1,5 +1,5 @@
 //! `rths relay`: a fault-injecting relay in front of the other sites, for a
-//! site whose launch-file entry has `via` (SPEC §8: this kernel has no netem).
+//! site whose launch-file entry has `via` (for kernels without netem).
 //! For every endpoint of the other sites it listens on `via:port` and forwards
 //! to the endpoint's own address, delaying, jittering and dropping as asked.
 

@@ -1,4 +1,4 @@
-//! `rths simulate`: the in-process run of a model file (SPEC §6).
+//! `rths simulate`: the in-process run of a model file.
 
 use std::{
     collections::BTreeMap,

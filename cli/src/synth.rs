@@ -1,5 +1,5 @@
 //! `rths synth`: the virtual lab. A model plus effects plus seeded sensor
-//! noise, written as a measurement table (SPEC §5), to plan tests and to
+//! noise, written as a measurement table, to plan tests and to
 //! test the diagnosis on data with a known hidden effect.
 
 use std::path::PathBuf;

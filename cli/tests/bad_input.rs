@@ -1,4 +1,4 @@
-//! The bad-input suite (SPEC §6): every case must exit 2 with a message that
+//! The bad-input suite: every case must exit 2 with a message that
 //! names the file, line or field and what was expected, never panic, and
 //! leave no output that could pass for a complete result. Faults during a
 //! run (exit 3) are in `tests/tests/{graph,faults,two_site}.rs`: garbage and

@@ -1,5 +1,5 @@
 //! The model validation loop end to end (issue 4 acceptance): for every
-//! effect of SPEC §5, data synthesized with the effect and 1 % sensor noise is
+//! effect, data synthesized with the effect and 1 % sensor noise is
 //! diagnosed from the nominal model; the true effect must rank first with its
 //! parameter within 10 %, and the model with the fitted effect applied must
 //! come within 1.5× of the noise-only error. Plus the null case, a

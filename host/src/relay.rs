@@ -1,5 +1,5 @@
 //! A fault-injecting relay for the link between two sites: what `tc netem`
-//! would do, for kernels without it (SPEC §8). It forwards UDP datagrams or a
+//! would do, for kernels without it. It forwards UDP datagrams or a
 //! TCP byte stream from a listen address to a target, each way, and delays
 //! every datagram/chunk by `delay + U(0, jitter)`, and loses a fraction
 //! `loss` of them. A lost UDP datagram is gone, and because each datagram's

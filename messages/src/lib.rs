@@ -41,7 +41,7 @@ const _: () = assert!(WIRE_VERSION >= 1, "version 0 is reserved for 'unversioned
 /// Magic and version, before every sample's and every batch's payload.
 pub(crate) const HEADER_BYTES: usize = MAGIC.len() + 2;
 
-/// What every sample carries (SPEC §3).
+/// What every sample carries.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Header {
     /// Run identifier, the `<run>` of the key expressions.
@@ -162,7 +162,7 @@ pub struct HopLatency {
     pub max_ns: u64,
 }
 
-/// Run mode (SPEC §3).
+/// Run mode.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 pub enum Mode {
     /// Every node waits for its step-k inputs: deterministic.

@@ -1,4 +1,4 @@
-//! Nanoseconds per simulation step (SPEC §7: ≤ 200 ns for 3-DOF + Spencer +
+//! Nanoseconds per simulation step (target ≤ 200 ns for 3-DOF + Spencer +
 //! LQG at 5 kHz). Run: `cargo bench -p rths-models --bench step`.
 
 use criterion::{BatchSize, Criterion, Throughput, criterion_group, criterion_main};

@@ -215,7 +215,7 @@ mod tests {
 
     #[test]
     fn seed_delay_and_gain_at_2_9_hz() {
-        // SPEC §4: HIT ≈ 38 ms, gain 0.90; Purdue average ≈ 16 ms, gain 0.97.
+        // The seed: HIT ≈ 38 ms, gain 0.90; Purdue average ≈ 16 ms, gain 0.97.
         let delay =
             |tf: &TransferFunction| -tf.eval(2.9).arg() / (2.0 * std::f64::consts::PI * 2.9);
         let hit = TransferFunction::hit_eq_6_1();

@@ -64,7 +64,7 @@ pub struct ModelFile {
     pub sensors: Option<SensorNoise>,
     /// Interlock limits of the physical side; absent: none.
     pub limits: Option<Limits>,
-    /// Effects (SPEC §5) added to the nominal model, in order.
+    /// Effects (docs/validation.md) added to the nominal model, in order.
     #[serde(default)]
     pub effects: Vec<Effect>,
 }

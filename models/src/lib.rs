@@ -7,9 +7,9 @@
 //! in-process one.
 //!
 //! Units are SI throughout (m, s, N, kg, V) unless a field name says otherwise.
-//! Equation numbers refer to the seed report (`shared/seed/…`, "Verification of
-//! Real-time Hybrid Simulation with Shake Table Tests for a Three Story
-//! Structure Equipped with MR Damper").
+//! Equation numbers refer to the seed report, "Verification of Real-time
+//! Hybrid Simulation with Shake Table Tests for a Three Story Structure
+//! Equipped with MR Damper" (docs/design.md lists the facts used).
 //!
 //! ```
 //! use rths_models::structure::Structure;

@@ -1,7 +1,7 @@
 //! One row of a run: the measurement-table channels plus the floor
 //! velocities, as the in-process simulation and the graph's log give them.
 
-/// One row of a run: the measurement-table channels (SPEC §5) plus velocities.
+/// One row of a run: the measurement-table channels plus velocities.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Sample {
     /// Time k·dt [s].

@@ -230,7 +230,7 @@ mod tests {
 
     #[test]
     fn baseline_modes_eq_3_39() {
-        // SPEC §4: ζ 0.5 % (the baseline C was built for 0.5 % in every mode, Eq. 3.3).
+        // ζ 0.5 % (the baseline C was built for 0.5 % in every mode, Eq. 3.3).
         check(
             &Structure::baseline_eq_3_39(),
             [2.918, 7.957, 11.672],

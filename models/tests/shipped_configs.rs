@@ -1,5 +1,5 @@
 //! The shipped structure and model files (configs/) parse, equal the seed's
-//! matrices and give the seed's modal properties (SPEC §4).
+//! matrices and give the seed's modal properties (Eq. 3.39–3.41).
 
 use rths_models::{
     config::{ModelFile, StructureFile},
@@ -33,7 +33,7 @@ fn structure_files_equal_the_seed_equations() {
 
 #[test]
 fn structure_files_have_the_seed_frequencies_and_damping() {
-    // SPEC §4; damping given for the baseline (0.5 %) and MCK models.
+    // Damping given for the baseline (0.5 %) and MCK models.
     type Case = (&'static str, [f64; 3], Option<[f64; 3]>);
     let cases: [Case; 3] = [
         (BASELINE, [2.918, 7.957, 11.672], Some([0.5, 0.5, 0.5])),

@@ -1,4 +1,4 @@
-//! Distributed-graph benchmark (SPEC §7), written to stdout for BENCHMARKS.md:
+//! Distributed-graph benchmark, written to stdout for BENCHMARKS.md:
 //! the floors (a raw UDP loopback ping-pong, Zenoh ping-pong, one paced
 //! thread, the host's vCPU stalls, a paced loop on every vCPU beside the
 //! host's steal), lockstep steps/s at 5 kHz, and realtime
@@ -523,9 +523,9 @@ fn main() {
         realtime(template, extra, rt_s);
     }
     // One process per site at FIFO 50 as shipped (Unix socket between the
-    // sites, Zenoh's threads one below the loop's), over TCP loopback
-    // (session 9's file), and session 7's layout (TCP, no CPUs, no tick
-    // order, one priority): interleaved rounds of half the length, since
+    // sites, Zenoh's threads one below the loop's), over TCP loopback, and
+    // the earlier layout (TCP, no CPUs, no tick order, one priority):
+    // interleaved rounds of half the length, since
     // between two runs the host's stalls move the miss rate more than these
     // settings do.
     let unpinned: Vec<&str> = tcp_text
@@ -534,7 +534,7 @@ fn main() {
         .collect();
     let unpinned = variant("by-site-tcp-unpinned.toml", &unpinned.join("\n"));
     let fifo = [("realtime_priority", "50")];
-    let session7 = [
+    let earlier = [
         ("realtime_priority", "50"),
         ("network_priority", "50"),
         ("ordered_ticks", "false"),
@@ -545,7 +545,7 @@ fn main() {
         (
             "TCP, not pinned, not ordered, one priority",
             unpinned.as_str(),
-            &session7[..],
+            &earlier[..],
         ),
     ];
     for round in 0..3 {

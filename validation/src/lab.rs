@@ -1,5 +1,5 @@
 //! The virtual lab: a model (with its effects) run under a given excitation,
-//! and seeded sensor noise, giving a measurement table (SPEC §5). The same
+//! and seeded sensor noise, giving a measurement table. The same
 //! code runs the model inside the diagnosis, so a synthesized record and its
 //! diagnosis can differ only by what the data says.
 
@@ -12,7 +12,7 @@ use rths_models::{
 
 use crate::Error;
 
-/// Measurement-table columns (SPEC §5) a simulated run fills.
+/// Measurement-table columns a simulated run fills.
 pub const COLUMNS: [&str; 11] = [
     "t", "ag", "x1", "x2", "x3", "a1", "a2", "a3", "fd", "xd", "v_cmd",
 ];

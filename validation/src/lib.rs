@@ -1,4 +1,4 @@
-//! The model validation loop of SPEC §5 as pure functions: the virtual lab
+//! The model validation loop (docs/validation.md) as pure functions: the virtual lab
 //! ([`lab`]) that turns a model plus effects into a measurement table, and
 //! the diagnosis ([`diagnose`]) that runs a model under a record's measured
 //! excitation, localizes its error, fits each candidate effect and ranks

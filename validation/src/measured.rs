@@ -1,4 +1,4 @@
-//! A measured record (SPEC §5 table) as the diagnosis sees it: uniform
+//! A measured record (a measurement table) as the diagnosis sees it: uniform
 //! sampling, named channels, every value finite.
 
 use std::collections::BTreeMap;

@@ -37,7 +37,7 @@ pub struct LaunchFile {
     #[serde(default = "default_window")]
     pub ground_window: u64,
     /// Busy-wait this long before blocking on an input or a tick [µs]
-    /// (SPEC §8: waking from idle costs ~100 µs; spinning avoids it).
+    /// (waking from idle costs ~100 µs on a VM; spinning avoids it).
     #[serde(default = "default_spin")]
     pub spin_us: u64,
     /// Realtime: the actuator leads the desired motion by the loop's measured

@@ -1,4 +1,4 @@
-//! Effects: named, parameterised model augmentations (SPEC §5) that a model
+//! Effects: named, parameterised model augmentations (docs/validation.md) that a model
 //! file lists as `[[effects]]` tables and the diagnosis proposes. Each one is
 //! a physical effect the seed names as a likely cause of model error
 //! (Ch. 3.5, 5.3, 6.3): damper model error, LVDT sticking at small amplitude,
@@ -33,7 +33,7 @@ mod structure;
 pub use sensors::{apply_sensors, backlash, column, extra_mode_response, set_column, shift};
 pub use structure::{apply_structure, story_stiffnesses};
 
-/// The effect names of SPEC §5, in the order the diagnosis tries them.
+/// The effect names, part of the interface, in the order the diagnosis tries them.
 pub const NAMES: [&str; 12] = [
     "time_offset",
     "sensor_backlash",
@@ -158,7 +158,7 @@ fn check_channel(field: &str, c: &str) -> Result<()> {
 }
 
 impl Effect {
-    /// The SPEC §5 name.
+    /// The effect's name, as model files and the diagnosis spell it.
     pub fn name(&self) -> &'static str {
         match self {
             Effect::TimeOffset { .. } => "time_offset",

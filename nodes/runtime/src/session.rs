@@ -15,7 +15,7 @@ use rths_app::{
 /// Zenoh's runtimes for each node: all of its tasks on one worker thread
 /// instead of six threads in five runtimes. A step's samples then cross
 /// fewer threads; on the 2-core CI machine the lockstep graph ran 1.03–1.28×
-/// (median 1.22×) as fast in five interleaved pairs (BENCHMARKS.md). A
+/// (median 1.22×) as fast in five interleaved pairs (docs/benchmarks-history.md). A
 /// `ZENOH_RUNTIME` of the user's own wins.
 pub const NODE_ZENOH_RUNTIME: &str = "(rx: (handover: app), acc: (handover: app), tx: (handover: app), net: (handover: app), app: (worker_threads: 1))";
 

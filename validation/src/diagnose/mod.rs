@@ -9,7 +9,7 @@
 //!    around the model's modes, delay by cross-correlation and by the slope
 //!    of the cross-spectrum phase, amplitude and velocity bins, residual
 //!    whiteness.
-//! 3. Fit each candidate effect (SPEC §5) by least squares of the normalized
+//! 3. Fit each candidate effect by least squares of the normalized
 //!    residual after the seed's post-processing (zero-phase Butterworth,
 //!    Sec. 5.2) and rank the candidates by a Bayesian information criterion,
 //!    so an effect with more parameters must explain more.
