@@ -9,7 +9,7 @@ use rths_models::{
 };
 
 use super::{evaluator::Evaluator, report::Attribution};
-use crate::damper_fit::{command_of, damper_replay, kinematics};
+use crate::damper_fit::{command_of, damper_replay};
 
 pub(super) fn attribute(
     ev: &Evaluator,
@@ -50,13 +50,7 @@ pub(super) fn attribute(
         (data.get("xd"), data.get("fd"), command_of(model, data))
         && let Ok(Some(mut d)) = damper_from_model(model, cmd[0])
     {
-        let kin = kinematics(
-            xd,
-            data.fs_hz,
-            ev.filter
-                .as_ref()
-                .map(|_| ev.band_fraction * data.fs_hz / 2.0),
-        );
+        let kin = ev.damper_kinematics(xd);
         let f = damper_replay(&mut d, &kin, &cmd, dt);
         let (m, y) = (ev.prepare(fd), ev.prepare(&f));
         damper_force_error = Some(

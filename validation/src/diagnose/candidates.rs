@@ -9,7 +9,7 @@ use super::{
     report::Localization,
 };
 use crate::{
-    damper_fit::{self, command_of, kinematics},
+    damper_fit::{self, command_of},
     fit,
 };
 
@@ -260,13 +260,7 @@ pub(super) fn fit_hysteresis_structural(ev: &Evaluator) -> Option<(Effect, usize
     let data = ev.data;
     let (xd, fd) = (data.get("xd")?, data.get("fd")?);
     let cmd = command_of(ev.model, data)?;
-    let kin = kinematics(
-        xd,
-        data.fs_hz,
-        ev.filter
-            .as_ref()
-            .map(|_| ev.band_fraction * data.fs_hz / 2.0),
-    );
+    let kin = ev.damper_kinematics(xd);
     let eta = ev.model.damper.viscous.map_or(60.0, |v| v.eta);
     let (p, _) = damper_fit::fit_spencer(&kin, fd, &cmd, ev.dt, eta, ev.filter.as_ref());
     Some((

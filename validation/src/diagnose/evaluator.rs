@@ -9,13 +9,14 @@ use rths_analysis::{
 };
 use rths_models::{
     config::ModelFile,
+    damper::Kinematics,
     effects::{self, Effect, Place},
     sample::Sample,
     structure::Structure,
 };
 
 use super::Options;
-use crate::{Error, lab, measured::Measured};
+use crate::{Error, damper_fit::kinematics, lab, measured::Measured};
 
 /// Filtered, windowed channels by name.
 pub(super) type Channels = BTreeMap<&'static str, Vec<f64>>;
@@ -113,6 +114,14 @@ impl<'a> Evaluator<'a> {
             }
         }
         100.0 * floors.iter().sum::<f64>() / floors.len().max(1) as f64
+    }
+
+    /// The damper's kinematics from the measured LVDT signal `xd`, its
+    /// velocity band-limited to the compared band.
+    pub(super) fn damper_kinematics(&self, xd: &[f64]) -> Vec<Kinematics> {
+        let fs = self.data.fs_hz;
+        let band = self.filter.as_ref().map(|_| self.band_fraction * fs / 2.0);
+        kinematics(xd, fs, band)
     }
 
     /// Independent samples in the window: the low-pass keeps a fraction
