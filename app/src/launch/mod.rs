@@ -125,7 +125,7 @@ impl Launch {
             .map(|p| {
                 let loops = p
                     .iter()
-                    .filter(|n| NodeKind::from_name(&n.name).is_some_and(NodeKind::is_loop))
+                    .filter(|n| n.kind().is_some_and(NodeKind::is_loop))
                     .count();
                 if self.file.ordered_ticks {
                     loops.min(1)
