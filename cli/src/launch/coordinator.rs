@@ -190,7 +190,7 @@ impl Coordinator {
         let heartbeat_limit = Duration::from_secs_f64((timeout * 0.5).max(1.0));
         let progress = ProgressBar::new(plan.steps).with_style(
             ProgressStyle::with_template(
-                "{spinner} run {msg} {bar:40} {pos}/{len} steps ({per_sec}, {eta})",
+                "{spinner} run {msg} {bar:40} {pos}/{len} steps ({eta} left)",
             )
             .unwrap_or_else(|_| ProgressStyle::default_bar()),
         );
