@@ -360,14 +360,20 @@ impl Comparison {
         t
     }
 
-    /// The HTML report of the comparison in `dir` (its `index.html`);
-    /// returns how many plots it drew.
-    pub fn write_report(&self, dir: &Path, title: &str, table: &str) -> Result<usize> {
+    /// The HTML report of the comparison in `dir` (its `index.html`), the
+    /// two sides labelled `labels`; returns how many plots it drew.
+    pub fn write_report(
+        &self,
+        dir: &Path,
+        title: &str,
+        table: &str,
+        labels: (&str, &str),
+    ) -> Result<usize> {
         let pair = |name: &str| self.pairs.iter().find(|(n, _)| *n == name).map(|(_, p)| p);
         let mut damper = Vec::new();
         if let (Some((xr, xc)), Some((fr, fc))) = (pair("xd"), pair("fd")) {
-            damper.push(("reference", xr.as_slice(), fr.as_slice()));
-            damper.push(("candidate", xc.as_slice(), fc.as_slice()));
+            damper.push((labels.0, xr.as_slice(), fr.as_slice()));
+            damper.push((labels.1, xc.as_slice(), fc.as_slice()));
         }
         let f_max_hz = self
             .filtered
@@ -376,7 +382,7 @@ impl Comparison {
             dir,
             &crate::report::Report {
                 title,
-                reference_label: "reference",
+                reference_label: labels.0,
                 text: Vec::new(),
                 table: table.to_string(),
                 fs_hz: self.fs_hz,
@@ -390,7 +396,7 @@ impl Comparison {
                         name: n,
                         unit: crate::report::unit(n),
                         reference: r,
-                        candidates: vec![("candidate", c.as_slice())],
+                        candidates: vec![(labels.1, c.as_slice())],
                     })
                     .collect(),
                 damper,
@@ -442,7 +448,8 @@ pub fn run(args: &Args) -> Result<()> {
             .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
     }
     if let Some(dir) = &args.report {
-        let plots = c.write_report(dir, &format!("rths compare: {rname} vs {cname}"), &t)?;
+        let title = format!("rths compare: {rname} vs {cname}");
+        let plots = c.write_report(dir, &title, &t, ("reference", "candidate"))?;
         print_stdout(&format!(
             "report: {} ({plots} plots)\n",
             dir.join("index.html").display()

@@ -301,6 +301,7 @@ fn vs_shake_table(
         &dir,
         &format!("RTHS run {} vs the virtual shake table", plan.run),
         &table,
+        ("shake table", "RTHS"),
     )?;
     let index = dir.join("index.html");
     let _ = writeln!(
