@@ -75,7 +75,7 @@ impl LoopNode for Plant {
                 fault(format!(
                     "plant at step {} (t = {:.4} s): {e}",
                     step.k,
-                    step.k as f64 / step.start.rate_hz
+                    step.t()
                 ))
             })?;
         self.held = c;
