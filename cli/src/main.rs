@@ -12,6 +12,7 @@ mod simulate;
 mod study;
 mod svg;
 mod synth;
+mod target;
 
 use clap::{Parser, Subcommand};
 use rths_app::error::{describe, exit_code};
@@ -49,6 +50,8 @@ enum Command {
     Launch(launch::Args),
     /// Relay another site's endpoints with delay, jitter and loss (a site with `via`).
     Relay(relay::Args),
+    /// Emulate the lab's real-time target a plant with `backend = "udp"` faces.
+    Target(target::Args),
     /// Run one node by hand (what `rths launch` starts), or the nodes of one
     /// process (those sharing a listen endpoint) together.
     Node {
@@ -87,6 +90,7 @@ fn main() {
         Command::History(args) => history::run(&args),
         Command::Log(cmd) => log::run(&cmd),
         Command::Relay(args) => relay::run(&args),
+        Command::Target(args) => target::run(&args),
         Command::Node { names, args } => {
             // clap has checked each name against NodeKind::NAMES.
             let kinds: Vec<NodeKind> = names

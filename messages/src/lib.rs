@@ -31,8 +31,8 @@ pub const MAGIC: [u8; 2] = *b"RT";
 /// Wire version: bump on any change of [`Envelope`]'s encoding or of the
 /// graph's protocol (3: the logger takes samples in [`batch`]es on the `log`
 /// keys instead of subscribing to the data topics; 4: the start carries the
-/// nodes' [`RunParams`]).
-pub const WIRE_VERSION: u16 = 4;
+/// nodes' [`RunParams`]; 5: a status carries the plant backend's counts).
+pub const WIRE_VERSION: u16 = 5;
 /// Largest sample accepted from the wire [bytes]: a status message with its
 /// detail text is the largest legitimate one, far below this.
 pub const MAX_SAMPLE_BYTES: usize = 64 * 1024;
@@ -150,6 +150,10 @@ pub struct Status {
     /// Latency samples summary of this node's inputs [ns]: p50, p99, max of
     /// (receive wall time − publish wall time), per input topic.
     pub latency: Vec<HopLatency>,
+    /// The plant's backend counts (a lab target's datagrams sent, received,
+    /// rejected…); empty for the other nodes and the simulation.
+    #[serde(default)]
+    pub backend: std::collections::BTreeMap<String, u64>,
 }
 
 /// One hop's latency distribution, publisher → this node [ns].

@@ -5,8 +5,9 @@ use std::collections::BTreeMap;
 use rths_messages::Mode;
 use serde::Deserialize;
 
-/// The plant backends a plant node may name (`nodes[].backend`).
-pub const PLANT_BACKENDS: [&str; 1] = ["sim"];
+/// The plant backends a plant node may name (`nodes[].backend`): the
+/// simulation, or a lab's real-time target over UDP (`[target]`).
+pub const PLANT_BACKENDS: [&str; 2] = ["sim", "udp"];
 
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -78,6 +79,9 @@ pub struct LaunchFile {
     pub nodes: Vec<NodeEntry>,
     /// Mutual TLS and access control for multi-site runs (absent: plain links).
     pub security: Option<Security>,
+    /// The lab's real-time target the plant talks to with `backend =
+    /// "udp"`: its address and the datagrams' layouts.
+    pub target: Option<rths_lab_target::layout::TargetSection>,
 }
 
 /// `[security]`: every link is `tls/` with mutual authentication against one

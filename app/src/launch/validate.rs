@@ -106,6 +106,21 @@ impl Launch {
                 ));
             }
         }
+        let udp = f.nodes.iter().any(|n| n.backend.as_deref() == Some("udp"));
+        match (&f.target, udp) {
+            (None, true) => {
+                return Err(
+                    "target: the plant's backend is \"udp\": the launch file needs a [target] table (the target's address and the datagrams' layouts)".to_string(),
+                );
+            }
+            (Some(t), _) => {
+                rths_lab_target::layout::Layouts::new(t).map_err(|e| e.to_string())?;
+                for (field, a) in [("target.address", &t.address), ("target.listen", &t.listen)] {
+                    rths_lab_target::client::address(field, a)?;
+                }
+            }
+            (None, false) => {}
+        }
         if let Some([a, b]) = f.shake_table_window_s
             && !(a.is_finite() && b.is_finite() && a >= 0.0 && b > a)
         {

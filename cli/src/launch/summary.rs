@@ -193,6 +193,10 @@ fn node_table(statuses: &BTreeMap<String, Status>, text: &mut String) {
             lat.join("; ")
         );
     }
+    for (n, s) in statuses.iter().filter(|(_, s)| !s.backend.is_empty()) {
+        let counts: Vec<String> = s.backend.iter().map(|(k, v)| format!("{k} {v}")).collect();
+        let _ = writeln!(text, "{n} backend: {}", counts.join(", "));
+    }
 }
 
 /// Runs `model` in-process on the ground motion `ag`, one row a step,

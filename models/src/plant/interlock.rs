@@ -152,6 +152,7 @@ impl<B: PlantBackend> Interlocked<B> {
     /// then held at zero until it settles (|x| < 10 µm, at most 2 s more),
     /// each step through the interlocks; then the backend's own safe state.
     pub fn return_to_zero(&mut self, held: f64) -> Result<SafeReturn, PlantFault> {
+        self.backend.begin_safe_state();
         let ramp = self.ramp_to_zero(held);
         let safe = self.backend.safe_state();
         let r = ramp?;
@@ -203,6 +204,26 @@ impl<B: PlantBackend> Interlocked<B> {
 
     pub fn backend(&self) -> &B {
         &self.backend
+    }
+
+    /// The backend without its interlocks (the target emulator's specimen).
+    pub fn into_backend(self) -> B {
+        self.backend
+    }
+
+    /// The same interlocks around `backend` (a hardware backend in place of
+    /// the simulated one).
+    pub fn with_backend<C: PlantBackend>(self, backend: C) -> Interlocked<C> {
+        Interlocked {
+            backend,
+            limits: self.limits,
+            dt: self.dt,
+        }
+    }
+
+    /// The limits it checks.
+    pub fn limits(&self) -> Option<&Limits> {
+        self.limits.as_ref()
     }
 
     /// The same interlocks around the backend behind a trait object, so a

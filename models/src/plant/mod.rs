@@ -60,6 +60,11 @@ pub trait PlantBackend: Send {
     /// The sensors' reading after the last trial.
     fn daq_response(&mut self) -> Result<PlantMeasurement, PlantFault>;
 
+    /// The run is over: the trials that follow are the return to zero. A
+    /// hardware backend sends them at the loop's rate and no longer fails
+    /// on a target that stopped answering (the return is sent anyway).
+    fn begin_safe_state(&mut self) {}
+
     /// Leaves the specimen safe once the actuator is back at zero (or when
     /// the return failed): a hardware backend disables its target here.
     fn safe_state(&mut self) -> Result<(), PlantFault> {
@@ -68,6 +73,12 @@ pub trait PlantBackend: Send {
 
     /// The backend in words, for reports (`sim`).
     fn describe(&self) -> String;
+
+    /// What the backend counted (datagrams sent, received, rejected…),
+    /// for the plant's status; none for the simulation.
+    fn counts(&self) -> Vec<(&'static str, u64)> {
+        Vec::new()
+    }
 }
 
 impl<B: PlantBackend + ?Sized> PlantBackend for Box<B> {
@@ -77,10 +88,16 @@ impl<B: PlantBackend + ?Sized> PlantBackend for Box<B> {
     fn daq_response(&mut self) -> Result<PlantMeasurement, PlantFault> {
         (**self).daq_response()
     }
+    fn begin_safe_state(&mut self) {
+        (**self).begin_safe_state()
+    }
     fn safe_state(&mut self) -> Result<(), PlantFault> {
         (**self).safe_state()
     }
     fn describe(&self) -> String {
         (**self).describe()
+    }
+    fn counts(&self) -> Vec<(&'static str, u64)> {
+        (**self).counts()
     }
 }

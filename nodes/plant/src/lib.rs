@@ -7,7 +7,12 @@
 //! the limits' bounded speed, then the backend's own safe state.
 
 use anyhow::Result;
-use rths_app::{Launch, bad_input, fault, launch::PLANT_BACKENDS, load};
+use rths_app::{
+    Launch, bad_input, fault,
+    launch::{ModeName, PLANT_BACKENDS},
+    load,
+};
+use rths_lab_target::client::{Answering, UdpTarget};
 use rths_messages::{ActuatorCommand, DamperCommand, NodeKind, PlantMeasurement};
 use rths_models::{
     damper::Kinematics,
@@ -17,10 +22,12 @@ use rths_node_runtime::{
     Input, LoopNode, NodeArgs, NodeContext, Output, Start, Step, run_loop_node,
 };
 
-pub const ABOUT: &str = "rths plant node: the physical substructure (backend: sim)";
+pub const ABOUT: &str =
+    "rths plant node: the physical substructure (backend: sim, or a lab's target over udp)";
 
 /// The plant of the launch file's model behind the backend its plant node
-/// names, with the model's interlocks.
+/// names, with the model's interlocks: the simulation, or the lab's target
+/// over UDP (`[target]`), stepped in lockstep and free-running in realtime.
 fn plant(launch: &Launch) -> Result<(Interlocked<Box<dyn PlantBackend>>, f64)> {
     let parts = load::parts(launch)?;
     let v0 = parts.controller.initial_voltage();
@@ -28,11 +35,21 @@ fn plant(launch: &Launch) -> Result<(Interlocked<Box<dyn PlantBackend>>, f64)> {
         .node(NodeKind::Plant.name())
         .and_then(|n| n.backend.as_deref())
         .unwrap_or("sim");
-    match backend {
-        "sim" => Ok((parts.plant.boxed(), v0)),
-        other => Err(bad_input(format!(
-            "{}: plant backend {other:?}: expected one of {PLANT_BACKENDS:?}",
-            launch.path.display()
+    let file = launch.path.display();
+    match (backend, &launch.file.target) {
+        ("sim", _) => Ok((parts.plant.boxed(), v0)),
+        ("udp", Some(target)) => {
+            let answering = match launch.file.mode {
+                ModeName::Lockstep => Answering::Stepped,
+                ModeName::Realtime => Answering::FreeRunning,
+            };
+            let dt = parts.numerical.dt();
+            let udp = UdpTarget::new(target, answering, dt, launch.file.max_age_steps)
+                .map_err(|e| bad_input(format!("{file}: {e}")))?;
+            Ok((parts.plant.with_backend(udp).boxed(), v0))
+        }
+        (other, _) => Err(bad_input(format!(
+            "{file}: plant backend {other:?}: expected one of {PLANT_BACKENDS:?}, and [target] for udp"
         ))),
     }
 }
@@ -79,6 +96,9 @@ impl LoopNode for Plant {
                 ))
             })?;
         self.held = c;
+        if step.k.is_multiple_of(256) {
+            step.ctx.set_backend_counts(&self.plant.backend().counts());
+        }
         step.publish(&mut self.out, PlantMeasurement { fd: m.fd, xm: m.xm })
     }
 
@@ -100,6 +120,10 @@ impl LoopNode for Plant {
                 "safe state: damper 0 V; actuator held at {held:.6} m (return to zero stopped: {e})"
             ),
         };
-        ctx.set_detail(detail);
+        ctx.set_detail(format!(
+            "{detail}; backend: {}",
+            self.plant.backend().describe()
+        ));
+        ctx.set_backend_counts(&self.plant.backend().counts());
     }
 }

@@ -104,6 +104,7 @@ fn status_envelope(name: &str, run: &str, state: NodeState, shared: &Shared, seq
             detail: shared.detail.clone(),
             counters: shared.counters,
             latency: shared.latency.iter().map(|(t, l)| l.summary(t)).collect(),
+            backend: shared.backend.clone(),
         }),
     }
 }
@@ -390,6 +391,19 @@ impl NodeContext {
     /// The node's closing detail in its last status.
     pub fn set_detail(&self, d: String) {
         self.shared().detail = d;
+    }
+
+    /// The plant backend's counts, reported with the status.
+    pub fn set_backend_counts(&self, counts: &[(&'static str, u64)]) {
+        let mut sh = self.shared();
+        for (name, n) in counts {
+            match sh.backend.get_mut(*name) {
+                Some(v) => *v = *n,
+                None => {
+                    sh.backend.insert((*name).to_string(), *n);
+                }
+            }
+        }
     }
 }
 

@@ -15,6 +15,7 @@ pub(crate) struct Shared {
     pub(crate) counters: Counters,
     pub(crate) latency: BTreeMap<String, Latency>,
     pub(crate) detail: String,
+    pub(crate) backend: BTreeMap<String, u64>,
 }
 
 /// One node's [`Shared`], behind its lock.

@@ -1,0 +1,121 @@
+//! `rths target <launch.toml>`: an emulator of the lab's real-time target
+//! the launch file's plant faces (`backend = "udp"`, `[target]`), on its own
+//! host and clock ([`rths_lab_target::emulator`]).
+
+use std::{fs::File, io::BufWriter, path::PathBuf};
+
+use anyhow::Result;
+use rths_app::{Launch, bad_input, error::print_stdout, load};
+use rths_lab_target::emulator::{self, Faults, Options};
+
+#[derive(clap::Args)]
+pub struct Args {
+    /// Launch file with a `[target]` table (e.g. launch/lab-target.toml).
+    launch: PathBuf,
+    /// Answer each command with that step's measurement (for lockstep runs).
+    #[arg(long)]
+    stepped: bool,
+    /// Exit once a run is over.
+    #[arg(long)]
+    once: bool,
+    /// Exit after this long [s].
+    #[arg(long)]
+    duration: Option<f64>,
+    /// Where to write every command received (CSV; default:
+    /// `<out_dir>/target.csv`).
+    #[arg(long)]
+    record: Option<PathBuf>,
+    /// Fault: the fraction of measurements not sent.
+    #[arg(long, default_value_t = 0.0)]
+    drop: f64,
+    /// Fault: every measurement sent this much later [ms].
+    #[arg(long, default_value_t = 0.0)]
+    delay_ms: f64,
+    /// Fault: freeze this many seconds into a run…
+    #[arg(long, requires = "freeze_for")]
+    freeze_at: Option<f64>,
+    /// …for this many seconds.
+    #[arg(long, requires = "freeze_at")]
+    freeze_for: Option<f64>,
+    /// Fault: every N measurements, one more datagram of random bytes.
+    #[arg(long, default_value_t = 0)]
+    garbage_every: u64,
+    /// Fault: every N measurements, one more datagram one byte short.
+    #[arg(long, default_value_t = 0)]
+    wrong_length_every: u64,
+    /// Fault: every N measurements, the one of ten before sent again.
+    #[arg(long, default_value_t = 0)]
+    stale_every: u64,
+    /// Fault: restart this many seconds into a run (clock, specimen, commands).
+    #[arg(long)]
+    restart_at: Option<f64>,
+    /// Seed of the drops and the garbage.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+pub fn run(args: &Args) -> Result<()> {
+    let launch = Launch::load(&args.launch).map_err(bad_input)?;
+    let file = launch.path.display().to_string();
+    let Some(section) = &launch.file.target else {
+        return Err(bad_input(format!(
+            "{file}: no [target] table: nothing to emulate"
+        )));
+    };
+    let model = load::model(&launch.model_path())?;
+    let rate = model.file.run.rate_hz;
+    // The specimen: the model's actuator (and its perturbation), damper and
+    // sensors, at rest; each run starts from a copy.
+    let specimen = load::parts(&launch)?.plant.into_backend();
+    let make_plant = move || specimen.clone();
+    let opts = Options {
+        stepped: args.stepped,
+        once: args.once,
+        duration_s: args.duration,
+        faults: Faults {
+            drop: args.drop,
+            delay_ms: args.delay_ms,
+            freeze: args.freeze_at.zip(args.freeze_for),
+            garbage_every: args.garbage_every,
+            wrong_length_every: args.wrong_length_every,
+            stale_every: args.stale_every,
+            restart_at: args.restart_at,
+            seed: args.seed,
+        },
+    };
+    let record = args
+        .record
+        .clone()
+        .unwrap_or_else(|| launch.out_dir().join("target.csv"));
+    if let Some(dir) = record.parent() {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| bad_input(format!("--record {}: {e}", record.display())))?;
+    }
+    let mut out =
+        BufWriter::new(File::create(&record).map_err(|e| {
+            bad_input(format!("--record {}: cannot create: {e}", record.display()))
+        })?);
+    eprintln!(
+        "rths target: {} at {}, {} at {rate} Hz, answering {}; record {}",
+        model.file.name,
+        section.address,
+        if args.stepped {
+            "stepped"
+        } else {
+            "free-running"
+        },
+        section.listen,
+        record.display()
+    );
+    let report = emulator::run(
+        section,
+        rate,
+        model.file.limits,
+        &make_plant,
+        &opts,
+        &mut out,
+    )
+    .map_err(|e| bad_input(format!("{file}: {e}")))?;
+    print_stdout(&format!("{report}\n"));
+    Ok(())
+}
