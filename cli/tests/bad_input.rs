@@ -727,6 +727,77 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["launch", "launch/all-simulated.toml", "--run", "a/b"],
             &["--run"],
         ),
+        // The lab's target: a layout that is not one, named by its field,
+        // from `rths launch` and from `rths target` alike.
+        case(
+            "launch: udp plant without [target]",
+            &[
+                "launch",
+                &launch(&d, "l-udp", "all-simulated", |t| {
+                    t.replace("backend = \"sim\"", "backend = \"udp\"")
+                }),
+            ],
+            &["l-udp.toml", "target:", "[target] table"],
+        ),
+        case(
+            "launch: target layout with an unknown type",
+            &[
+                "launch",
+                &launch(&d, "l-ty", "lab-target", |t| {
+                    t.replace(
+                        "{ field = \"time_s\", type = \"f64\" }",
+                        "{ field = \"time_s\", type = \"f16\" }",
+                    )
+                }),
+            ],
+            &[
+                "l-ty.toml",
+                "target.command[2].type",
+                "unknown type \"f16\"",
+            ],
+        ),
+        case(
+            "target: a field twice",
+            &[
+                "target",
+                &launch(&d, "l-twice", "lab-target", |t| {
+                    t.replace(
+                        "{ field = \"force_N\", type = \"f64\" }",
+                        "{ field = \"displacement_m\", type = \"f64\" }",
+                    )
+                }),
+            ],
+            &[
+                "l-twice.toml",
+                "target.measurement[3].field",
+                "displacement_m appears twice",
+            ],
+        ),
+        case(
+            "target: a required field missing",
+            &[
+                "target",
+                &launch(&d, "l-missing", "lab-target", |t| {
+                    t.replace("  { field = \"enable\", type = \"f64\" },", "")
+                }),
+            ],
+            &["target.command", "no field enable"],
+        ),
+        case(
+            "target: a layout of another size than the target expects",
+            &[
+                "target",
+                &launch(&d, "l-size", "lab-target", |t| {
+                    t.replace("command_bytes = 48", "command_bytes = 44")
+                }),
+            ],
+            &["target.command_bytes", "expects 44 bytes", "add up to 48"],
+        ),
+        case(
+            "target: a fault option out of range",
+            &["target", "launch/lab-target.toml", "--drop", "1.5"],
+            &["--drop", "[0, 1)"],
+        ),
         // Effects and the relay.
         case(
             "synth: unknown effect",

@@ -111,6 +111,10 @@ pub struct UdpTarget {
     safe: bool,
     /// In the safe state, the target stopped answering: do not wait for it.
     deaf: bool,
+    /// The run stopped on the target's silence: how long it had been
+    /// silent when the safe state began [ms].
+    silent_before_safe_ms: Option<u64>,
+    silence_fault: bool,
     counts: Counts,
     buf: Vec<u8>,
 }
@@ -154,6 +158,8 @@ impl UdpTarget {
             sent_at: None,
             safe: false,
             deaf: false,
+            silent_before_safe_ms: None,
+            silence_fault: false,
             counts: Counts::default(),
             buf: vec![0; 65_536],
         })
@@ -161,6 +167,22 @@ impl UdpTarget {
 
     pub fn counts(&self) -> Counts {
         self.counts
+    }
+
+    /// The address it receives the measurements at.
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.socket.local_addr()
+    }
+
+    /// In the safe state, waits for the next step of the loop's rate: the
+    /// return to zero goes out as the run did, not in a burst.
+    fn pace(&self) {
+        if self.safe
+            && let Some(at) = self.sent_at
+        {
+            let due = at + Duration::from_secs_f64(self.dt);
+            thread::sleep(due.saturating_duration_since(Instant::now()));
+        }
     }
 
     fn send(&mut self, c: &Command) -> Result<(), PlantFault> {
@@ -226,7 +248,9 @@ impl UdpTarget {
             return Ok(Got::Rejected);
         }
         if let Some(p) = self.newest {
-            if m.target_time_s < p.target_time_s {
+            // Returning to zero, a restarted target is followed: its new
+            // clock is the one that counts.
+            if m.target_time_s < p.target_time_s && !self.safe {
                 return Err(PlantFault::Backend(format!(
                     "the target restarted: its clock went back from {:.4} s to {:.4} s",
                     p.target_time_s, m.target_time_s
@@ -257,7 +281,8 @@ impl UdpTarget {
             .map_or(Duration::ZERO, |t| t.elapsed())
     }
 
-    fn silent(&self) -> PlantFault {
+    fn silent(&mut self) -> PlantFault {
+        self.silence_fault = true;
         PlantFault::Backend(format!(
             "the target {} is silent: no valid measurement for {:.0} ms (target.timeout_ms = {:.0})",
             self.target,
@@ -287,13 +312,7 @@ impl PlantBackend for UdpTarget {
                 self.counts.before_run += 1;
             }
         }
-        if self.safe
-            && let Some(at) = self.sent_at
-        {
-            // The ramp to zero at the loop's rate, as the run was.
-            let due = at + Duration::from_secs_f64(self.dt);
-            thread::sleep(due.saturating_duration_since(Instant::now()));
-        }
+        self.pace();
         let c = Command {
             seq: self.seq,
             step: self.step,
@@ -321,6 +340,7 @@ impl PlantBackend for UdpTarget {
                             self.deaf = true;
                             break;
                         }
+                        self.silence_fault = true;
                         return Err(PlantFault::Backend(format!(
                             "the target {} did not answer command {want} within {:.0} ms (target.timeout_ms)",
                             self.target,
@@ -359,11 +379,15 @@ impl PlantBackend for UdpTarget {
 
     fn begin_safe_state(&mut self) {
         self.safe = true;
+        if self.silence_fault {
+            self.silent_before_safe_ms = Some(self.silent_for().as_millis() as u64);
+        }
     }
 
     /// The last command: servo disabled, the damper off, at zero.
     fn safe_state(&mut self) -> Result<(), PlantFault> {
         self.safe = true;
+        self.pace();
         let c = Command {
             seq: self.seq,
             step: self.step,
@@ -381,6 +405,229 @@ impl PlantBackend for UdpTarget {
     }
 
     fn counts(&self) -> Vec<(&'static str, u64)> {
-        self.counts.named()
+        let mut c = self.counts.named();
+        if let Some(ms) = self.silent_before_safe_ms {
+            c.push(("silent_before_safe_state_ms", ms));
+        }
+        c
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use rths_models::damper::Kinematics;
+
+    use super::*;
+    use crate::layout::{ByteOrder, FieldSpec};
+
+    fn fields(names: &[&str]) -> Vec<FieldSpec> {
+        names
+            .iter()
+            .map(|n| FieldSpec {
+                field: n.to_string(),
+                ty: "f64".into(),
+            })
+            .collect()
+    }
+
+    /// A backend facing a fake target socket on loopback.
+    fn pair(answering: Answering) -> (UdpTarget, UdpSocket, Layouts) {
+        let fake = UdpSocket::bind("127.0.0.1:0").unwrap();
+        let section = TargetSection {
+            address: fake.local_addr().unwrap().to_string(),
+            listen: "127.0.0.1:0".into(),
+            timeout_ms: 50.0,
+            watchdog_ms: 200.0,
+            byte_order: ByteOrder::Little,
+            command_bytes: Some(48),
+            measurement_bytes: Some(40),
+            command: fields(&[
+                "seq",
+                "step",
+                "time_s",
+                "displacement_m",
+                "damper_command",
+                "enable",
+            ]),
+            measurement: fields(&[
+                "seq",
+                "target_time_s",
+                "displacement_m",
+                "force_N",
+                "status",
+            ]),
+        };
+        let layouts = Layouts::new(&section).unwrap();
+        let udp = UdpTarget::new(&section, answering, 2e-4, 2).unwrap();
+        fake.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        (udp, fake, layouts)
+    }
+
+    fn trial(x: f64) -> Trial {
+        Trial {
+            actuator: Kinematics { x, v: 0.0 },
+            damper_command: 1.0,
+        }
+    }
+
+    /// The fake target reads one command and returns it with its sender.
+    fn command(fake: &UdpSocket, l: &Layouts) -> (Command, SocketAddr) {
+        let mut b = [0u8; 256];
+        let (n, from) = fake.recv_from(&mut b).unwrap();
+        (l.command.decode(&b[..n], 0).unwrap(), from)
+    }
+
+    fn answer(seq: u64, time: f64, fd: f64) -> Measurement {
+        Measurement {
+            seq,
+            target_time_s: time,
+            displacement_m: 1e-3,
+            force_n: fd,
+            status: Status(Status::ENABLED),
+        }
+    }
+
+    #[test]
+    fn stepped_it_takes_the_answer_to_its_command_and_rejects_the_rest() {
+        let (mut udp, fake, l) = pair(Answering::Stepped);
+        udp.set_trial(trial(2e-3)).unwrap();
+        let (c, plant) = command(&fake, &l);
+        assert_eq!(
+            (c.seq, c.step, c.displacement_m, c.enable),
+            (1, 0, 2e-3, true)
+        );
+        // Before the answer: one from another address, one short, one with
+        // a NaN force, and one echoing a command never sent.
+        let rogue = UdpSocket::bind("127.0.0.1:0").unwrap();
+        rogue
+            .send_to(&l.measurement.encode(&answer(1, 0.0, 5.0)), plant)
+            .unwrap();
+        let good = l.measurement.encode(&answer(1, 0.0, 10.0));
+        fake.send_to(&good[..39], plant).unwrap();
+        fake.send_to(&l.measurement.encode(&answer(1, 0.0, f64::NAN)), plant)
+            .unwrap();
+        fake.send_to(&l.measurement.encode(&answer(9, 0.0, 7.0)), plant)
+            .unwrap();
+        fake.send_to(&good, plant).unwrap();
+        let m = udp.daq_response().unwrap();
+        assert_eq!((m.fd, m.xm), (10.0, 1e-3));
+        let k = udp.counts();
+        assert_eq!(
+            (
+                k.sent,
+                k.received,
+                k.wrong_source,
+                k.wrong_length,
+                k.garbage
+            ),
+            (1, 1, 1, 1, 2)
+        );
+        // The next: a repeat of the first answer (from the past) is
+        // refused, the answer to command 2 taken.
+        udp.set_trial(trial(3e-3)).unwrap();
+        let (c, _) = command(&fake, &l);
+        assert_eq!(c.seq, 2);
+        fake.send_to(&good, plant).unwrap();
+        fake.send_to(&l.measurement.encode(&answer(2, 2e-4, 20.0)), plant)
+            .unwrap();
+        assert_eq!(udp.daq_response().unwrap().fd, 20.0);
+        assert_eq!(udp.counts().duplicate + udp.counts().out_of_order, 1);
+        // Silence: no answer within the timeout is a fault.
+        udp.set_trial(trial(4e-3)).unwrap();
+        let e = udp.daq_response().unwrap_err().to_string();
+        assert!(e.contains("did not answer command 3 within 50 ms"), "{e}");
+    }
+
+    /// The rths-side limits are checked before anything is sent.
+    #[test]
+    fn a_command_beyond_the_limits_never_reaches_the_target() {
+        use rths_models::plant::{Interlocked, Limits};
+        let (udp, fake, _) = pair(Answering::Stepped);
+        let limits = Limits {
+            stroke_m: 0.01,
+            velocity_m_s: 0.1,
+            force: 1000.0,
+            return_speed_m_s: 0.005,
+        };
+        let mut plant = Interlocked::new(udp, Some(limits), 2e-4).unwrap();
+        let e = plant.step(trial(0.02)).unwrap_err().to_string();
+        assert!(e.contains("limits.stroke_m"), "{e}");
+        fake.set_nonblocking(true).unwrap();
+        let mut b = [0u8; 256];
+        assert!(fake.recv_from(&mut b).is_err(), "a command went out");
+        assert_eq!(plant.backend().counts().sent, 0);
+    }
+
+    #[test]
+    fn a_restarted_or_tripped_target_is_a_fault() {
+        let (mut udp, fake, l) = pair(Answering::Stepped);
+        udp.set_trial(trial(0.0)).unwrap();
+        let (_, plant) = command(&fake, &l);
+        fake.send_to(&l.measurement.encode(&answer(1, 5.0, 0.0)), plant)
+            .unwrap();
+        udp.daq_response().unwrap();
+        // Its clock back from 5 s to 0.001 s while it answers command 2.
+        udp.set_trial(trial(0.0)).unwrap();
+        command(&fake, &l);
+        fake.send_to(&l.measurement.encode(&answer(2, 1e-3, 0.0)), plant)
+            .unwrap();
+        let e = udp.daq_response().unwrap_err().to_string();
+        assert!(
+            e.starts_with("the target restarted: its clock went back from 5.0000 s"),
+            "{e}"
+        );
+
+        let (mut udp, fake, l) = pair(Answering::Stepped);
+        udp.set_trial(trial(0.0)).unwrap();
+        let (_, plant) = command(&fake, &l);
+        let mut m = answer(1, 0.0, 0.0);
+        m.status = Status(Status::TRIPPED);
+        fake.send_to(&l.measurement.encode(&m), plant).unwrap();
+        let e = udp.daq_response().unwrap_err().to_string();
+        assert!(e.starts_with("the target's interlock tripped"), "{e}");
+    }
+
+    #[test]
+    fn free_running_it_holds_the_newest_and_a_silent_target_is_a_fault_until_the_safe_state() {
+        let (mut udp, fake, l) = pair(Answering::FreeRunning);
+        udp.set_trial(trial(0.0)).unwrap();
+        let (_, plant) = command(&fake, &l);
+        // Nothing yet: at rest, held.
+        assert_eq!(udp.daq_response().unwrap().fd, 0.0);
+        for (i, fd) in [1.0, 2.0, 3.0].into_iter().enumerate() {
+            fake.send_to(
+                &l.measurement.encode(&answer(1, i as f64 * 2e-4, fd)),
+                plant,
+            )
+            .unwrap();
+        }
+        udp.set_trial(trial(0.0)).unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+        assert_eq!(udp.daq_response().unwrap().fd, 3.0);
+        assert_eq!(udp.counts().held, 1);
+        // Then silence: held until the timeout, then a fault.
+        assert_eq!(udp.daq_response().unwrap().fd, 3.0);
+        std::thread::sleep(Duration::from_millis(60));
+        let e = udp.daq_response().unwrap_err().to_string();
+        assert!(e.contains("is silent"), "{e}");
+        // In the safe state the return is sent to a silent target anyway,
+        // at the loop's rate, and the last command disables it.
+        udp.begin_safe_state();
+        let t = Instant::now();
+        for x in [3e-3, 2e-3, 1e-3] {
+            udp.set_trial(trial(x)).unwrap();
+            udp.daq_response().unwrap();
+        }
+        udp.safe_state().unwrap();
+        assert!(
+            t.elapsed() >= Duration::from_micros(600),
+            "{:?}",
+            t.elapsed()
+        );
+        // The second step's command, the three of the return, the last.
+        let sent: Vec<Command> = (0..5).map(|_| command(&fake, &l).0).collect();
+        assert!(sent[..4].iter().all(|c| c.enable));
+        assert_eq!(sent[3].displacement_m, 1e-3);
+        assert!(!sent[4].enable);
     }
 }

@@ -292,3 +292,55 @@ pub fn steps(messages: &[Message]) -> Vec<u64> {
 pub fn contiguous_from_zero(ks: &[u64]) -> bool {
     ks.iter().enumerate().all(|(i, k)| *k == i as u64)
 }
+
+/// Two hosts for a test: network namespaces `a` (10.77.0.1) and `b`
+/// (10.77.0.2) joined by a veth pair, removed on drop.
+pub struct Hosts {
+    pub a: String,
+    pub b: String,
+}
+
+/// Runs `ip` (iproute2) with `args`; a failure fails the test.
+pub fn ip(args: &[&str]) {
+    let o = Command::new("ip")
+        .args(args)
+        .output()
+        .expect("ip (iproute2) is needed: .ci/run installs it");
+    assert!(
+        o.status.success(),
+        "ip {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+impl Hosts {
+    /// `tag` keeps the namespaces of parallel tests apart.
+    pub fn new(tag: u32) -> Self {
+        let id = std::process::id() % 10_000 * 10 + tag;
+        let (a, b) = (format!("rths-num-{id}"), format!("rths-phy-{id}"));
+        let h = Hosts {
+            a: a.clone(),
+            b: b.clone(),
+        };
+        ip(&["netns", "add", &a]);
+        ip(&["netns", "add", &b]);
+        let (va, vb) = (format!("vn{id}"), format!("vp{id}"));
+        ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb]);
+        ip(&["link", "set", &va, "netns", &a]);
+        ip(&["link", "set", &vb, "netns", &b]);
+        for (ns, dev, addr) in [(&a, &va, "10.77.0.1/24"), (&b, &vb, "10.77.0.2/24")] {
+            ip(&["-n", ns, "addr", "add", addr, "dev", dev]);
+            ip(&["-n", ns, "link", "set", dev, "up"]);
+            ip(&["-n", ns, "link", "set", "lo", "up"]);
+        }
+        h
+    }
+}
+
+impl Drop for Hosts {
+    fn drop(&mut self) {
+        for ns in [&self.a, &self.b] {
+            let _ = Command::new("ip").args(["netns", "del", ns]).status();
+        }
+    }
+}

@@ -319,6 +319,7 @@ fn crates() -> Vec<(String, PathBuf)> {
         "app",
         "cli",
         "host",
+        "lab-target",
         "messages",
         "models",
         "recording",
@@ -421,6 +422,7 @@ fn the_pure_crates_and_the_application_layer_do_not_link_zenoh() {
         "rths-recording",
         "rths-app",
         "rths-host",
+        "rths-lab-target",
         "rths-messages",
     ] {
         let o = std::process::Command::new(env!("CARGO"))

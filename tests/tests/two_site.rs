@@ -14,48 +14,6 @@ use rths_messages::Mode;
 use rths_recording::summary::RunSummary;
 use rths_tests::*;
 
-/// Two namespaces and a veth pair, removed on drop.
-struct Hosts {
-    a: String,
-    b: String,
-}
-
-fn ip(args: &[&str]) {
-    let o = Command::new("ip")
-        .args(args)
-        .output()
-        .expect("ip (iproute2) is needed: .ci/run installs it");
-    assert!(
-        o.status.success(),
-        "ip {args:?}: {}",
-        String::from_utf8_lossy(&o.stderr)
-    );
-}
-
-impl Hosts {
-    /// `tag` keeps the namespaces of parallel tests apart.
-    fn new(tag: u32) -> Self {
-        let id = std::process::id() % 10_000 * 10 + tag;
-        let (a, b) = (format!("rths-num-{id}"), format!("rths-phy-{id}"));
-        let h = Hosts {
-            a: a.clone(),
-            b: b.clone(),
-        };
-        ip(&["netns", "add", &a]);
-        ip(&["netns", "add", &b]);
-        let (va, vb) = (format!("vn{id}"), format!("vp{id}"));
-        ip(&["link", "add", &va, "type", "veth", "peer", "name", &vb]);
-        ip(&["link", "set", &va, "netns", &a]);
-        ip(&["link", "set", &vb, "netns", &b]);
-        for (ns, dev, addr) in [(&a, &va, "10.77.0.1/24"), (&b, &vb, "10.77.0.2/24")] {
-            ip(&["-n", ns, "addr", "add", addr, "dev", dev]);
-            ip(&["-n", ns, "link", "set", dev, "up"]);
-            ip(&["-n", ns, "link", "set", "lo", "up"]);
-        }
-        h
-    }
-}
-
 /// The tests share two cores: one two-site run at a time.
 static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
 
@@ -223,14 +181,6 @@ fn assert_complete_and_equal(s: &RunSummary, steps: u64) {
         rel <= 1e-9,
         "two-site run differs from the in-process run by {rel:e}"
     );
-}
-
-impl Drop for Hosts {
-    fn drop(&mut self) {
-        for ns in [&self.a, &self.b] {
-            let _ = Command::new("ip").args(["netns", "del", ns]).status();
-        }
-    }
 }
 
 #[test]
