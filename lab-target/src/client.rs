@@ -80,6 +80,44 @@ impl Counts {
     }
 }
 
+/// Round trips [µs]: a histogram of 1 µs bins up to 20 ms, so its
+/// quantiles cost the same whatever the run's length.
+#[derive(Debug, Clone)]
+struct RoundTrips {
+    bins: Vec<u64>,
+    count: u64,
+}
+
+impl RoundTrips {
+    const BINS: usize = 20_000;
+
+    fn new() -> Self {
+        Self {
+            bins: vec![0; Self::BINS + 1],
+            count: 0,
+        }
+    }
+
+    fn record(&mut self, d: Duration) {
+        let us = (d.as_micros() as usize).min(Self::BINS);
+        self.bins[us] += 1;
+        self.count += 1;
+    }
+
+    /// The `q` quantile [µs]; 20 000 stands for 20 ms or more.
+    fn quantile(&self, q: f64) -> u64 {
+        let want = ((self.count as f64 * q).ceil() as u64).max(1);
+        let mut seen = 0;
+        for (us, n) in self.bins.iter().enumerate() {
+            seen += n;
+            if seen >= want {
+                return us as u64;
+            }
+        }
+        Self::BINS as u64
+    }
+}
+
 /// What one datagram was.
 enum Got {
     Nothing,
@@ -115,6 +153,10 @@ pub struct UdpTarget {
     /// silent when the safe state began [ms].
     silent_before_safe_ms: Option<u64>,
     silence_fault: bool,
+    /// When the recent commands went out, by sequence number modulo its
+    /// length, for the round trip of the measurement that answers each.
+    sent_times: Vec<(u64, Instant)>,
+    round_trips: RoundTrips,
     counts: Counts,
     buf: Vec<u8>,
 }
@@ -160,6 +202,8 @@ impl UdpTarget {
             deaf: false,
             silent_before_safe_ms: None,
             silence_fault: false,
+            sent_times: vec![(0, Instant::now()); 1024],
+            round_trips: RoundTrips::new(),
             counts: Counts::default(),
             buf: vec![0; 65_536],
         })
@@ -194,6 +238,8 @@ impl UdpTarget {
         self.counts.sent += 1;
         self.first_sent.get_or_insert(now);
         self.sent_at = Some(now);
+        let slot = (c.seq % self.sent_times.len() as u64) as usize;
+        self.sent_times[slot] = (c.seq, now);
         Ok(())
     }
 
@@ -262,8 +308,14 @@ impl UdpTarget {
             }
         }
         self.counts.received += 1;
+        let now = Instant::now();
+        // The round trip of the first answer to a command: send to receipt.
+        let (sent_seq, sent_at) = self.sent_times[(m.seq % self.sent_times.len() as u64) as usize];
+        if sent_seq == m.seq && self.newest.is_none_or(|p| p.seq < m.seq) {
+            self.round_trips.record(now - sent_at);
+        }
         self.newest = Some(m);
-        self.heard = Some(Instant::now());
+        self.heard = Some(now);
         if m.status.has(Status::TRIPPED) && !self.safe {
             return Err(PlantFault::Backend(format!(
                 "the target's interlock tripped (status {:#b}) at its time {:.4} s",
@@ -406,6 +458,10 @@ impl PlantBackend for UdpTarget {
 
     fn counts(&self) -> Vec<(&'static str, u64)> {
         let mut c = self.counts.named();
+        if self.round_trips.count > 0 {
+            c.push(("round_trip_p50_us", self.round_trips.quantile(0.5)));
+            c.push(("round_trip_p99_us", self.round_trips.quantile(0.99)));
+        }
         if let Some(ms) = self.silent_before_safe_ms {
             c.push(("silent_before_safe_state_ms", ms));
         }
@@ -556,6 +612,17 @@ mod tests {
         let mut b = [0u8; 256];
         assert!(fake.recv_from(&mut b).is_err(), "a command went out");
         assert_eq!(plant.backend().counts().sent, 0);
+    }
+
+    #[test]
+    fn round_trip_quantiles_of_a_known_spread() {
+        let mut r = RoundTrips::new();
+        for us in 1..=100u64 {
+            r.record(Duration::from_micros(us));
+        }
+        assert_eq!((r.quantile(0.5), r.quantile(0.99)), (50, 99));
+        r.record(Duration::from_secs(1));
+        assert_eq!(r.quantile(1.0), 20_000);
     }
 
     #[test]

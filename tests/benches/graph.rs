@@ -12,7 +12,6 @@
 //! launch file: one process per node, or one per site.
 
 use std::{
-    net::UdpSocket,
     process::Command,
     time::{Duration, Instant},
 };
@@ -334,32 +333,6 @@ fn miss_bursts(out: &std::path::Path) -> Vec<u64> {
         late_before = late;
     }
     bursts
-}
-
-/// UDP loopback ping-pong between two threads: the floor under any middleware.
-fn udp_floor(round_trips: usize) -> (f64, f64) {
-    let a = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let b = UdpSocket::bind("127.0.0.1:0").expect("bind");
-    let (aa, ba) = (a.local_addr().expect("addr"), b.local_addr().expect("addr"));
-    let echo = std::thread::spawn(move || {
-        let mut buf = [0u8; 64];
-        for _ in 0..round_trips {
-            let (n, from) = b.recv_from(&mut buf).expect("recv");
-            b.send_to(&buf[..n], from).expect("send");
-        }
-    });
-    let _ = aa;
-    let mut rtt = Vec::with_capacity(round_trips);
-    let mut buf = [0u8; 64];
-    for i in 0..round_trips {
-        let t = Instant::now();
-        a.send_to(&(i as u64).to_le_bytes(), ba).expect("send");
-        a.recv(&mut buf).expect("recv");
-        rtt.push(t.elapsed().as_nanos() as f64);
-    }
-    let _ = echo.join();
-    rtt.sort_by(f64::total_cmp);
-    (rtt[rtt.len() / 2] / 1e3, rtt[rtt.len() * 99 / 100] / 1e3)
 }
 
 /// CPU time [s] of this process's waited-for children (the launcher and,
