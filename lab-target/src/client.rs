@@ -55,6 +55,9 @@ pub struct Counts {
     /// Rejected: a measurement answering a command older than the newest
     /// answered (late, or repeated from the past).
     pub out_of_order: u64,
+    /// Measurements the target sent that never came (or came too late to
+    /// be taken): gaps in its clock between those taken, in its ticks.
+    pub missing: u64,
     /// Free-running: steps without a new measurement (the last one held).
     pub held: u64,
     /// Free-running: steps whose newest measurement answers a command more
@@ -74,6 +77,7 @@ impl Counts {
             ("garbage", self.garbage),
             ("duplicate", self.duplicate),
             ("out_of_order", self.out_of_order),
+            ("missing", self.missing),
             ("held", self.held),
             ("late", self.late),
         ]
@@ -308,6 +312,12 @@ impl UdpTarget {
             }
         }
         self.counts.received += 1;
+        if let Some(p) = self.newest {
+            let ticks = ((m.target_time_s - p.target_time_s) / self.dt).round();
+            if ticks > 1.0 {
+                self.counts.missing += ticks as u64 - 1;
+            }
+        }
         let now = Instant::now();
         // The round trip of the first answer to a command: send to receipt.
         let (sent_seq, sent_at) = self.sent_times[(m.seq % self.sent_times.len() as u64) as usize];

@@ -138,7 +138,13 @@ fn lockstep(tag: u32, name: &str, faults: &[&str]) -> RunSummary {
 #[test]
 fn lockstep_over_udp_equals_the_simulated_plant() {
     let s = lockstep(60, "lab-lockstep", &[]);
-    for c in ["wrong_source", "wrong_length", "garbage", "out_of_order"] {
+    for c in [
+        "wrong_source",
+        "wrong_length",
+        "garbage",
+        "out_of_order",
+        "missing",
+    ] {
         assert_eq!(count(&s, c), 0, "{c}");
     }
 }
@@ -169,20 +175,31 @@ fn realtime_at_1_khz_against_the_free_running_target_completes_with_counts() {
     let hosts = Hosts::new(62);
     let dir = tmp("lab-realtime");
     let l = lab_launch(&dir, &model_at(&dir, 1000.0), &[("duration_s", "10.0")]);
-    let t = target(&hosts, &l, &dir, &[]);
+    // 2 % of the target's measurements lost on the way.
+    let t = target(&hosts, &l, &dir, &["--drop", "0.02"]);
     let o = launch(&hosts, &l, &dir, &["--mode", "realtime"]);
     let t_out = finished(t);
     println!("{}\n{t_out}", String::from_utf8_lossy(&o.stdout));
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let s = summary(&dir.join("out"));
     assert_eq!(s.nodes["plant"].counters.steps, 10_001);
+    // About 200 of ~10 000 lost: counted from the gaps in the target's clock.
+    let missing = count(&s, "missing");
+    assert!((100..400).contains(&missing), "{missing} missing");
     let b = &s.nodes["plant"].backend;
     println!("plant backend: {b:?}");
     // The target ran at its own clock: about one measurement a step, each
     // new one taken, the steps without one held and counted.
     assert!(count(&s, "received") > 9_000, "{b:?}");
     assert!(count(&s, "sent") > 10_001, "{b:?}");
-    for c in ["held", "late", "duplicate", "out_of_order", "wrong_length"] {
+    for c in [
+        "held",
+        "late",
+        "missing",
+        "duplicate",
+        "out_of_order",
+        "wrong_length",
+    ] {
         assert!(b.contains_key(c), "{c} missing: {b:?}");
     }
     assert!(t_out.contains("1 run(s)"), "{t_out}");
