@@ -161,6 +161,8 @@ pub struct UdpTarget {
     /// length, for the round trip of the measurement that answers each.
     sent_times: Vec<(u64, Instant)>,
     round_trips: RoundTrips,
+    /// Whether the socket is in non-blocking mode now.
+    nonblocking: bool,
     counts: Counts,
     buf: Vec<u8>,
 }
@@ -208,6 +210,7 @@ impl UdpTarget {
             silence_fault: false,
             sent_times: vec![(0, Instant::now()); 1024],
             round_trips: RoundTrips::new(),
+            nonblocking: false,
             counts: Counts::default(),
             buf: vec![0; 65_536],
         })
@@ -250,14 +253,25 @@ impl UdpTarget {
     /// Takes one datagram from the socket, waiting up to `wait` (`None`:
     /// not at all).
     fn receive(&mut self, wait: Option<Duration>) -> Result<Got, PlantFault> {
-        let mode = match wait {
-            None => self.socket.set_nonblocking(true),
-            Some(w) => self.socket.set_nonblocking(false).and_then(|()| {
-                self.socket
-                    .set_read_timeout(Some(w.max(Duration::from_micros(10))))
-            }),
+        // One system call less a datagram: the socket's mode changes only
+        // between waiting and not.
+        let mode = match (wait, self.nonblocking) {
+            (None, true) => Ok(()),
+            (None, false) => self.socket.set_nonblocking(true),
+            (Some(w), nb) => {
+                let block = if nb {
+                    self.socket.set_nonblocking(false)
+                } else {
+                    Ok(())
+                };
+                block.and_then(|()| {
+                    self.socket
+                        .set_read_timeout(Some(w.max(Duration::from_micros(10))))
+                })
+            }
         };
         mode.map_err(|e| PlantFault::Backend(format!("the target's socket: {e}")))?;
+        self.nonblocking = wait.is_none();
         match self.socket.recv_from(&mut self.buf) {
             Ok((n, from)) => self.accept(n, from),
             Err(e) if matches!(e.kind(), ErrorKind::WouldBlock | ErrorKind::TimedOut) => {
@@ -366,6 +380,7 @@ impl PlantBackend for UdpTarget {
     fn set_trial(&mut self, trial: Trial) -> Result<(), PlantFault> {
         if self.counts.sent == 0 {
             // What the target sent before the run began is not the run's.
+            self.nonblocking = true;
             while let Ok((_, _)) = self
                 .socket
                 .set_nonblocking(true)

@@ -177,8 +177,11 @@ fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
 
 /// A realtime rate this host cannot hold (50 kHz, one process per site at
 /// SCHED_FIFO when permitted): the nodes fall behind their ticks, and the
-/// first to end a step more than `max_lag_s` (0.5 s) after its deadline
-/// stops the run, exit 3, naming the overrun. Without the limit the loop
+/// first to end a step more than `max_lag_s` (0.1 s here) after its
+/// deadline stops the run, exit 3, naming the overrun. (A loop that far
+/// behind also runs the damper force late, a delay that destabilises it
+/// within about half a second, when the velocity interlock would trip
+/// first; the shorter lag limit stops it before.) Without the limit the loop
 /// would catch up step after step at its priority, starve its process's
 /// heartbeats and end on "node … is silent", its log cut short. Here the
 /// plant reaches its safe state, every node reports its end (a loop behind
@@ -189,6 +192,13 @@ fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
     let _host = realtime_alone();
     let dir = tmp("overrun");
     let launch = by_site_realtime(&dir, 50_000.0, 4.0);
+    let text = std::fs::read_to_string(&launch).unwrap();
+    assert!(text.contains("max_lag_s = 0.5 "), "{text}");
+    std::fs::write(
+        &launch,
+        text.replace("max_lag_s = 0.5 ", "max_lag_s = 0.1 "),
+    )
+    .unwrap();
     let o = spawn_launch(&launch, "overrun").wait_with_output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     println!("exit {:?}: {}", o.status.code(), err.trim());
