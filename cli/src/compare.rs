@@ -8,6 +8,7 @@ use anyhow::Result;
 use rths_analysis::{
     criteria::{FloorCriteria, moving_normalized_rms_error},
     filter::Butterworth,
+    sampling::TimeBase,
 };
 use rths_app::error::{bad_input, print_stdout};
 use rths_recording::table::{SIMULATE_TOPIC, Table, read_csv, read_mcap};
@@ -100,22 +101,29 @@ pub fn read_table(path: &Path) -> Result<Table> {
             .map_err(|_| bad_input(format!("{source}: neither MCAP nor UTF-8 text")))?;
         read_csv(text, &source).map_err(bad_input)?
     };
-    let t = table
-        .column("t")
+    let mut table = table;
+    let it = (table.names.iter())
+        .position(|n| n == "t")
         .ok_or_else(|| bad_input(format!("{source}: no time column \"t\"")))?;
-    if t.len() < 2 {
-        return Err(bad_input(format!("{source}: fewer than two samples")));
-    }
-    let dt = t[1] - t[0];
-    if let Some(i) = t
-        .windows(2)
-        .position(|w| ((w[1] - w[0]) - dt).abs() > 1e-6 * dt.abs().max(1e-12))
-    {
-        return Err(bad_input(format!(
-            "{source}: non-uniform time at row {} (t = {} s; dt = {dt} s)",
-            i + 2,
-            t[i + 1]
-        )));
+    let t = &table.columns[it];
+    let n = t.len();
+    let base = TimeBase::fit(t).map_err(|e| {
+        // CSV rows count from the header (line 1); MCAP rows from 0.
+        let at = if is_mcap {
+            format!("{source}: sample {}", e.row())
+        } else {
+            format!("{source}:{}", e.row() + 2)
+        };
+        bad_input(format!("{at}: {e}"))
+    })?;
+    if base.is_rounded() {
+        eprintln!(
+            "note: {source}: t is rounded ({:.2} % of a step at most); the rate fitted over {} rows is {:.6} Hz",
+            100.0 * base.jitter,
+            n,
+            base.rate_hz()
+        );
+        table.columns[it] = base.times(n);
     }
     Ok(table)
 }

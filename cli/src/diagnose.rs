@@ -51,7 +51,8 @@ pub struct Args {
 pub fn measured(path: &Path) -> Result<Measured> {
     let table = read_table(path)?;
     let t = table.column("t").unwrap_or_default();
-    let fs = 1.0 / (t[1] - t[0]);
+    // read_table made the axis uniform (fitted if it was rounded).
+    let fs = (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
     let channels: BTreeMap<String, Vec<f64>> = table
         .names
         .iter()

@@ -29,6 +29,11 @@ pub enum Command {
         /// Highest frequency of the report [Hz].
         #[arg(long, default_value_t = 20.0)]
         band: f64,
+        /// The rate the loop held its command at [Hz], when the data were
+        /// recorded below it (a 5 kHz loop logged at 1 kHz: 5000). Default:
+        /// the data's rate (an rths log records every tick).
+        #[arg(long)]
+        hold_rate: Option<f64>,
         #[arg(long)]
         json: Option<PathBuf>,
     },
@@ -63,11 +68,13 @@ pub fn run(cmd: &Command) -> Result<()> {
             input,
             output,
             band,
+            hold_rate,
             json,
         } => {
             let m = measured(data)?;
             let (u, y) = (column(&m, input)?, column(&m, output)?);
-            let model = identify::fit(u, y, m.fs_hz, *order).map_err(bad_input)?;
+            let hold = hold_rate.unwrap_or(m.fs_hz);
+            let model = identify::fit(u, y, m.fs_hz, hold, *order).map_err(bad_input)?;
             let freqs: Vec<f64> = (1..=20).map(|k| band * k as f64 / 20.0).collect();
             let points = identify::report(&model, u, y, &freqs);
             let sim = model.simulate(u);
@@ -79,10 +86,15 @@ pub fn run(cmd: &Command) -> Result<()> {
                 .sqrt()
                 / y.iter().map(|a| a * a).sum::<f64>().sqrt();
             let mut t = format!(
-                "rths identify actuator: {} ({} samples at {} Hz), order {order}\nsimulated output vs measured: {:.3} % RMS error\n",
+                "rths identify actuator: {} ({} samples at {} Hz), order {order}\ncommand held at {hold} Hz ({}); the hold is divided out of the responses below\nsimulated output vs measured: {:.3} % RMS error\n",
                 data.display(),
                 u.len(),
                 m.fs_hz,
+                if hold_rate.is_some() {
+                    "--hold-rate"
+                } else {
+                    "the data rate; --hold-rate for data recorded below the loop's rate"
+                },
                 100.0 * err
             );
             let _ = writeln!(

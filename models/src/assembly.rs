@@ -68,8 +68,12 @@ impl Parts {
             plant = plant.with_actuator_lag(delay, gain)?;
         }
         Ok(Self {
-            numerical: NumericalSubstructure::new(structure, dt)?
-                .with_friction(structure, &model.effects)?,
+            numerical: NumericalSubstructure::new(
+                structure,
+                dt,
+                effects::appendages(&model.effects),
+            )?
+            .with_friction(structure, &model.effects)?,
             tracking,
             plant: Interlocked::new(plant, model.limits, dt)?,
             controller,

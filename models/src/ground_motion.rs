@@ -5,6 +5,8 @@
 //! Parsers take the text and a `source` name for messages; reading files is
 //! the caller's business, so this module stays pure.
 
+use rths_analysis::sampling::TimeBase;
+
 use crate::{Error, Result};
 
 /// Standard gravity [m/s²], the g of PEER and USGS records.
@@ -189,7 +191,8 @@ pub fn parse_at2(text: &str, source: &str) -> Result<Record> {
 
 /// Parses a two-column `t, a` text file (comma, semicolon or white space
 /// separated; an optional header line; `#` comments). Time must start at 0 or
-/// later and be uniform to 1e-6 relative; `unit` is the acceleration unit.
+/// later and be uniform (a column rounded to a few decimals is read at its
+/// fitted rate, see `rths_analysis::sampling`); `unit` is the acceleration unit.
 pub fn parse_two_column(text: &str, source: &str, unit: AccelUnit) -> Result<Record> {
     let mut t = Vec::new();
     let mut a = Vec::new();
@@ -235,22 +238,10 @@ pub fn parse_two_column(text: &str, source: &str, unit: AccelUnit) -> Result<Rec
     if t.len() < 2 {
         return Err(parse_err(source, 1, "a record needs at least two samples"));
     }
-    let dt = t[1].0 - t[0].0;
-    if dt.is_nan() || dt <= 0.0 {
-        return Err(parse_err(source, t[1].1, "time must increase"));
-    }
-    for (k, &(tk, line)) in t.iter().enumerate() {
-        let expect = t[0].0 + k as f64 * dt;
-        if (tk - expect).abs() > 1e-6 * dt.max(tk.abs()) + 1e-9 {
-            return Err(parse_err(
-                source,
-                line,
-                format!(
-                    "non-uniform time: t = {tk} s, expected {expect} s (dt = {dt} s from the first two rows)"
-                ),
-            ));
-        }
-    }
+    let times: Vec<f64> = t.iter().map(|x| x.0).collect();
+    let dt = TimeBase::fit(&times)
+        .map_err(|e| parse_err(source, t[e.row()].1, e.to_string()))?
+        .dt_s;
     // A record that starts late is padded with zeros from t = 0.
     let lead = (t[0].0 / dt).round() as usize;
     let mut accel = vec![0.0; lead];

@@ -4,6 +4,11 @@
 //! iteration (ARX on data prefiltered by 1/A), reported as a
 //! continuous-equivalent frequency response (the zero-order hold's
 //! e^{−jωT/2}·sinc(ωT/2) divided out) beside the empirical H1 estimate.
+//!
+//! The hold is the command's, at the loop's rate, which need not be the
+//! data's: a 5 kHz loop recorded at 1 kHz held its command for 0.2 ms, not
+//! 1 ms, and dividing out a 1 kHz hold would credit the actuator with
+//! 0.4 ms of phase lead it does not have.
 
 use nalgebra::{Complex, DMatrix, DVector};
 use rths_analysis::spectral::welch;
@@ -11,10 +16,12 @@ use serde::Serialize;
 
 use crate::Error;
 
-/// y[k] = (b1 q⁻¹ + … + bn q⁻ⁿ)/(1 + a1 q⁻¹ + … + an q⁻ⁿ) u[k] at `fs_hz`.
+/// y[k] = (b1 q⁻¹ + … + bn q⁻ⁿ)/(1 + a1 q⁻¹ + … + an q⁻ⁿ) u[k] at `fs_hz`,
+/// the command having been held at `hold_hz`.
 #[derive(Debug, Clone, Serialize)]
 pub struct OutputError {
     pub fs_hz: f64,
+    pub hold_hz: f64,
     pub a: Vec<f64>,
     pub b: Vec<f64>,
 }
@@ -38,7 +45,7 @@ impl OutputError {
     /// The continuous system's response the data implies: the discrete one
     /// with the zero-order hold of the command divided out.
     pub fn continuous_response(&self, f_hz: f64) -> Complex<f64> {
-        self.response(f_hz) / zoh(f_hz, self.fs_hz)
+        self.response(f_hz) / zoh(f_hz, self.hold_hz)
     }
 
     /// Simulates the model on `u` from rest.
@@ -106,10 +113,16 @@ fn arx(u: &[f64], y: &[f64], n: usize) -> Result<(Vec<f64>, Vec<f64>), Error> {
     ))
 }
 
-/// Fits an order-`n` output-error model to command `u` and measurement `y`.
-pub fn fit(u: &[f64], y: &[f64], fs_hz: f64, n: usize) -> Result<OutputError, Error> {
+/// Fits an order-`n` output-error model to command `u` and measurement `y`
+/// sampled at `fs_hz`, the command held at `hold_hz` (≥ `fs_hz`).
+pub fn fit(u: &[f64], y: &[f64], fs_hz: f64, hold_hz: f64, n: usize) -> Result<OutputError, Error> {
     if !(1..=8).contains(&n) {
         return Err(Error::Data(format!("--order must be 1..=8, got {n}")));
+    }
+    if !(hold_hz.is_finite() && hold_hz >= fs_hz * (1.0 - 1e-9)) {
+        return Err(Error::Data(format!(
+            "--hold-rate must be at least the data rate ({fs_hz} Hz), got {hold_hz}: a loop cannot hold its command longer than a recorded sample"
+        )));
     }
     if u.len() != y.len() || u.len() < 20 * n + 100 {
         return Err(Error::Data(format!(
@@ -131,7 +144,12 @@ pub fn fit(u: &[f64], y: &[f64], fs_hz: f64, n: usize) -> Result<OutputError, Er
             break;
         }
     }
-    Ok(OutputError { fs_hz, a, b })
+    Ok(OutputError {
+        fs_hz,
+        hold_hz,
+        a,
+        b,
+    })
 }
 
 /// One row of the fit report.
@@ -157,7 +175,7 @@ pub fn report(m: &OutputError, u: &[f64], y: &[f64], freqs: &[f64]) -> Vec<FitPo
         .iter()
         .map(|&f| {
             let k = ((f / df).round() as usize).min(s.f.len() - 1);
-            let h1 = s.pxy[k] / s.pxx[k].max(1e-300) / zoh(s.f[k], m.fs_hz);
+            let h1 = s.pxy[k] / s.pxx[k].max(1e-300) / zoh(s.f[k], m.hold_hz);
             let g = m.continuous_response(f);
             FitPoint {
                 f_hz: f,
@@ -197,7 +215,7 @@ mod tests {
             for (v, e) in y.iter_mut().zip(&noise) {
                 *v += e;
             }
-            let m = fit(&u, &y, fs, 4).unwrap();
+            let m = fit(&u, &y, fs, fs, 4).unwrap();
             for k in 1..=40 {
                 let f = 0.5 * k as f64;
                 let (g, t) = (m.continuous_response(f), tf.eval(f));

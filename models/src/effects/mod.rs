@@ -5,13 +5,20 @@
 //! unmodelled higher or torsional modes, actuator dynamics, clock offsets.
 //!
 //! Where they act:
-//! - structure (`story_stiffness`, `floor_mass`, `modal_damping`) and
-//!   `friction`: the numerical substructure;
+//! - structure (`story_stiffness`, `floor_mass`, `modal_damping`,
+//!   `appendage`) and `friction`: the numerical substructure;
 //! - `damper_hysteresis`, `damper_voltage_lag`, `actuator_dynamics`: the
 //!   plant (physical side);
 //! - `time_offset`, `sensor_backlash`, `sensor_highpass`, `sensor_gain`,
 //!   `extra_mode`: the measurement chain, applied to the recorded channels
 //!   ([`apply_sensors`]) and never fed back.
+//!
+//! `appendage` and `extra_mode` both add a resonance. An appendage is a mass
+//! on a spring coupled into M and K (equipment, a non-structural element, a
+//! tuned mass): it takes force from its floor, shifts and splits the
+//! frame's modes and feeds back into the damper's motion. An extra mode is
+//! only seen by the sensors (a torsional mode a planar model lacks, a
+//! sensor mount resonance) and changes nothing else.
 //!
 //! This module holds the effects and their parameters; [`structure`] and
 //! [`sensors`] apply them where they act.
@@ -31,10 +38,10 @@ mod sensors;
 mod structure;
 
 pub use sensors::{apply_sensors, backlash, column, extra_mode_response, set_column, shift};
-pub use structure::{apply_structure, story_stiffnesses};
+pub use structure::{appendages, apply_structure, story_stiffnesses};
 
 /// The effect names, part of the interface, in the order the diagnosis tries them.
-pub const NAMES: [&str; 12] = [
+pub const NAMES: [&str; 13] = [
     "time_offset",
     "sensor_backlash",
     "sensor_highpass",
@@ -43,6 +50,7 @@ pub const NAMES: [&str; 12] = [
     "floor_mass",
     "modal_damping",
     "friction",
+    "appendage",
     "extra_mode",
     "damper_hysteresis",
     "damper_voltage_lag",
@@ -94,6 +102,16 @@ pub enum Effect {
         force_n: f64,
         #[serde(default = "default_smoothing")]
         smoothing_m_s: f64,
+    },
+    /// A secondary oscillator coupled to floor `floor`: a mass of
+    /// `mass_ratio` × the floor's mass M[i][i] on a spring and dashpot with
+    /// its own fixed-base frequency `frequency_hz` and damping ratio
+    /// `damping`, appended to the numerical substructure as a DOF.
+    Appendage {
+        floor: usize,
+        mass_ratio: f64,
+        frequency_hz: f64,
+        damping: f64,
     },
     /// An unmodelled mode (a torsional or higher mode) seen by floor
     /// `floor`'s sensors: q̈ + 2ζωq̇ + ω²q = −Γ·ẍg added to x and a of the floor.
@@ -169,6 +187,7 @@ impl Effect {
             Effect::FloorMass { .. } => "floor_mass",
             Effect::ModalDamping { .. } => "modal_damping",
             Effect::Friction { .. } => "friction",
+            Effect::Appendage { .. } => "appendage",
             Effect::ExtraMode { .. } => "extra_mode",
             Effect::DamperHysteresis { .. } => "damper_hysteresis",
             Effect::DamperVoltageLag { .. } => "damper_voltage_lag",
@@ -192,6 +211,12 @@ impl Effect {
                 smoothing_m_s,
                 ..
             } => vec![*force_n, *smoothing_m_s],
+            Effect::Appendage {
+                mass_ratio,
+                frequency_hz,
+                damping,
+                ..
+            } => vec![*mass_ratio, *frequency_hz, *damping],
             Effect::ExtraMode {
                 frequency_hz,
                 damping,
@@ -226,6 +251,16 @@ impl Effect {
                 *force_n = at(0, *force_n);
                 *smoothing_m_s = at(1, *smoothing_m_s);
             }
+            Effect::Appendage {
+                mass_ratio,
+                frequency_hz,
+                damping,
+                ..
+            } => {
+                *mass_ratio = at(0, *mass_ratio);
+                *frequency_hz = at(1, *frequency_hz);
+                *damping = at(2, *damping);
+            }
             Effect::ExtraMode {
                 frequency_hz,
                 damping,
@@ -250,6 +285,7 @@ impl Effect {
             Effect::StoryStiffness { .. }
             | Effect::FloorMass { .. }
             | Effect::ModalDamping { .. }
+            | Effect::Appendage { .. }
             | Effect::Friction { .. } => Place::Structure,
             Effect::DamperHysteresis { .. }
             | Effect::DamperVoltageLag { .. }
@@ -330,6 +366,27 @@ impl Effect {
                     force_n,
                 )?;
                 finite_pos("smoothing_m_s", *smoothing_m_s)
+            }
+            Effect::Appendage {
+                floor,
+                mass_ratio,
+                frequency_hz,
+                damping,
+            } => {
+                check_index(&f("floor"), *floor, "floor")?;
+                check(
+                    &f("mass_ratio"),
+                    mass_ratio.is_finite() && *mass_ratio > 0.0 && *mass_ratio <= 1.0,
+                    "must be a fraction of the floor's mass in (0, 1]",
+                    mass_ratio,
+                )?;
+                finite_pos("frequency_hz", *frequency_hz)?;
+                check(
+                    &f("damping"),
+                    damping.is_finite() && *damping >= 0.0 && *damping < 1.0,
+                    "must be a damping ratio in [0, 1) (a fraction, not %)",
+                    damping,
+                )
             }
             Effect::ExtraMode {
                 frequency_hz,

@@ -1,5 +1,5 @@
 //! The structural effects (`story_stiffness`, `floor_mass`,
-//! `modal_damping`) applied to M, C and K.
+//! `modal_damping`, `appendage`) applied to M, C and K.
 
 use nalgebra::{DMatrix, DVector};
 
@@ -60,7 +60,38 @@ fn set_modal_damping(s: &Structure, mode: usize, ratio: f64) -> Result<DMatrix<f
     Ok(&s.c + (2.0 * ratio * omega - current) * &mphi * mphi.transpose())
 }
 
-/// The structure with the structural effects applied in file order.
+/// Appends a DOF of mass m_a = ratio·M[i][i] tied to floor i by
+/// k_a = m_a·ω_a² and c_a = 2ζ_a·m_a·ω_a: M gains m_a on its new diagonal,
+/// K and C gain k·(e_i − e_a)(e_i − e_a)ᵀ. The appended DOF's coordinate
+/// is, like the floors', relative to the ground.
+fn append_oscillator(s: &mut Structure, floor: usize, ratio: f64, f_hz: f64, zeta: f64) {
+    let n = s.dofs();
+    let (i, a) = (floor - 1, n);
+    let ma = ratio * s.m[(i, i)];
+    let w = 2.0 * std::f64::consts::PI * f_hz;
+    let grow = |x: &DMatrix<f64>| x.clone().resize(n + 1, n + 1, 0.0);
+    let (mut m, mut c, mut k) = (grow(&s.m), grow(&s.c), grow(&s.k));
+    m[(a, a)] = ma;
+    for (mat, v) in [(&mut k, ma * w * w), (&mut c, 2.0 * zeta * ma * w)] {
+        mat[(i, i)] += v;
+        mat[(a, a)] += v;
+        mat[(i, a)] -= v;
+        mat[(a, i)] -= v;
+    }
+    *s = Structure { m, c, k };
+}
+
+/// How many DOFs `appendage` effects append to the frame.
+pub fn appendages(effects: &[Effect]) -> usize {
+    effects
+        .iter()
+        .filter(|e| matches!(e, Effect::Appendage { .. }))
+        .count()
+}
+
+/// The structure with the structural effects applied in file order, the
+/// appendages last (so that a story or floor effect reads the frame's own
+/// K and M, not the appendage's spring).
 pub fn apply_structure(structure: &Structure, effects: &[Effect]) -> Result<Structure> {
     let mut s = structure.clone();
     for e in effects {
@@ -85,6 +116,18 @@ pub fn apply_structure(structure: &Structure, effects: &[Effect]) -> Result<Stru
                 s.c = set_modal_damping(&s, mode, ratio)?;
             }
             _ => {}
+        }
+    }
+    for e in effects {
+        if let Effect::Appendage {
+            floor,
+            mass_ratio,
+            frequency_hz,
+            damping,
+        } = *e
+        {
+            check_index("appendage.floor", floor, "floor")?;
+            append_oscillator(&mut s, floor, mass_ratio, frequency_hz, damping);
         }
     }
     Structure::new(s.m, s.c, s.k)
@@ -119,6 +162,49 @@ mod tests {
             assert!((after[i].damping_ratio - before[i].damping_ratio).abs() < 2e-4);
             assert!((after[i].frequency_hz - before[i].frequency_hz).abs() < 1e-3);
         }
+    }
+
+    #[test]
+    fn an_appendage_on_a_rigid_base_has_its_own_frequency() {
+        // A 25 Hz, 1 % appendage, far above the frame: a mode near 25 Hz with its
+        // damping ratio, the frame's modes nearly unchanged (mass ratio
+        // small, frequencies apart).
+        let s = Structure::mck_eq_3_41();
+        let e = [Effect::Appendage {
+            floor: 3,
+            mass_ratio: 0.01,
+            frequency_hz: 25.0,
+            damping: 0.02,
+        }];
+        let with = apply_structure(&s, &e).unwrap();
+        assert_eq!(with.dofs(), 4);
+        let (before, after) = (s.modes().unwrap(), with.modes().unwrap());
+        assert_eq!(after.len(), 4);
+        let top = after[3];
+        // Fixed-base 25 Hz, raised a little by the floor's own flexibility.
+        assert!((top.frequency_hz - 25.0).abs() < 0.5, "{top:?}");
+        assert!((top.damping_ratio - 0.02).abs() < 0.002, "{top:?}");
+        for i in 0..3 {
+            let r = after[i].frequency_hz / before[i].frequency_hz;
+            assert!((r - 1.0).abs() < 0.01, "mode {i}: {r}");
+        }
+        // Tuned to the first mode, it splits it in two around it (Den
+        // Hartog): one below, one above.
+        let f1 = before[0].frequency_hz;
+        let tuned = apply_structure(
+            &s,
+            &[Effect::Appendage {
+                floor: 3,
+                mass_ratio: 0.05,
+                frequency_hz: f1,
+                damping: 0.0,
+            }],
+        )
+        .unwrap()
+        .modes()
+        .unwrap();
+        assert!(tuned[0].frequency_hz < 0.95 * f1 && tuned[1].frequency_hz > 1.05 * f1);
+        assert!(tuned[1].frequency_hz < before[1].frequency_hz);
     }
 
     #[test]

@@ -23,7 +23,7 @@ pub(super) fn attribute(
     let mut structure_error = None;
     if let Some(fd) = data.get("fd")
         && let Ok(s) = effects::apply_structure(structure, &model.effects)
-        && let Ok(num) = NumericalSubstructure::new(&s, dt)
+        && let Ok(num) = NumericalSubstructure::new(&s, dt, effects::appendages(&model.effects))
         && let Ok(mut num) = num.with_friction(&s, &model.effects)
     {
         let mut samples: Vec<Sample> = fd

@@ -14,6 +14,7 @@ use super::{
     EVIDENCE_THRESHOLD, MIN_IMPROVEMENT, Options,
     localize::channel_report,
     report::{Attribution, Candidate, Diagnosis, Localization, params_json},
+    significance,
 };
 use crate::{
     Error,
@@ -118,6 +119,10 @@ pub(super) fn diagnose_damper(
         .map(|(e, k)| {
             let err = force_error(&with(&e));
             let score = n_eff * (e0 * e0 / (err * err)).ln() - k as f64 * n_eff.ln();
+            let tolerance = match &e {
+                Effect::DamperVoltageLag { eta: l } => significance::lag(*l, eta, dt),
+                _ => significance::new_law(),
+            };
             Candidate {
                 effect: e.name().to_string(),
                 params: params_json(&e),
@@ -134,14 +139,21 @@ pub(super) fn diagnose_damper(
                     e.name(),
                     100.0 * err
                 ),
+                tolerance,
                 fitted: e,
             }
         })
         .collect();
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let floor = force_floor(&raw_r, xd, fs, band_fraction, &fm, filter.as_ref());
     let verdict = candidates
         .first()
-        .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * 100.0 * e0)
+        .filter(|c| {
+            c.score > EVIDENCE_THRESHOLD
+                && c.error < (1.0 - MIN_IMPROVEMENT) * 100.0 * e0
+                && c.tolerance.exceeded()
+                && 100.0 * e0 - c.error > floor
+        })
         .map_or("none".to_string(), |c| c.effect.clone());
     let best = candidates
         .iter()
@@ -174,6 +186,7 @@ pub(super) fn diagnose_damper(
         mode: "damper".into(),
         channels: vec!["fd".into()],
         baseline_error: 100.0 * e0,
+        noise_floor: floor,
         candidates,
         verdict,
         localization: Localization {
@@ -195,4 +208,38 @@ pub(super) fn diagnose_damper(
         nominal: as_samples(&kin, &f0, &cmd),
         best,
     })
+}
+
+/// The force's noise floor [% NRMSE]: white noise at the residual's level
+/// beyond the motion's band (from twice the frequency below which 99 % of
+/// the displacement's power lies up to 90 % of the compared band), filtered
+/// like the data. 0 when that band is empty.
+fn force_floor(
+    residual: &[f64],
+    xd: &[f64],
+    fs: f64,
+    band_fraction: f64,
+    fm: &[f64],
+    filter: Option<&rths_analysis::filter::Butterworth>,
+) -> f64 {
+    let s = rths_analysis::spectral::welch(xd, xd, fs, 1024.min(xd.len() / 4).max(64));
+    let total: f64 = s.pxx.iter().sum();
+    let mut acc = 0.0;
+    let f99 = (s.f.iter().zip(&s.pxx))
+        .find(|(_, p)| {
+            acc += **p;
+            acc >= 0.99 * total
+        })
+        .map_or(0.0, |(f, _)| *f);
+    let (lo, hi) = (2.0 * f99, 0.9 * band_fraction * fs / 2.0);
+    if !(hi > 1.2 * lo) {
+        return 0.0;
+    }
+    let mut rng = significance::floor_rng();
+    let Some(noise) = significance::white_like(residual, fs, lo, hi, fm.len(), &mut rng) else {
+        return 0.0;
+    };
+    let n = filter.map_or(noise.clone(), |f| f.filtfilt(&noise));
+    let noisy: Vec<f64> = fm.iter().zip(&n).map(|(a, b)| a + b).collect();
+    100.0 * nrmse(fm, &noisy)
 }

@@ -22,6 +22,16 @@ pub(super) fn describe(e: &Effect) -> String {
         Effect::FloorMass { floor, factor } => format!("floor {floor} × {factor:.4}"),
         Effect::ModalDamping { mode, ratio } => format!("mode {mode} at {:.3} %", ratio * 100.0),
         Effect::Friction { floor, force_n, .. } => format!("floor {floor}, {force_n:.2} N"),
+        Effect::Appendage {
+            floor,
+            mass_ratio,
+            frequency_hz,
+            damping,
+        } => format!(
+            "floor {floor}, {:.2} % of its mass at {frequency_hz:.2} Hz, ζ {:.2} %",
+            100.0 * mass_ratio,
+            100.0 * damping
+        ),
         Effect::ExtraMode {
             frequency_hz,
             damping,
@@ -191,6 +201,22 @@ pub(super) fn evidence(
             "the floor error is {:.2} % at low floor-1 speed and {:.2} % at high speed: a force that does not scale with velocity; {}; {cut}",
             loc.slow_error_pct,
             loc.fast_error_pct,
+            describe(e)
+        ),
+        Effect::Appendage {
+            floor,
+            frequency_hz,
+            ..
+        } => format!(
+            "the residual PSD of floor {floor} peaks at {:.2} Hz beside the model's modes ({} Hz): a mass on a spring coupled to the floor, which shifts and splits the modes near {frequency_hz:.2} Hz; {}; {cut}",
+            ch(&format!("a{floor}"))
+                .or(ch(&format!("x{floor}")))
+                .map_or(f64::NAN, |c| c.residual_peak_hz),
+            modes
+                .iter()
+                .map(|f| format!("{f:.2}"))
+                .collect::<Vec<_>>()
+                .join(", "),
             describe(e)
         ),
         Effect::ExtraMode {

@@ -14,11 +14,13 @@
 //!    Sec. 5.2) and rank the candidates by a Bayesian information criterion,
 //!    so an effect with more parameters must explain more.
 //! 4. Verdict: the best candidate when its evidence beats the noise
-//!    (ΔBIC > [`EVIDENCE_THRESHOLD`]), else `"none"`.
+//!    (ΔBIC > [`EVIDENCE_THRESHOLD`]) and it matters: a change of physical
+//!    size and an error cut above the data's noise floor
+//!    ([`significance`]); else `"none"`.
 //!
 //! The modules follow those steps: [`evaluator`] (the model against the
 //! data), [`localize`], [`attribute`] (the subsystem replays),
-//! [`candidates`] (the fits), [`refine`], [`explain`] (the sentences),
+//! [`candidates`] (the fits), [`significance`], [`refine`], [`explain`] (the sentences),
 //! [`report`] (what it returns); [`damper`] diagnoses damper-only data.
 
 mod attribute;
@@ -29,6 +31,7 @@ mod explain;
 mod localize;
 mod refine;
 pub mod report;
+pub mod significance;
 
 use rths_analysis::filter::Butterworth;
 use rths_models::{
@@ -119,13 +122,11 @@ pub fn diagnose(
     let y0 = ev.model_channels(&nominal);
     let j0 = ev.objective_of(&y0);
     let e0 = ev.criteria_of(&y0);
-    let modes: Vec<f64> = effects::apply_structure(structure, &model.effects)?
-        .modes()?
-        .iter()
-        .map(|m| m.frequency_hz)
-        .collect();
+    let all_modes = effects::apply_structure(structure, &model.effects)?.modes()?;
+    let modes: Vec<f64> = all_modes.iter().map(|m| m.frequency_hz).collect();
     let loc = localize::localize(&ev, &nominal, &y0, &modes);
     let attribution = attribute::attribute(&ev, model, structure, &nominal, e0);
+    let floor = significance::noise_floor(&ev, &nominal, &modes);
 
     let wanted = |name: &str| opts.only.is_empty() || opts.only.iter().any(|o| o == name);
     type Search<'s> = Box<dyn Fn() -> Option<(Effect, usize)> + Send + Sync + 's>;
@@ -152,6 +153,13 @@ pub fn diagnose(
         searches.push((
             "extra_mode",
             Box::new(move || fit_extra_mode(ev_ref, y0_ref)),
+        ));
+    }
+    if wanted("appendage") {
+        let modes_ref = &modes;
+        searches.push((
+            "appendage",
+            Box::new(move || fit_appendage(ev_ref, modes_ref)),
         ));
     }
     for name in ["story_stiffness", "floor_mass", "modal_damping", "friction"] {
@@ -206,6 +214,7 @@ pub fn diagnose(
         let j = ev.objective_of(&y);
         let error = ev.criteria_of(&y);
         let score = ev.score(j0, j, k);
+        let tolerance = significance::tolerance(&ev, &effect, &all_modes, &nominal);
         candidates.push(Candidate {
             effect: effect.name().to_string(),
             params: params_json(&effect),
@@ -214,13 +223,17 @@ pub fn diagnose(
             score,
             parameters: k,
             evidence: explain::evidence(&effect, &loc, &attribution, e0, error, &modes),
+            tolerance,
             fitted: effect,
         });
     }
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+    let convincing =
+        |c: &Candidate| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * e0;
+    let matters = |c: &Candidate| c.tolerance.exceeded() && e0 - c.error > floor;
     let verdict = candidates
         .first()
-        .filter(|c| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * e0)
+        .filter(|c| convincing(c) && matters(c))
         .map_or("none".to_string(), |c| c.effect.clone());
 
     let refined = candidates
@@ -240,6 +253,18 @@ pub fn diagnose(
             c.error,
             c.score,
             c.evidence
+        )),
+        Some(c) if convincing(c) => explanation.push(format!(
+            "Verdict: none. The best candidate, {} ({}), is within tolerance: it moves the error from {e0:.2} % to {:.2} % (ΔBIC {:.0}), but {}.",
+            c.effect,
+            explain::describe(&c.fitted),
+            c.error,
+            c.score,
+            if c.tolerance.exceeded() {
+                format!("the cut of {:.3} points is not above the data's noise floor of {floor:.3} %", e0 - c.error)
+            } else {
+                format!("its change, {:.4}, is below the {:.4} of physical size ({})", c.tolerance.size, c.tolerance.limit, c.tolerance.rule)
+            }
         )),
         Some(c) => explanation.push(format!(
             "Verdict: none. No effect explains the residual beyond noise: the best, {} ({}), moves the error from {e0:.2} % to {:.2} % with ΔBIC {:.1} (needs ΔBIC > {EVIDENCE_THRESHOLD} and a {:.0} % cut).",
@@ -262,6 +287,7 @@ pub fn diagnose(
         mode: "structure".into(),
         channels: floors.iter().map(|c| c.to_string()).collect(),
         baseline_error: e0,
+        noise_floor: floor,
         candidates,
         verdict,
         localization: loc,

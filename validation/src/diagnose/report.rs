@@ -5,6 +5,8 @@
 use rths_models::{effects::Effect, sample::Sample};
 use serde::Serialize;
 
+use super::significance::Tolerance;
+
 /// A fitted candidate.
 #[derive(Debug, Clone, Serialize)]
 pub struct Candidate {
@@ -20,6 +22,9 @@ pub struct Candidate {
     /// Continuous parameters fitted.
     pub parameters: usize,
     pub evidence: String,
+    /// The change against the size that matters; a verdict needs it
+    /// exceeded.
+    pub tolerance: Tolerance,
     #[serde(skip)]
     pub fitted: Effect,
 }
@@ -99,6 +104,9 @@ pub struct Diagnosis {
     /// Channels compared.
     pub channels: Vec<String>,
     pub baseline_error: f64,
+    /// The data's noise-and-mismatch floor [% criteria average]: a verdict
+    /// must cut the error by more.
+    pub noise_floor: f64,
     pub candidates: Vec<Candidate>,
     pub verdict: String,
     pub localization: Localization,
