@@ -581,23 +581,62 @@ fn frame() -> Frame {
     }
 }
 
+/// What the independent generator hides in the structure.
+#[derive(Clone, Copy)]
+enum Hidden {
+    None,
+    /// F = −Fc·(2/π)·atan(v/v0) at a floor (floor, Fc [N], v0 [m/s]).
+    Friction(usize, f64, f64),
+    /// A mass of `ratio` × the floor's mass on a spring of its own
+    /// frequency [Hz] and damping ratio, hung on a floor (its own DOF).
+    Appendage(usize, f64, f64, f64),
+    /// A story force F(d, v) beside the linear frame, on story s (1-based;
+    /// d = x_s − x_{s−1}), acting +F on floor s−1 and −F on floor s.
+    Story(usize, fn(f64, f64) -> f64),
+}
+
 /// Floor displacements and absolute accelerations at 5 kHz under `ag`
-/// (5 kHz samples, linear between them), with an optional smooth friction
-/// F = −Fc·(2/π)·atan(v/v0) at a floor.
-fn independent_run(ag: &[f64], friction: Option<(usize, f64, f64)>) -> Vec<[f64; 6]> {
+/// (5 kHz samples, linear between them), with a `hidden` effect.
+fn independent_run(ag: &[f64], hidden: Hidden) -> Vec<[f64; 6]> {
     let f = frame();
     let h = 1.0 / 5000.0;
-    let accel = |q: &[f64; 3], v: &[f64; 3], g: f64| -> [f64; 3] {
+    // The appendage's DOF is the 4th state; unused otherwise.
+    let accel = |q: &[f64; 4], v: &[f64; 4], g: f64| -> [f64; 4] {
         let mut force = [0.0; 3];
         for i in 0..3 {
             for j in 0..3 {
                 force[i] -= f.c[i][j] * v[j] + f.k[i][j] * q[j] + f.m[i][j] * g;
             }
         }
-        if let Some((floor, fc, v0)) = friction {
-            force[floor - 1] -= fc * 2.0 / std::f64::consts::PI * (v[floor - 1] / v0).atan();
+        let mut a4 = 0.0;
+        match hidden {
+            Hidden::None => {}
+            Hidden::Friction(floor, fc, v0) => {
+                force[floor - 1] -= fc * 2.0 / std::f64::consts::PI * (v[floor - 1] / v0).atan();
+            }
+            Hidden::Appendage(floor, ratio, f_hz, zeta) => {
+                let i = floor - 1;
+                let ma = ratio * f.m[i][i];
+                let w = 2.0 * std::f64::consts::PI * f_hz;
+                let pull = ma * w * w * (q[3] - q[i]) + 2.0 * zeta * ma * w * (v[3] - v[i]);
+                force[i] += pull;
+                a4 = -pull / ma - g;
+            }
+            Hidden::Story(story, law) => {
+                let s = story - 1;
+                let (d, dv) = if s == 0 {
+                    (q[0], v[0])
+                } else {
+                    (q[s] - q[s - 1], v[s] - v[s - 1])
+                };
+                let fs = law(d, dv);
+                force[s] -= fs;
+                if s > 0 {
+                    force[s - 1] += fs;
+                }
+            }
         }
-        let mut a = [0.0; 3];
+        let mut a = [0.0, 0.0, 0.0, a4];
         for i in 0..3 {
             for j in 0..3 {
                 a[i] += f.m_inv[i][j] * force[j];
@@ -605,10 +644,16 @@ fn independent_run(ag: &[f64], friction: Option<(usize, f64, f64)>) -> Vec<[f64;
         }
         a
     };
-    let (mut q, mut v) = ([0.0; 3], [0.0; 3]);
+    let (mut q, mut v) = ([0.0; 4], [0.0; 4]);
     let mut out = Vec::with_capacity(ag.len());
-    let add =
-        |a: &[f64; 3], b: &[f64; 3], s: f64| [a[0] + s * b[0], a[1] + s * b[1], a[2] + s * b[2]];
+    let add = |a: &[f64; 4], b: &[f64; 4], s: f64| {
+        [
+            a[0] + s * b[0],
+            a[1] + s * b[1],
+            a[2] + s * b[2],
+            a[3] + s * b[3],
+        ]
+    };
     for n in 0..ag.len() {
         let g0 = ag[n];
         let g1 = ag.get(n + 1).copied().unwrap_or(g0);
@@ -622,7 +667,7 @@ fn independent_run(ag: &[f64], friction: Option<(usize, f64, f64)>) -> Vec<[f64;
         let (k3q, k3v) = (v3, accel(&q3, &v3, gm));
         let (q4, v4) = (add(&q, &k3q, h), add(&v, &k3v, h));
         let (k4q, k4v) = (v4, accel(&q4, &v4, g1));
-        for i in 0..3 {
+        for i in 0..4 {
             q[i] += h / 6.0 * (k1q[i] + 2.0 * k2q[i] + 2.0 * k3q[i] + k4q[i]);
             v[i] += h / 6.0 * (k1v[i] + 2.0 * k2v[i] + 2.0 * k3v[i] + k4v[i]);
         }
@@ -725,7 +770,7 @@ fn independent_fractional_delay_is_found() {
     // 27 samples at 5 kHz: 5.4 ms, a fractional 5.4 samples at 1 kHz.
     let d = dir("ind-delay");
     let ag = ground_5khz(&d);
-    let r = independent_run(&ag, None);
+    let r = independent_run(&ag, Hidden::None);
     let delayed: Vec<[f64; 6]> = (0..r.len())
         .map(|i| if i >= 27 { r[i - 27] } else { [0.0; 6] })
         .collect();
@@ -739,7 +784,7 @@ fn independent_smooth_friction_is_found() {
     // Friction of 40 N on floor 2 with an arctangent law, v0 = 2 mm/s.
     let d = dir("ind-friction");
     let ag = ground_5khz(&d);
-    let r = independent_run(&ag, Some((2, 40.0, 2e-3)));
+    let r = independent_run(&ag, Hidden::Friction(2, 40.0, 2e-3));
     let p = check_independent("friction", r, &ag, &d);
     assert_eq!(p["floor"], 2);
     let f = p["force_N"].as_f64().unwrap();
@@ -753,7 +798,7 @@ fn independent_high_pass_of_another_shape_is_found() {
     // a Butterworth.
     let d = dir("ind-filter");
     let ag = ground_5khz(&d);
-    let mut r = independent_run(&ag, None);
+    let mut r = independent_run(&ag, Hidden::None);
     let h = 1.0 / 5000.0;
     let tau = 1.0 / (2.0 * std::f64::consts::PI * 0.4);
     let alpha = tau / (tau + h);
@@ -866,4 +911,106 @@ fn reports_render_and_every_plot_loads_in_chromium() {
     let rep = d.join("compare-report");
     rths(&["compare", s(&data), s(&model_run), "--report", s(&rep)]);
     check_report(&rep, 6 * 5 + 2);
+}
+
+// ---------------------------------------------------------------------------
+// Acceptance on the independent generator (issue 21): per case the right
+// verdict (or none), the parameters within 10 % and the error after
+// --apply within 1.5× the noise floor (the clean vs noisy data).
+
+/// Diagnoses independent data in up to `rounds` rounds, each applying its
+/// verdict to the model the next one starts from, until a verdict is none.
+/// Returns the verdicts, each round's diagnosis, and the final model's
+/// error against the noise floor (after, floor).
+fn rounds_on(
+    name: &str,
+    resp: &[[f64; 6]],
+    ag: &[f64],
+    d: &Path,
+    rounds: usize,
+) -> (Vec<String>, Vec<Value>, f64, f64) {
+    let (clean, data) = (d.join("clean.csv"), d.join("measured.csv"));
+    write_daq(&clean, ag, resp, false);
+    write_daq(&data, ag, resp, true);
+    let floor = compare(&clean, &data);
+    let mut model = model_copy("uncontrolled.toml", d, "round0.toml", "");
+    let (mut verdicts, mut diags) = (Vec::new(), Vec::new());
+    for r in 1..=rounds {
+        let next = d.join(format!("round{r}.toml"));
+        let diag = diagnose(&data, &model, &["--apply", s(&next)]);
+        let v = diag["verdict"].as_str().unwrap().to_string();
+        diags.push(diag);
+        if v == "none" {
+            break;
+        }
+        verdicts.push(v);
+        model = next;
+    }
+    let after = error_of(&data, &model);
+    let before = diags[0]["baseline_error"].as_f64().unwrap();
+    eprintln!(
+        "{name}: verdicts {verdicts:?}; error {before:.3} % → {after:.3} %; noise floor {floor:.3} % (diagnosis's estimate {:.3} %)",
+        diags[0]["noise_floor"].as_f64().unwrap()
+    );
+    (verdicts, diags, after, floor)
+}
+
+/// The effect `name`'s parameters in the last model of a run of rounds.
+fn applied_params(d: &Path, rounds: usize, name: &str) -> toml::Table {
+    let text = std::fs::read_to_string(d.join(format!("round{rounds}.toml"))).unwrap();
+    let t: toml::Table = toml::from_str(&text).unwrap();
+    t["effects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .rev()
+        .find(|e| e["effect"].as_str() == Some(name))
+        .unwrap_or_else(|| panic!("no {name} in {text}"))
+        .as_table()
+        .unwrap()
+        .clone()
+}
+
+fn within(p: &toml::Table, key: &str, truth: f64, tol: f64) {
+    let got = p[key]
+        .as_float()
+        .or(p[key].as_integer().map(|i| i as f64))
+        .unwrap();
+    assert!(
+        ((got - truth) / truth).abs() <= tol,
+        "{key}: fitted {got}, true {truth}"
+    );
+}
+
+#[test]
+fn independent_data_without_a_hidden_effect_gives_none() {
+    let d = dir("ind-null");
+    let ag = ground_5khz(&d);
+    let r = independent_run(&ag, Hidden::None);
+    let (verdicts, diags, after, floor) = rounds_on("null", &r, &ag, &d, 1);
+    assert!(verdicts.is_empty(), "{}", diags[0]["explanation"]);
+    let best = &diags[0]["candidates"][0];
+    assert!(best["tolerance"]["limit"].as_f64().is_some());
+    assert!(after <= 1.5 * floor, "{after} vs floor {floor}");
+}
+
+#[test]
+fn independent_appendage_is_told_from_floor_mass() {
+    // 8 % of floor 3's mass at 3.2 Hz, ζ 2 %: near the first mode, so a
+    // heavier floor 3 fits much of it.
+    let d = dir("ind-appendage");
+    let ag = ground_5khz(&d);
+    let r = independent_run(&ag, Hidden::Appendage(3, 0.08, 3.2, 0.02));
+    let (verdicts, _, after, floor) = rounds_on("appendage", &r, &ag, &d, 3);
+    assert_eq!(
+        verdicts.last().map(String::as_str),
+        Some("appendage"),
+        "{verdicts:?}"
+    );
+    let p = applied_params(&d, verdicts.len(), "appendage");
+    assert_eq!(p["floor"].as_integer(), Some(3));
+    within(&p, "mass_ratio", 0.08, 0.10);
+    within(&p, "frequency_hz", 3.2, 0.10);
+    within(&p, "damping", 0.02, 0.10);
+    assert!(after <= 1.5 * floor, "{after} vs floor {floor}");
 }

@@ -73,7 +73,7 @@ impl Parts {
                 dt,
                 effects::appendages(&model.effects),
             )?
-            .with_friction(structure, &model.effects)?,
+            .with_explicit_forces(structure, &model.effects)?,
             tracking,
             plant: Interlocked::new(plant, model.limits, dt)?,
             controller,

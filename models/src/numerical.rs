@@ -8,7 +8,10 @@
 
 use nalgebra::{SVector, Vector2};
 
-use crate::effects::Effect;
+use crate::effects::{
+    Effect,
+    restoring::{ForceTerm, story_force},
+};
 
 use crate::{Error, Result, damper::Kinematics, state_space::Discrete, structure::Structure};
 
@@ -61,20 +64,53 @@ macro_rules! each {
 struct Core<const S: usize, const P: usize> {
     model: Discrete<S, 2, P>,
     x: SVector<f64, S>,
-    friction: Vec<Friction<S, P>>,
+    explicit: Vec<Explicit<S, P>>,
 }
 
-/// Coulomb friction at a floor (the `friction` effect), explicit: the force
-/// from the velocity at step k is held over the step through its own ZOH
-/// input column.
+/// A nonlinear force from the state at step k, held over the step through
+/// its own ZOH input column (explicit): `friction` at a floor and
+/// `story_restoring_force` across a story.
 #[derive(Debug, Clone)]
-struct Friction<const S: usize, const P: usize> {
-    /// 0-based floor.
-    floor: usize,
-    force: f64,
-    smoothing: f64,
+struct Explicit<const S: usize, const P: usize> {
+    law: Law,
     b: SVector<f64, S>,
     d: SVector<f64, P>,
+}
+
+#[derive(Debug, Clone)]
+enum Law {
+    /// F = −F_c·tanh(v_i/v_s) on 0-based floor i.
+    Friction {
+        floor: usize,
+        force: f64,
+        smoothing: f64,
+    },
+    /// F = Σ c·φ(d, v) of 0-based story s's drift, −F on floor s and +F on
+    /// floor s − 1; the input column is e_{s−1} − e_s.
+    Story { story: usize, terms: Vec<ForceTerm> },
+}
+
+impl Law {
+    #[inline]
+    fn force<const S: usize>(&self, x: &SVector<f64, S>) -> f64 {
+        let n = S / 2;
+        match self {
+            Law::Friction {
+                floor,
+                force,
+                smoothing,
+            } => -force * (x[n + floor] / smoothing).tanh(),
+            Law::Story { story, terms } => {
+                let s = *story;
+                let (d, v) = if s == 0 {
+                    (x[0], x[n])
+                } else {
+                    (x[s] - x[s - 1], x[n + s] - x[n + s - 1])
+                };
+                story_force(terms, d, v)
+            }
+        }
+    }
 }
 
 impl<const S: usize, const P: usize> Core<S, P> {
@@ -82,27 +118,38 @@ impl<const S: usize, const P: usize> Core<S, P> {
         Ok(Self {
             model: structure.state_space()?.discretize(dt)?,
             x: SVector::zeros(),
-            friction: Vec::new(),
+            explicit: Vec::new(),
         })
     }
 
-    fn add_friction(
-        &mut self,
+    /// The ZOH input columns (B, D) of a unit force on 0-based `floor`.
+    fn columns(
+        &self,
         structure: &Structure,
         floor: usize,
-        force: f64,
-        smoothing: f64,
-    ) -> Result<()> {
+    ) -> Result<(SVector<f64, S>, SVector<f64, P>)> {
         let d: Discrete<S, 2, P> = structure
             .state_space_with_force_at(floor)?
             .discretize(self.model.dt)?;
-        self.friction.push(Friction {
-            floor,
-            force,
-            smoothing,
-            b: d.b.column(0).into_owned(),
-            d: d.d.column(0).into_owned(),
-        });
+        Ok((d.b.column(0).into_owned(), d.d.column(0).into_owned()))
+    }
+
+    fn add(&mut self, structure: &Structure, law: Law) -> Result<()> {
+        let (b, d) = match &law {
+            Law::Friction { floor, .. } => self.columns(structure, *floor)?,
+            Law::Story { story, .. } => {
+                let (mut b, mut d) = self.columns(structure, *story)?;
+                b = -b;
+                d = -d;
+                if *story > 0 {
+                    let (b1, d1) = self.columns(structure, story - 1)?;
+                    b += b1;
+                    d += d1;
+                }
+                (b, d)
+            }
+        };
+        self.explicit.push(Explicit { law, b, d });
         Ok(())
     }
 
@@ -119,10 +166,10 @@ impl<const S: usize, const P: usize> Core<S, P> {
         let n = S / 2;
         let u = Vector2::new(-fd, ag);
         let (mut y, mut next) = self.model.output_and_advance(&self.x, &u);
-        for f in &self.friction {
-            let force = -f.force * (self.x[n + f.floor] / f.smoothing).tanh();
-            y += f.d * force;
-            next += f.b * force;
+        for e in &self.explicit {
+            let force = e.law.force(&self.x);
+            y += e.d * force;
+            next += e.b * force;
         }
         self.x = next;
         Response {
@@ -157,12 +204,23 @@ impl NumericalSubstructure {
         Ok(Self { frame })
     }
 
-    /// Adds the `friction` effects of `effects` (others are ignored here).
-    /// The explicit force update is stable while dt·F/(v_s·m) < 1; a
-    /// smoothing velocity below that is an error.
-    pub fn with_friction(mut self, structure: &Structure, effects: &[Effect]) -> Result<Self> {
+    /// Adds the `friction` and `story_restoring_force` effects of `effects`
+    /// (others are ignored here). The explicit friction update is stable
+    /// while dt·F/(v_s·m) < 1; a smoothing velocity below that is an error.
+    pub fn with_explicit_forces(
+        mut self,
+        structure: &Structure,
+        effects: &[Effect],
+    ) -> Result<Self> {
         let dt = self.dt();
         for e in effects {
+            if let Effect::StoryRestoringForce { story, terms } = e {
+                let law = Law::Story {
+                    story: story - 1,
+                    terms: terms.clone(),
+                };
+                each!(&mut self.frame, c => c.add(structure, law))?;
+            }
             if let Effect::Friction {
                 floor,
                 force_n,
@@ -180,7 +238,12 @@ impl NumericalSubstructure {
                         ),
                     ));
                 }
-                each!(&mut self.frame, c => c.add_friction(structure, i, force_n, smoothing_m_s))?;
+                let law = Law::Friction {
+                    floor: i,
+                    force: force_n,
+                    smoothing: smoothing_m_s,
+                };
+                each!(&mut self.frame, c => c.add(structure, law))?;
             }
         }
         Ok(self)

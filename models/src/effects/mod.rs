@@ -6,7 +6,8 @@
 //!
 //! Where they act:
 //! - structure (`story_stiffness`, `floor_mass`, `modal_damping`,
-//!   `appendage`) and `friction`: the numerical substructure;
+//!   `appendage`), `friction` and `story_restoring_force`: the numerical
+//!   substructure;
 //! - `damper_hysteresis`, `damper_voltage_lag`, `actuator_dynamics`: the
 //!   plant (physical side);
 //! - `time_offset`, `sensor_backlash`, `sensor_highpass`, `sensor_gain`,
@@ -34,6 +35,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::{Error, Result, damper::SpencerParams};
 
+pub mod restoring;
 mod sensors;
 mod structure;
 
@@ -41,7 +43,7 @@ pub use sensors::{apply_sensors, backlash, column, extra_mode_response, set_colu
 pub use structure::{appendages, apply_structure, story_stiffnesses};
 
 /// The effect names, part of the interface, in the order the diagnosis tries them.
-pub const NAMES: [&str; 13] = [
+pub const NAMES: [&str; 14] = [
     "time_offset",
     "sensor_backlash",
     "sensor_highpass",
@@ -51,6 +53,7 @@ pub const NAMES: [&str; 13] = [
     "modal_damping",
     "friction",
     "appendage",
+    "story_restoring_force",
     "extra_mode",
     "damper_hysteresis",
     "damper_voltage_lag",
@@ -112,6 +115,13 @@ pub enum Effect {
         mass_ratio: f64,
         frequency_hz: f64,
         damping: f64,
+    },
+    /// A force Σ c·φ(d, v) resisting story `story`'s drift d and drift
+    /// velocity v beside the linear frame ([`restoring`]): what the
+    /// diagnosis writes when it discovers a story law outside the library.
+    StoryRestoringForce {
+        story: usize,
+        terms: Vec<restoring::ForceTerm>,
     },
     /// An unmodelled mode (a torsional or higher mode) seen by floor
     /// `floor`'s sensors: q̈ + 2ζωq̇ + ω²q = −Γ·ẍg added to x and a of the floor.
@@ -188,6 +198,7 @@ impl Effect {
             Effect::ModalDamping { .. } => "modal_damping",
             Effect::Friction { .. } => "friction",
             Effect::Appendage { .. } => "appendage",
+            Effect::StoryRestoringForce { .. } => "story_restoring_force",
             Effect::ExtraMode { .. } => "extra_mode",
             Effect::DamperHysteresis { .. } => "damper_hysteresis",
             Effect::DamperVoltageLag { .. } => "damper_voltage_lag",
@@ -217,6 +228,9 @@ impl Effect {
                 damping,
                 ..
             } => vec![*mass_ratio, *frequency_hz, *damping],
+            Effect::StoryRestoringForce { terms, .. } => {
+                terms.iter().map(|t| t.coefficient).collect()
+            }
             Effect::ExtraMode {
                 frequency_hz,
                 damping,
@@ -261,6 +275,11 @@ impl Effect {
                 *frequency_hz = at(1, *frequency_hz);
                 *damping = at(2, *damping);
             }
+            Effect::StoryRestoringForce { terms, .. } => {
+                for (i, t) in terms.iter_mut().enumerate() {
+                    t.coefficient = at(i, t.coefficient);
+                }
+            }
             Effect::ExtraMode {
                 frequency_hz,
                 damping,
@@ -286,6 +305,7 @@ impl Effect {
             | Effect::FloorMass { .. }
             | Effect::ModalDamping { .. }
             | Effect::Appendage { .. }
+            | Effect::StoryRestoringForce { .. }
             | Effect::Friction { .. } => Place::Structure,
             Effect::DamperHysteresis { .. }
             | Effect::DamperVoltageLag { .. }
@@ -387,6 +407,19 @@ impl Effect {
                     "must be a damping ratio in [0, 1) (a fraction, not %)",
                     damping,
                 )
+            }
+            Effect::StoryRestoringForce { story, terms } => {
+                check_index(&f("story"), *story, "story")?;
+                check(
+                    &f("terms"),
+                    !terms.is_empty(),
+                    "must list at least one term",
+                    "[]",
+                )?;
+                for (i, t) in terms.iter().enumerate() {
+                    t.validate(&f(&format!("terms[{i}]")))?;
+                }
+                Ok(())
             }
             Effect::ExtraMode {
                 frequency_hz,

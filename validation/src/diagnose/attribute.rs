@@ -24,7 +24,7 @@ pub(super) fn attribute(
     if let Some(fd) = data.get("fd")
         && let Ok(s) = effects::apply_structure(structure, &model.effects)
         && let Ok(num) = NumericalSubstructure::new(&s, dt, effects::appendages(&model.effects))
-        && let Ok(mut num) = num.with_friction(&s, &model.effects)
+        && let Ok(mut num) = num.with_explicit_forces(&s, &model.effects)
     {
         let mut samples: Vec<Sample> = fd
             .iter()

@@ -140,6 +140,7 @@ pub(super) fn diagnose_damper(
                     100.0 * err
                 ),
                 tolerance,
+                drift_evidence: None,
                 fitted: e,
             }
         })

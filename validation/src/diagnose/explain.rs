@@ -6,7 +6,41 @@ use rths_models::effects::Effect;
 use super::{
     evaluator::{Evaluator, median},
     report::{Attribution, Localization},
+    restoring::DriftEvidence,
 };
+
+/// `terms` as a sum, e.g. "1.2e9·d3 + 30·sign_v".
+fn law(terms: &[rths_models::effects::restoring::ForceTerm]) -> String {
+    terms
+        .iter()
+        .map(|t| match t.gap_m {
+            Some(g) => format!("{:.4e}·gap({:.2} mm)", t.coefficient, 1e3 * g),
+            None => format!("{:.4e}·{}", t.coefficient, t.term),
+        })
+        .collect::<Vec<_>>()
+        .join(" + ")
+}
+
+/// The error against drift amplitude, in a sentence.
+pub(super) fn drift(d: &DriftEvidence) -> String {
+    let list = |v: &[f64]| {
+        v.iter()
+            .map(|x| format!("{x:.0}"))
+            .collect::<Vec<_>>()
+            .join(" / ")
+    };
+    format!(
+        "; story {}'s residual force over the quarters of |drift| (up to {} mm) is {} N RMS before and {} N after",
+        d.story,
+        d.drift_m
+            .iter()
+            .map(|x| format!("{:.2}", 1e3 * x))
+            .collect::<Vec<_>>()
+            .join(" / "),
+        list(&d.residual_force_n),
+        list(&d.after_n)
+    )
+}
 
 pub(super) fn describe(e: &Effect) -> String {
     match e {
@@ -22,6 +56,9 @@ pub(super) fn describe(e: &Effect) -> String {
         Effect::FloorMass { floor, factor } => format!("floor {floor} × {factor:.4}"),
         Effect::ModalDamping { mode, ratio } => format!("mode {mode} at {:.3} %", ratio * 100.0),
         Effect::Friction { floor, force_n, .. } => format!("floor {floor}, {force_n:.2} N"),
+        Effect::StoryRestoringForce { story, terms } => {
+            format!("story {story}: F = {}", law(terms))
+        }
         Effect::Appendage {
             floor,
             mass_ratio,
@@ -201,6 +238,10 @@ pub(super) fn evidence(
             "the floor error is {:.2} % at low floor-1 speed and {:.2} % at high speed: a force that does not scale with velocity; {}; {cut}",
             loc.slow_error_pct,
             loc.fast_error_pct,
+            describe(e)
+        ),
+        Effect::StoryRestoringForce { .. } => format!(
+            "no library effect explains the residual; the restoring-force surface (M·a + C·ẋ + K·x from the measured floors) finds a story law outside it, {}; {cut}",
             describe(e)
         ),
         Effect::Appendage {

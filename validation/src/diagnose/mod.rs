@@ -31,6 +31,7 @@ mod explain;
 mod localize;
 mod refine;
 pub mod report;
+pub mod restoring;
 pub mod significance;
 
 use rths_analysis::filter::Butterworth;
@@ -162,6 +163,12 @@ pub fn diagnose(
             Box::new(move || fit_appendage(ev_ref, modes_ref)),
         ));
     }
+    if wanted("story_restoring_force") {
+        searches.push((
+            "story_restoring_force",
+            Box::new(move || restoring::fit_restoring_force(ev_ref)),
+        ));
+    }
     for name in ["story_stiffness", "floor_mass", "modal_damping", "friction"] {
         if wanted(name) {
             searches.push((name, Box::new(move || fit_structural(ev_ref, name))));
@@ -215,6 +222,11 @@ pub fn diagnose(
         let error = ev.criteria_of(&y);
         let score = ev.score(j0, j, k);
         let tolerance = significance::tolerance(&ev, &effect, &all_modes, &nominal);
+        let drift = restoring::drift_evidence(&ev, &effect);
+        let mut evidence = explain::evidence(&effect, &loc, &attribution, e0, error, &modes);
+        if let Some(d) = &drift {
+            evidence.push_str(&explain::drift(d));
+        }
         candidates.push(Candidate {
             effect: effect.name().to_string(),
             params: params_json(&effect),
@@ -222,7 +234,8 @@ pub fn diagnose(
             objective: j,
             score,
             parameters: k,
-            evidence: explain::evidence(&effect, &loc, &attribution, e0, error, &modes),
+            evidence,
+            drift_evidence: drift,
             tolerance,
             fitted: effect,
         });

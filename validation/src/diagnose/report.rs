@@ -5,7 +5,7 @@
 use rths_models::{effects::Effect, sample::Sample};
 use serde::Serialize;
 
-use super::significance::Tolerance;
+use super::{restoring::DriftEvidence, significance::Tolerance};
 
 /// A fitted candidate.
 #[derive(Debug, Clone, Serialize)]
@@ -25,6 +25,10 @@ pub struct Candidate {
     /// The change against the size that matters; a verdict needs it
     /// exceeded.
     pub tolerance: Tolerance,
+    /// For a discovered story law: its story's residual force against the
+    /// drift amplitude, before and after.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub drift_evidence: Option<DriftEvidence>,
     #[serde(skip)]
     pub fitted: Effect,
 }

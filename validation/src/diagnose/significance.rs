@@ -14,7 +14,7 @@ use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
 use rths_analysis::spectral::welch;
 use rths_models::{
-    effects::{self, Effect},
+    effects::{self, Effect, restoring},
     sample::Sample,
     structure::Mode,
 };
@@ -107,6 +107,28 @@ pub(super) fn tolerance(
                 format!(
                     "force above {:.0} % of story {floor}'s peak shear ({shear:.1} N) [N]",
                     100.0 * FRICTION_TOLERANCE
+                ),
+            )
+        }
+        Effect::StoryRestoringForce { story, terms } => {
+            // The law's force against the story's linear one over the run.
+            let ks = effects::story_stiffnesses(&ev.structure.k)[story - 1];
+            let (mut law, mut linear) = (0.0, 0.0);
+            for s in nominal {
+                let i = story - 1;
+                let (d, v) = if i == 0 {
+                    (s.x[0], s.v[0])
+                } else {
+                    (s.x[i] - s.x[i - 1], s.v[i] - s.v[i - 1])
+                };
+                law += restoring::story_force(terms, d, v).powi(2);
+                linear += (ks * d).powi(2);
+            }
+            Tolerance::new(
+                (law / linear.max(1e-300)).sqrt(),
+                FACTOR_TOLERANCE,
+                format!(
+                    "the law's RMS force above {FACTOR_TOLERANCE} of story {story}'s linear force"
                 ),
             )
         }
