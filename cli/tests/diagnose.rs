@@ -590,9 +590,12 @@ enum Hidden {
     /// A mass of `ratio` × the floor's mass on a spring of its own
     /// frequency [Hz] and damping ratio, hung on a floor (its own DOF).
     Appendage(usize, f64, f64, f64),
-    /// A story force F(d, v) beside the linear frame, on story s (1-based;
-    /// d = x_s − x_{s−1}), acting +F on floor s−1 and −F on floor s.
-    Story(usize, fn(f64, f64) -> f64),
+    /// A story spring beside the linear frame on story s (1-based; drift
+    /// d = x_s − x_{s−1}), F acting −F on floor s and +F on floor s−1:
+    /// `Cubic(s, k3)`: F = k3·d³; `Gap(s, k, g)`: F = k·(|d| − g)·sgn d
+    /// beyond ±g.
+    Cubic(usize, f64),
+    Gap(usize, f64, f64),
 }
 
 /// Floor displacements and absolute accelerations at 5 kHz under `ag`
@@ -622,14 +625,14 @@ fn independent_run(ag: &[f64], hidden: Hidden) -> Vec<[f64; 6]> {
                 force[i] += pull;
                 a4 = -pull / ma - g;
             }
-            Hidden::Story(story, law) => {
+            Hidden::Cubic(story, _) | Hidden::Gap(story, _, _) => {
                 let s = story - 1;
-                let (d, dv) = if s == 0 {
-                    (q[0], v[0])
-                } else {
-                    (q[s] - q[s - 1], v[s] - v[s - 1])
+                let d = if s == 0 { q[0] } else { q[s] - q[s - 1] };
+                let fs = match hidden {
+                    Hidden::Cubic(_, k3) => k3 * d.powi(3),
+                    Hidden::Gap(_, k, g) if d.abs() > g => k * (d.abs() - g) * d.signum(),
+                    _ => 0.0,
                 };
-                let fs = law(d, dv);
                 force[s] -= fs;
                 if s > 0 {
                     force[s - 1] += fs;
@@ -1013,4 +1016,70 @@ fn independent_appendage_is_told_from_floor_mass() {
     within(&p, "frequency_hz", 3.2, 0.10);
     within(&p, "damping", 0.02, 0.10);
     assert!(after <= 1.5 * floor, "{after} vs floor {floor}");
+}
+
+/// Story 1's peak drift in the linear run and its story stiffness
+/// K[0][0] + K[0][1] (the frame's first story, from the file).
+fn story1(ag: &[f64]) -> (f64, f64) {
+    let r = independent_run(ag, Hidden::None);
+    let peak = r.iter().fold(0.0f64, |m, x| m.max(x[0].abs()));
+    let f = frame();
+    (peak, f.k[0][0] + f.k[0][1])
+}
+
+/// A hidden story law found as `story_restoring_force` with `term` on
+/// story 1, its coefficient within 10 % of `truth`.
+fn check_story_law(name: &str, hidden: Hidden, term: &str, truth: f64) {
+    let d = dir(name);
+    let ag = ground_5khz(&d);
+    let r = independent_run(&ag, hidden);
+    let (verdicts, diags, after, floor) = rounds_on(name, &r, &ag, &d, 2);
+    assert_eq!(
+        verdicts.first().map(String::as_str),
+        Some("story_restoring_force"),
+        "{}",
+        diags[0]["explanation"]
+    );
+    let p = applied_params(&d, verdicts.len(), "story_restoring_force");
+    assert_eq!(p["story"].as_integer(), Some(1), "{p}");
+    let terms = p["terms"].as_array().unwrap();
+    let t = terms
+        .iter()
+        .find(|t| t["term"].as_str() == Some(term))
+        .unwrap_or_else(|| panic!("no {term} in {p}"));
+    within(t.as_table().unwrap(), "coefficient", truth, 0.10);
+    assert!(
+        diags[0]["candidates"][0]["drift_evidence"]["after_n"].is_array(),
+        "{}",
+        diags[0]["candidates"][0]
+    );
+    assert!(after <= 1.5 * floor, "{after} vs floor {floor}");
+}
+
+#[test]
+fn independent_hardening_cubic_story_is_discovered() {
+    // +20 % of the story's linear force at the peak drift.
+    let (peak, k1) = story1(&ground_5khz(&dir("ind-hardening-peak")));
+    let k3 = 0.2 * k1 / (peak * peak);
+    check_story_law("ind-hardening", Hidden::Cubic(1, k3), "d3", k3);
+}
+
+#[test]
+fn independent_softening_cubic_story_is_discovered() {
+    let (peak, k1) = story1(&ground_5khz(&dir("ind-softening-peak")));
+    let k3 = -0.12 * k1 / (peak * peak);
+    check_story_law("ind-softening", Hidden::Cubic(1, k3), "d3", k3);
+}
+
+#[test]
+fn independent_gap_story_is_discovered() {
+    // A spring of 30 % of the story's stiffness engaging beyond 40 % of
+    // the peak drift.
+    let (peak, k1) = story1(&ground_5khz(&dir("ind-gap-peak")));
+    check_story_law(
+        "ind-gap",
+        Hidden::Gap(1, 0.3 * k1, 0.4 * peak),
+        "gap",
+        0.3 * k1,
+    );
 }

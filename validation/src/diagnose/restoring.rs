@@ -22,9 +22,16 @@ use super::{EVIDENCE_THRESHOLD, evaluator::Evaluator};
 use crate::fit;
 
 /// Gap half-widths tried, as fractions of the story's peak drift.
-const GAP_FRACTIONS: [f64; 6] = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6];
+const GAP_FRACTIONS: [f64; 14] = [
+    0.1, 0.15, 0.2, 0.25, 0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6, 0.65, 0.7, 0.75,
+];
 /// The most terms a discovered law keeps.
 const MAX_TERMS: usize = 3;
+/// A step of the selection must explain this share of the story's
+/// residual force energy.
+const MIN_STEP_SHARE: f64 = 0.02;
+/// A term's RMS force must be this share of the law's to stay.
+const MIN_TERM_SHARE: f64 = 0.05;
 
 /// The error against drift amplitude: the story's residual force RMS [N]
 /// over the quarters of |drift|, before and after the discovered terms.
@@ -165,7 +172,10 @@ fn select(series: &StorySeries, n_eff: f64) -> Option<(Vec<ForceTerm>, f64, usiz
             })
             .min_by(|a, b| a.0.total_cmp(&b.0));
         let Some((b, sse, t, c, k)) = step else { break };
-        if best_bic - b <= EVIDENCE_THRESHOLD {
+        // Evidence, and a share of the story's residual force of its own:
+        // collinear shapes (gap, |d|·d, d³) otherwise trade small parts of
+        // the estimation error between them.
+        if best_bic - b <= EVIDENCE_THRESHOLD || best_sse - sse < MIN_STEP_SHARE * sse0 {
             break;
         }
         (best_bic, best_sse, params) = (b, sse, k);
@@ -193,30 +203,72 @@ fn select(series: &StorySeries, n_eff: f64) -> Option<(Vec<ForceTerm>, f64, usiz
 pub(super) fn fit_restoring_force(ev: &Evaluator) -> Option<(Effect, usize)> {
     let series = story_series(ev)?;
     let n_eff = ev.effective_samples();
-    let (story, (terms, _, k)) = series
+    let (story, (terms, _, _)) = series
         .iter()
         .enumerate()
         .filter_map(|(s, ser)| Some((s + 1, select(ser, n_eff)?)))
         .max_by(|a, b| a.1.1.total_cmp(&b.1.1))?;
-    let make = |scale: &[f64]| Effect::StoryRestoringForce {
-        story,
-        terms: terms
+    let refined = refine(ev, story, &terms);
+    // Terms the refit made negligible go, and the rest is refitted.
+    let kept = prune(&series[story - 1], &refined);
+    let law = if kept.len() < refined.len() {
+        refine(ev, story, &kept)
+    } else {
+        refined
+    };
+    let k = law.len() + law.iter().filter(|t| t.gap_m.is_some()).count();
+    Some((Effect::StoryRestoringForce { story, terms: law }, k))
+}
+
+/// Nelder–Mead through the model on scales of the coefficients, then of
+/// the gap widths (the grid's width is only the nearest of a few).
+fn refine(ev: &Evaluator, story: usize, terms: &[ForceTerm]) -> Vec<ForceTerm> {
+    let make = |p: &[f64]| -> Vec<ForceTerm> {
+        let mut g = terms.len();
+        terms
             .iter()
-            .zip(scale)
+            .zip(p)
             .map(|(t, s)| ForceTerm {
                 coefficient: t.coefficient * s,
+                gap_m: t.gap_m.map(|w| {
+                    g += 1;
+                    w * p[g - 1].abs()
+                }),
                 ..t.clone()
             })
-            .collect(),
+            .collect()
     };
-    let ones = vec![1.0; terms.len()];
+    let effect = |p: &[f64]| Effect::StoryRestoringForce {
+        story,
+        terms: make(p),
+    };
+    let n = terms.len() + terms.iter().filter(|t| t.gap_m.is_some()).count();
     let (x, _) = fit::nelder_mead(
-        |p| ev.eval(&[make(p)]),
-        &ones,
-        &vec![0.1; terms.len()],
-        20 * terms.len(),
+        |p| ev.eval(&[effect(p)]),
+        &vec![1.0; n],
+        &vec![0.1; n],
+        20 * n,
     );
-    Some((make(&x), k))
+    make(&x)
+}
+
+/// The terms whose RMS force over the record is at least
+/// [`MIN_TERM_SHARE`] of the law's: a few newtons that the BIC admits on
+/// thousands of samples, or two terms that cancel, are not physics.
+fn prune(series: &StorySeries, terms: &[ForceTerm]) -> Vec<ForceTerm> {
+    let n = series.d.len().max(1) as f64;
+    let rms = |f: &dyn Fn(f64, f64) -> f64| {
+        let s: f64 = (series.d.iter().zip(&series.v))
+            .map(|(d, v)| f(*d, *v).powi(2))
+            .sum();
+        (s / n).sqrt()
+    };
+    let total = rms(&|d, v| restoring::story_force(terms, d, v));
+    terms
+        .iter()
+        .filter(|t| rms(&|d, v| t.coefficient * t.shape(d, v)) >= MIN_TERM_SHARE * total)
+        .cloned()
+        .collect()
 }
 
 /// The residual story force against |drift| before and after `effect`.
