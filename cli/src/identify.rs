@@ -37,11 +37,14 @@ pub enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
-    /// The Spencer damper model (Eq. 4.1–4.2) from damper-only data (t, xd,
-    /// fd, v_cmd or i_cmd): fitted per command level, then linear in it.
+    /// The whole Spencer damper model (Eq. 4.1–4.2) from damper-only data
+    /// (t, xd, fd, v_cmd or i_cmd), linear in the command, with the force
+    /// NRMSE per constant-command level.
     Damper {
         data: PathBuf,
-        /// Current-driver lag rate η [1/s] (not identifiable from constant levels).
+        /// Current-driver lag rate η [1/s]: the start of its fit when the
+        /// command varies, its value under a constant command (which cannot
+        /// inform it).
         #[arg(long, default_value_t = 60.0)]
         eta: f64,
         #[arg(long)]
@@ -134,20 +137,50 @@ pub fn run(cmd: &Command) -> Result<()> {
                 })?;
             let kin = rths_validation::damper_fit::kinematics(xd, m.fs_hz, Some(50.0));
             let filter = rths_analysis::filter::Butterworth::low_pass(5, 50.0, m.fs_hz).ok();
-            let (params, err) =
-                damper_fit::fit_spencer(&kin, fd, &cmd, 1.0 / m.fs_hz, *eta, filter.as_ref());
-            let text = toml::to_string(&params)?;
-            print_stdout(&format!(
-                "rths identify damper: {} ({} samples at {} Hz)\nforce NRMSE of the fit: {:.2} %\n[damper.parameters]\n{text}",
+            let fit = damper_fit::fit_spencer(&kin, fd, &cmd, 1.0 / m.fs_hz, *eta, filter.as_ref());
+            let unit = if m.get("v_cmd").is_some() { "V" } else { "A" };
+            let p = &fit.parameters;
+            let mut t = format!(
+                "rths identify damper: {} ({} samples at {} Hz)\nforce NRMSE of the fit: {:.2} %\n",
                 data.display(),
                 xd.len(),
                 m.fs_hz,
-                100.0 * err
-            ));
-            if let Some(p) = json {
-                let v = serde_json::json!({"parameters": params, "force_nrmse": err});
-                std::fs::write(p, serde_json::to_string_pretty(&v)?)
-                    .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
+                100.0 * fit.nrmse
+            );
+            for l in &fit.levels {
+                let _ = writeln!(
+                    t,
+                    "  level {:.3} {unit}: {:.2} % over {} samples",
+                    l.command,
+                    100.0 * l.nrmse,
+                    l.samples
+                );
+            }
+            let _ = writeln!(t, "parameters (Eq. 4.1–4.2; α, c0, c1 = a + b·command):");
+            for (name, v, u) in [
+                ("alpha_a", p.alpha_a, "N/m".to_string()),
+                ("alpha_b", p.alpha_b, format!("N/m/{unit}")),
+                ("c0a", p.c0a, "N·s/m".into()),
+                ("c0b", p.c0b, format!("N·s/m/{unit}")),
+                ("c1a", p.c1a, "N·s/m".into()),
+                ("c1b", p.c1b, format!("N·s/m/{unit}")),
+                ("k0", p.k0, "N/m".into()),
+                ("k1", p.k1, "N/m".into()),
+                ("x0", p.x0, "m".into()),
+                ("A", p.a, "-".into()),
+                ("beta", p.beta, format!("m^-{:.2}", p.n)),
+                ("gamma", p.gamma, format!("m^-{:.2}", p.n)),
+                ("n", p.n, "-".into()),
+                ("eta", p.eta, "1/s".into()),
+            ] {
+                let _ = writeln!(t, "  {name:8} {v:14.6e}  {u}");
+            }
+            let text = toml::to_string(p)?;
+            print_stdout(&format!("{t}[damper.parameters]\n{text}"));
+            if let Some(path) = json {
+                let v = serde_json::json!({"parameters": p, "force_nrmse": fit.nrmse, "levels": fit.levels});
+                std::fs::write(path, serde_json::to_string_pretty(&v)?)
+                    .map_err(|e| bad_input(format!("--json {}: {e}", path.display())))?;
             }
         }
     }

@@ -1,9 +1,8 @@
 //! The MR damper from measured data: its kinematics from a noisy LVDT
 //! signal, the model driven by measured displacement and command, and the
-//! Spencer model (Eq. 4.1–4.2) fitted per command level, then made linear
-//! in the command (α = α_a + α_b·u, c0, c1 likewise, Eq. 4.2a–c), the way
-//! Spencer et al. identified it. The shape parameters (γ, β, A, n, k0, k1,
-//! x0) start from the seed's Table 4.1 device, the same family of damper.
+//! whole Spencer model (Eq. 4.1–4.2) fitted to it, linear in the command
+//! (α = α_a + α_b·u, c0, c1 likewise, Eq. 4.2a–c) with the current
+//! driver's lag η inside the fit, from starts scaled to the device.
 
 use rths_analysis::{criteria::rms, filter::Butterworth, spectral::welch};
 use rths_models::{
@@ -11,10 +10,13 @@ use rths_models::{
     damper::{Damper, DamperModel, Kinematics, Spencer, SpencerParams},
 };
 
+use serde::Serialize;
+
 use crate::{fit, measured::Measured};
 
-/// Parameters the hysteresis fit adds (α, c0, c1, each at 0 V and per volt).
-pub const FITTED: usize = 6;
+/// Parameters the hysteresis fit adds: the whole Spencer set (α, c0, c1 at
+/// 0 V and per volt, k0, k1, x0, A, β, γ, n, η).
+pub const FITTED: usize = 14;
 
 /// Start of the fit, after the voltage lag and the z build-up [s].
 const SETTLE_S: f64 = 0.2;
@@ -42,8 +44,97 @@ fn levels(cmd: &[f64], dt: f64) -> Vec<(f64, usize, usize)> {
     out
 }
 
-/// Fits Spencer parameters to measured kinematics and force; returns them
-/// and the force NRMSE of the fit over the fitted segments.
+/// The force error of the fitted model over one constant-command level.
+#[derive(Debug, Clone, Serialize)]
+pub struct LevelError {
+    /// The level's command [V or A].
+    pub command: f64,
+    pub samples: usize,
+    /// Force NRMSE over the level (a fraction).
+    pub nrmse: f64,
+}
+
+/// A full Spencer fit: the parameters, the force NRMSE over the record and
+/// per constant-command level (none when the command varies throughout).
+#[derive(Debug, Clone, Serialize)]
+pub struct DamperFit {
+    pub parameters: SpencerParams,
+    pub nrmse: f64,
+    pub levels: Vec<LevelError>,
+}
+
+/// The fitted coordinates θ: logarithms of the positive parameters, n and
+/// x0/x_rms as they are. The order of [`SpencerParams`].
+const ALPHA_A: usize = 0;
+const ALPHA_B: usize = 1;
+const C0B: usize = 3;
+const C1B: usize = 5;
+const X0: usize = 8;
+const N_EXP: usize = 12;
+const ETA: usize = 13;
+
+fn to_theta(p: &SpencerParams, x_rms: f64) -> [f64; 14] {
+    let l = |v: f64| v.max(1e-12).ln();
+    [
+        l(p.alpha_a),
+        l(p.alpha_b),
+        l(p.c0a),
+        l(p.c0b),
+        l(p.c1a),
+        l(p.c1b),
+        l(p.k0),
+        l(p.k1),
+        p.x0 / x_rms,
+        l(p.a),
+        l(p.beta),
+        l(p.gamma),
+        p.n,
+        l(p.eta),
+    ]
+}
+
+fn from_theta(t: &[f64; 14], x_rms: f64) -> SpencerParams {
+    SpencerParams {
+        alpha_a: t[0].exp(),
+        alpha_b: t[1].exp(),
+        c0a: t[2].exp(),
+        c0b: t[3].exp(),
+        c1a: t[4].exp(),
+        c1b: t[5].exp(),
+        k0: t[6].exp(),
+        k1: t[7].exp(),
+        x0: t[8] * x_rms,
+        a: t[9].exp(),
+        beta: t[10].exp(),
+        gamma: t[11].exp(),
+        n: t[N_EXP],
+        eta: t[ETA].exp(),
+    }
+}
+
+/// The model's force on the record, from rest with y at the piston.
+fn replay(p: SpencerParams, kin: &[Kinematics], cmd: &[f64], dt: f64) -> Option<Vec<f64>> {
+    let mut s = Spencer::new(p, 2, cmd.first().copied().unwrap_or(0.0)).ok()?;
+    // The internal dashpot displacement y relaxes with (c0 + c1)/k0, which
+    // can be seconds: start it at the piston's position, not at 0.
+    s.state.y = kin.first().map_or(0.0, |k| k.x);
+    let f = damper_replay(&mut DamperModel::Spencer(s), kin, cmd, dt);
+    f.iter().all(|v| v.is_finite()).then_some(f)
+}
+
+/// Fits the whole Spencer model (Eq. 4.1–4.2) to measured kinematics,
+/// force and command by bounded Levenberg–Marquardt on the low-passed force
+/// residual, with α, c0 and c1 linear in the command (Eq. 4.2a–c) and the
+/// current driver's η (Eq. 4.2d) inside the fit, so that it works on
+/// constant levels and on a command that varies all the time alike.
+///
+/// Device size does not matter: scaling α, c0, c1, k0 and k1 together
+/// scales the force exactly (ẏ is unchanged), so every start is scaled to
+/// the measured force by least squares first. Starts: the seed's device
+/// (Table 4.1) with A × {0.3, 1, 3} and β = γ × {0.01 … 100} (the
+/// hysteresis loop's yield displacement), the best two refined. Parameters
+/// the data cannot inform stay fixed: the per-volt slopes under a single
+/// level, η under a constant command. `eta` is η's start [1/s].
 pub fn fit_spencer(
     kin: &[Kinematics],
     fd: &[f64],
@@ -51,99 +142,141 @@ pub fn fit_spencer(
     dt: f64,
     eta: f64,
     filter: Option<&Butterworth>,
-) -> (SpencerParams, f64) {
-    let nominal = SpencerParams::hit_table_4_1();
-    let fm = filter.map_or(fd.to_vec(), |f| f.filtfilt(fd));
-    let settle = (SETTLE_S / dt) as usize;
-    let segments = {
-        let l = levels(cmd, dt);
-        if l.is_empty() {
-            vec![(
-                cmd.iter().sum::<f64>() / cmd.len().max(1) as f64,
-                0,
-                cmd.len(),
-            )]
-        } else {
-            l
-        }
-    };
-    // (u, α, c0, c1) per level.
-    let mut per_level = Vec::new();
-    for &(u, a, b) in &segments {
-        let run = |p: &[f64]| -> f64 {
-            let params = SpencerParams {
-                alpha_a: p[0].exp(),
-                alpha_b: 0.0,
-                c0a: p[1].exp(),
-                c0b: 0.0,
-                c1a: p[2].exp(),
-                c1b: 0.0,
-                eta,
-                ..nominal
-            };
-            let Ok(mut s) = Spencer::new(params, 2, u) else {
-                return f64::INFINITY;
-            };
-            // The internal dashpot displacement y relaxes with (c0 + c1)/k0
-            // ≈ 2 s: start it at the piston's position, not at 0.
-            s.state.y = kin[a].x;
-            let mut d = DamperModel::Spencer(s);
-            let f = damper_replay(&mut d, &kin[a..b], &cmd[a..b], dt);
-            let from = settle.min((b - a) / 2);
-            nrmse(&fm[a + from..b], &f[from..])
-        };
-        let start = [
-            (nominal.alpha_a + nominal.alpha_b * u).ln(),
-            (nominal.c0a + nominal.c0b * u).ln(),
-            (nominal.c1a + nominal.c1b * u).ln(),
-        ];
-        let (p, _) = fit::nelder_mead(run, &start, &[0.3, 0.3, 0.3], 250);
-        per_level.push((u, p[0].exp(), p[1].exp(), p[2].exp()));
-    }
-    // Linear in the command by least squares (a constant for one level).
-    let line = |pick: fn(&(f64, f64, f64, f64)) -> f64| -> (f64, f64) {
-        let n = per_level.len() as f64;
-        let mu = per_level.iter().map(|l| l.0).sum::<f64>() / n;
-        let mv = per_level.iter().map(pick).sum::<f64>() / n;
-        let sxx: f64 = per_level.iter().map(|l| (l.0 - mu).powi(2)).sum();
-        if sxx < 1e-9 {
-            return (mv.max(0.0), 0.0);
-        }
-        let sxy: f64 = per_level.iter().map(|l| (l.0 - mu) * (pick(l) - mv)).sum();
-        let b = sxy / sxx;
-        let a = mv - b * mu;
-        if a < 0.0 {
-            (0.0, mv / mu.max(1e-9))
-        } else {
-            (a, b.max(0.0))
-        }
-    };
-    let (alpha_a, alpha_b) = line(|l| l.1);
-    let (c0a, c0b) = line(|l| l.2);
-    let (c1a, c1b) = line(|l| l.3);
-    let params = SpencerParams {
-        alpha_a,
-        alpha_b,
-        c0a,
-        c0b,
-        c1a: c1a.max(1e-3),
-        c1b,
+) -> DamperFit {
+    let hit = SpencerParams {
         eta,
-        ..nominal
+        ..SpencerParams::hit_table_4_1()
     };
-    let err = Spencer::new(params, 2, cmd.first().copied().unwrap_or(0.0))
-        .map(|s| {
-            let f = damper_replay(&mut DamperModel::Spencer(s), kin, cmd, dt);
-            nrmse(&fm, &f)
-        })
-        .unwrap_or(f64::INFINITY);
-    (params, err)
+    let low = |f: Vec<f64>| filter.map_or(f.clone(), |flt| flt.filtfilt(&f));
+    let fm = low(fd.to_vec());
+    let settle = ((SETTLE_S / dt) as usize).min(fm.len() / 4);
+    let scale_m = rms(&fm[settle..]).max(1e-300);
+    let x_rms = rms(&kin.iter().map(|k| k.x).collect::<Vec<_>>()).max(1e-9);
+    let (cmin, cmax) = cmd
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+            (a.min(*v), b.max(*v))
+        });
+    let varies = cmax - cmin > 0.02;
+    // The per-volt slopes need several commands; a level at 0 V still
+    // informs the 0-V coefficients only.
+    let slopes = varies;
+    let residual = |p: SpencerParams| -> Option<Vec<f64>> {
+        let f = low(replay(p, kin, cmd, dt)?);
+        Some(
+            fm[settle..]
+                .iter()
+                .zip(&f[settle..])
+                .map(|(m, y)| (y - m) / scale_m)
+                .collect(),
+        )
+    };
+    // Screened starts, each at its least-squares force scale.
+    let mut starts: Vec<(f64, SpencerParams)> = Vec::new();
+    for ma in [0.3, 1.0, 3.0] {
+        for mb in [0.01, 0.1, 1.0, 10.0, 100.0] {
+            let mut p = SpencerParams {
+                a: hit.a * ma,
+                beta: hit.beta * mb,
+                gamma: hit.gamma * mb,
+                ..hit
+            };
+            if !slopes {
+                // The level's coefficients as the 0-V ones.
+                let u = cmin;
+                p.alpha_a += p.alpha_b * u;
+                p.c0a += p.c0b * u;
+                p.c1a += p.c1b * u;
+                (p.alpha_b, p.c0b, p.c1b) = (0.0, 0.0, 0.0);
+            }
+            let Some(f) = replay(p, kin, cmd, dt).map(low) else {
+                continue;
+            };
+            let (num, den) = (fm[settle..].iter().zip(&f[settle..]))
+                .fold((0.0, 0.0), |(n, d), (m, y)| (n + m * y, d + y * y));
+            let s = num / den.max(1e-300);
+            if !(s.is_finite() && s > 0.0) {
+                continue;
+            }
+            for v in [
+                &mut p.alpha_a,
+                &mut p.alpha_b,
+                &mut p.c0a,
+                &mut p.c0b,
+                &mut p.c1a,
+                &mut p.c1b,
+                &mut p.k0,
+                &mut p.k1,
+            ] {
+                *v *= s;
+            }
+            let err: f64 = (fm[settle..].iter().zip(&f[settle..]))
+                .map(|(m, y)| (s * y - m).powi(2))
+                .sum();
+            starts.push((err, p));
+        }
+    }
+    starts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // Free coordinates: all but the slopes without several commands and η
+    // without a varying one.
+    let free: Vec<usize> = (0..14)
+        .filter(|&i| slopes || ![ALPHA_B, C0B, C1B].contains(&i))
+        .filter(|&i| varies || i != ETA)
+        .collect();
+    let mut best: Option<(f64, SpencerParams)> = None;
+    for (_, p0) in starts.iter().take(2) {
+        let t0 = to_theta(p0, x_rms);
+        let full = |x: &[f64]| {
+            let mut t = t0;
+            for (k, &i) in free.iter().enumerate() {
+                t[i] = x[k];
+            }
+            from_theta(&t, x_rms)
+        };
+        let x0: Vec<f64> = free.iter().map(|&i| t0[i]).collect();
+        // A factor of 10⁴ either way for the log-parameters; n in [1, 4];
+        // x0 within ±2 RMS strokes; slopes may fall to ~0.
+        let bound = |i: usize, sign: f64| match i {
+            N_EXP => 2.5 + 1.5 * sign,
+            X0 => 2.0 * sign,
+            ALPHA_B | C0B | C1B if sign < 0.0 => t0[ALPHA_A] - 30.0,
+            _ => t0[i] + sign * 10f64.powi(4).ln(),
+        };
+        let lo: Vec<f64> = free.iter().map(|&i| bound(i, -1.0)).collect();
+        let hi: Vec<f64> = free.iter().map(|&i| bound(i, 1.0)).collect();
+        let (x, c) = fit::levenberg_marquardt(|x| residual(full(x)), &x0, &lo, &hi, 40);
+        if best.as_ref().is_none_or(|b| c < b.0) {
+            best = Some((c, full(&x)));
+        }
+    }
+    let params = best.map_or(hit, |b| b.1);
+    let f = replay(params, kin, cmd, dt).map(low).unwrap_or_default();
+    let nrmse_of = |a: usize, b: usize| {
+        if f.len() < b {
+            return f64::INFINITY;
+        }
+        nrmse(&fm[a..b], &f[a..b])
+    };
+    DamperFit {
+        parameters: params,
+        nrmse: nrmse_of(settle, fm.len()),
+        levels: levels(cmd, dt)
+            .into_iter()
+            .map(|(u, a, b)| LevelError {
+                command: u,
+                samples: b - a,
+                nrmse: nrmse_of(a.max(settle), b),
+            })
+            .collect(),
+    }
 }
 
 /// The damper displacement and velocity from a measured (noisy) LVDT
 /// signal. Differentiating amplifies noise as f^1.5 over the kept band, so
-/// the velocity comes from a zero-phase low-pass at five times the
-/// displacement's dominant frequency (at least 10 Hz, at most `cutoff_hz`),
+/// the velocity comes from a zero-phase low-pass above the motion's band —
+/// five times the displacement's dominant frequency or twice the frequency
+/// below which 99 % of its power lies, whichever is higher (a broadband
+/// random test needs the latter), at least 10 Hz, at most `cutoff_hz` —
 /// then central differences.
 pub fn kinematics(x: &[f64], fs: f64, cutoff_hz: Option<f64>) -> Vec<Kinematics> {
     let dt = 1.0 / fs;
@@ -154,7 +287,16 @@ pub fn kinematics(x: &[f64], fs: f64, cutoff_hz: Option<f64>) -> Vec<Kinematics>
         .enumerate()
         .skip(1)
         .fold((1, -1.0), |b, (k, v)| if *v > b.1 { (k, *v) } else { b });
+    let total: f64 = spec.pxx.iter().skip(1).sum();
+    let mut acc = 0.0;
+    let f99 = (spec.f.iter().zip(&spec.pxx).skip(1))
+        .find(|(_, p)| {
+            acc += **p;
+            acc >= 0.99 * total
+        })
+        .map_or(0.0, |(f, _)| *f);
     let fc = (5.0 * spec.f[k])
+        .max(2.0 * f99)
         .max(10.0)
         .min(cutoff_hz.unwrap_or(f64::INFINITY));
     let xf = match Butterworth::low_pass(4, fc, fs) {

@@ -1,7 +1,8 @@
 //! Derivative-free minimizers for the effect parameters: a grid scan that
 //! finds the basin (objectives such as a stiffness factor have several local
 //! minima once the phase drifts by a cycle), then golden-section refinement;
-//! and Nelder–Mead for two or three parameters.
+//! Nelder–Mead for two or three parameters; and Levenberg–Marquardt with
+//! bounds for least squares in many (the full damper model).
 
 /// Minimizes `f` over [lo, hi]: `grid` evenly spaced points, then golden
 /// section on the bracket around the best of them for `iters` steps.
@@ -113,9 +114,106 @@ pub fn nelder_mead(
     simplex.swap_remove(0)
 }
 
+/// Bounded Levenberg–Marquardt on the residual vector `r(x)` (`None` or a
+/// non-finite residual: a point outside the model's domain), Jacobian by
+/// forward differences of `h` in each coordinate, every iterate clamped to
+/// [lo, hi]. Scale `x` so that a step of 1 is a large change in every
+/// coordinate (log-parameters, say). Returns (x, ½|r|²).
+pub fn levenberg_marquardt(
+    r: impl Fn(&[f64]) -> Option<Vec<f64>>,
+    x0: &[f64],
+    lo: &[f64],
+    hi: &[f64],
+    iters: usize,
+) -> (Vec<f64>, f64) {
+    use nalgebra::{DMatrix, DVector};
+    let h = 1e-5;
+    let clamp = |x: &mut [f64]| {
+        for i in 0..x.len() {
+            x[i] = x[i].clamp(lo[i], hi[i]);
+        }
+    };
+    let eval = |x: &[f64]| -> Option<Vec<f64>> { r(x).filter(|v| v.iter().all(|e| e.is_finite())) };
+    let cost = |v: &[f64]| 0.5 * v.iter().map(|e| e * e).sum::<f64>();
+    let mut x = x0.to_vec();
+    clamp(&mut x);
+    let Some(mut res) = eval(&x) else {
+        return (x, f64::INFINITY);
+    };
+    let mut c = cost(&res);
+    let mut lambda = 1e-2;
+    let n = x.len();
+    for _ in 0..iters {
+        // Forward differences, stepping inward at an upper bound.
+        let mut jac = DMatrix::zeros(res.len(), n);
+        for j in 0..n {
+            let mut xp = x.clone();
+            let step = if x[j] + h > hi[j] { -h } else { h };
+            xp[j] += step;
+            let Some(rp) = eval(&xp) else { continue };
+            for (i, (a, b)) in rp.iter().zip(&res).enumerate() {
+                jac[(i, j)] = (a - b) / step;
+            }
+        }
+        let jt = jac.transpose();
+        let jtj = &jt * &jac;
+        let g = &jt * DVector::from_column_slice(&res);
+        let mut improved = false;
+        for _ in 0..10 {
+            let mut a = jtj.clone();
+            for d in 0..n {
+                a[(d, d)] += lambda * jtj[(d, d)].max(1e-12);
+            }
+            let Some(delta) = a.cholesky().map(|ch| ch.solve(&(-&g))) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let mut xn: Vec<f64> = x.iter().zip(delta.iter()).map(|(a, d)| a + d).collect();
+            clamp(&mut xn);
+            if let Some(rn) = eval(&xn) {
+                let cn = cost(&rn);
+                if cn < c {
+                    let gain = (c - cn) / c.max(1e-300);
+                    (x, res, c) = (xn, rn, cn);
+                    lambda = (lambda / 3.0).max(1e-9);
+                    improved = gain > 1e-9;
+                    break;
+                }
+            }
+            lambda *= 4.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    (x, c)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn levenberg_marquardt_fits_a_damped_sine_within_bounds() {
+        // y = a·e^{−bt}·sin(ωt): from a start 30 % off in each; an upper
+        // bound on b below the truth holds the fit at the bound.
+        let t: Vec<f64> = (0..400).map(|k| k as f64 * 0.01).collect();
+        let truth = [2.0, 0.7, 6.0];
+        let model = |p: &[f64]| -> Vec<f64> {
+            t.iter()
+                .map(|t| p[0] * (-p[1] * t).exp() * (p[2] * t).sin())
+                .collect()
+        };
+        let y = model(&truth);
+        let r = |p: &[f64]| Some(model(p).iter().zip(&y).map(|(a, b)| a - b).collect());
+        let (x, c) = levenberg_marquardt(r, &[1.4, 0.9, 5.8], &[0.0; 3], &[10.0; 3], 100);
+        for (a, b) in x.iter().zip(&truth) {
+            assert!((a - b).abs() < 1e-6, "{x:?}");
+        }
+        assert!(c < 1e-12, "{c}");
+        let (x, _) = levenberg_marquardt(r, &[1.4, 0.5, 5.8], &[0.0; 3], &[10.0, 0.5, 10.0], 100);
+        assert_eq!(x[1], 0.5, "{x:?}");
+    }
 
     #[test]
     fn golden_finds_the_global_minimum_of_a_multimodal_function() {

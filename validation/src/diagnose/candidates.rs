@@ -300,7 +300,7 @@ pub(super) fn fit_hysteresis_structural(ev: &Evaluator) -> Option<(Effect, usize
     let cmd = command_of(ev.model, data)?;
     let kin = ev.damper_kinematics(xd);
     let eta = ev.model.damper.viscous.map_or(60.0, |v| v.eta);
-    let (p, _) = damper_fit::fit_spencer(&kin, fd, &cmd, ev.dt, eta, ev.filter.as_ref());
+    let p = damper_fit::fit_spencer(&kin, fd, &cmd, ev.dt, eta, ev.filter.as_ref()).parameters;
     Some((
         Effect::DamperHysteresis { parameters: p },
         damper_fit::FITTED,

@@ -98,7 +98,7 @@ pub(super) fn diagnose_damper(
         DamperModel::Viscous(v) => v.params.eta,
     };
     if wanted("damper_hysteresis") && !matches!(damper, DamperModel::Spencer(_)) {
-        let (p, _) = fit_spencer(&kin, fd, &cmd, dt, eta, filter.as_ref());
+        let p = fit_spencer(&kin, fd, &cmd, dt, eta, filter.as_ref()).parameters;
         found.push((Effect::DamperHysteresis { parameters: p }, FITTED));
     }
     let varies = cmd.iter().any(|v| (v - u0).abs() > 1e-6)
