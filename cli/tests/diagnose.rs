@@ -265,11 +265,17 @@ fn damper_hysteresis_on_shake_table_data() {
         "{}",
         diag["explanation"]
     );
-    let alpha = diag["candidates"][0]["params"]["parameters"]["alpha_a"]
-        .as_f64()
-        .unwrap();
-    // Table 4.1: α_a = 2740.734 N/m (at 0 V only α_a is observable).
-    assert!((alpha / 2740.734 - 1.0).abs() < 0.10, "alpha_a {alpha}");
+    let p = &diag["candidates"][0]["params"]["parameters"];
+    let f = |k: &str| p[k].as_f64().unwrap();
+    // The Bouc–Wen force's amplitude α·z_max, z_max = (A/(β + γ))^(1/n),
+    // is what the data fixes (α alone trades with the scale of z); at 0 V
+    // only the 0-V coefficients are observable. Table 4.1's:
+    let table = 2740.734 * (155.32f64 / (2.0 * 36332.07)).sqrt();
+    let fitted = f("alpha_a") * (f("A") / (f("beta") + f("gamma"))).powf(1.0 / f("n"));
+    assert!(
+        (fitted / table - 1.0).abs() < 0.10,
+        "α·z_max {fitted} vs {table} N"
+    );
     let noise_only = error_of(&data, &lab);
     let after = error_of(&data, &applied);
     assert!(

@@ -75,6 +75,8 @@ struct Explicit<const S: usize, const P: usize> {
     law: Law,
     b: SVector<f64, S>,
     d: SVector<f64, P>,
+    /// The force at the previous step (for the story law's extrapolation).
+    last: Option<f64>,
 }
 
 #[derive(Debug, Clone)]
@@ -149,7 +151,12 @@ impl<const S: usize, const P: usize> Core<S, P> {
                 (b, d)
             }
         };
-        self.explicit.push(Explicit { law, b, d });
+        self.explicit.push(Explicit {
+            law,
+            b,
+            d,
+            last: None,
+        });
         Ok(())
     }
 
@@ -166,10 +173,21 @@ impl<const S: usize, const P: usize> Core<S, P> {
         let n = S / 2;
         let u = Vector2::new(-fd, ag);
         let (mut y, mut next) = self.model.output_and_advance(&self.x, &u);
-        for e in &self.explicit {
-            let force = e.law.force(&self.x);
-            y += e.d * force;
-            next += e.b * force;
+        for e in &mut self.explicit {
+            let now = e.law.force(&self.x);
+            // The output sees the force of this instant; the step holds
+            // its mean over the step. A story law is smooth: its mean is
+            // extrapolated to second order (Adams–Bashforth, (3F_k −
+            // F_{k−1})/2), which removes the half-step lag of holding F_k
+            // that a stiff story spring would otherwise feel. Friction's
+            // tanh is too sharp to extrapolate: held.
+            let held = match (&e.law, e.last) {
+                (Law::Story { .. }, Some(prev)) => 1.5 * now - 0.5 * prev,
+                _ => now,
+            };
+            e.last = Some(now);
+            y += e.d * now;
+            next += e.b * held;
         }
         self.x = next;
         Response {

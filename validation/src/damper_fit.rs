@@ -15,8 +15,9 @@ use serde::Serialize;
 use crate::{fit, measured::Measured};
 
 /// Parameters the hysteresis fit adds: the whole Spencer set (α, c0, c1 at
-/// 0 V and per volt, k0, k1, x0, A, β, γ, n, η).
-pub const FITTED: usize = 14;
+/// 0 V and per volt, k0, k1, x0, β, γ, n, η; A is the scale of z, which α
+/// absorbs).
+pub const FITTED: usize = 13;
 
 /// Start of the fit, after the voltage lag and the z build-up [s].
 const SETTLE_S: f64 = 0.2;
@@ -70,6 +71,11 @@ const ALPHA_B: usize = 1;
 const C0B: usize = 3;
 const C1B: usize = 5;
 const X0: usize = 8;
+/// A is held at its start: the Bouc–Wen law is invariant under
+/// (α, A, β, γ) → (α/s, A·s, β·s^{1−n}, γ·s^{1−n}) with z → s·z, so A only
+/// sets the scale of z, which α absorbs. Fitting it too would leave a flat
+/// direction; holding it loses no force the model can make.
+const A_SCALE: usize = 9;
 const N_EXP: usize = 12;
 const ETA: usize = 13;
 
@@ -220,6 +226,7 @@ pub fn fit_spencer(
     // Free coordinates: all but the slopes without several commands and η
     // without a varying one.
     let free: Vec<usize> = (0..14)
+        .filter(|&i| i != A_SCALE)
         .filter(|&i| slopes || ![ALPHA_B, C0B, C1B].contains(&i))
         .filter(|&i| varies || i != ETA)
         .collect();

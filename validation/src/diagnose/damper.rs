@@ -153,7 +153,7 @@ pub(super) fn diagnose_damper(
             c.score > EVIDENCE_THRESHOLD
                 && c.error < (1.0 - MIN_IMPROVEMENT) * 100.0 * e0
                 && c.tolerance.exceeded()
-                && 100.0 * e0 - c.error > floor
+                && significance::model_error_cut(100.0 * e0, c.error, floor) > floor
         })
         .map_or("none".to_string(), |c| c.effect.clone());
     let best = candidates

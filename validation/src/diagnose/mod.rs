@@ -243,11 +243,27 @@ pub fn diagnose(
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
     let convincing =
         |c: &Candidate| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * e0;
-    let matters = |c: &Candidate| c.tolerance.exceeded() && e0 - c.error > floor;
-    let verdict = candidates
-        .first()
-        .filter(|c| convincing(c) && matters(c))
-        .map_or("none".to_string(), |c| c.effect.clone());
+    let matters = |c: &Candidate| {
+        c.tolerance.exceeded() && significance::model_error_cut(e0, c.error, floor) > floor
+    };
+    let qualifies = |c: &&Candidate| convincing(c) && matters(c);
+    // A discovered story law is the verdict only where the library's best
+    // falls short of it by more than the noise floor: the library's names
+    // are what a lab can act on (friction is a sign_v law, too).
+    let library = candidates
+        .iter()
+        .find(|c| c.effect != "story_restoring_force")
+        .filter(qualifies);
+    let discovered = candidates
+        .iter()
+        .find(|c| c.effect == "story_restoring_force")
+        .filter(qualifies);
+    let verdict = match (library, discovered) {
+        (Some(l), Some(d)) if d.error < l.error - floor => d.effect.clone(),
+        (Some(l), _) => l.effect.clone(),
+        (None, Some(d)) => d.effect.clone(),
+        (None, None) => "none".to_string(),
+    };
 
     let refined = candidates
         .iter()
@@ -258,7 +274,11 @@ pub fn diagnose(
         .find(|c| c.effect == verdict)
         .and_then(|c| ev.sensed(std::slice::from_ref(&c.fitted)));
     let mut explanation = explain::summary(&ev, &loc, &attribution, e0);
-    match candidates.first() {
+    let shown = candidates
+        .iter()
+        .find(|c| c.effect == verdict)
+        .or(candidates.first());
+    match shown {
         Some(c) if verdict != "none" => explanation.push(format!(
             "Verdict: {} ({}). Adding it cuts the criteria-average error from {e0:.2} % to {:.2} % (ΔBIC {:.0}). {}",
             c.effect,
@@ -274,7 +294,7 @@ pub fn diagnose(
             c.error,
             c.score,
             if c.tolerance.exceeded() {
-                format!("the cut of {:.3} points is not above the data's noise floor of {floor:.3} %", e0 - c.error)
+                format!("the model error it removes, {:.3} % (the errors less the floor in quadrature), is not above the data's noise floor of {floor:.3} %", significance::model_error_cut(e0, c.error, floor))
             } else {
                 format!("its change, {:.4}, is below the {:.4} of physical size ({})", c.tolerance.size, c.tolerance.limit, c.tolerance.rule)
             }

@@ -145,18 +145,16 @@ pub(super) fn tolerance(
                 100.0 * SENSOR_TOLERANCE
             ),
         ),
-        Effect::SensorHighpass {
-            cutoff_hz, order, ..
-        } => {
-            // The filter's gain loss at the first mode, where the response is.
-            let f1 = modes.first().map_or(1.0, |m| m.frequency_hz);
-            let gain = 1.0 / (1.0 + (cutoff_hz / f1).powi(2 * *order as i32)).sqrt();
-            Tolerance::new(
-                1.0 - gain,
-                FACTOR_TOLERANCE,
-                format!("gain loss at the first mode ({f1:.2} Hz) above {FACTOR_TOLERANCE}"),
-            )
-        }
+        // What the filter does to the signals it acts on, the record's low
+        // frequencies included (a ground motion's drift lives there).
+        Effect::SensorHighpass { .. } => Tolerance::new(
+            sensor_change(ev, effect, nominal),
+            SENSOR_TOLERANCE,
+            format!(
+                "the change to its channels' RMS above {:.0} %",
+                100.0 * SENSOR_TOLERANCE
+            ),
+        ),
         Effect::ExtraMode {
             frequency_hz,
             damping,
@@ -220,6 +218,25 @@ pub(super) fn new_law() -> Tolerance {
     )
 }
 
+/// The largest change a measurement-chain effect makes to one of the
+/// compared channels of the nominal run, post-processed, over the
+/// channel's RMS.
+fn sensor_change(ev: &Evaluator, effect: &Effect, nominal: &[Sample]) -> f64 {
+    let mut after = nominal.to_vec();
+    if effects::apply_sensors(std::slice::from_ref(effect), ev.dt, &mut after).is_err() {
+        return f64::INFINITY;
+    }
+    ev.compared
+        .iter()
+        .filter_map(|&c| {
+            let (a, b) = (effects::column(nominal, c)?, effects::column(&after, c)?);
+            let d: Vec<f64> = a.iter().zip(&b).map(|(x, y)| y - x).collect();
+            let base = rms(&ev.prepare(&a));
+            (base > 0.0).then(|| rms(&ev.prepare(&d)) / base)
+        })
+        .fold(0.0, f64::max)
+}
+
 fn rms(x: &[f64]) -> f64 {
     (x.iter().map(|v| v * v).sum::<f64>() / x.len().max(1) as f64).sqrt()
 }
@@ -245,6 +262,14 @@ fn nominal_eta(ev: &Evaluator) -> f64 {
         .map(|p| p.eta)
         .or(d.viscous.map(|v| v.eta))
         .unwrap_or(60.0)
+}
+
+/// The model error a candidate removes: errors and the noise floor add
+/// roughly in quadrature (e² ≈ floor² + model²), so the cut is
+/// √(e0² − floor²) − √(e² − floor²), each root taken at 0 below the floor.
+pub fn model_error_cut(e0: f64, e: f64, floor: f64) -> f64 {
+    let model = |x: f64| (x * x - floor * floor).max(0.0).sqrt();
+    model(e0) - model(e)
 }
 
 /// Lowest frequency [Hz] of the band the floor is read from, as a multiple
