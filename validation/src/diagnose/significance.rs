@@ -26,7 +26,7 @@ use super::evaluator::{Channels, Evaluator};
 pub const FACTOR_TOLERANCE: f64 = 0.01;
 /// Fraction of a sample a delay or time constant must change by.
 pub const DELAY_TOLERANCE_SAMPLES: f64 = 0.1;
-/// Friction force, a fraction of the story's peak shear.
+/// Friction force, a fraction of the story's RMS shear.
 pub const FRICTION_TOLERANCE: f64 = 0.01;
 /// A sensor-side addition (backlash width, extra mode), a fraction of the
 /// channel's RMS.
@@ -100,12 +100,12 @@ pub(super) fn tolerance(
             )
         }
         Effect::Friction { floor, force_n, .. } => {
-            let shear = peak_story_shear(ev, nominal, *floor);
+            let shear = rms_story_shear(ev, nominal, *floor);
             Tolerance::new(
                 *force_n,
                 FRICTION_TOLERANCE * shear,
                 format!(
-                    "force above {:.0} % of story {floor}'s peak shear ({shear:.1} N) [N]",
+                    "force above {:.0} % of story {floor}'s RMS shear ({shear:.1} N) [N]",
                     100.0 * FRICTION_TOLERANCE
                 ),
             )
@@ -241,19 +241,15 @@ fn rms(x: &[f64]) -> f64 {
     (x.iter().map(|v| v * v).sum::<f64>() / x.len().max(1) as f64).sqrt()
 }
 
-/// Peak shear of story `story`: the inertia of the floors above it,
+/// RMS shear of story `story`: the inertia of the floors above it,
 /// Σ_{j ≥ story} m_jj·a_j, over the nominal run.
-fn peak_story_shear(ev: &Evaluator, nominal: &[Sample], story: usize) -> f64 {
+fn rms_story_shear(ev: &Evaluator, nominal: &[Sample], story: usize) -> f64 {
     let m = &ev.structure.m;
-    nominal
+    let shear: Vec<f64> = nominal
         .iter()
-        .map(|s| {
-            (story - 1..3)
-                .map(|j| m[(j, j)] * s.a[j])
-                .sum::<f64>()
-                .abs()
-        })
-        .fold(0.0, f64::max)
+        .map(|s| (story - 1..3).map(|j| m[(j, j)] * s.a[j]).sum::<f64>())
+        .collect();
+    rms(&shear)
 }
 
 fn nominal_eta(ev: &Evaluator) -> f64 {
