@@ -1089,3 +1089,50 @@ fn independent_gap_story_is_discovered() {
         0.3 * k1,
     );
 }
+
+#[test]
+fn independent_appendage_and_clock_offset_are_found_in_two_rounds() {
+    // A structural effect (an appendage on floor 2) and a sensor-side one
+    // (the responses 4 ms behind the table: 20 samples at 5 kHz), hidden
+    // together; each round fixes one, and the history shows the fall.
+    let d = dir("ind-two");
+    let ag = ground_5khz(&d);
+    let r = independent_run(&ag, Hidden::Appendage(2, 0.06, 6.0, 0.03));
+    let delayed: Vec<[f64; 6]> = (0..r.len())
+        .map(|i| if i >= 20 { r[i - 20] } else { [0.0; 6] })
+        .collect();
+    let (verdicts, diags, after, floor) = rounds_on("two", &delayed, &ag, &d, 3);
+    assert!(
+        verdicts.len() == 2
+            && verdicts.contains(&"appendage".to_string())
+            && verdicts.contains(&"time_offset".to_string()),
+        "{verdicts:?}"
+    );
+    let p = applied_params(&d, 2, "appendage");
+    assert_eq!(p["floor"].as_integer(), Some(2));
+    within(&p, "mass_ratio", 0.06, 0.10);
+    within(&p, "frequency_hz", 6.0, 0.10);
+    let t = applied_params(&d, 2, "time_offset");
+    within(&t, "seconds", 0.004, 0.10);
+    assert!(after <= 1.5 * floor, "{after} vs floor {floor}");
+    let errors: Vec<f64> = diags
+        .iter()
+        .map(|d| d["baseline_error"].as_f64().unwrap())
+        .collect();
+    let out = rths(&["history", s(&d)]);
+    let text = String::from_utf8_lossy(&out.stdout);
+    let revs: Vec<f64> = text
+        .lines()
+        .filter_map(|l| {
+            let mut w = l.split_whitespace();
+            let rev: usize = w.next()?.parse().ok()?;
+            let err: f64 = w.next()?.parse().ok()?;
+            (rev >= 1).then_some(err)
+        })
+        .collect();
+    assert_eq!(revs.len(), 3, "{text}");
+    assert!(
+        revs[0] > revs[1] && revs[1] > revs[2],
+        "{text} ({errors:?})"
+    );
+}
