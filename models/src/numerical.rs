@@ -39,13 +39,14 @@ pub struct NumericalSubstructure {
 }
 
 /// The discretized model by its number of DOFs (states S = 2n, outputs
-/// P = 3n: [q; q̇; q̈ + ẍg]).
+/// P = 3n: [q; q̇; q̈ + ẍg]), boxed once at construction (the sizes differ
+/// by kilobytes).
 #[derive(Debug, Clone)]
 enum Frame {
-    Dof3(Core<6, 9>),
-    Dof4(Core<8, 12>),
-    Dof5(Core<10, 15>),
-    Dof6(Core<12, 18>),
+    Dof3(Box<Core<6, 9>>),
+    Dof4(Box<Core<8, 12>>),
+    Dof5(Box<Core<10, 15>>),
+    Dof6(Box<Core<12, 18>>),
 }
 
 /// `$body` with `$c` bound to the frame's core, whatever its size.
@@ -214,10 +215,10 @@ impl NumericalSubstructure {
             ));
         }
         let frame = match n {
-            3 => Frame::Dof3(Core::new(structure, dt)?),
-            4 => Frame::Dof4(Core::new(structure, dt)?),
-            5 => Frame::Dof5(Core::new(structure, dt)?),
-            _ => Frame::Dof6(Core::new(structure, dt)?),
+            3 => Frame::Dof3(Box::new(Core::new(structure, dt)?)),
+            4 => Frame::Dof4(Box::new(Core::new(structure, dt)?)),
+            5 => Frame::Dof5(Box::new(Core::new(structure, dt)?)),
+            _ => Frame::Dof6(Box::new(Core::new(structure, dt)?)),
         };
         Ok(Self { frame })
     }

@@ -173,7 +173,7 @@ pub(super) fn fit_structural(ev: &Evaluator, name: &str) -> Option<(Effect, usiz
 pub(super) fn fit_appendage(ev: &Evaluator, modes_hz: &[f64]) -> Option<(Effect, usize)> {
     let top = 0.9 * ev.band_fraction * ev.data.fs_hz / 2.0;
     let lo = 0.5 * modes_hz.first().copied().unwrap_or(1.0);
-    if !(top > lo) {
+    if top.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
     let make = |floor: usize, p: &[f64]| Effect::Appendage {

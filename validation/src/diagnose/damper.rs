@@ -233,7 +233,7 @@ fn force_floor(
         })
         .map_or(0.0, |(f, _)| *f);
     let (lo, hi) = (2.0 * f99, 0.9 * band_fraction * fs / 2.0);
-    if !(hi > 1.2 * lo) {
+    if hi.partial_cmp(&(1.2 * lo)) != Some(std::cmp::Ordering::Greater) {
         return 0.0;
     }
     let mut rng = significance::floor_rng();

@@ -98,9 +98,9 @@ fn story_series(ev: &Evaluator) -> Option<Vec<StorySeries>> {
         .collect();
     for k in w.start.max(1)..w.end.min(n - 1) {
         let mut g = [0.0; 3];
-        for i in 0..3 {
+        for (i, gi) in g.iter_mut().enumerate() {
             for j in 0..3 {
-                g[i] += s.m[(i, j)] * a[j][k] + s.c[(i, j)] * v[j][k] + s.k[(i, j)] * x[j][k];
+                *gi += s.m[(i, j)] * a[j][k] + s.c[(i, j)] * v[j][k] + s.k[(i, j)] * x[j][k];
             }
         }
         if let Some(fd) = &fd {

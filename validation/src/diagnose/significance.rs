@@ -284,7 +284,7 @@ pub(super) fn noise_floor(ev: &Evaluator, nominal: &[Sample], modes_hz: &[f64]) 
     let fs = ev.data.fs_hz;
     let lo = FLOOR_BAND_START * modes_hz.iter().copied().fold(0.0, f64::max);
     let hi = 0.9 * ev.band_fraction * fs / 2.0;
-    if !(hi > 1.2 * lo) {
+    if hi.partial_cmp(&(1.2 * lo)) != Some(std::cmp::Ordering::Greater) {
         return 0.0;
     }
     let mut rng = floor_rng();
