@@ -1053,7 +1053,10 @@ fn check_story_law(name: &str, hidden: Hidden, term: &str, truth: f64) {
         .iter()
         .find(|t| t["term"].as_str() == Some(term))
         .unwrap_or_else(|| panic!("no {term} in {p}"));
-    eprintln!("{name}: story 1 {term}: true {truth:.4e}, fitted {}", t["coefficient"]);
+    eprintln!(
+        "{name}: story 1 {term}: true {truth:.4e}, fitted {}",
+        t["coefficient"]
+    );
     within(t.as_table().unwrap(), "coefficient", truth, 0.10);
     assert!(
         diags[0]["candidates"][0]["drift_evidence"]["after_n"].is_array(),
