@@ -141,7 +141,7 @@ pub fn run(cmd: &Command) -> Result<()> {
             let unit = if m.get("v_cmd").is_some() { "V" } else { "A" };
             let p = &fit.parameters;
             let mut t = format!(
-                "rths identify damper: {} ({} samples at {} Hz)\nforce NRMSE of the fit: {:.2} %\n",
+                "rths identify damper: {} ({} samples at {:.3} Hz)\nforce NRMSE of the fit: {:.2} %\n",
                 data.display(),
                 xd.len(),
                 m.fs_hz,
