@@ -68,8 +68,8 @@ impl TimeError {
 }
 
 impl TimeBase {
-    /// Fits the axis to `t`. Each step must lie within ±50 % of the median
-    /// step (else a gap), and every time within half the column's rounding
+    /// Fits the axis to `t`. Each step must lie within ±50 % of the (lower)
+    /// median step (else a gap), and every time within half the column's rounding
     /// quantum plus [`MAX_JITTER`] of a step of the least-squares line. The
     /// quantum is the finest power of ten every value is a multiple of
     /// (1e-4 s for a column written with 4 decimals); rounding is read as
@@ -93,7 +93,8 @@ impl TimeBase {
         let mut steps: Vec<f64> = t.windows(2).map(|w| w[1] - w[0]).collect();
         let step_at = steps.clone();
         steps.sort_by(f64::total_cmp);
-        let median = steps[steps.len() / 2];
+        // The lower median: with two steps, the smaller is the record's.
+        let median = steps[(steps.len() - 1) / 2];
         if let Some(k) = step_at
             .iter()
             .position(|s| (s - median).abs() > 0.5 * median)
@@ -199,9 +200,10 @@ mod tests {
         t[1500] += 0.05 / 3000.0;
         let e = TimeBase::fit(&t).unwrap_err();
         assert!(matches!(e, TimeError::Jitter { row: 1500, .. }), "{e}");
-        // Nor is a column too coarse for its step (0.1 s digits, 0.15 s step).
+        // Nor is a column too coarse for its step (0.1 s digits, steps of
+        // 0.1 and 0.2 s): the longer step is a gap.
         let e = TimeBase::fit(&[0.0, 0.1, 0.3]).unwrap_err();
-        assert!(matches!(e, TimeError::Jitter { .. }), "{e}");
+        assert!(matches!(e, TimeError::Gap { row: 2, .. }), "{e}");
         // Exact: nothing to say.
         let exact: Vec<f64> = (0..1000).map(|k| k as f64 * 0.001).collect();
         assert!(!TimeBase::fit(&exact).unwrap().is_rounded());

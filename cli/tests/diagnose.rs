@@ -101,6 +101,24 @@ fn synth(model: &Path, out: &Path, effect: &str, seed: u64) {
     rths(&args);
 }
 
+/// `rths history DIR` with `extra`: the error of each model revision (1 on)
+/// and the printed text.
+fn history(d: &Path, extra: &[&str]) -> (Vec<f64>, String) {
+    let mut args = vec!["history", s(d)];
+    args.extend_from_slice(extra);
+    let text = String::from_utf8_lossy(&rths(&args).stdout).to_string();
+    let revs = text
+        .lines()
+        .filter_map(|l| {
+            let mut w = l.split_whitespace();
+            let rev: usize = w.next()?.parse().ok()?;
+            let err: f64 = w.next()?.parse().ok()?;
+            (rev >= 1).then_some(err)
+        })
+        .collect();
+    (revs, text)
+}
+
 /// The acceptance loop for one effect. `truth` is the effect as a model-file
 /// table; `param` the key whose fitted value must be within 10 %.
 fn check_effect(base: &str, spec: &str, truth: &str, param: &str, seed: u64) {
@@ -516,17 +534,7 @@ fn two_effects_fixed_one_at_a_time_show_falling_error_in_history() {
         errors[2] <= 1.5 * noise_only,
         "{errors:?}, noise-only {noise_only}"
     );
-    let out = rths(&["history", s(&d), "--plot", s(&d.join("history.svg"))]);
-    let text = String::from_utf8_lossy(&out.stdout);
-    let revs: Vec<f64> = text
-        .lines()
-        .filter_map(|l| {
-            let mut w = l.split_whitespace();
-            let rev: usize = w.next()?.parse().ok()?;
-            let err: f64 = w.next()?.parse().ok()?;
-            (rev >= 1).then_some(err)
-        })
-        .collect();
+    let (revs, text) = history(&d, &["--plot", s(&d.join("history.svg"))]);
     assert_eq!(revs.len(), 3, "{text}");
     assert!(revs[0] > revs[1] && revs[1] > revs[2], "{text}");
     let svg = std::fs::read_to_string(d.join("history.svg")).unwrap();
@@ -1123,17 +1131,7 @@ fn independent_appendage_and_clock_offset_are_found_in_two_rounds() {
         .iter()
         .map(|d| d["baseline_error"].as_f64().unwrap())
         .collect();
-    let out = rths(&["history", s(&d)]);
-    let text = String::from_utf8_lossy(&out.stdout);
-    let revs: Vec<f64> = text
-        .lines()
-        .filter_map(|l| {
-            let mut w = l.split_whitespace();
-            let rev: usize = w.next()?.parse().ok()?;
-            let err: f64 = w.next()?.parse().ok()?;
-            (rev >= 1).then_some(err)
-        })
-        .collect();
+    let (revs, text) = history(&d, &[]);
     assert_eq!(revs.len(), 3, "{text}");
     assert!(
         revs[0] > revs[1] && revs[1] > revs[2],

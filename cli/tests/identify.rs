@@ -7,9 +7,24 @@ use std::{path::Path, process::Command};
 
 use rths_models::actuator::by_name as actuator_by_name;
 
+fn root() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// `rths args…` from the project root; must succeed; its stdout and stderr.
+fn rths(args: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{args:?}: {out}");
+    out
+}
+
 #[test]
 fn identify_actuator_recovers_each_transfer_function() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let dir = std::env::temp_dir().join(format!("rths-identify-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     for (i, name) in [
@@ -42,16 +57,7 @@ fn identify_actuator_recovers_each_transfer_function() {
                 json.to_str().unwrap(),
             ],
         ] {
-            let o = Command::new(env!("CARGO_BIN_EXE_rths"))
-                .args(&args)
-                .current_dir(&root)
-                .output()
-                .unwrap();
-            assert!(
-                o.status.success(),
-                "{args:?}: {}",
-                String::from_utf8_lossy(&o.stderr)
-            );
+            rths(&args);
         }
         let v: serde_json::Value =
             serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
@@ -78,25 +84,11 @@ fn identify_actuator_recovers_each_transfer_function() {
 /// hold instead credits the actuator with 0.4 ms of lead (2.9° at 20 Hz).
 #[test]
 fn identify_actuator_divides_out_the_loops_hold_not_the_datas() {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let dir = std::env::temp_dir().join(format!("rths-identify-hold-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let name = "purdue-avg-eq-6.2c";
     let fast = dir.join("loop-5k.csv");
     let slow = dir.join("logged-1k.csv");
-    let rths = |args: &[&str]| {
-        let o = Command::new(env!("CARGO_BIN_EXE_rths"))
-            .args(args)
-            .current_dir(&root)
-            .output()
-            .unwrap();
-        assert!(
-            o.status.success(),
-            "{args:?}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        String::from_utf8_lossy(&o.stdout).to_string()
-    };
     rths(&[
         "synth",
         "--actuator-test",
@@ -314,25 +306,22 @@ fn damper_test(
 }
 
 /// The damper-only diagnosis's force NRMSE [%] of `model` on `data`.
-fn damper_error(root: &Path, data: &Path, model: &Path) -> f64 {
+fn damper_error(data: &Path, model: &Path) -> f64 {
     let json = data.with_extension(format!(
         "{}.json",
         model.file_stem().unwrap().to_str().unwrap()
     ));
-    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
-        .args(["diagnose", data.to_str().unwrap(), "--model"])
-        .arg(model)
-        .args([
-            "--json",
-            json.to_str().unwrap(),
-            "--no-history",
-            "--only",
-            "damper_voltage_lag",
-        ])
-        .current_dir(root)
-        .output()
-        .unwrap();
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    rths(&[
+        "diagnose",
+        data.to_str().unwrap(),
+        "--model",
+        model.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--no-history",
+        "--only",
+        "damper_voltage_lag",
+    ]);
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     v["baseline_error"].as_f64().unwrap()
@@ -341,7 +330,7 @@ fn damper_error(root: &Path, data: &Path, model: &Path) -> f64 {
 /// `--apply` of the diagnosis from the viscous model on `dev`'s test: the
 /// fitted model's force NRMSE must be within 1.1× the true model's.
 fn check_device(name: &str, dev: Device, stroke_m: f64, command: &dyn Fn(f64, &mut u64) -> f64) {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let root = root();
     let dir = std::env::temp_dir().join(format!("rths-damper-{name}-{}", std::process::id()));
     std::fs::create_dir_all(&dir).unwrap();
     let data = dir.join("test.csv");
@@ -365,24 +354,25 @@ fn check_device(name: &str, dev: Device, stroke_m: f64, command: &dyn Fn(f64, &m
     std::fs::write(&truth, format!("{head}{}\n{tail}", dev.toml())).unwrap();
     let applied = dir.join("applied.toml");
     let json = dir.join("diag.json");
-    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
-        .args(["diagnose", data.to_str().unwrap(), "--model"])
-        .arg(&viscous)
-        .args(["--json", json.to_str().unwrap(), "--no-history", "--apply"])
-        .arg(&applied)
-        .current_dir(&root)
-        .output()
-        .unwrap();
-    let out = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "{out}");
+    let out = rths(&[
+        "diagnose",
+        data.to_str().unwrap(),
+        "--model",
+        viscous.to_str().unwrap(),
+        "--json",
+        json.to_str().unwrap(),
+        "--no-history",
+        "--apply",
+        applied.to_str().unwrap(),
+    ]);
     assert!(out.contains("t is rounded"), "{out}");
     let v: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
     assert_eq!(v["verdict"], "damper_hysteresis", "{out}");
     let (before, fitted, true_err) = (
         v["baseline_error"].as_f64().unwrap(),
-        damper_error(&root, &data, &applied),
-        damper_error(&root, &data, &truth),
+        damper_error(&data, &applied),
+        damper_error(&data, &truth),
     );
     eprintln!(
         "{name}: force NRMSE {before:.2} % (viscous) → {fitted:.2} % (fitted); true model {true_err:.2} %"

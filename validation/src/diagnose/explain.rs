@@ -165,6 +165,20 @@ pub(super) fn evidence(
 ) -> String {
     let ch = |name: &str| loc.channels.iter().find(|c| c.channel == name);
     let cut = format!("adding it cuts the error from {e0:.2} % to {e1:.2} %");
+    // The residual PSD's peak on a floor (acceleration, else displacement)
+    // and the model's modes, for the effects that add a resonance.
+    let peak = |floor: usize| {
+        ch(&format!("a{floor}"))
+            .or(ch(&format!("x{floor}")))
+            .map_or(f64::NAN, |c| c.residual_peak_hz)
+    };
+    let mode_list = || {
+        modes
+            .iter()
+            .map(|f| format!("{f:.2}"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    };
     match e {
         Effect::TimeOffset { seconds } => {
             let x: Vec<f64> = loc.channels.iter().map(|c| c.xcorr_delay_ms).collect();
@@ -250,14 +264,8 @@ pub(super) fn evidence(
             ..
         } => format!(
             "the residual PSD of floor {floor} peaks at {:.2} Hz beside the model's modes ({} Hz): a mass on a spring coupled to the floor, which shifts and splits the modes near {frequency_hz:.2} Hz; {}; {cut}",
-            ch(&format!("a{floor}"))
-                .or(ch(&format!("x{floor}")))
-                .map_or(f64::NAN, |c| c.residual_peak_hz),
-            modes
-                .iter()
-                .map(|f| format!("{f:.2}"))
-                .collect::<Vec<_>>()
-                .join(", "),
+            peak(*floor),
+            mode_list(),
             describe(e)
         ),
         Effect::ExtraMode {
@@ -266,14 +274,8 @@ pub(super) fn evidence(
             ..
         } => format!(
             "the residual PSD of floor {floor} peaks at {:.2} Hz, away from the model's modes ({} Hz); an added mode at {frequency_hz:.2} Hz; {cut}",
-            ch(&format!("a{floor}"))
-                .or(ch(&format!("x{floor}")))
-                .map_or(f64::NAN, |c| c.residual_peak_hz),
-            modes
-                .iter()
-                .map(|f| format!("{f:.2}"))
-                .collect::<Vec<_>>()
-                .join(", ")
+            peak(*floor),
+            mode_list()
         ),
         Effect::DamperVoltageLag { eta } => format!(
             "{} the current driver's lag rate η {eta:.1} 1/s; {cut}",
