@@ -221,7 +221,10 @@ fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
     let safe = s.nodes["plant"].detail.as_str();
     assert!(safe.contains("returned to 0"), "plant: {safe:?}");
     let ks = steps(&logged(&mcap_file(&dir.join("out")), "numerical/response"));
-    assert!(ks.len() > 1000, "{} steps logged", ks.len());
+    // How far it got depends on the host (a stall while the sites start
+    // trips it within 150 steps, seen under CI load); what it logged must
+    // be every step from 0.
+    assert!(!ks.is_empty(), "nothing logged");
     assert!(contiguous_from_zero(&ks), "gaps in the log");
 }
 
