@@ -165,42 +165,41 @@ pub(super) fn fit_structural(ev: &Evaluator, name: &str) -> Option<(Effect, usiz
     Some((best, 1))
 }
 
-/// A coupled oscillator on one of the floors: per floor, its frequency by a
-/// scan over the band (a 5 % mass, 2 % damping), then mass ratio,
-/// frequency and damping together by Nelder–Mead on their logarithms.
-/// `modes_hz`: the nominal model's modes (the scan spans from half the
-/// first to the top of the compared band).
-pub(super) fn fit_appendage(ev: &Evaluator, modes_hz: &[f64]) -> Option<(Effect, usize)> {
+/// A coupled oscillator on `floor`: its frequency by a scan over the band
+/// (a 5 % mass, 2 % damping), then mass ratio, frequency and damping
+/// together by Nelder–Mead on their logarithms. `modes_hz`: the nominal
+/// model's modes (the scan spans from half the first to the top of the
+/// compared band). One search per floor, so the floors share the cores.
+pub(super) fn fit_appendage(
+    ev: &Evaluator,
+    modes_hz: &[f64],
+    floor: usize,
+) -> Option<(Effect, usize)> {
     let top = 0.9 * ev.band_fraction * ev.data.fs_hz / 2.0;
     let lo = 0.5 * modes_hz.first().copied().unwrap_or(1.0);
     if top.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
-    let make = |floor: usize, p: &[f64]| Effect::Appendage {
+    let make = |p: &[f64]| Effect::Appendage {
         floor,
         mass_ratio: p[0].exp().min(1.0),
         frequency_hz: p[1].exp(),
         damping: p[2].exp().min(0.5),
     };
-    (1..=3)
-        .map(|floor| {
-            let (lf, _) = fit::scan_then_golden(
-                |lf| ev.eval(&[make(floor, &[0.05f64.ln(), lf, 0.02f64.ln()])]),
-                lo.ln(),
-                top.ln(),
-                24,
-                10,
-            );
-            let (x, j) = fit::nelder_mead(
-                |p| ev.eval(&[make(floor, p)]),
-                &[0.05f64.ln(), lf, 0.02f64.ln()],
-                &[0.7, 0.05, 0.7],
-                90,
-            );
-            (j, make(floor, &x))
-        })
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, e)| (e, 3))
+    let (lf, _) = fit::scan_then_golden(
+        |lf| ev.eval(&[make(&[0.05f64.ln(), lf, 0.02f64.ln()])]),
+        lo.ln(),
+        top.ln(),
+        24,
+        10,
+    );
+    let (x, _) = fit::nelder_mead(
+        |p| ev.eval(&[make(p)]),
+        &[0.05f64.ln(), lf, 0.02f64.ln()],
+        &[0.7, 0.05, 0.7],
+        90,
+    );
+    Some((make(&x), 3))
 }
 
 /// `y0`: the nominal model's prepared channels.

@@ -158,10 +158,12 @@ pub fn diagnose(
     }
     if wanted("appendage") {
         let modes_ref = &modes;
-        searches.push((
-            "appendage",
-            Box::new(move || fit_appendage(ev_ref, modes_ref)),
-        ));
+        for floor in 1..=3 {
+            searches.push((
+                "appendage",
+                Box::new(move || fit_appendage(ev_ref, modes_ref, floor)),
+            ));
+        }
     }
     if wanted("story_restoring_force") {
         searches.push((
@@ -241,6 +243,9 @@ pub fn diagnose(
         });
     }
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
+    // One candidate per effect: the best of a search split by floor.
+    let mut seen = std::collections::BTreeSet::new();
+    candidates.retain(|c| seen.insert(c.effect.clone()));
     let convincing =
         |c: &Candidate| c.score > EVIDENCE_THRESHOLD && c.error < (1.0 - MIN_IMPROVEMENT) * e0;
     let matters = |c: &Candidate| {
