@@ -35,6 +35,19 @@ impl Spectra {
             })
             .collect()
     }
+
+    /// The lowest frequency [Hz] below which `share` of x's power lies
+    /// (the DC bin left out); 0 for a spectrum without power.
+    pub fn band_edge(&self, share: f64) -> f64 {
+        let total: f64 = self.pxx.iter().skip(1).sum();
+        let mut acc = 0.0;
+        (self.f.iter().zip(&self.pxx).skip(1))
+            .find(|(_, p)| {
+                acc += **p;
+                acc >= share * total
+            })
+            .map_or(0.0, |(f, _)| *f)
+    }
 }
 
 /// Welch's method: Hann-windowed segments of `segment` samples (rounded down

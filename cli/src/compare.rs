@@ -91,7 +91,7 @@ pub fn read_table(path: &Path) -> Result<Table> {
     let bytes =
         std::fs::read(path).map_err(|e| bad_input(format!("{source}: cannot read: {e}")))?;
     let is_mcap = bytes.starts_with(mcap::MAGIC);
-    let table = if is_mcap {
+    let mut table = if is_mcap {
         match read_mcap(&bytes, Some(SIMULATE_TOPIC), &source) {
             Ok(t) => t,
             Err(_) => log::table(&log::read(&bytes, &source)?, &source)?,
@@ -101,7 +101,6 @@ pub fn read_table(path: &Path) -> Result<Table> {
             .map_err(|_| bad_input(format!("{source}: neither MCAP nor UTF-8 text")))?;
         read_csv(text, &source).map_err(bad_input)?
     };
-    let mut table = table;
     let it = (table.names.iter())
         .position(|n| n == "t")
         .ok_or_else(|| bad_input(format!("{source}: no time column \"t\"")))?;

@@ -10,7 +10,7 @@ use nalgebra::{SVector, Vector2};
 
 use crate::effects::{
     Effect,
-    restoring::{ForceTerm, story_force},
+    restoring::{ForceTerm, drift, story_force},
 };
 
 use crate::{Error, Result, damper::Kinematics, state_space::Discrete, structure::Structure};
@@ -104,12 +104,8 @@ impl Law {
                 smoothing,
             } => -force * (x[n + floor] / smoothing).tanh(),
             Law::Story { story, terms } => {
-                let s = *story;
-                let (d, v) = if s == 0 {
-                    (x[0], x[n])
-                } else {
-                    (x[s] - x[s - 1], x[n + s] - x[n + s - 1])
-                };
+                let (q, qd) = x.as_slice().split_at(n);
+                let (d, v) = drift(*story, q, qd);
                 story_force(terms, d, v)
             }
         }

@@ -398,16 +398,7 @@ fn main() {
     if let Ok(a) = std::env::var("RTHS_BENCH_PONG") {
         return pong(&a);
     }
-    let st = Command::new("cargo")
-        .args(["build", "--release", "-p", "rths-cli", "--bin", "rths"])
-        .current_dir(root())
-        .status()
-        .expect("cargo build");
-    assert!(st.success());
-    let rt_s: f64 = std::env::var("RTHS_BENCH_REALTIME_S")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(60.0);
+    let (_, rt_s) = release_rths(60.0);
 
     let (p50, p99) = udp_floor(20_000);
     println!(

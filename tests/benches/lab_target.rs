@@ -16,17 +16,7 @@ use std::{
 use rths_tests::*;
 
 fn main() {
-    let st = Command::new("cargo")
-        .args(["build", "--release", "-p", "rths-cli", "--bin", "rths"])
-        .current_dir(root())
-        .status()
-        .expect("cargo build");
-    assert!(st.success());
-    let bin = root().join("target/release/rths");
-    let seconds: f64 = std::env::var("RTHS_BENCH_REALTIME_S")
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(20.0);
+    let (bin, seconds) = release_rths(20.0);
     for round in 0..2 {
         let (p50, p99) = udp_floor(20_000);
         let dir = tmp("bench-lab-target");

@@ -34,6 +34,23 @@ pub fn rths_bin() -> PathBuf {
     bin
 }
 
+/// For the benches: builds the release `rths` and returns its path, and
+/// the realtime run length `RTHS_BENCH_REALTIME_S` asks for (else
+/// `default_s`).
+pub fn release_rths(default_s: f64) -> (PathBuf, f64) {
+    let st = Command::new("cargo")
+        .args(["build", "--release", "-p", "rths-cli", "--bin", "rths"])
+        .current_dir(root())
+        .status()
+        .expect("cargo build");
+    assert!(st.success(), "cargo build --release failed");
+    let seconds = std::env::var("RTHS_BENCH_REALTIME_S")
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default_s);
+    (root().join("target/release/rths"), seconds)
+}
+
 pub fn rths(args: &[&str]) -> Output {
     Command::new(rths_bin())
         .args(args)

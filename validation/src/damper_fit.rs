@@ -153,7 +153,10 @@ pub fn fit_spencer(
         eta,
         ..SpencerParams::hit_table_4_1()
     };
-    let low = |f: Vec<f64>| filter.map_or(f.clone(), |flt| flt.filtfilt(&f));
+    let low = |f: Vec<f64>| match filter {
+        Some(flt) => flt.filtfilt(&f),
+        None => f,
+    };
     let fm = low(fd.to_vec());
     let settle = ((SETTLE_S / dt) as usize).min(fm.len() / 4);
     let scale_m = rms(&fm[settle..]).max(1e-300);
@@ -294,16 +297,8 @@ pub fn kinematics(x: &[f64], fs: f64, cutoff_hz: Option<f64>) -> Vec<Kinematics>
         .enumerate()
         .skip(1)
         .fold((1, -1.0), |b, (k, v)| if *v > b.1 { (k, *v) } else { b });
-    let total: f64 = spec.pxx.iter().skip(1).sum();
-    let mut acc = 0.0;
-    let f99 = (spec.f.iter().zip(&spec.pxx).skip(1))
-        .find(|(_, p)| {
-            acc += **p;
-            acc >= 0.99 * total
-        })
-        .map_or(0.0, |(f, _)| *f);
     let fc = (5.0 * spec.f[k])
-        .max(2.0 * f99)
+        .max(2.0 * spec.band_edge(0.99))
         .max(10.0)
         .min(cutoff_hz.unwrap_or(f64::INFINITY));
     let xf = match Butterworth::low_pass(4, fc, fs) {

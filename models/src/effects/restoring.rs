@@ -76,6 +76,16 @@ pub fn shape(name: &str, gap_m: f64, d: f64, v: f64) -> f64 {
     }
 }
 
+/// Story `story`'s (0-based) drift d = x_s − x_{s−1} and drift velocity
+/// from the floors' displacements `x` and velocities `v` relative to the
+/// ground (the first story's drift is floor 1's motion).
+pub fn drift(story: usize, x: &[f64], v: &[f64]) -> (f64, f64) {
+    match story {
+        0 => (x[0], v[0]),
+        s => (x[s] - x[s - 1], v[s] - v[s - 1]),
+    }
+}
+
 /// The story force Σ c·φ(d, v) [N] resisting the drift.
 pub fn story_force(terms: &[ForceTerm], d: f64, v: f64) -> f64 {
     terms.iter().map(|t| t.coefficient * t.shape(d, v)).sum()

@@ -223,15 +223,8 @@ fn force_floor(
     fm: &[f64],
     filter: Option<&rths_analysis::filter::Butterworth>,
 ) -> f64 {
-    let s = rths_analysis::spectral::welch(xd, xd, fs, 1024.min(xd.len() / 4).max(64));
-    let total: f64 = s.pxx.iter().sum();
-    let mut acc = 0.0;
-    let f99 = (s.f.iter().zip(&s.pxx))
-        .find(|(_, p)| {
-            acc += **p;
-            acc >= 0.99 * total
-        })
-        .map_or(0.0, |(f, _)| *f);
+    let f99 =
+        rths_analysis::spectral::welch(xd, xd, fs, 1024.min(xd.len() / 4).max(64)).band_edge(0.99);
     let (lo, hi) = (2.0 * f99, 0.9 * band_fraction * fs / 2.0);
     if hi.partial_cmp(&(1.2 * lo)) != Some(std::cmp::Ordering::Greater) {
         return 0.0;
@@ -240,7 +233,10 @@ fn force_floor(
     let Some(noise) = significance::white_like(residual, fs, lo, hi, fm.len(), &mut rng) else {
         return 0.0;
     };
-    let n = filter.map_or(noise.clone(), |f| f.filtfilt(&noise));
+    let n = match filter {
+        Some(f) => f.filtfilt(&noise),
+        None => noise,
+    };
     let noisy: Vec<f64> = fm.iter().zip(&n).map(|(a, b)| a + b).collect();
     100.0 * nrmse(fm, &noisy)
 }

@@ -110,12 +110,9 @@ fn story_series(ev: &Evaluator) -> Option<Vec<StorySeries>> {
         let f3 = -g[2];
         let f2 = f3 - g[1];
         let f1 = f2 - g[0];
+        let (xk, vk) = ([x[0][k], x[1][k], x[2][k]], [v[0][k], v[1][k], v[2][k]]);
         for (st, fs) in [f1, f2, f3].into_iter().enumerate() {
-            let (d, dv) = if st == 0 {
-                (x[0][k], v[0][k])
-            } else {
-                (x[st][k] - x[st - 1][k], v[st][k] - v[st - 1][k])
-            };
+            let (d, dv) = restoring::drift(st, &xk, &vk);
             out[st].d.push(d);
             out[st].v.push(dv);
             out[st].f.push(fs);

@@ -12,7 +12,7 @@
 use rand_core::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
-use rths_analysis::spectral::welch;
+use rths_analysis::{criteria::rms, spectral::welch};
 use rths_models::{
     effects::{self, Effect, restoring},
     sample::Sample,
@@ -115,12 +115,7 @@ pub(super) fn tolerance(
             let ks = effects::story_stiffnesses(&ev.structure.k)[story - 1];
             let (mut law, mut linear) = (0.0, 0.0);
             for s in nominal {
-                let i = story - 1;
-                let (d, v) = if i == 0 {
-                    (s.x[0], s.v[0])
-                } else {
-                    (s.x[i] - s.x[i - 1], s.v[i] - s.v[i - 1])
-                };
+                let (d, v) = restoring::drift(story - 1, &s.x, &s.v);
                 law += restoring::story_force(terms, d, v).powi(2);
                 linear += (ks * d).powi(2);
             }
@@ -235,10 +230,6 @@ fn sensor_change(ev: &Evaluator, effect: &Effect, nominal: &[Sample]) -> f64 {
             (base > 0.0).then(|| rms(&ev.prepare(&d)) / base)
         })
         .fold(0.0, f64::max)
-}
-
-fn rms(x: &[f64]) -> f64 {
-    (x.iter().map(|v| v * v).sum::<f64>() / x.len().max(1) as f64).sqrt()
 }
 
 /// RMS shear of story `story`: the inertia of the floors above it,
