@@ -8,6 +8,8 @@ use anyhow::Result;
 use rths_app::{Launch, bad_input, error::print_stdout, load};
 use rths_lab_target::emulator::{self, Faults, Options};
 
+use crate::launch::CliMode;
+
 #[derive(clap::Args)]
 pub struct Args {
     /// Launch file with a `[target]` table (e.g. launch/lab-target.toml).
@@ -15,6 +17,10 @@ pub struct Args {
     /// Answer each command with that step's measurement (for lockstep runs).
     #[arg(long)]
     stepped: bool,
+    /// The run's mode: lockstep is `--stepped`, realtime free-running (as
+    /// the sites' `rths launch --mode`, so one setting serves both).
+    #[arg(long, value_enum, conflicts_with = "stepped")]
+    mode: Option<CliMode>,
     /// Exit once a run is over.
     #[arg(long)]
     once: bool,
@@ -68,8 +74,9 @@ pub fn run(args: &Args) -> Result<()> {
     // sensors, at rest; each run starts from a copy.
     let specimen = load::parts(&launch)?.plant.into_backend();
     let make_plant = move || specimen.clone();
+    let stepped = args.stepped || args.mode == Some(CliMode::Lockstep);
     let opts = Options {
-        stepped: args.stepped,
+        stepped,
         once: args.once,
         duration_s: args.duration,
         faults: Faults {
@@ -99,7 +106,7 @@ pub fn run(args: &Args) -> Result<()> {
         "rths target: {} at {}, {} at {rate} Hz, answering {}; record {}",
         model.file.name,
         section.address,
-        if args.stepped {
+        if stepped {
             "stepped"
         } else {
             "free-running"

@@ -260,7 +260,7 @@ impl Target<'_> {
         self.report.commands += 1;
         let _ = writeln!(
             record,
-            "{:.6},{},{},{},{},{},{},{}",
+            "{:.6},command,{},{},{},{},{},{},{},{}",
             self.started.elapsed().as_secs_f64(),
             c.seq,
             c.step,
@@ -268,7 +268,8 @@ impl Target<'_> {
             c.displacement_m,
             c.velocity_m_s,
             c.damper_command,
-            u8::from(c.enable)
+            u8::from(c.enable),
+            self.x
         );
         if c.step == 0 {
             self.begin_run();
@@ -280,9 +281,20 @@ impl Target<'_> {
         Some(c)
     }
 
+    /// A row of the record for what the target did by itself: `watchdog`
+    /// (commands stopped: holding) or `zero` (back at zero after a hold).
+    fn event(&self, record: &mut dyn Write, event: &str) {
+        let _ = writeln!(
+            record,
+            "{:.6},{event},,,,,,,,{}",
+            self.started.elapsed().as_secs_f64(),
+            self.x
+        );
+    }
+
     /// One step of the specimen under the newest command, through the
     /// target's own interlocks; the measurement to send.
-    fn step(&mut self) -> Measurement {
+    fn step(&mut self, record: &mut dyn Write) -> Measurement {
         let silent = self.heard.is_some_and(|t| t.elapsed() > self.watchdog);
         let prev = self.x;
         match (self.state, self.newest) {
@@ -291,6 +303,10 @@ impl Target<'_> {
             (State::Running, Some(_)) if silent => {
                 self.state = State::Holding;
                 self.report.watchdogs += 1;
+                self.event(record, "watchdog");
+                if self.x == 0.0 {
+                    self.event(record, "zero");
+                }
             }
             (State::Holding, _) => {}
             (_, Some(c)) => {
@@ -311,6 +327,9 @@ impl Target<'_> {
             v = (next - self.x) / self.dt;
             self.x = next;
             self.damper = 0.0;
+            if next == 0.0 && prev != 0.0 {
+                self.event(record, "zero");
+            }
         }
         if let Some(l) = self.limits
             && self.state == State::Running
@@ -468,7 +487,7 @@ pub fn run(
         UdpSocket::bind(own).map_err(|e| format!("target.address: cannot bind {own}: {e}"))?;
     let _ = writeln!(
         record,
-        "wall_s,seq,step,time_s,displacement_m,velocity_m_s,damper_command,enable"
+        "wall_s,event,seq,step,time_s,displacement_m,velocity_m_s,damper_command,enable,actuator_m"
     );
     let mut t = Target {
         socket,
@@ -502,28 +521,30 @@ pub fn run(
         .map(|d| Instant::now() + Duration::from_secs_f64(d));
     let done = |t: &Target| end.is_some_and(|e| Instant::now() >= e) || (opts.once && t.run_over());
     if opts.stepped {
+        // Silence past the watchdog: when the hold began, and its ticks.
+        let (mut hold_clock, mut held): (Option<Instant>, u64) = (None, 0);
         while !done(&t) {
             t.scheduled_faults();
             // Each command, in order, gets its step's measurement.
-            let Some(c) = t.receive(Some(Duration::from_millis(20)), record) else {
+            let Some(c) = t.receive(Some(Duration::from_millis(5)), record) else {
                 if t.newest.is_some() && t.heard.is_some_and(|h| h.elapsed() > t.watchdog) {
-                    // The plant stopped: the run is over for the target.
-                    if t.state == State::Running {
-                        t.report.watchdogs += 1;
+                    // The plant stopped: the target holds and returns to
+                    // zero on its own clock, as a real one would; nobody
+                    // asks for the measurements.
+                    let since = *hold_clock.get_or_insert_with(Instant::now);
+                    let due = (since.elapsed().as_secs_f64() / t.dt) as u64;
+                    while held < due && !t.run_over() {
+                        t.step(record);
+                        held += 1;
                     }
-                    t.state = if t.state == State::Tripped {
-                        State::Tripped
-                    } else {
-                        State::Holding
-                    };
-                    t.x = 0.0;
                 }
                 continue;
             };
+            (hold_clock, held) = (None, 0);
             if t.newest.is_some_and(|n| n.seq != c.seq) {
                 continue; // an old command: already answered
             }
-            let m = t.step();
+            let m = t.step(record);
             t.send(&m);
             t.send_delayed();
         }
@@ -534,7 +555,7 @@ pub fn run(
             // A frozen target resumes at its own pace, not in a burst.
             t0 += t.scheduled_faults();
             while t.receive(None, record).is_some() {}
-            let m = t.step();
+            let m = t.step(record);
             t.send(&m);
             t.send_delayed();
             ticks += 1;
@@ -544,4 +565,124 @@ pub fn run(
     }
     let _ = record.flush();
     Ok(t.report)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::layout::{ByteOrder, FieldSpec};
+
+    fn fields(names: &[&str]) -> Vec<FieldSpec> {
+        names
+            .iter()
+            .map(|n| FieldSpec {
+                field: n.to_string(),
+                ty: "f64".into(),
+            })
+            .collect()
+    }
+
+    fn free_address() -> String {
+        let s = UdpSocket::bind("127.0.0.1:0").unwrap();
+        s.local_addr().unwrap().to_string()
+    }
+
+    /// Stepped, the plant going silent mid-run: after `watchdog_ms` the
+    /// target holds and brings the actuator back to zero at the return
+    /// speed on its own clock, then ends the run (`once`); the record
+    /// shows the watchdog and the return.
+    #[test]
+    fn stepped_silence_holds_and_returns_to_zero_on_the_targets_clock() {
+        let section = TargetSection {
+            address: free_address(),
+            listen: free_address(),
+            timeout_ms: 100.0,
+            watchdog_ms: 200.0,
+            byte_order: ByteOrder::Little,
+            command_bytes: None,
+            measurement_bytes: None,
+            command: fields(&[
+                "seq",
+                "step",
+                "time_s",
+                "displacement_m",
+                "damper_command",
+                "enable",
+            ]),
+            measurement: fields(&[
+                "seq",
+                "target_time_s",
+                "displacement_m",
+                "force_N",
+                "status",
+            ]),
+        };
+        let layouts = Layouts::new(&section).unwrap();
+        let plant = UdpSocket::bind(&section.listen).unwrap();
+        plant.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        let limits = Limits {
+            stroke_m: 0.05,
+            velocity_m_s: 1.0,
+            force: 1e4,
+            return_speed_m_s: 0.01,
+        };
+        let target = {
+            let section = section.clone();
+            thread::spawn(move || {
+                let make = || SimPlant::new(None, None, None, 1e-3).unwrap();
+                let opts = Options {
+                    stepped: true,
+                    once: true,
+                    duration_s: Some(10.0),
+                    faults: Faults::default(),
+                };
+                let mut record = Vec::new();
+                let report = run(&section, 1000.0, Some(limits), &make, &opts, &mut record);
+                (report, String::from_utf8(record).unwrap())
+            })
+        };
+        thread::sleep(Duration::from_millis(100));
+        let mut buf = [0u8; 64];
+        for k in 0..50u64 {
+            let c = Command {
+                seq: k + 1,
+                step: k,
+                time_s: k as f64 * 1e-3,
+                displacement_m: 2e-3,
+                velocity_m_s: 0.0,
+                damper_command: 0.0,
+                enable: true,
+            };
+            plant
+                .send_to(&layouts.command.encode(&c), &section.address)
+                .unwrap();
+            let n = plant.recv(&mut buf).expect("an answer to each command");
+            assert_eq!(n, 40);
+        }
+        let (report, record) = target.join().unwrap();
+        let report = report.unwrap();
+        assert_eq!((report.commands, report.watchdogs), (50, 1), "{report}");
+        let rows: Vec<Vec<&str>> = record
+            .lines()
+            .skip(1)
+            .map(|l| l.split(',').collect())
+            .collect();
+        let time = |event: &str| -> f64 {
+            let r = rows.iter().rfind(|r| r[1] == event).expect(event);
+            r[0].parse().unwrap()
+        };
+        let (last, watchdog, zero) = (time("command"), time("watchdog"), time("zero"));
+        let x_at_watchdog: f64 = rows.iter().find(|r| r[1] == "watchdog").unwrap()[9]
+            .parse()
+            .unwrap();
+        assert_eq!(x_at_watchdog, 2e-3);
+        assert!(
+            (0.2..0.35).contains(&(watchdog - last)),
+            "the watchdog fired {:.3} s after the last command",
+            watchdog - last
+        );
+        // 2 mm at 10 mm/s: 0.2 s.
+        let back = zero - watchdog;
+        assert!((0.18..0.3).contains(&back), "back at zero in {back:.3} s");
+    }
 }

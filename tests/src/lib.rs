@@ -2,6 +2,8 @@
 //! with free ports, run commands with a deadline, read a run's summary and
 //! log through `rths_recording`.
 
+pub mod docker;
+
 use rths_recording::{
     runlog::{Message, RunLog},
     summary::RunSummary,

@@ -81,13 +81,14 @@ fn record(dir: &Path) -> Vec<(f64, u64, f64, bool)> {
     let text = std::fs::read_to_string(dir.join("target.csv")).expect("target record");
     text.lines()
         .skip(1)
-        .map(|l| {
-            let v: Vec<&str> = l.split(',').collect();
+        .map(|l| l.split(',').collect::<Vec<&str>>())
+        .filter(|v| v[1] == "command")
+        .map(|v| {
             (
                 v[0].parse().expect("wall_s"),
-                v[1].parse().expect("seq"),
-                v[6].parse().expect("damper_command"),
-                v[7] == "1",
+                v[2].parse().expect("seq"),
+                v[7].parse().expect("damper_command"),
+                v[8] == "1",
             )
         })
         .collect()

@@ -562,8 +562,8 @@ fn secure_two_site_run_rejects_a_rogue_peer() {
         "a peer without a certificate connected: {uo}"
     );
     let forged: u64 = so
-        .trim()
-        .strip_prefix("published ")
+        .split_whitespace()
+        .nth(1)
         .and_then(|n| n.parse().ok())
         .unwrap_or(0);
     assert!(

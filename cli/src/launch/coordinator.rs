@@ -215,21 +215,20 @@ impl Coordinator {
             }) {
                 break None;
             }
-            if let Some(n) = NodeKind::NAMES.iter().find(|n| {
-                let finished = self
-                    .statuses
-                    .get(**n)
-                    .is_some_and(|s| matches!(s.state, NodeState::Done | NodeState::Failed));
-                !finished
-                    && self
-                        .last_seen
-                        .get(**n)
-                        .is_some_and(|t| t.elapsed() > heartbeat_limit)
-            }) {
-                break Some(format!(
-                    "node {n} is silent: no heartbeat for {:.1} s (stopped, hung or cut off)",
-                    heartbeat_limit.as_secs_f64()
-                ));
+            // Each unfinished node: how long since its last heartbeat.
+            let quiet: Vec<(&str, Duration)> = NodeKind::NAMES
+                .iter()
+                .copied()
+                .filter(|n| {
+                    !self
+                        .statuses
+                        .get(*n)
+                        .is_some_and(|s| matches!(s.state, NodeState::Done | NodeState::Failed))
+                })
+                .filter_map(|n| Some((n, self.last_seen.get(n)?.elapsed())))
+                .collect();
+            if let Some((n, _)) = quiet.iter().find(|(_, d)| *d > heartbeat_limit) {
+                break Some(silence(plan, &quiet, n, heartbeat_limit));
             }
             let steps: u64 = self.statuses.values().map(|s| s.counters.steps).sum();
             if steps != last_progress.1 {
@@ -249,5 +248,37 @@ impl Coordinator {
         };
         progress.finish_and_clear();
         fault
+    }
+}
+
+/// Why the run stops when node `first` sent no heartbeat for `limit`
+/// (`quiet`: each unfinished node and the time since its last one). A
+/// remote site none of whose nodes was heard for two heartbeats (400 ms) is
+/// named as lost (killed, cut off or partitioned); otherwise the node.
+fn silence(plan: &Plan, quiet: &[(&str, Duration)], first: &str, limit: Duration) -> String {
+    let site_of = |n: &str| plan.launch.node(n).map_or("?", |e| e.site.as_str());
+    let site = site_of(first);
+    let of_site: Vec<&str> = NodeKind::NAMES
+        .iter()
+        .copied()
+        .filter(|n| site_of(n) == site)
+        .collect();
+    let unheard = |n: &&str| {
+        quiet
+            .iter()
+            .any(|(q, d)| q == n && *d > Duration::from_millis(400))
+    };
+    let secs = limit.as_secs_f64();
+    if site != plan.site && of_site.iter().all(unheard) {
+        format!(
+            "site {site} lost: no heartbeat from its nodes ({}) for {secs:.1} s \
+             (stopped, killed or cut off from this site)",
+            of_site.join(", ")
+        )
+    } else {
+        format!(
+            "node {first} of site {site} is silent: no heartbeat for {secs:.1} s \
+             (stopped, hung or cut off)"
+        )
     }
 }

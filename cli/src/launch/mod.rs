@@ -55,8 +55,9 @@ pub struct Args {
     duration: Option<f64>,
 }
 
-#[derive(Clone, Copy, clap::ValueEnum)]
-enum CliMode {
+/// A run's mode on the command line (`rths launch --mode`, `rths target --mode`).
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub(crate) enum CliMode {
     Lockstep,
     Realtime,
 }

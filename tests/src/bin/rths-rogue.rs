@@ -6,8 +6,10 @@
 //!
 //! `rths-rogue <connect> <run> <seconds> [<ca> [<cert> <key>]]`: with a CA
 //! only, it speaks TLS but has no client certificate; with a certificate it
-//! is a peer the CA signed that is not one of the run's processes. Prints
-//! "published N"; exits 4 if it never connected.
+//! is a peer the CA signed that is not one of the run's processes; with a
+//! certificate from another CA, a stranger. It also listens to every key
+//! of the run. Prints "published N received M"; exits 4 if it never
+//! connected.
 
 use std::{
     sync::mpsc,
@@ -62,6 +64,15 @@ fn main() {
         println!("never connected");
         std::process::exit(4);
     };
+    let received = std::sync::Arc::new(std::sync::atomic::AtomicU64::new(0));
+    let counter = received.clone();
+    let _listen = s
+        .declare_subscriber(keys::everything(&run))
+        .callback(move |_| {
+            counter.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        })
+        .wait()
+        .expect("subscriber");
     let cmd = s
         .declare_publisher(keys::topic(&run, keys::Topic::Command))
         .wait()
@@ -105,5 +116,8 @@ fn main() {
         }
         std::thread::sleep(Duration::from_micros(200));
     }
-    println!("published {n}");
+    println!(
+        "published {n} received {}",
+        received.load(std::sync::atomic::Ordering::Relaxed)
+    );
 }

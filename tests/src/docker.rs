@@ -1,0 +1,393 @@
+//! The compose deployment (`docker/compose.yaml`) for the Docker tests and
+//! the bench: the images built once per test process, and a [`Deployment`]
+//! whose containers, networks and subnets carry a per-test prefix and are
+//! removed when it is dropped, even when the test fails.
+
+use std::{
+    path::{Path, PathBuf},
+    process::{Command, Output, Stdio},
+    sync::OnceLock,
+    time::{Duration, Instant},
+};
+
+use crate::{root, tmp};
+
+/// The image `docker/build` tags: `rths:<workspace version>`.
+pub fn image() -> String {
+    format!("rths:{}", env!("CARGO_PKG_VERSION"))
+}
+
+/// The image of the rogue peer (`rths-rogue`, static, FROM scratch).
+pub fn rogue_image() -> String {
+    format!("rths-rogue:{}", env!("CARGO_PKG_VERSION"))
+}
+
+/// Runs `program args`; its output. A missing program fails with `why`.
+fn run(program: &str, args: &[&str], why: &str) -> Output {
+    Command::new(program)
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap_or_else(|e| panic!("{program} {}: {e}: {why}", args.join(" ")))
+}
+
+/// The output as text, stdout then stderr.
+pub fn text(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr)
+}
+
+/// The engine answers and docker-compose is installed; otherwise the test
+/// fails saying so (a machine without Docker must not pass these tests).
+pub fn require_engine() {
+    let need = "the Docker tests need a running Docker engine and docker-compose \
+                (Debian's docker.io and docker-compose)";
+    let info = run("docker", &["info", "--format", "{{.ServerVersion}}"], need);
+    assert!(
+        info.status.success(),
+        "{need}: `docker info` failed: {}",
+        text(&info)
+    );
+    let compose = run("docker-compose", &["version", "--short"], need);
+    assert!(compose.status.success(), "{need}: {}", text(&compose));
+}
+
+/// Whether the ELF executable at `path` is linked statically (it has no
+/// program interpreter, PT_INTERP), as an image FROM scratch needs.
+pub fn is_static(path: &Path) -> bool {
+    let Ok(b) = std::fs::read(path) else {
+        return false;
+    };
+    let u = |at: usize, n: usize| -> usize {
+        b.get(at..at + n)
+            .map_or(0, |s| s.iter().rev().fold(0, |v, x| v << 8 | *x as usize))
+    };
+    if b.get(..5) != Some(b"\x7fELF\x02") {
+        return false;
+    }
+    let (phoff, phentsize, phnum) = (u(0x20, 8), u(0x36, 2), u(0x38, 2));
+    (0..phnum).all(|i| u(phoff + i * phentsize, 4) != 3)
+}
+
+/// Builds the images once per test process: `rths:<version>` by
+/// `docker/build`, and the rogue's. When the suite was built statically
+/// (`.ci/run` builds it so: `--target` with `crt-static`), the images hold
+/// the very binaries the suite built, `rths` and `rogue`; otherwise
+/// `docker/build` builds the release binary, as the README runs it.
+pub fn images(rogue: &Path) {
+    static BUILT: OnceLock<Result<(), String>> = OnceLock::new();
+    let r = BUILT.get_or_init(|| {
+        require_engine();
+        let t = Instant::now();
+        let mut build = Command::new(root().join("docker/build"));
+        let exe = std::env::current_exe().map_err(|e| e.to_string())?;
+        let rths = exe.parent().and_then(Path::parent).map(|d| d.join("rths"));
+        let suite = rths.as_deref().is_some_and(is_static) && is_static(rogue);
+        if let (true, Some(rths)) = (suite, &rths) {
+            build.env("RTHS_BINARY", rths);
+        }
+        let o = build
+            .current_dir(root())
+            .output()
+            .map_err(|e| format!("docker/build: {e}"))?;
+        if !o.status.success() {
+            return Err(format!("docker/build failed: {}", text(&o)));
+        }
+        println!(
+            "{} ({:.0} s)",
+            String::from_utf8_lossy(&o.stdout).trim(),
+            t.elapsed().as_secs_f64()
+        );
+        let rogue = if suite {
+            rogue.to_path_buf()
+        } else {
+            build_rogue()?
+        };
+        rogue_image_from(&rogue)
+    });
+    if let Err(e) = r {
+        panic!("{e}");
+    }
+}
+
+/// `rths-rogue` linked statically like `rths` (release); its path.
+fn build_rogue() -> Result<PathBuf, String> {
+    let triple = "x86_64-unknown-linux-gnu";
+    let o = Command::new("cargo")
+        .args(["build", "--release", "--locked", "--target", triple])
+        .args(["-p", "rths-tests", "--bin", "rths-rogue"])
+        .env("RUSTFLAGS", "-C target-feature=+crt-static")
+        .current_dir(root())
+        .output()
+        .map_err(|e| format!("cargo build rths-rogue: {e}"))?;
+    if !o.status.success() {
+        return Err(format!("cargo build rths-rogue: {}", text(&o)));
+    }
+    Ok(root().join(format!("target/{triple}/release/rths-rogue")))
+}
+
+/// The rogue's image: the static binary `bin` FROM scratch.
+fn rogue_image_from(bin: &Path) -> Result<(), String> {
+    let ctx = tmp("rogue-image");
+    std::fs::copy(bin, ctx.join("rths-rogue")).map_err(|e| format!("copy rths-rogue: {e}"))?;
+    std::fs::create_dir_all(ctx.join("tmp")).map_err(|e| e.to_string())?;
+    std::fs::write(
+        ctx.join("Dockerfile"),
+        "FROM scratch\nCOPY tmp /tmp\nCOPY rths-rogue /rths-rogue\nENTRYPOINT [\"/rths-rogue\"]\n",
+    )
+    .map_err(|e| e.to_string())?;
+    let o = run(
+        "docker",
+        &[
+            "build",
+            "--quiet",
+            "-t",
+            &rogue_image(),
+            ctx.to_str().unwrap_or("."),
+        ],
+        "docker build",
+    );
+    if !o.status.success() {
+        return Err(format!("docker build {}: {}", rogue_image(), text(&o)));
+    }
+    Ok(())
+}
+
+/// The certificates `docker/make-certs` makes, in `dir`, for the sites at
+/// `ips` (and, with `names`, for those processes instead of the shipped
+/// deployment's).
+pub fn make_certs(dir: &Path, ips: &[String], names: Option<&str>) {
+    let mut c = Command::new(root().join("docker/make-certs"));
+    c.arg(dir).args(ips);
+    if let Some(n) = names {
+        c.env("RTHS_CERT_NAMES", n);
+    }
+    let o = c
+        .output()
+        .expect("docker/make-certs (needs openssl: .ci/run installs it)");
+    assert!(o.status.success(), "docker/make-certs: {}", text(&o));
+}
+
+/// `docker/deployment.toml` with the networks' first three octets `wan`
+/// and `lab`, the model `model` (a path in the containers) and `(from, to)`
+/// edits, as the image's paths need from a file outside `/rths/docker`.
+pub fn deployment_variant(wan: &str, lab: &str, model: &str, edits: &[(&str, &str)]) -> String {
+    let mut t = std::fs::read_to_string(root().join("docker/deployment.toml"))
+        .expect("docker/deployment.toml")
+        .replace("10.78.0.", &format!("{wan}."))
+        .replace("10.79.0.", &format!("{lab}."))
+        .replace(
+            "model = \"../configs/models/rths-sa.toml\"",
+            &format!("model = {model:?}"),
+        )
+        .replace("\"../configs/", "\"/rths/configs/");
+    for (from, to) in edits {
+        assert!(t.contains(from), "deployment.toml has no {from:?}");
+        t = t.replace(from, to);
+    }
+    t
+}
+
+/// The compose deployment of one test: project `rths-it-<pid>-<tag>`, its
+/// own subnets, out folder and certificates, and the test's launch file
+/// mounted at `/test`. Dropping it takes everything down.
+pub struct Deployment {
+    pub project: String,
+    pub dir: PathBuf,
+    /// The networks' first three octets.
+    pub wan: String,
+    pub lab: String,
+    pub run: String,
+    env: Vec<(String, String)>,
+    /// Containers started outside compose (the rogue), removed on drop.
+    extra: std::cell::RefCell<Vec<String>>,
+}
+
+impl Deployment {
+    /// A deployment named after `tag` (unique per test) running `mode`
+    /// (the images built first: [`images`])
+    /// for `duration_s`, with the deployment file's `(from, to)` `edits`
+    /// and `model` (`None`: the shipped RTHS model; else the model file's
+    /// text with `rate_hz = 5000.0` replaced by `rate_hz`).
+    pub fn new(
+        tag: u8,
+        name: &str,
+        mode: &str,
+        duration_s: f64,
+        rate_hz: Option<f64>,
+        edits: &[(&str, &str)],
+    ) -> Self {
+        let pid = std::process::id();
+        let project = format!("rths-it-{pid}-{tag}");
+        let dir = tmp(&format!("docker-{name}"));
+        let wan = format!("10.{}.{tag}", 180 + pid % 40);
+        let lab = format!("10.{}.{tag}", 230 + pid % 20);
+        let test = dir.join("test");
+        std::fs::create_dir_all(&test).expect("test dir");
+        std::fs::create_dir_all(dir.join("out")).expect("out dir");
+        let model = match rate_hz {
+            None => "/rths/configs/models/rths-sa.toml".to_string(),
+            Some(r) => {
+                let m = std::fs::read_to_string(root().join("configs/models/rths-sa.toml"))
+                    .expect("model")
+                    .replace("\"../structures/", "\"/rths/configs/structures/")
+                    .replace("rate_hz = 5000.0", &format!("rate_hz = {r:.1}"));
+                std::fs::write(test.join("model.toml"), m).expect("model variant");
+                "/test/model.toml".to_string()
+            }
+        };
+        std::fs::write(
+            test.join("deployment.toml"),
+            deployment_variant(&wan, &lab, &model, edits),
+        )
+        .expect("launch variant");
+        make_certs(
+            &dir.join("certs"),
+            &[format!("{wan}.10"), format!("{wan}.20")],
+            None,
+        );
+        let mount = format!("      - {}:/test:ro\n", test.display());
+        std::fs::write(
+            dir.join("override.yaml"),
+            format!(
+                "version: \"2.4\"\nservices:\n  numerical:\n    volumes:\n{mount}  \
+                 physical:\n    volumes:\n{mount}  target:\n    volumes:\n{mount}"
+            ),
+        )
+        .expect("override");
+        let run = format!("dk{pid}-{tag}");
+        let env = [
+            ("RTHS_IMAGE", image()),
+            ("RTHS_RUN", run.clone()),
+            ("RTHS_MODE", mode.to_string()),
+            ("RTHS_DURATION", format!("{duration_s}")),
+            ("RTHS_LAUNCH", "/test/deployment.toml".into()),
+            ("RTHS_OUT", dir.join("out").display().to_string()),
+            ("RTHS_CERTS", dir.join("certs").display().to_string()),
+            ("RTHS_WAN", wan.clone()),
+            ("RTHS_LAB", lab.clone()),
+        ]
+        .map(|(k, v)| (k.to_string(), v));
+        let d = Deployment {
+            project,
+            dir,
+            wan,
+            lab,
+            run,
+            env: env.to_vec(),
+            extra: Default::default(),
+        };
+        // Whatever an earlier, killed run of this process id left behind.
+        d.down();
+        d
+    }
+
+    /// `docker-compose -p <project> -f docker/compose.yaml -f override …`.
+    pub fn compose(&self, args: &[&str]) -> Output {
+        Command::new("docker-compose")
+            .args(["-p", &self.project, "-f"])
+            .arg(root().join("docker/compose.yaml"))
+            .arg("-f")
+            .arg(self.dir.join("override.yaml"))
+            .args(args)
+            .envs(self.env.iter().map(|(k, v)| (k, v)))
+            .current_dir(root())
+            .stdin(Stdio::null())
+            .output()
+            .expect("docker-compose")
+    }
+
+    /// `up` in the foreground, as the README runs it: returns when every
+    /// container has exited.
+    pub fn up(&self) -> Output {
+        self.compose(&["up", "--no-color"])
+    }
+
+    /// `up -d`: the containers run while the test acts on them.
+    pub fn up_detached(&self) {
+        let o = self.compose(&["up", "-d", "--no-color"]);
+        assert!(o.status.success(), "up -d: {}", text(&o));
+    }
+
+    /// The container of `service` (compose 1.29 names it so).
+    pub fn container(&self, service: &str) -> String {
+        format!("{}_{service}_1", self.project)
+    }
+
+    /// The network `name` (wan, lab).
+    pub fn network(&self, name: &str) -> String {
+        format!("{}_{name}", self.project)
+    }
+
+    /// `docker <args>`; its output.
+    pub fn docker(&self, args: &[&str]) -> Output {
+        run("docker", args, "docker")
+    }
+
+    /// `docker inspect -f <format> <container>`, trimmed.
+    pub fn inspect(&self, container: &str, format: &str) -> String {
+        let o = self.docker(&["inspect", "-f", format, container]);
+        String::from_utf8_lossy(&o.stdout).trim().to_string()
+    }
+
+    /// The exit code of `service`'s container once it has exited, waiting
+    /// up to `timeout`; `None` if it still runs.
+    pub fn wait_exit(&self, service: &str, timeout: Duration) -> Option<i32> {
+        let c = self.container(service);
+        let t = Instant::now();
+        while t.elapsed() < timeout {
+            if self.inspect(&c, "{{.State.Running}}") == "false" {
+                return self.inspect(&c, "{{.State.ExitCode}}").parse().ok();
+            }
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        None
+    }
+
+    /// What `service`'s container printed.
+    pub fn logs(&self, service: &str) -> String {
+        text(&self.docker(&["logs", &self.container(service)]))
+    }
+
+    /// Waits until the numerical site has started the run (it prints its
+    /// plan when the start is sent), up to `timeout`.
+    pub fn wait_started(&self, timeout: Duration) {
+        let t = Instant::now();
+        while t.elapsed() < timeout {
+            if self.logs("numerical").contains(&format!("rths launch: run {}", self.run)) {
+                return;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        }
+        panic!(
+            "the run did not start within {timeout:?}:\n{}\n{}",
+            self.logs("numerical"),
+            self.logs("physical")
+        );
+    }
+
+    /// The host folder mounted at `/out`.
+    pub fn out(&self) -> PathBuf {
+        self.dir.join("out")
+    }
+
+    /// Registers a container started by hand, to be removed on drop.
+    pub fn adopt(&self, container: &str) {
+        self.extra.borrow_mut().push(container.to_string());
+    }
+
+    fn down(&self) {
+        for c in self.extra.borrow().iter() {
+            let _ = run("docker", &["rm", "-f", c], "docker");
+        }
+        let o = self.compose(&["down", "-v", "--remove-orphans", "-t", "1"]);
+        if !o.status.success() {
+            eprintln!("docker-compose down {}: {}", self.project, text(&o));
+        }
+    }
+}
+
+impl Drop for Deployment {
+    fn drop(&mut self) {
+        self.down();
+    }
+}

@@ -1,0 +1,311 @@
+//! The compose deployment of `docker/compose.yaml`: the numerical site, the
+//! physical site and the lab's target emulator as three containers, the
+//! sites on a "wan" network with mutual TLS, the physical site and the
+//! target on a "lab" network. Lockstep equals the in-process run; a killed
+//! or partitioned physical site aborts the run cleanly and names it; the
+//! target's own watchdog returns the actuator to zero when the physical
+//! site dies; a stranger on the wan gets nothing and changes nothing.
+//!
+//! Each test has its own compose project, subnets and folders (tag below)
+//! and takes everything down when it ends, failed or not. They need a
+//! running Docker engine and fail, saying so, without one.
+
+use std::time::{Duration, Instant};
+
+use rths_recording::summary::RunSummary;
+use rths_tests::{docker::*, *};
+
+/// Two cores: one deployment at a time.
+static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
+/// This test's turn, once the images are built.
+fn serial() -> std::sync::MutexGuard<'static, ()> {
+    let turn = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    images(std::path::Path::new(env!("CARGO_BIN_EXE_rths-rogue")));
+    turn
+}
+
+/// The run went through completely and equals the in-process run of its
+/// model to 1e-9.
+fn assert_complete_and_equal(s: &RunSummary, steps: u64) {
+    assert_eq!(s.outcome, "completed", "{s:?}");
+    assert_eq!(s.steps, steps);
+    assert_eq!(s.nodes["plant"].counters.steps, steps);
+    for (k, v) in &s.topics {
+        if v.gaps.is_some() {
+            assert_eq!(v.gaps, Some(0), "{k}");
+        }
+    }
+    let rel = s.vs_in_process["max_relative"];
+    assert!(rel <= 1e-9, "the containers' run differs by {rel:e}");
+}
+
+/// The numerical site's log has every step from 0 to where the fault
+/// stopped it, and the log file is complete.
+fn assert_log_contiguous(d: &Deployment) -> usize {
+    let responses = logged(&mcap_file(&d.out()), "numerical/response");
+    assert!(!responses.is_empty(), "nothing logged");
+    assert!(
+        contiguous_from_zero(&steps(&responses)),
+        "the log has holes before the fault"
+    );
+    responses.len()
+}
+
+#[test]
+fn the_compose_deployment_in_lockstep_equals_the_in_process_run() {
+    let _one = serial();
+    let d = Deployment::new(1, "lockstep", "lockstep", 2.0, None, &[]);
+    let t = Instant::now();
+    let o = d.up();
+    let wall = t.elapsed().as_secs_f64();
+    let out = text(&o);
+    println!("{out}");
+    for service in ["numerical", "physical", "target"] {
+        assert_eq!(
+            d.wait_exit(service, Duration::from_secs(30)),
+            Some(0),
+            "{service}: {}",
+            d.logs(service)
+        );
+    }
+    // The usual summary: the comparisons with the in-process run and the
+    // virtual shake table.
+    assert!(out.contains("in-process"), "{out}");
+    let s = summary(&d.out());
+    assert_complete_and_equal(&s, 10_001);
+    assert!(s.vs_shake_table.is_some(), "no shake-table comparison");
+    // The plant's samples crossed the wan and its commands the lab network:
+    // the target answered every one.
+    let b = &s.nodes["plant"].backend;
+    assert!(b.get("received").copied().unwrap_or(0) >= 10_001, "{b:?}");
+    assert!(d.logs("target").contains("1 run(s)"), "{}", d.logs("target"));
+    // The target is not reachable from the numerical site: they share no
+    // network.
+    let nets = |c: &str| d.inspect(&d.container(c), "{{json .NetworkSettings.Networks}}");
+    assert!(!nets("numerical").contains(&d.network("lab")));
+    assert!(!nets("target").contains(&d.network("wan")));
+    println!(
+        "{} steps in {:.2} s of run ({:.0} steps/s), {wall:.1} s from up to down",
+        s.steps, s.elapsed_s, s.steps_per_s
+    );
+}
+
+#[test]
+fn killing_the_physical_site_aborts_within_the_watchdog_and_names_it() {
+    let _one = serial();
+    let d = Deployment::new(2, "kill", "lockstep", 10.0, None, &[]);
+    d.up_detached();
+    d.wait_started(Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(1500));
+    let killed = Instant::now();
+    let o = d.docker(&["kill", &d.container("physical")]);
+    assert!(o.status.success(), "{}", text(&o));
+    let code = d.wait_exit("numerical", Duration::from_secs(30));
+    let after = killed.elapsed().as_secs_f64();
+    let logs = d.logs("numerical");
+    println!("{logs}\nthe numerical site exited {after:.1} s after the kill");
+    assert_eq!(code, Some(3), "{logs}");
+    assert!(logs.contains("site physical lost"), "{logs}");
+    // input_timeout_s = 5: the silence is named at half of it, then the
+    // site's nodes get up to 3 s to reach their safe state.
+    assert!(after <= 5.0 + 3.0 + 2.0, "{after:.1} s");
+    let s = summary(&d.out());
+    assert!(s.outcome.starts_with("aborted"), "{}", s.outcome);
+    let logged = assert_log_contiguous(&d);
+    assert!(
+        logged > 100 && (logged as u64) < s.steps,
+        "{logged} of {} steps logged",
+        s.steps
+    );
+}
+
+#[test]
+fn a_partition_of_the_wan_aborts_cleanly_and_the_next_run_succeeds() {
+    let _one = serial();
+    let d = Deployment::new(3, "partition", "lockstep", 10.0, None, &[]);
+    d.up_detached();
+    d.wait_started(Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(1500));
+    let (physical, wan) = (d.container("physical"), d.network("wan"));
+    let ids = |d: &Deployment| {
+        ["numerical", "physical", "target"].map(|s| d.inspect(&d.container(s), "{{.Id}}"))
+    };
+    let before = ids(&d);
+    let cut = Instant::now();
+    let o = d.docker(&["network", "disconnect", &wan, &physical]);
+    assert!(o.status.success(), "{}", text(&o));
+    let code = d.wait_exit("numerical", Duration::from_secs(30));
+    let after = cut.elapsed().as_secs_f64();
+    let logs = d.logs("numerical");
+    println!("{logs}\nthe numerical site exited {after:.1} s after the cut");
+    assert_eq!(code, Some(3), "{logs}");
+    assert!(logs.contains("site physical lost"), "{logs}");
+    assert!(after <= 5.0 + 3.0 + 2.0, "{after:.1} s");
+    let first = assert_log_contiguous(&d);
+    // The physical site, cut off, aborts on its own watchdog; the target
+    // returns to zero and ends its run.
+    let physical_code = d.wait_exit("physical", Duration::from_secs(30));
+    assert_eq!(physical_code, Some(3), "{}", d.logs("physical"));
+    assert_eq!(d.wait_exit("target", Duration::from_secs(30)), Some(0));
+
+    // Heal the partition: the same address on the same network.
+    let ip = format!("{}.20", d.wan);
+    let o = d.docker(&["network", "connect", "--ip", &ip, &wan, &physical]);
+    assert!(o.status.success(), "{}", text(&o));
+    // Each site container is one run's launcher and ended with its run, so
+    // the next run starts the same containers again: no container is made
+    // anew, the addresses, volumes and certificates stay.
+    let o = d.up();
+    println!("{}", text(&o));
+    assert_eq!(ids(&d), before, "compose re-created containers");
+    for service in ["numerical", "physical", "target"] {
+        assert_eq!(
+            d.wait_exit(service, Duration::from_secs(30)),
+            Some(0),
+            "{service}: {}",
+            d.logs(service)
+        );
+    }
+    let s = summary(&d.out());
+    assert_complete_and_equal(&s, 50_001);
+    println!("first run: {first} steps logged before the cut; second run complete");
+}
+
+/// Realtime at 1 kHz against the free-running emulator: the physical site is
+/// killed, so the target's commands stop without a safe state. Its own
+/// watchdog (200 ms) holds and returns the actuator to zero at the
+/// model's return speed (5 mm/s), and its record shows when.
+#[test]
+fn the_targets_watchdog_returns_the_actuator_to_zero_when_the_physical_site_dies() {
+    let _one = serial();
+    let d = Deployment::new(4, "target-watchdog", "realtime", 10.0, Some(1000.0), &[]);
+    d.up_detached();
+    d.wait_started(Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(2500));
+    let o = d.docker(&["kill", &d.container("physical")]);
+    assert!(o.status.success(), "{}", text(&o));
+    // --once: the target exits once its run is over (held, back at zero).
+    let code = d.wait_exit("target", Duration::from_secs(30));
+    let tlogs = d.logs("target");
+    println!("{tlogs}");
+    assert_eq!(code, Some(0), "{tlogs}");
+    assert!(tlogs.contains("watchdog 1 time(s)"), "{tlogs}");
+    assert_eq!(d.wait_exit("numerical", Duration::from_secs(30)), Some(3));
+
+    let record = std::fs::read_to_string(d.out().join("target.csv")).expect("target record");
+    let rows: Vec<Vec<&str>> = record.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let at = |event: &str| rows.iter().position(|r| r[1] == event);
+    let (w, z) = (
+        at("watchdog").expect("no watchdog row"),
+        at("zero").expect("no zero row"),
+    );
+    assert!(z > w, "back at zero before the watchdog fired");
+    let last_command = rows[..w]
+        .iter()
+        .rposition(|r| r[1] == "command")
+        .expect("commands");
+    let num = |r: usize, c: usize| -> f64 { rows[r][c].parse().expect("number") };
+    // The last command was a running one: no safe state came.
+    assert_eq!(rows[last_command][8], "1", "the plant disabled the target");
+    assert!(rows[w + 1..].iter().all(|r| r[1] != "command"));
+    let silent = num(w, 0) - num(last_command, 0);
+    let x = num(w, 9);
+    let back = num(z, 0) - num(w, 0);
+    println!(
+        "commands stopped; watchdog after {:.0} ms at x = {:.2} mm; back at zero {back:.3} s later",
+        silent * 1e3,
+        x * 1e3
+    );
+    assert!((0.2..0.3).contains(&silent), "watchdog after {silent} s");
+    assert_eq!(num(z, 9), 0.0);
+    // |x| at 5 mm/s, on the target's own 1 kHz clock.
+    let expected = x.abs() / 0.005;
+    assert!(
+        (back - expected).abs() <= 0.05 + 0.1 * expected,
+        "back at zero in {back:.3} s, expected {expected:.3} s"
+    );
+}
+
+/// A container on the wan with a certificate from another CA (it trusts the
+/// run's CA, which is public) tries both sites' endpoints for the whole
+/// run, listening to every key and publishing forged commands beyond the
+/// stroke limit. It never gets a link; the run completes and equals the
+/// in-process run, and the plant took no sample but the run's.
+#[test]
+fn a_rogue_container_with_a_foreign_certificate_gets_nothing_and_changes_nothing() {
+    let _one = serial();
+    let d = Deployment::new(5, "rogue", "lockstep", 4.0, None, &[]);
+    let foreign = d.dir.join("foreign");
+    make_certs(&foreign, &[format!("{}.66", d.wan)], Some("rogue"));
+    std::fs::copy(d.dir.join("certs/ca.pem"), foreign.join("run-ca.pem")).expect("ca");
+    d.up_detached();
+    let rogues: Vec<String> = [(".10", "47501"), (".20", "47503")]
+        .iter()
+        .enumerate()
+        .map(|(i, (host, port))| {
+            let name = format!("{}_rogue_{i}", d.project);
+            d.adopt(&name);
+            let ip = format!("{}.{}", d.wan, 66 + i);
+            let endpoint = format!("tls/{}{host}:{port}", d.wan);
+            let mount = format!("{}:/rogue:ro", foreign.display());
+            let o = d.docker(&[
+                "run",
+                "-d",
+                "--name",
+                &name,
+                "--network",
+                &d.network("wan"),
+                "--ip",
+                &ip,
+                "-v",
+                &mount,
+                &rogue_image(),
+                &endpoint,
+                &d.run,
+                "15",
+                "/rogue/run-ca.pem",
+                "/rogue/rogue.pem",
+                "/rogue/rogue.key",
+            ]);
+            assert!(o.status.success(), "{}", text(&o));
+            name
+        })
+        .collect();
+    for service in ["numerical", "physical", "target"] {
+        assert_eq!(
+            d.wait_exit(service, Duration::from_secs(120)),
+            Some(0),
+            "{service}: {}",
+            d.logs(service)
+        );
+    }
+    for r in &rogues {
+        let code = d.docker(&["wait", r]);
+        let said = text(&d.docker(&["logs", r]));
+        println!("{r}: {said}");
+        assert_eq!(
+            String::from_utf8_lossy(&code.stdout).trim(),
+            "4",
+            "the rogue connected: {said}"
+        );
+        assert!(said.contains("never connected"), "{said}");
+    }
+    let s = summary(&d.out());
+    assert_complete_and_equal(&s, 20_001);
+    let p = &s.nodes["plant"].counters;
+    assert!(p.received <= 2 * 20_001, "{p:?}");
+    assert_eq!(p.rejected, 0, "{p:?}");
+}
+
+/// The image's tag, the compose file's default and `docker/build`'s agree
+/// with the workspace version, so the README's two commands meet.
+#[test]
+fn the_compose_file_runs_the_image_docker_build_tags() {
+    let compose = std::fs::read_to_string(root().join("docker/compose.yaml")).expect("compose");
+    let tag = image();
+    assert!(
+        compose.contains(&format!("${{RTHS_IMAGE:-{tag}}}")),
+        "docker/compose.yaml does not default to {tag}"
+    );
+}
