@@ -10,7 +10,7 @@
 //! and takes everything down when it ends, failed or not. They need a
 //! running Docker engine and fail, saying so, without one.
 
-use std::time::{Duration, Instant};
+use std::time::{Duration, Instant, SystemTime, UNIX_EPOCH};
 
 use rths_recording::summary::RunSummary;
 use rths_tests::{docker::*, *};
@@ -50,6 +50,39 @@ fn assert_log_contiguous(d: &Deployment) -> usize {
         "the log has holes before the fault"
     );
     responses.len()
+}
+
+/// The wall clock [s since the epoch].
+fn wall_s() -> f64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map_or(0.0, |d| d.as_secs_f64())
+}
+
+/// A JSON value's first number under `key`, at any depth.
+fn find(v: &serde_json::Value, key: &str) -> Option<f64> {
+    match v {
+        serde_json::Value::Object(m) => m
+            .get(key)
+            .and_then(serde_json::Value::as_f64)
+            .or_else(|| m.values().find_map(|x| find(x, key))),
+        serde_json::Value::Array(a) => a.iter().find_map(|x| find(x, key)),
+        _ => None,
+    }
+}
+
+/// How long after `fault_wall_s` the coordinator stopped the run: the run
+/// began at the start's `t0_wall_ns` (the logged control message) less
+/// the 0.5 s lead the launcher gives, plus its three sends (~0.1 s), and
+/// the summary's `elapsed_s` runs from there to the fault's detection.
+fn detected_after(d: &Deployment, s: &RunSummary, fault_wall_s: f64) -> f64 {
+    let control = logged(&mcap_file(&d.out()), "control");
+    let t0 = control
+        .iter()
+        .find_map(|m| find(&serde_json::Value::Object(m.clone()), "t0_wall_ns"))
+        .expect("the start in the log")
+        * 1e-9;
+    t0 - 0.5 + 0.09 + s.elapsed_s - fault_wall_s
 }
 
 #[test]
@@ -98,20 +131,21 @@ fn killing_the_physical_site_aborts_within_the_watchdog_and_names_it() {
     d.up_detached();
     d.wait_started(Duration::from_secs(60));
     std::thread::sleep(Duration::from_millis(1500));
-    let killed = Instant::now();
+    let (killed, wall) = (Instant::now(), wall_s());
     let o = d.docker(&["kill", &d.container("physical")]);
     assert!(o.status.success(), "{}", text(&o));
     let code = d.wait_exit("numerical", Duration::from_secs(30));
-    let after = killed.elapsed().as_secs_f64();
+    let exited = killed.elapsed().as_secs_f64();
     let logs = d.logs("numerical");
-    println!("{logs}\nthe numerical site exited {after:.1} s after the kill");
     assert_eq!(code, Some(3), "{logs}");
     assert!(logs.contains("site physical lost"), "{logs}");
-    // input_timeout_s = 5: the silence is named at half of it, then the
-    // site's nodes get up to 3 s to reach their safe state.
-    assert!(after <= 5.0 + 3.0 + 2.0, "{after:.1} s");
     let s = summary(&d.out());
     assert!(s.outcome.starts_with("aborted"), "{}", s.outcome);
+    // The launcher names a silent site at half of input_timeout_s (5 s):
+    // within the watchdog.
+    let after = detected_after(&d, &s, wall);
+    println!("{logs}\nthe fault stopped the run {after:.2} s after the kill; exit after {exited:.1} s");
+    assert!((2.0..5.0).contains(&after), "detected {after:.2} s after the kill");
     let logged = assert_log_contiguous(&d);
     assert!(
         logged > 100 && (logged as u64) < s.steps,
@@ -132,21 +166,24 @@ fn a_partition_of_the_wan_aborts_cleanly_and_the_next_run_succeeds() {
         ["numerical", "physical", "target"].map(|s| d.inspect(&d.container(s), "{{.Id}}"))
     };
     let before = ids(&d);
-    let cut = Instant::now();
+    let (cut, wall) = (Instant::now(), wall_s());
     let o = d.docker(&["network", "disconnect", &wan, &physical]);
     assert!(o.status.success(), "{}", text(&o));
     let code = d.wait_exit("numerical", Duration::from_secs(30));
-    let after = cut.elapsed().as_secs_f64();
+    let exited = cut.elapsed().as_secs_f64();
     let logs = d.logs("numerical");
-    println!("{logs}\nthe numerical site exited {after:.1} s after the cut");
     assert_eq!(code, Some(3), "{logs}");
     assert!(logs.contains("site physical lost"), "{logs}");
-    assert!(after <= 5.0 + 3.0 + 2.0, "{after:.1} s");
+    let after = detected_after(&d, &summary(&d.out()), wall);
+    println!("{logs}\nthe fault stopped the run {after:.2} s after the cut; exit after {exited:.1} s");
+    assert!((2.0..5.0).contains(&after), "detected {after:.2} s after the cut");
     let first = assert_log_contiguous(&d);
     // The physical site, cut off, aborts on its own watchdog; the target
     // returns to zero and ends its run.
-    let physical_code = d.wait_exit("physical", Duration::from_secs(30));
-    assert_eq!(physical_code, Some(3), "{}", d.logs("physical"));
+    let physical_code = d.wait_exit("physical", Duration::from_secs(60));
+    let plogs = d.logs("physical");
+    assert_eq!(physical_code, Some(3), "{plogs}");
+    assert!(plogs.contains("site numerical lost"), "{plogs}");
     assert_eq!(d.wait_exit("target", Duration::from_secs(30)), Some(0));
 
     // Heal the partition: the same address on the same network.

@@ -253,32 +253,43 @@ impl Coordinator {
 
 /// Why the run stops when node `first` sent no heartbeat for `limit`
 /// (`quiet`: each unfinished node and the time since its last one). A
-/// remote site none of whose nodes was heard for two heartbeats (400 ms) is
-/// named as lost (killed, cut off or partitioned); otherwise the node.
+/// remote site none of whose nodes was heard for two heartbeats (400 ms),
+/// one of them for `limit`, is named as lost (killed, cut off or
+/// partitioned); otherwise the node.
 fn silence(plan: &Plan, quiet: &[(&str, Duration)], first: &str, limit: Duration) -> String {
     let site_of = |n: &str| plan.launch.node(n).map_or("?", |e| e.site.as_str());
-    let site = site_of(first);
-    let of_site: Vec<&str> = NodeKind::NAMES
-        .iter()
-        .copied()
-        .filter(|n| site_of(n) == site)
-        .collect();
-    let unheard = |n: &&str| {
-        quiet
-            .iter()
-            .any(|(q, d)| q == n && *d > Duration::from_millis(400))
-    };
+    let unheard_for = |n: &str| quiet.iter().find(|(q, _)| *q == n).map(|(_, d)| *d);
+    let lost = plan
+        .launch
+        .file
+        .sites
+        .keys()
+        .filter(|s| **s != plan.site)
+        .find_map(|site| {
+            let nodes: Vec<&str> = NodeKind::NAMES
+                .iter()
+                .copied()
+                .filter(|n| site_of(n) == site)
+                .collect();
+            let quiet_all = nodes
+                .iter()
+                .all(|n| unheard_for(n).is_some_and(|d| d > Duration::from_millis(400)));
+            let one_past = nodes
+                .iter()
+                .any(|n| unheard_for(n).is_some_and(|d| d > limit));
+            (quiet_all && one_past).then(|| (site, nodes))
+        });
     let secs = limit.as_secs_f64();
-    if site != plan.site && of_site.iter().all(unheard) {
-        format!(
+    match lost {
+        Some((site, nodes)) => format!(
             "site {site} lost: no heartbeat from its nodes ({}) for {secs:.1} s \
              (stopped, killed or cut off from this site)",
-            of_site.join(", ")
-        )
-    } else {
-        format!(
-            "node {first} of site {site} is silent: no heartbeat for {secs:.1} s \
-             (stopped, hung or cut off)"
-        )
+            nodes.join(", ")
+        ),
+        None => format!(
+            "node {first} of site {} is silent: no heartbeat for {secs:.1} s \
+             (stopped, hung or cut off)",
+            site_of(first)
+        ),
     }
 }

@@ -257,6 +257,19 @@ fn check_identities(plan: &Plan) -> Result<()> {
     Ok(())
 }
 
+/// Closes the launcher's session, waiting at most `limit`. A session whose
+/// peer vanished (a killed or partitioned site) takes its lease, ~20 s, to
+/// close; the run's results must not wait for it, and the process's exit
+/// closes the sockets anyway.
+fn close_within(coord: Coordinator, limit: Duration) {
+    let (tx, rx) = std::sync::mpsc::channel();
+    thread::spawn(move || {
+        drop(coord);
+        let _ = tx.send(());
+    });
+    let _ = rx.recv_timeout(limit);
+}
+
 pub fn run(args: &Args) -> Result<()> {
     let plan = plan(args)?;
     warn_fifo_loops(&plan);
@@ -303,7 +316,7 @@ pub fn run(args: &Args) -> Result<()> {
     );
     coord.drain();
     let statuses = std::mem::take(&mut coord.statuses);
-    drop(coord);
+    close_within(coord, Duration::from_secs(1));
 
     if log.is_some() {
         let text = summary::write(

@@ -170,11 +170,14 @@ impl NodeContext {
 
     fn start_heartbeat(&mut self) -> Result<()> {
         // A second publisher on the status key for the heartbeat thread; the
-        // final report goes through `self.status`.
+        // final report goes through `self.status`. A heartbeat is dropped,
+        // never waited for, when a peer's queue is full: one that vanished
+        // (a killed or partitioned site) must not silence this node's
+        // heartbeats to its own site, and the next one replaces it anyway.
         let hb = self
             .session
             .declare_publisher(keys::status(&self.run, &self.name))
-            .congestion_control(CongestionControl::Block)
+            .congestion_control(CongestionControl::Drop)
             .priority(Priority::DataHigh)
             .wait()
             .map_err(|e| anyhow!("declaring the heartbeat publisher: {e}"))?;
