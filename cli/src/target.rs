@@ -106,11 +106,7 @@ pub fn run(args: &Args) -> Result<()> {
         "rths target: {} at {}, {} at {rate} Hz, answering {}; record {}",
         model.file.name,
         section.address,
-        if stepped {
-            "stepped"
-        } else {
-            "free-running"
-        },
+        if stepped { "stepped" } else { "free-running" },
         section.listen,
         record.display()
     );

@@ -619,7 +619,9 @@ mod tests {
         };
         let layouts = Layouts::new(&section).unwrap();
         let plant = UdpSocket::bind(&section.listen).unwrap();
-        plant.set_read_timeout(Some(Duration::from_secs(2))).unwrap();
+        plant
+            .set_read_timeout(Some(Duration::from_secs(2)))
+            .unwrap();
         let limits = Limits {
             stroke_m: 0.05,
             velocity_m_s: 1.0,

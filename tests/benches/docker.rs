@@ -19,9 +19,14 @@ fn on_the_host(seconds: f64, round: u32) -> RunSummary {
     let certs = dir.join("certs");
     make_certs(&certs, &["127.0.0.10".into(), "127.0.0.20".into()], None);
     let configs = root().join("configs");
-    let text = deployment_variant("127.0.0", "127.0.1", "/rths/configs/models/rths-sa.toml", &[])
-        .replace("\"/rths/configs/", &format!("\"{}/", configs.display()))
-        .replace("\"/certs", &format!("\"{}", certs.display()));
+    let text = deployment_variant(
+        "127.0.0",
+        "127.0.1",
+        "/rths/configs/models/rths-sa.toml",
+        &[],
+    )
+    .replace("\"/rths/configs/", &format!("\"{}/", configs.display()))
+    .replace("\"/certs", &format!("\"{}", certs.display()));
     let launch = dir.join("deployment.toml");
     std::fs::write(&launch, text).expect("launch file");
     let bin = root().join("target/x86_64-unknown-linux-gnu/release/rths");
@@ -36,11 +41,41 @@ fn on_the_host(seconds: f64, round: u32) -> RunSummary {
             .expect("rths")
     };
     let rec = dir.join("target.csv");
-    let target = spawn(&["target", l, "--mode", "lockstep", "--once", "--record", rec.to_str().expect("path")]);
+    let target = spawn(&[
+        "target",
+        l,
+        "--mode",
+        "lockstep",
+        "--once",
+        "--record",
+        rec.to_str().expect("path"),
+    ]);
     let phy = dir.join("physical");
-    let physical = spawn(&["launch", l, "--site", "physical", "--run", "host", "--duration", &d, "--out", phy.to_str().expect("path")]);
+    let physical = spawn(&[
+        "launch",
+        l,
+        "--site",
+        "physical",
+        "--run",
+        "host",
+        "--duration",
+        &d,
+        "--out",
+        phy.to_str().expect("path"),
+    ]);
     let out = dir.join("out");
-    let numerical = spawn(&["launch", l, "--site", "numerical", "--run", "host", "--duration", &d, "--out", out.to_str().expect("path")]);
+    let numerical = spawn(&[
+        "launch",
+        l,
+        "--site",
+        "numerical",
+        "--run",
+        "host",
+        "--duration",
+        &d,
+        "--out",
+        out.to_str().expect("path"),
+    ]);
     for c in [numerical, physical, target] {
         let o = c.wait_with_output().expect("wait");
         assert!(o.status.success(), "{}", text(&o));

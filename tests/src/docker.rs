@@ -353,7 +353,10 @@ impl Deployment {
     pub fn wait_started(&self, timeout: Duration) {
         let t = Instant::now();
         while t.elapsed() < timeout {
-            if self.logs("numerical").contains(&format!("rths launch: run {}", self.run)) {
+            if self
+                .logs("numerical")
+                .contains(&format!("rths launch: run {}", self.run))
+            {
                 return;
             }
             std::thread::sleep(Duration::from_millis(100));

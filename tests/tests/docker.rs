@@ -88,7 +88,8 @@ fn detected_after(d: &Deployment, s: &RunSummary, fault_wall_s: f64) -> f64 {
 #[test]
 fn the_compose_deployment_in_lockstep_equals_the_in_process_run() {
     let _one = serial();
-    let d = Deployment::new(1, "lockstep", "lockstep", 2.0, None, &[]);
+    // 6 s: past the strong motion (2–5 s) the shake table is compared on.
+    let d = Deployment::new(1, "lockstep", "lockstep", 6.0, None, &[]);
     let t = Instant::now();
     let o = d.up();
     let wall = t.elapsed().as_secs_f64();
@@ -106,13 +107,17 @@ fn the_compose_deployment_in_lockstep_equals_the_in_process_run() {
     // virtual shake table.
     assert!(out.contains("in-process"), "{out}");
     let s = summary(&d.out());
-    assert_complete_and_equal(&s, 10_001);
+    assert_complete_and_equal(&s, 30_001);
     assert!(s.vs_shake_table.is_some(), "no shake-table comparison");
     // The plant's samples crossed the wan and its commands the lab network:
     // the target answered every one.
     let b = &s.nodes["plant"].backend;
-    assert!(b.get("received").copied().unwrap_or(0) >= 10_001, "{b:?}");
-    assert!(d.logs("target").contains("1 run(s)"), "{}", d.logs("target"));
+    assert!(b.get("received").copied().unwrap_or(0) >= 30_001, "{b:?}");
+    assert!(
+        d.logs("target").contains("1 run(s)"),
+        "{}",
+        d.logs("target")
+    );
     // The target is not reachable from the numerical site: they share no
     // network.
     let nets = |c: &str| d.inspect(&d.container(c), "{{json .NetworkSettings.Networks}}");
@@ -144,8 +149,13 @@ fn killing_the_physical_site_aborts_within_the_watchdog_and_names_it() {
     // The launcher names a silent site at half of input_timeout_s (5 s):
     // within the watchdog.
     let after = detected_after(&d, &s, wall);
-    println!("{logs}\nthe fault stopped the run {after:.2} s after the kill; exit after {exited:.1} s");
-    assert!((2.0..5.0).contains(&after), "detected {after:.2} s after the kill");
+    println!(
+        "{logs}\nthe fault stopped the run {after:.2} s after the kill; exit after {exited:.1} s"
+    );
+    assert!(
+        (2.0..5.0).contains(&after),
+        "detected {after:.2} s after the kill"
+    );
     let logged = assert_log_contiguous(&d);
     assert!(
         logged > 100 && (logged as u64) < s.steps,
@@ -175,15 +185,26 @@ fn a_partition_of_the_wan_aborts_cleanly_and_the_next_run_succeeds() {
     assert_eq!(code, Some(3), "{logs}");
     assert!(logs.contains("site physical lost"), "{logs}");
     let after = detected_after(&d, &summary(&d.out()), wall);
-    println!("{logs}\nthe fault stopped the run {after:.2} s after the cut; exit after {exited:.1} s");
-    assert!((2.0..5.0).contains(&after), "detected {after:.2} s after the cut");
+    println!(
+        "{logs}\nthe fault stopped the run {after:.2} s after the cut; exit after {exited:.1} s"
+    );
+    assert!(
+        (2.0..5.0).contains(&after),
+        "detected {after:.2} s after the cut"
+    );
     let first = assert_log_contiguous(&d);
     // The physical site, cut off, aborts on its own watchdog; the target
-    // returns to zero and ends its run.
+    // returns to zero and ends its run. (Disconnecting the wan takes the
+    // container's wan address away, which its own processes also meet on:
+    // its launcher may first miss its own nodes rather than the other
+    // site's.)
     let physical_code = d.wait_exit("physical", Duration::from_secs(60));
     let plogs = d.logs("physical");
     assert_eq!(physical_code, Some(3), "{plogs}");
-    assert!(plogs.contains("site numerical lost"), "{plogs}");
+    assert!(
+        plogs.contains("lost") || plogs.contains("is silent"),
+        "{plogs}"
+    );
     assert_eq!(d.wait_exit("target", Duration::from_secs(30)), Some(0));
 
     // Heal the partition: the same address on the same network.
@@ -231,7 +252,11 @@ fn the_targets_watchdog_returns_the_actuator_to_zero_when_the_physical_site_dies
     assert_eq!(d.wait_exit("numerical", Duration::from_secs(30)), Some(3));
 
     let record = std::fs::read_to_string(d.out().join("target.csv")).expect("target record");
-    let rows: Vec<Vec<&str>> = record.lines().skip(1).map(|l| l.split(',').collect()).collect();
+    let rows: Vec<Vec<&str>> = record
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').collect())
+        .collect();
     let at = |event: &str| rows.iter().position(|r| r[1] == event);
     let (w, z) = (
         at("watchdog").expect("no watchdog row"),
