@@ -7,5 +7,6 @@
 pub mod benchmark;
 pub mod criteria;
 pub mod filter;
+pub mod frf;
 pub mod sampling;
 pub mod spectral;

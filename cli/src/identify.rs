@@ -50,6 +50,9 @@ pub enum Command {
         #[arg(long)]
         json: Option<PathBuf>,
     },
+    /// A structure from impact-hammer or base-excitation tests: FRFs, ERA,
+    /// and the CK or MCK updating of an analytical structure (seed Ch. 3).
+    Structure(crate::structure_id::IdentifyArgs),
 }
 
 fn column<'a>(m: &'a rths_validation::measured::Measured, name: &str) -> Result<&'a [f64]> {
@@ -65,6 +68,7 @@ fn column<'a>(m: &'a rths_validation::measured::Measured, name: &str) -> Result<
 pub fn run(cmd: &Command) -> Result<()> {
     use std::fmt::Write as _;
     match cmd {
+        Command::Structure(args) => crate::structure_id::identify(args)?,
         Command::Actuator {
             data,
             order,

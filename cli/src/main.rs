@@ -10,6 +10,7 @@ mod log;
 mod relay;
 mod report;
 mod simulate;
+mod structure_id;
 mod study;
 mod svg;
 mod synth;
@@ -46,6 +47,9 @@ enum Command {
     Identify(identify::Command),
     /// The virtual lab: a model plus effects plus sensor noise as a measurement table.
     Synth(synth::Args),
+    /// Update a structure from a modal table (CK or MCK, seed Sec. 3.3).
+    #[command(subcommand)]
+    Update(UpdateCommand),
     /// The error across model revisions (the ledger diagnose and compare write).
     History(history::Args),
     /// The Ch. 6 study: RTHS against the virtual shake table for POFF, PON and SA.
@@ -67,6 +71,12 @@ enum Command {
     /// Inspect, export or recover a run's MCAP log.
     #[command(subcommand)]
     Log(log::Command),
+}
+
+#[derive(Subcommand)]
+enum UpdateCommand {
+    /// A structure file with the given modes (frequencies, damping, shapes).
+    Structure(structure_id::UpdateArgs),
 }
 
 /// The entry point of each node kind.
@@ -91,6 +101,7 @@ fn main() {
         Command::Diagnose(args) => diagnose::run(&args),
         Command::Synth(args) => synth::run(&args),
         Command::Identify(cmd) => identify::run(&cmd),
+        Command::Update(UpdateCommand::Structure(args)) => structure_id::update_structure(&args),
         Command::Study(args) => study::run(&args),
         Command::History(args) => history::run(&args),
         Command::Log(cmd) => log::run(&cmd),

@@ -66,6 +66,86 @@ pub struct Args {
     /// RMS of the actuator-test command [m].
     #[arg(long, default_value_t = 2e-3)]
     command_rms: f64,
+    /// An impact-hammer test of the model's structure instead (Sec. 3.2.2):
+    /// half-sine hits on each of --floors in turn, --hits each, the floors
+    /// ringing out between them; columns t, f1…fn (the force at each
+    /// floor, zero where it is not hit), a1…an (absolute accelerations).
+    /// Uses --rate (default the model's), --noise (each channel's RMS) and
+    /// --seed.
+    #[arg(long)]
+    hammer_test: bool,
+    /// Hits per floor.
+    #[arg(long, default_value_t = 10)]
+    hits: usize,
+    /// Floors to hit (from 1).
+    #[arg(long, value_delimiter = ',', default_value = "1,2,3")]
+    floors: Vec<usize>,
+    /// Time from one hit to the next [s].
+    #[arg(long, default_value_t = 16.0)]
+    hit_spacing: f64,
+    /// Length of a hit [s] (a steel tip: 2–5 ms).
+    #[arg(long, default_value_t = 0.003)]
+    hit_length: f64,
+    /// Mean peak force of a hit [N] (each ±20 %).
+    #[arg(long, default_value_t = 200.0)]
+    hit_force: f64,
+}
+
+/// The impact-hammer test table.
+fn hammer_table(args: &Args, model_path: &std::path::Path) -> Result<()> {
+    let model = load::model(model_path)?;
+    let n = model.structure.dofs();
+    if let Some(f) = args.floors.iter().find(|f| **f == 0 || **f > n) {
+        return Err(bad_input(format!(
+            "--floors: floor {f} of a structure with floors 1…{n}"
+        )));
+    }
+    let plan = rths_validation::modal::hammer::HammerPlan {
+        floors: args.floors.iter().map(|f| f - 1).collect(),
+        hits: args.hits,
+        rate_hz: args.rate.unwrap_or(model.file.run.rate_hz),
+        spacing_s: args.hit_spacing,
+        pulse_s: args.hit_length,
+        peak_n: args.hit_force,
+        noise: args.noise,
+        seed: args.seed,
+    };
+    let table = rths_validation::modal::hammer::hammer_test(&model.structure, &plan)
+        .map_err(|e| bad_input(format!("--hammer-test: {e}")))?;
+    let names: Vec<String> = std::iter::once("t".to_string())
+        .chain((1..=n).map(|i| format!("f{i}")))
+        .chain((1..=n).map(|i| format!("a{i}")))
+        .collect();
+    let refs: Vec<&str> = names.iter().map(String::as_str).collect();
+    let file = std::fs::File::create(&args.out)
+        .map_err(|e| bad_input(format!("--out {}: cannot create: {e}", args.out.display())))?;
+    let mut w = CsvWriter::new(std::io::BufWriter::new(file), &refs)?;
+    let mut row = vec![0.0; 1 + 2 * n];
+    for k in 0..table.t.len() {
+        row[0] = table.t[k];
+        for i in 0..n {
+            row[1 + i] = table.forces[i][k];
+            row[1 + n + i] = table.accelerations[i][k];
+        }
+        w.write_row(&row)?;
+    }
+    use std::io::Write as _;
+    w.finish()?.flush()?;
+    print_stdout(&format!(
+        "rths synth: impact-hammer test of {} ({n} floors): {} hit(s) on each of floors {:?}, \
+         {} ms, ~{} N, every {} s; {} samples at {} Hz, noise {} % RMS\nwrote {}\n",
+        model.file.structure.file,
+        args.hits,
+        args.floors,
+        1e3 * args.hit_length,
+        args.hit_force,
+        args.hit_spacing,
+        table.t.len(),
+        plan.rate_hz,
+        100.0 * args.noise,
+        args.out.display()
+    ));
+    Ok(())
 }
 
 /// The open-loop actuator test table.
@@ -158,6 +238,9 @@ pub fn run(args: &Args) -> Result<()> {
             "--model is required (except with --actuator-test)",
         ));
     };
+    if args.hammer_test {
+        return hammer_table(args, model_path);
+    }
     let mut model = load::model(model_path)?;
     load::three_floors(&model, "rths synth")?;
     for spec in &args.effects {

@@ -10,6 +10,7 @@
 
 use std::process::{Command, Stdio};
 
+use rths_recording::summary::RunSummary;
 use rths_tests::{docker::*, *};
 
 /// The deployment's sites and target as processes on this host, on
@@ -19,7 +20,7 @@ fn on_the_host(seconds: f64, round: u32) -> RunSummary {
     let certs = dir.join("certs");
     make_certs(&certs, &["127.0.0.10".into(), "127.0.0.20".into()], None);
     let configs = root().join("configs");
-    let text = deployment_variant(
+    let file = deployment_variant(
         "127.0.0",
         "127.0.1",
         "/rths/configs/models/rths-sa.toml",
@@ -28,7 +29,7 @@ fn on_the_host(seconds: f64, round: u32) -> RunSummary {
     .replace("\"/rths/configs/", &format!("\"{}/", configs.display()))
     .replace("\"/certs", &format!("\"{}", certs.display()));
     let launch = dir.join("deployment.toml");
-    std::fs::write(&launch, text).expect("launch file");
+    std::fs::write(&launch, file).expect("launch file");
     let bin = root().join("target/x86_64-unknown-linux-gnu/release/rths");
     let l = launch.to_str().expect("path");
     let d = format!("{seconds}");
@@ -82,8 +83,6 @@ fn on_the_host(seconds: f64, round: u32) -> RunSummary {
     }
     summary(&out)
 }
-
-use rths_recording::summary::RunSummary;
 
 fn main() {
     let seconds: f64 = std::env::var("RTHS_BENCH_SECONDS")

@@ -11,6 +11,7 @@ pub mod fit;
 pub mod identify;
 pub mod lab;
 pub mod measured;
+pub mod modal;
 
 /// What can stop a diagnosis or a virtual-lab run.
 #[derive(Debug, thiserror::Error)]

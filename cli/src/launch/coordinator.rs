@@ -277,7 +277,7 @@ fn silence(plan: &Plan, quiet: &[(&str, Duration)], first: &str, limit: Duration
             let one_past = nodes
                 .iter()
                 .any(|n| unheard_for(n).is_some_and(|d| d > limit));
-            (quiet_all && one_past).then(|| (site, nodes))
+            (quiet_all && one_past).then_some((site, nodes))
         });
     let secs = limit.as_secs_f64();
     match lost {
