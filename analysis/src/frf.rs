@@ -110,6 +110,74 @@ pub fn impulse_response(frf: &Frf, band_hz: f64) -> (Vec<f64>, f64) {
     )
 }
 
+/// The FRF of a system driven by random input `x` with output `y` by the
+/// correlogram method: the cross- and auto-correlations over lags
+/// |τ| ≤ `max_lag_s`, both under the even exponential window
+/// exp(−|τ|/τ_w) (`end` at the largest lag), and H = S_xy / S_xx of their
+/// Fourier transforms. Unlike Welch's Hann segments, the window's effect
+/// is exactly added damping 1/τ_w on every mode
+/// ([`exponential_window_damping`] takes it back out), so lightly damped
+/// modes come out unbiased. Returns the FRF and τ_w [s].
+pub fn correlogram_frf(x: &[f64], y: &[f64], dt: f64, max_lag_s: f64, end: f64) -> (Frf, f64) {
+    let n = x.len().min(y.len());
+    let lags = ((max_lag_s / dt) as usize).clamp(1, n.saturating_sub(1).max(1));
+    // Correlations by FFT of the zero-padded records (no wrap-around).
+    let size = (n + lags + 1).next_power_of_two();
+    let mut planner = FftPlanner::new();
+    let (fwd, inv) = (
+        planner.plan_fft_forward(size),
+        planner.plan_fft_inverse(size),
+    );
+    let padded = |s: &[f64]| {
+        let mean = s[..n].iter().sum::<f64>() / n as f64;
+        let mut b: Vec<Complex<f64>> = s[..n].iter().map(|v| Complex::new(v - mean, 0.0)).collect();
+        b.resize(size, Complex::new(0.0, 0.0));
+        b
+    };
+    let (mut fx, mut fy) = (padded(x), padded(y));
+    fwd.process(&mut fx);
+    fwd.process(&mut fy);
+    // R_xy(τ) = Σ x(t) y(t + τ): the inverse transform of conj(X)·Y.
+    let mut rxy: Vec<Complex<f64>> = fx.iter().zip(&fy).map(|(a, b)| a.conj() * b).collect();
+    let mut rxx: Vec<Complex<f64>> = fx.iter().map(|a| a.conj() * a).collect();
+    inv.process(&mut rxy);
+    inv.process(&mut rxx);
+    let tau = lags as f64 * dt / (1.0 / end).ln();
+    let m = 2 * lags;
+    // Lags 0 … lags−1 then −lags … −1, each under exp(−|τ|/τ_w).
+    let arrange = |r: &[Complex<f64>]| -> Vec<f64> {
+        (0..m)
+            .map(|i| {
+                let (lag, idx) = if i < lags {
+                    (i as f64, i)
+                } else {
+                    ((m - i) as f64, size - (m - i))
+                };
+                r[idx].re * (-(lag * dt) / tau).exp()
+            })
+            .collect()
+    };
+    let (sxy, sxx) = (spectrum(&arrange(&rxy), dt), spectrum(&arrange(&rxx), dt));
+    let h = sxy
+        .iter()
+        .zip(&sxx)
+        .map(|(a, b)| {
+            if b.norm() > 0.0 {
+                a / b
+            } else {
+                Complex::new(f64::NAN, f64::NAN)
+            }
+        })
+        .collect();
+    (
+        Frf {
+            df_hz: 1.0 / (m as f64 * dt),
+            h,
+        },
+        tau,
+    )
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

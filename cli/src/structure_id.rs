@@ -250,10 +250,36 @@ pub fn identify(args: &IdentifyArgs) -> Result<()> {
         damping: id.modes.iter().map(|m| m.damping).collect(),
         shapes: Some(shapes.clone()),
     };
-    let ck = update::update(&analytical, &table, Method::Ck, None).map_err(bad_input)?;
-    let mck = update::update(&analytical, &table, Method::Mck, None).map_err(bad_input)?;
     let method = Method::from(args.method);
-    let chosen = if method == Method::Ck { &ck } else { &mck };
+    let ck = update::update(&analytical, &table, Method::Ck, None).map_err(bad_input)?;
+    // MCK needs shapes that some positive-definite mass makes orthogonal;
+    // without --method mck its failure is only reported.
+    let mck = match update::update(&analytical, &table, Method::Mck, None) {
+        Ok(m) => Some(m),
+        Err(e) if method == Method::Mck => {
+            return Err(bad_input(format!(
+                "{e}; the identified modes: {}",
+                id.modes
+                    .iter()
+                    .zip(&shapes)
+                    .map(|(m, s)| format!(
+                        "{:.3} Hz {:.3} % {s:.3?}",
+                        m.frequency_hz,
+                        m.damping * 100.0
+                    ))
+                    .collect::<Vec<_>>()
+                    .join("; ")
+            )));
+        }
+        Err(e) => {
+            eprintln!("rths identify structure: no MCK model: {e}");
+            None
+        }
+    };
+    let chosen = match (&mck, method) {
+        (Some(m), Method::Mck) => m,
+        _ => &ck,
+    };
     let mut t = format!(
         "rths identify structure: {} ({kind}; {} hits), {} inputs × {n} outputs\n\
          ERA: {} × {} block Hankel matrix, order {}, band 0–{} Hz\n\
@@ -292,7 +318,9 @@ pub fn identify(args: &IdentifyArgs) -> Result<()> {
     );
     let _ = writeln!(t, "analytical: {}", modes_line(&analytical));
     let _ = writeln!(t, "CK:         {}", modes_line(&ck));
-    let _ = writeln!(t, "MCK:        {}", modes_line(&mck));
+    if let Some(mck) = &mck {
+        let _ = writeln!(t, "MCK:        {}", modes_line(mck));
+    }
     let provenance = format!(
         "{} by rths identify structure from {} ({kind}), {} hit(s)\n\
          analytical structure: {}\nidentified (f [Hz], ζ, EMAC, MPC):\n{}",
@@ -338,17 +366,18 @@ pub fn identify(args: &IdentifyArgs) -> Result<()> {
             "hits": id.hits.len(),
             "modes": modes,
             "ck": {"m": matrix_json(&ck.m), "c": matrix_json(&ck.c), "k": matrix_json(&ck.k)},
-            "mck": {"m": matrix_json(&mck.m), "c": matrix_json(&mck.c), "k": matrix_json(&mck.k)},
+            "mck": mck.as_ref().map(|m| serde_json::json!(
+                {"m": matrix_json(&m.m), "c": matrix_json(&m.c), "k": matrix_json(&m.k)})),
             "singular_values": id.singular_values,
         });
         write(p, &serde_json::to_string_pretty(&v)?, "--json")?;
     }
     if let Some(dir) = &args.report {
-        let plots = report(
-            dir,
-            &id,
-            &[("analytical", &analytical), ("CK", &ck), ("MCK", &mck)],
-        )?;
+        let mut models = vec![("analytical", &analytical), ("CK", &ck)];
+        if let Some(m) = &mck {
+            models.push(("MCK", m));
+        }
+        let plots = report(dir, &id, &models)?;
         let _ = writeln!(
             t,
             "report: {} ({plots} plots)",

@@ -201,6 +201,27 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
     std::fs::write(&truncated, &bytes[..bytes.len() / 2]).unwrap();
     let truncated = truncated.display().to_string();
     let exported = d.join("exported.csv");
+    // A short hammer test: one hit on each floor, 6 s apart.
+    let hammer = d.join("hammer.csv").display().to_string();
+    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args([
+            "synth",
+            "--hammer-test",
+            "--model",
+            "configs/models/uncontrolled.toml",
+            "--hits",
+            "1",
+            "--hit-spacing",
+            "6",
+            "--rate",
+            "1000",
+            "--out",
+            &hammer,
+        ])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let no_records = tmp("no-records");
     let sfile_unit = {
         let m = model(&d, "unit", "shake-table-poff", |t| t);
@@ -956,6 +977,95 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
                 write(&d, "nine-model.toml", &text)
             }],
             &["structure", "1 to 8 DOFs", "9 DOFs"],
+        ),
+        case(
+            "identify structure: no force or ground column",
+            &[
+                "identify",
+                "structure",
+                &x9,
+                "--structure",
+                "configs/structures/baseline-eq-3.39.toml",
+                "--out",
+                &d.join("id-none.toml").display().to_string(),
+            ],
+            &["x9.csv", "neither a hammer test", "ag"],
+        )
+        .no_output(&d.join("id-none.toml")),
+        case(
+            "identify structure: a clipped hit",
+            &[
+                "identify",
+                "structure",
+                &{
+                    let mut t = String::from("t,f1,a1,a2,a3\n");
+                    for i in 0..20_000 {
+                        let f = if (5_000..5_010).contains(&i) {
+                            100.0
+                        } else {
+                            0.0
+                        };
+                        t.push_str(&format!("{},{f},0,0,0\n", f64::from(i) / 5000.0));
+                    }
+                    write(&d, "clipped.csv", &t)
+                },
+                "--structure",
+                "configs/structures/baseline-eq-3.39.toml",
+                "--out",
+                &d.join("id-clipped.toml").display().to_string(),
+            ],
+            &["clipped", "1.000 s", "floor 1"],
+        ),
+        case(
+            "identify structure: fewer modes than DOFs",
+            &[
+                "identify",
+                "structure",
+                &hammer,
+                "--structure",
+                "configs/structures/baseline-eq-3.39.toml",
+                "--order",
+                "2",
+                "--out",
+                &d.join("id-few.toml").display().to_string(),
+            ],
+            &["physical modes below", "3 DOFs"],
+        )
+        .no_output(&d.join("id-few.toml")),
+        case(
+            "identify structure: an order above the data's rank",
+            &[
+                "identify",
+                "structure",
+                &hammer,
+                "--structure",
+                "configs/structures/baseline-eq-3.39.toml",
+                "--rows",
+                "10",
+                "--columns",
+                "20",
+                "--order",
+                "40",
+                "--out",
+                &d.join("id-rank.toml").display().to_string(),
+            ],
+            &["order 40", "rank"],
+        ),
+        case(
+            "update structure: damping in percent",
+            &[
+                "update",
+                "structure",
+                "--structure",
+                "configs/structures/baseline-eq-3.39.toml",
+                "--frequencies",
+                "2.88,8.10,12.34",
+                "--damping",
+                "0.57,0.21,0.15",
+                "--out",
+                &d.join("upd.toml").display().to_string(),
+            ],
+            &["--damping", "fractions"],
         ),
         case(
             "relay: site without via",

@@ -14,10 +14,7 @@ pub mod hammer;
 pub mod update;
 
 use nalgebra::{Complex, DMatrix};
-use rths_analysis::{
-    frf::{self, Frf},
-    spectral,
-};
+use rths_analysis::frf::{self, Frf};
 
 use crate::Error;
 pub use era::{EraSizes, IdentifiedMode, Realization};
@@ -53,7 +50,7 @@ pub struct Options {
     /// Modes below this EMAC or MPC are spurious.
     pub min_emac: f64,
     pub min_mpc: f64,
-    /// Base excitation: Welch segment length [s].
+    /// Base excitation: the correlations' largest lag [s].
     pub segment_s: f64,
 }
 
@@ -69,7 +66,7 @@ impl Default for Options {
             },
             min_emac: 0.8,
             min_mpc: 0.5,
-            segment_s: 40.0,
+            segment_s: 20.0,
         }
     }
 }
@@ -286,8 +283,9 @@ pub fn identify_hammer(
     Ok(id)
 }
 
-/// Identification from a base-excitation test (ground to floor absolute
-/// acceleration, H1 by Welch with segments of `opts.segment_s`).
+/// Identification from a base-excitation test: the ground-to-floor
+/// absolute-acceleration FRFs by the correlogram method (lags up to
+/// `opts.segment_s`, the exponential window's damping taken back out).
 pub fn identify_base(
     test: &BaseTest,
     dofs: usize,
@@ -298,30 +296,26 @@ pub fn identify_base(
             "a base-excitation test needs acceleration channels".into(),
         ));
     }
-    let fs = 1.0 / test.dt;
-    let segment = (opts.segment_s * fs) as usize;
+    let n = test.ag.len() as f64 * test.dt;
+    if n < 4.0 * opts.segment_s {
+        return Err(Error::Data(format!(
+            "a base-excitation test of {n:.1} s: at least {:.0} s (4 × the {} s of lags) are needed",
+            4.0 * opts.segment_s,
+            opts.segment_s
+        )));
+    }
+    let mut tau = f64::INFINITY;
     let frfs: Vec<Vec<Frf>> = test
         .responses
         .iter()
         .map(|y| {
-            let s = spectral::welch(&test.ag, y, fs, segment);
-            let df = s.f.get(1).copied().unwrap_or(1.0);
-            let h = s
-                .pxy
-                .iter()
-                .zip(&s.pxx)
-                .map(|(c, p)| {
-                    if *p > 0.0 {
-                        c / *p
-                    } else {
-                        Complex::new(f64::NAN, f64::NAN)
-                    }
-                })
-                .collect();
-            vec![Frf { df_hz: df, h }]
+            let (f, t) =
+                frf::correlogram_frf(&test.ag, y, test.dt, opts.segment_s, opts.window_end);
+            tau = tau.min(t);
+            vec![f]
         })
         .collect();
-    identify_frfs(frfs, Vec::new(), dofs, opts, None)
+    identify_frfs(frfs, Vec::new(), dofs, opts, Some(tau))
 }
 
 /// The impulse responses of `frfs`, ERA on them and the selection of
@@ -382,8 +376,30 @@ fn identify_frfs(
             describe(&candidates)
         )));
     }
-    // The strongest modes are the structure's.
+    // The strongest modes are the structure's; a weaker pole within 2 %
+    // of a stronger one with the same shape (MAC > 0.9) is that mode split
+    // in two by the noise, not another.
     physical.sort_by(|a, b| strength(b).total_cmp(&strength(a)));
+    let mut kept: Vec<IdentifiedMode> = Vec::new();
+    for md in physical {
+        let twin = kept.iter().any(|k| {
+            (k.frequency_hz - md.frequency_hz).abs() <= 0.02 * k.frequency_hz
+                && mac(&k.shape, &md.shape) > 0.9
+        });
+        if !twin {
+            kept.push(md);
+        }
+    }
+    let mut physical = kept;
+    if physical.len() < dofs {
+        return Err(Error::Data(format!(
+            "ERA found {} distinct physical modes below {} Hz for a structure of {dofs} DOFs: \
+             raise the order, widen the band or check the data (candidates: {})",
+            physical.len(),
+            opts.band_hz,
+            describe(&candidates)
+        )));
+    }
     physical.truncate(dofs);
     physical.sort_by(|a, b| a.frequency_hz.total_cmp(&b.frequency_hz));
     let mut stabilization = Vec::new();
@@ -429,6 +445,20 @@ fn identify_frfs(
             .collect(),
         stabilization,
     })
+}
+
+/// The modal assurance criterion of two complex shapes, 0–1.
+fn mac(a: &[Complex<f64>], b: &[Complex<f64>]) -> f64 {
+    let dot: Complex<f64> = a.iter().zip(b).map(|(x, y)| x.conj() * y).sum();
+    let (na, nb): (f64, f64) = (
+        a.iter().map(|x| x.norm_sqr()).sum(),
+        b.iter().map(|x| x.norm_sqr()).sum(),
+    );
+    if na * nb > 0.0 {
+        dot.norm_sqr() / (na * nb)
+    } else {
+        0.0
+    }
 }
 
 /// A mode's weight in the data: the norm of its shape.

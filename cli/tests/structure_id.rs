@@ -1,0 +1,352 @@
+//! Structure identification end to end (seed Ch. 3): `rths update
+//! structure` against the seed's Eq. 3.40, and `rths synth --hammer-test`
+//! or a white-noise shake-table test of a known truth → `rths identify
+//! structure` → the truth's modes, its FRFs (zeros included) and its El
+//! Centro response recovered, MCK closer than CK, and `rths diagnose` of
+//! the truth's shake-table data against the identified model finding
+//! nothing missing.
+
+use std::{
+    path::{Path, PathBuf},
+    process::Command,
+};
+
+use rths_models::{config::StructureFile, structure::Structure};
+use serde_json::Value;
+
+fn root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
+}
+
+/// `rths args…` from the project root; must succeed; its output.
+fn rths(args: &[&str]) -> String {
+    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args(args)
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let out = String::from_utf8_lossy(&o.stdout).to_string() + &String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{args:?}: {out}");
+    out
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("rths-structure-id-{}-{name}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn p(path: &Path) -> &str {
+    path.to_str().unwrap()
+}
+
+fn structure(path: &Path) -> Structure {
+    let text = std::fs::read_to_string(path).unwrap();
+    StructureFile::from_toml(&text, p(path))
+        .and_then(|f| f.structure(p(path)))
+        .unwrap()
+}
+
+/// The truth: not the baseline. A non-diagonal mass, damping that is not
+/// proportional (a dashpot at the first story), story stiffnesses +10 %,
+/// −10 %, +5 % of the baseline's 611.1 kN/m.
+const TRUTH: &str = r#"
+name = "truth"
+source = "identification test"
+symmetrize = false
+mass_unit = "kg"
+damping_unit = "N*s/m"
+stiffness_unit = "kN/m"
+mass = [[410.0, 5.0, 0.0], [5.0, 350.0, 6.0], [0.0, 6.0, 340.0]]
+damping = [[250.0, -40.0, 0.0], [-40.0, 90.0, -30.0], [0.0, -30.0, 60.0]]
+stiffness = [[1222.2, -550.0, 0.0], [-550.0, 1191.7, -641.7], [0.0, -641.7, 641.7]]
+"#;
+
+/// `configs/models/uncontrolled.toml` with the structure `structure`.
+fn model_with(dir: &Path, name: &str, structure: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("configs/models/uncontrolled.toml"))
+        .unwrap()
+        .replace(
+            "file = \"../structures/mck-eq-3.41.toml\"",
+            &format!("file = {:?}", p(structure)),
+        );
+    let m = dir.join(name);
+    std::fs::write(&m, text).unwrap();
+    m
+}
+
+/// RMS over floors, hit floors and 0.5–20 Hz of the difference of
+/// log-magnitudes [dB] between `a`'s and `b`'s force → acceleration FRFs:
+/// peaks and zeros alike.
+fn frf_error_db(a: &Structure, b: &Structure) -> f64 {
+    let (mut sum, mut n) = (0.0, 0);
+    for floor in 0..3 {
+        let (sa, sb) = (
+            a.state_space_with_force_at(floor).unwrap(),
+            b.state_space_with_force_at(floor).unwrap(),
+        );
+        for k in 0..=780 {
+            let f = 0.5 + k as f64 * 0.025;
+            let (ha, hb) = (
+                sa.frequency_response(f).unwrap(),
+                sb.frequency_response(f).unwrap(),
+            );
+            for out in 0..3 {
+                let (x, y) = (ha[(6 + out, 0)].norm(), hb[(6 + out, 0)].norm());
+                sum += (20.0 * (x / y).log10()).powi(2);
+                n += 1;
+            }
+        }
+    }
+    (sum / n as f64).sqrt()
+}
+
+/// The criteria average [%] of `model`'s El Centro response against the
+/// truth's (`rths simulate` of each, `rths compare`).
+fn el_centro_error(dir: &Path, truth_model: &Path, model: &Path, tag: &str) -> f64 {
+    let (a, b, json) = (
+        dir.join(format!("truth-{tag}.csv")),
+        dir.join(format!("model-{tag}.csv")),
+        dir.join(format!("compare-{tag}.json")),
+    );
+    rths(&["simulate", "--model", p(truth_model), "--out", p(&a)]);
+    rths(&["simulate", "--model", p(model), "--out", p(&b)]);
+    rths(&["compare", p(&a), p(&b), "--json", p(&json)]);
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+    v["error"].as_f64().unwrap()
+}
+
+/// Frequencies within 0.5 %, damping within 15 %, EMAC above 0.95.
+fn assert_modes(json: &Path, truth: &Structure, f_tol: f64, zeta_tol: f64) {
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(json).unwrap()).unwrap();
+    let modes = v["modes"].as_array().unwrap();
+    let true_modes = truth.modes().unwrap();
+    assert_eq!(modes.len(), 3);
+    for (m, t) in modes.iter().zip(&true_modes) {
+        let (f, z, emac) = (
+            m["frequency_hz"].as_f64().unwrap(),
+            m["damping"].as_f64().unwrap(),
+            m["emac"].as_f64().unwrap(),
+        );
+        println!(
+            "identified {f:.4} Hz ζ {:.3} % EMAC {emac:.3}; truth {:.4} Hz ζ {:.3} %",
+            z * 100.0,
+            t.frequency_hz,
+            t.damping_ratio * 100.0
+        );
+        assert!(
+            (f - t.frequency_hz).abs() <= f_tol * t.frequency_hz,
+            "{f} vs {}",
+            t.frequency_hz
+        );
+        assert!(
+            (z - t.damping_ratio).abs() <= zeta_tol * t.damping_ratio,
+            "ζ {z} vs {}",
+            t.damping_ratio
+        );
+        assert!(emac > 0.95, "EMAC {emac}");
+    }
+}
+
+/// The seed oracle through the command: CK of the baseline with the
+/// seed's ERA frequencies gives Eq. 3.40's stiffness within 1 %.
+#[test]
+fn update_structure_ck_of_the_baseline_gives_eq_3_40() {
+    let dir = tmp("update");
+    let out = dir.join("ck.toml");
+    rths(&[
+        "update",
+        "structure",
+        "--structure",
+        "configs/structures/baseline-eq-3.39.toml",
+        "--frequencies",
+        "2.88,8.10,12.34",
+        "--damping",
+        "0.0057,0.0021,0.0015",
+        "--method",
+        "ck",
+        "--out",
+        p(&out),
+    ]);
+    let (ck, seed) = (structure(&out), Structure::ck_eq_3_40());
+    for i in 0..3 {
+        for j in 0..3 {
+            if seed.k[(i, j)].abs() > 0.05 * seed.k[(i, i)] {
+                let e = (ck.k[(i, j)] - seed.k[(i, j)]).abs() / seed.k[(i, j)].abs();
+                assert!(
+                    e < 0.01,
+                    "K[{i}][{j}] {} vs {}",
+                    ck.k[(i, j)],
+                    seed.k[(i, j)]
+                );
+            }
+        }
+    }
+    let f: Vec<f64> = ck.modes().unwrap().iter().map(|m| m.frequency_hz).collect();
+    for (a, b) in f.iter().zip([2.88, 8.10, 12.34]) {
+        assert!((a - b).abs() < 0.005, "{f:?}");
+    }
+}
+
+#[test]
+fn hammer_tests_of_a_known_truth_give_its_modes_frfs_and_response() {
+    let dir = tmp("hammer");
+    let truth_file = dir.join("truth.toml");
+    std::fs::write(&truth_file, TRUTH).unwrap();
+    let truth_model = model_with(&dir, "truth-model.toml", &truth_file);
+    let data = dir.join("hammer.csv");
+    rths(&[
+        "synth",
+        "--hammer-test",
+        "--model",
+        p(&truth_model),
+        "--hits",
+        "10",
+        "--noise",
+        "0.02",
+        "--out",
+        p(&data),
+    ]);
+    let (ck_file, mck_file, json) = (
+        dir.join("ck.toml"),
+        dir.join("mck.toml"),
+        dir.join("id.json"),
+    );
+    for (method, out) in [("ck", &ck_file), ("mck", &mck_file)] {
+        let text = rths(&[
+            "identify",
+            "structure",
+            p(&data),
+            "--structure",
+            "configs/structures/baseline-eq-3.39.toml",
+            "--method",
+            method,
+            "--out",
+            p(out),
+            "--json",
+            p(&json),
+            "--report",
+            p(&dir.join("report")),
+        ]);
+        println!("{text}");
+    }
+    let truth = structure(&truth_file);
+    assert_modes(&json, &truth, 0.005, 0.15);
+    let (ck, mck) = (structure(&ck_file), structure(&mck_file));
+    let baseline = Structure::baseline_eq_3_39();
+    let (e_base, e_ck, e_mck) = (
+        frf_error_db(&baseline, &truth),
+        frf_error_db(&ck, &truth),
+        frf_error_db(&mck, &truth),
+    );
+    println!(
+        "FRF error against the truth, 0.5–20 Hz: baseline {e_base:.2} dB, CK {e_ck:.2} dB, MCK {e_mck:.2} dB"
+    );
+    assert!(e_mck < 0.5 * e_ck, "MCK {e_mck:.2} dB vs CK {e_ck:.2} dB");
+    assert!(e_mck < 2.0, "MCK {e_mck:.2} dB");
+    // The report has every FRF and the stabilization diagram.
+    assert!(dir.join("report/frf-3-3.svg").exists());
+    assert!(dir.join("report/stabilization.svg").exists());
+
+    let mck_model = model_with(&dir, "mck-model.toml", &mck_file);
+    let err = el_centro_error(&dir, &truth_model, &mck_model, "hammer");
+    let base_model = model_with(
+        &dir,
+        "base-model.toml",
+        &root().join("configs/structures/baseline-eq-3.39.toml"),
+    );
+    let err_base = el_centro_error(&dir, &truth_model, &base_model, "baseline");
+    println!("El Centro against the truth: MCK {err:.2} %, baseline {err_base:.2} %");
+    assert!(
+        err <= 2.0,
+        "MCK's El Centro response is {err:.2} % off the truth's"
+    );
+
+    // The validation loop: the truth's shake-table data against the
+    // identified model leaves nothing to find.
+    let shake = dir.join("shake.csv");
+    rths(&[
+        "synth",
+        "--model",
+        p(&truth_model),
+        "--noise",
+        "0.01",
+        "--out",
+        p(&shake),
+    ]);
+    let diag = dir.join("diagnose.json");
+    rths(&[
+        "diagnose",
+        p(&shake),
+        "--model",
+        p(&mck_model),
+        "--json",
+        p(&diag),
+        "--no-history",
+    ]);
+    let v: Value = serde_json::from_str(&std::fs::read_to_string(&diag).unwrap()).unwrap();
+    println!("diagnose: {} — {}", v["verdict"], v["explanation"]);
+    assert_eq!(v["verdict"], "none", "{}", v["explanation"]);
+}
+
+/// A white-noise shake-table test of the truth (300 s): the
+/// ground-to-floor FRFs by Welch give the modes, looser in damping, whose
+/// FRF the Hann window's leakage widens.
+#[test]
+fn a_white_noise_shake_table_test_of_a_known_truth_gives_its_modes() {
+    let dir = tmp("base");
+    let truth_file = dir.join("truth.toml");
+    std::fs::write(&truth_file, TRUTH).unwrap();
+    let truth_model = model_with(&dir, "truth-model.toml", &truth_file);
+    // White noise, uniform, 300 s sampled at 200 Hz (flat to 100 Hz; the
+    // model's rate interpolates it).
+    let record = dir.join("white.csv");
+    let mut text = String::from("t,a\n");
+    let mut state: u64 = 7;
+    for i in 0..60_000 {
+        state = state
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        let u = (state >> 11) as f64 / (1u64 << 53) as f64;
+        text.push_str(&format!("{},{}\n", i as f64 / 200.0, (u - 0.5) * 0.2));
+    }
+    std::fs::write(&record, text).unwrap();
+    let shake_model = dir.join("white-noise-model.toml");
+    let m = std::fs::read_to_string(&truth_model)
+        .unwrap()
+        .replace(
+            "record = \"elcentro\"",
+            &format!("record = {:?}\nunits = \"m/s^2\"", p(&record)),
+        )
+        .replace("scale = 0.5", "scale = 1.0");
+    std::fs::write(&shake_model, m).unwrap();
+    let data = dir.join("base.csv");
+    rths(&[
+        "synth",
+        "--model",
+        p(&shake_model),
+        "--noise",
+        "0.02",
+        "--out",
+        p(&data),
+    ]);
+    let (mck_file, json) = (dir.join("mck.toml"), dir.join("id.json"));
+    let text = rths(&[
+        "identify",
+        "structure",
+        p(&data),
+        "--structure",
+        "configs/structures/baseline-eq-3.39.toml",
+        "--out",
+        p(&mck_file),
+        "--json",
+        p(&json),
+    ]);
+    println!("{text}");
+    let truth = structure(&truth_file);
+    assert_modes(&json, &truth, 0.005, 0.5);
+    let e_mck = frf_error_db(&structure(&mck_file), &truth);
+    println!("FRF error against the truth, 0.5–20 Hz: MCK {e_mck:.2} dB");
+    assert!(e_mck < 3.0, "MCK {e_mck:.2} dB");
+}
