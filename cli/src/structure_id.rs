@@ -78,7 +78,7 @@ pub struct UpdateArgs {
     /// Natural frequencies [Hz], lowest first.
     #[arg(long, value_delimiter = ',', required = true)]
     frequencies: Vec<f64>,
-    /// Damping ratios (fractions: 0.0057 for 0.57 %).
+    /// Damping ratios (fractions below 0.3: 0.0057 for 0.57 %).
     #[arg(long, value_delimiter = ',', required = true)]
     damping: Vec<f64>,
     /// Mode shapes (MCK): a CSV with one mode per row, one column per DOF.
@@ -516,7 +516,9 @@ fn read_shapes(path: &PathBuf, n: usize) -> Result<Vec<Vec<f64>>> {
 pub fn update_structure(args: &UpdateArgs) -> Result<()> {
     let analytical = load_structure(&args.structure)?;
     let n = analytical.dofs();
-    if let Some(z) = args.damping.iter().find(|z| **z >= 1.0) {
+    // A mode damped 30 % or more hardly vibrates: such a value is a
+    // percentage given as a fraction.
+    if let Some(z) = args.damping.iter().find(|z| **z >= 0.3) {
         return Err(bad_input(format!(
             "--damping: ratios are fractions (0.0057 for 0.57 %), got {z}"
         )));

@@ -137,7 +137,6 @@ fn modes_of(
     (r, s): (usize, usize),
     dt: f64,
 ) -> Result<Vec<IdentifiedMode>, Error> {
-    let n = a.nrows();
     let ac = a.map(|v| C64::new(v, 0.0));
     let mut modes = Vec::new();
     for z in a.complex_eigenvalues().iter() {
@@ -164,11 +163,6 @@ fn modes_of(
             emac: out_emac * in_emac,
             shape,
         });
-    }
-    if n > 0 && modes.is_empty() {
-        return Err(Error::Data(
-            "ERA: the realization has no oscillating mode".into(),
-        ));
     }
     modes.sort_by(|a, b| a.frequency_hz.total_cmp(&b.frequency_hz));
     Ok(modes)
