@@ -280,15 +280,17 @@ pub fn identify(args: &IdentifyArgs) -> Result<()> {
         (Some(m), Method::Mck) => m,
         _ => &ck,
     };
+    let files = args
+        .data
+        .iter()
+        .map(|d| d.display().to_string())
+        .collect::<Vec<_>>()
+        .join(", ");
     let mut t = format!(
         "rths identify structure: {} ({kind}; {} hits), {} inputs × {n} outputs\n\
          ERA: {} × {} block Hankel matrix, order {}, band 0–{} Hz\n\
          mode   f [Hz]   ζ [%]   EMAC   MPC   real shape\n",
-        args.data
-            .iter()
-            .map(|d| d.display().to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
+        files,
         id.hits.len(),
         id.frfs[0].len(),
         args.rows,
@@ -325,11 +327,7 @@ pub fn identify(args: &IdentifyArgs) -> Result<()> {
         "{} by rths identify structure from {} ({kind}), {} hit(s)\n\
          analytical structure: {}\nidentified (f [Hz], ζ, EMAC, MPC):\n{}",
         if method == Method::Ck { "CK" } else { "MCK" },
-        args.data
-            .iter()
-            .map(|d| d.display().to_string())
-            .collect::<Vec<_>>()
-            .join(", "),
+        files,
         id.hits.len(),
         args.structure.display(),
         id.modes

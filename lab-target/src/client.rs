@@ -499,45 +499,14 @@ mod tests {
     use rths_models::damper::Kinematics;
 
     use super::*;
-    use crate::layout::{ByteOrder, FieldSpec};
-
-    fn fields(names: &[&str]) -> Vec<FieldSpec> {
-        names
-            .iter()
-            .map(|n| FieldSpec {
-                field: n.to_string(),
-                ty: "f64".into(),
-            })
-            .collect()
-    }
 
     /// A backend facing a fake target socket on loopback.
     fn pair(answering: Answering) -> (UdpTarget, UdpSocket, Layouts) {
         let fake = UdpSocket::bind("127.0.0.1:0").unwrap();
-        let section = TargetSection {
-            address: fake.local_addr().unwrap().to_string(),
-            listen: "127.0.0.1:0".into(),
-            timeout_ms: 50.0,
-            watchdog_ms: 200.0,
-            byte_order: ByteOrder::Little,
-            command_bytes: Some(48),
-            measurement_bytes: Some(40),
-            command: fields(&[
-                "seq",
-                "step",
-                "time_s",
-                "displacement_m",
-                "damper_command",
-                "enable",
-            ]),
-            measurement: fields(&[
-                "seq",
-                "target_time_s",
-                "displacement_m",
-                "force_N",
-                "status",
-            ]),
-        };
+        let section = crate::layout::test_section(
+            fake.local_addr().unwrap().to_string(),
+            "127.0.0.1:0".into(),
+        );
         let layouts = Layouts::new(&section).unwrap();
         let udp = UdpTarget::new(&section, answering, 2e-4, 2).unwrap();
         fake.set_read_timeout(Some(Duration::from_secs(2))).unwrap();

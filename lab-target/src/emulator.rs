@@ -570,17 +570,6 @@ pub fn run(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::layout::{ByteOrder, FieldSpec};
-
-    fn fields(names: &[&str]) -> Vec<FieldSpec> {
-        names
-            .iter()
-            .map(|n| FieldSpec {
-                field: n.to_string(),
-                ty: "f64".into(),
-            })
-            .collect()
-    }
 
     fn free_address() -> String {
         let s = UdpSocket::bind("127.0.0.1:0").unwrap();
@@ -594,28 +583,8 @@ mod tests {
     #[test]
     fn stepped_silence_holds_and_returns_to_zero_on_the_targets_clock() {
         let section = TargetSection {
-            address: free_address(),
-            listen: free_address(),
             timeout_ms: 100.0,
-            watchdog_ms: 200.0,
-            byte_order: ByteOrder::Little,
-            command_bytes: None,
-            measurement_bytes: None,
-            command: fields(&[
-                "seq",
-                "step",
-                "time_s",
-                "displacement_m",
-                "damper_command",
-                "enable",
-            ]),
-            measurement: fields(&[
-                "seq",
-                "target_time_s",
-                "displacement_m",
-                "force_N",
-                "status",
-            ]),
+            ..crate::layout::test_section(free_address(), free_address())
         };
         let layouts = Layouts::new(&section).unwrap();
         let plant = UdpSocket::bind(&section.listen).unwrap();

@@ -635,6 +635,45 @@ impl Layouts {
     }
 }
 
+/// The six-command, five-measurement f64 layout of `launch/lab-target.toml`
+/// between `address` (the target) and `listen` (the plant), for tests.
+#[cfg(test)]
+pub(crate) fn test_section(address: String, listen: String) -> TargetSection {
+    let fields = |names: &[&str]| -> Vec<FieldSpec> {
+        names
+            .iter()
+            .map(|n| FieldSpec {
+                field: n.to_string(),
+                ty: "f64".into(),
+            })
+            .collect()
+    };
+    TargetSection {
+        address,
+        listen,
+        timeout_ms: 50.0,
+        watchdog_ms: 200.0,
+        byte_order: ByteOrder::Little,
+        command_bytes: Some(48),
+        measurement_bytes: Some(40),
+        command: fields(&[
+            "seq",
+            "step",
+            "time_s",
+            "displacement_m",
+            "damper_command",
+            "enable",
+        ]),
+        measurement: fields(&[
+            "seq",
+            "target_time_s",
+            "displacement_m",
+            "force_N",
+            "status",
+        ]),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -85,6 +85,47 @@ fn detected_after(d: &Deployment, s: &RunSummary, fault_wall_s: f64) -> f64 {
     t0 - 0.5 + 0.09 + s.elapsed_s - fault_wall_s
 }
 
+/// Every container exits 0 within `secs`.
+fn assert_all_exit_zero(d: &Deployment, secs: u64) {
+    for service in ["numerical", "physical", "target"] {
+        assert_eq!(
+            d.wait_exit(service, Duration::from_secs(secs)),
+            Some(0),
+            "{service}: {}",
+            d.logs(service)
+        );
+    }
+}
+
+/// After a fault at `wall` (`since` on this clock) on the physical site:
+/// the numerical site exits 3 naming the lost site, its launcher stopped
+/// the run within the watchdog (half of input_timeout_s, 5 s), and the
+/// log is contiguous; returns the steps logged.
+fn assert_clean_abort(d: &Deployment, wall: f64, since: Instant, what: &str) -> usize {
+    let code = d.wait_exit("numerical", Duration::from_secs(30));
+    let exited = since.elapsed().as_secs_f64();
+    let logs = d.logs("numerical");
+    assert_eq!(code, Some(3), "{logs}");
+    assert!(logs.contains("site physical lost"), "{logs}");
+    let s = summary(&d.out());
+    assert!(s.outcome.starts_with("aborted"), "{}", s.outcome);
+    let after = detected_after(d, &s, wall);
+    println!(
+        "{logs}\nthe fault stopped the run {after:.2} s after the {what}; exit after {exited:.1} s"
+    );
+    assert!(
+        (2.0..5.0).contains(&after),
+        "detected {after:.2} s after the {what}"
+    );
+    let logged = assert_log_contiguous(d);
+    assert!(
+        logged > 100 && (logged as u64) < s.steps,
+        "{logged} of {} steps logged",
+        s.steps
+    );
+    logged
+}
+
 #[test]
 fn the_compose_deployment_in_lockstep_equals_the_in_process_run() {
     let _one = serial();
@@ -95,14 +136,7 @@ fn the_compose_deployment_in_lockstep_equals_the_in_process_run() {
     let wall = t.elapsed().as_secs_f64();
     let out = text(&o);
     println!("{out}");
-    for service in ["numerical", "physical", "target"] {
-        assert_eq!(
-            d.wait_exit(service, Duration::from_secs(30)),
-            Some(0),
-            "{service}: {}",
-            d.logs(service)
-        );
-    }
+    assert_all_exit_zero(&d, 30);
     // The usual summary: the comparisons with the in-process run and the
     // virtual shake table.
     assert!(out.contains("in-process"), "{out}");
@@ -139,29 +173,7 @@ fn killing_the_physical_site_aborts_within_the_watchdog_and_names_it() {
     let (killed, wall) = (Instant::now(), wall_s());
     let o = d.docker(&["kill", &d.container("physical")]);
     assert!(o.status.success(), "{}", text(&o));
-    let code = d.wait_exit("numerical", Duration::from_secs(30));
-    let exited = killed.elapsed().as_secs_f64();
-    let logs = d.logs("numerical");
-    assert_eq!(code, Some(3), "{logs}");
-    assert!(logs.contains("site physical lost"), "{logs}");
-    let s = summary(&d.out());
-    assert!(s.outcome.starts_with("aborted"), "{}", s.outcome);
-    // The launcher names a silent site at half of input_timeout_s (5 s):
-    // within the watchdog.
-    let after = detected_after(&d, &s, wall);
-    println!(
-        "{logs}\nthe fault stopped the run {after:.2} s after the kill; exit after {exited:.1} s"
-    );
-    assert!(
-        (2.0..5.0).contains(&after),
-        "detected {after:.2} s after the kill"
-    );
-    let logged = assert_log_contiguous(&d);
-    assert!(
-        logged > 100 && (logged as u64) < s.steps,
-        "{logged} of {} steps logged",
-        s.steps
-    );
+    assert_clean_abort(&d, wall, killed, "kill");
 }
 
 #[test]
@@ -179,20 +191,7 @@ fn a_partition_of_the_wan_aborts_cleanly_and_the_next_run_succeeds() {
     let (cut, wall) = (Instant::now(), wall_s());
     let o = d.docker(&["network", "disconnect", &wan, &physical]);
     assert!(o.status.success(), "{}", text(&o));
-    let code = d.wait_exit("numerical", Duration::from_secs(30));
-    let exited = cut.elapsed().as_secs_f64();
-    let logs = d.logs("numerical");
-    assert_eq!(code, Some(3), "{logs}");
-    assert!(logs.contains("site physical lost"), "{logs}");
-    let after = detected_after(&d, &summary(&d.out()), wall);
-    println!(
-        "{logs}\nthe fault stopped the run {after:.2} s after the cut; exit after {exited:.1} s"
-    );
-    assert!(
-        (2.0..5.0).contains(&after),
-        "detected {after:.2} s after the cut"
-    );
-    let first = assert_log_contiguous(&d);
+    let first = assert_clean_abort(&d, wall, cut, "cut");
     // The physical site, cut off, aborts on its own watchdog; the target
     // returns to zero and ends its run. (Disconnecting the wan takes the
     // container's wan address away, which its own processes also meet on:
@@ -217,14 +216,7 @@ fn a_partition_of_the_wan_aborts_cleanly_and_the_next_run_succeeds() {
     let o = d.up();
     println!("{}", text(&o));
     assert_eq!(ids(&d), before, "compose re-created containers");
-    for service in ["numerical", "physical", "target"] {
-        assert_eq!(
-            d.wait_exit(service, Duration::from_secs(30)),
-            Some(0),
-            "{service}: {}",
-            d.logs(service)
-        );
-    }
+    assert_all_exit_zero(&d, 30);
     let s = summary(&d.out());
     assert_complete_and_equal(&s, 50_001);
     println!("first run: {first} steps logged before the cut; second run complete");
@@ -334,14 +326,7 @@ fn a_rogue_container_with_a_foreign_certificate_gets_nothing_and_changes_nothing
             name
         })
         .collect();
-    for service in ["numerical", "physical", "target"] {
-        assert_eq!(
-            d.wait_exit(service, Duration::from_secs(120)),
-            Some(0),
-            "{service}: {}",
-            d.logs(service)
-        );
-    }
+    assert_all_exit_zero(&d, 120);
     for r in &rogues {
         let code = d.docker(&["wait", r]);
         let said = text(&d.docker(&["logs", r]));
