@@ -5,7 +5,7 @@
 use std::{fmt::Write as _, path::PathBuf};
 
 use anyhow::Result;
-use nalgebra::DMatrix;
+use nalgebra::{Complex, DMatrix};
 use rths_app::error::{bad_input, print_stdout};
 use rths_models::{config::StructureFile, structure::Structure};
 use rths_validation::{
@@ -407,11 +407,9 @@ fn report(dir: &PathBuf, id: &Identification, models: &[(&str, &Structure)]) -> 
     for (j, row) in id.frfs.iter().enumerate() {
         for (i, frf) in row.iter().enumerate() {
             let input = id.inputs.get(i).copied();
-            let mut series = vec![Series {
-                label: "measured".into(),
-                x: f.clone(),
-                y: bins.iter().map(|k| frf.h[*k].norm()).collect(),
-            }];
+            // The measured FRF and each model's, complex, on one axis.
+            let mut curves: Vec<(String, Vec<Complex<f64>>)> =
+                vec![("measured".into(), bins.iter().map(|k| frf.h[*k]).collect())];
             for (label, s) in models {
                 let ss = match input {
                     Some(floor) => s.state_space_with_force_at(floor),
@@ -419,32 +417,93 @@ fn report(dir: &PathBuf, id: &Identification, models: &[(&str, &Structure)]) -> 
                 };
                 let Ok(ss) = ss else { continue };
                 let (col, row_out) = (if input.is_some() { 0 } else { 1 }, 2 * s.dofs() + j);
-                series.push(Series {
-                    label: (*label).into(),
-                    x: f.clone(),
-                    y: f.iter()
+                let nan = Complex::new(f64::NAN, f64::NAN);
+                curves.push((
+                    (*label).into(),
+                    f.iter()
                         .map(|fr| {
                             ss.frequency_response(*fr)
-                                .map_or(f64::NAN, |h| h[(row_out, col)].norm())
+                                .map_or(nan, |h| h[(row_out, col)])
                         })
                         .collect(),
-                });
+                ));
             }
             let title = match input {
                 Some(floor) => format!("a{} / f{}", j + 1, floor + 1),
                 None => format!("a{} / ag", j + 1),
             };
-            let svg = svg::render(&svg::Plot {
-                log_y: true,
-                ..svg::Plot::lines(&title, "f [Hz]", "|H|", &series)
-            });
-            let file = format!("frf-{}-{}.svg", j + 1, i + 1);
-            std::fs::write(dir.join(&file), svg)
-                .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
-            let _ = write!(html, "<h2>{title}</h2><img src=\"{file}\">");
-            count += 1;
+            let series = |part: fn(&Complex<f64>) -> f64| -> Vec<Series> {
+                curves
+                    .iter()
+                    .map(|(label, h)| Series {
+                        label: label.clone(),
+                        x: f.clone(),
+                        y: h.iter().map(part).collect(),
+                    })
+                    .collect()
+            };
+            let (magnitude, phase) = (series(|h| h.norm()), series(|h| h.arg().to_degrees()));
+            let plots = [
+                (
+                    format!("frf-{}-{}.svg", j + 1, i + 1),
+                    svg::render(&svg::Plot {
+                        log_y: true,
+                        ..svg::Plot::lines(&title, "f [Hz]", "|H|", &magnitude)
+                    }),
+                ),
+                (
+                    format!("phase-{}-{}.svg", j + 1, i + 1),
+                    svg::render(&svg::Plot::lines(&title, "f [Hz]", "phase [°]", &phase)),
+                ),
+            ];
+            let _ = write!(html, "<h2>{title}</h2>");
+            for (file, svg) in plots {
+                std::fs::write(dir.join(&file), svg)
+                    .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
+                let _ = write!(html, "<img src=\"{file}\">");
+                count += 1;
+            }
         }
     }
+    // The mode shapes (Fig. 3.10): identified (Eq. 3.16) against the
+    // analytical structure's, each scaled to a largest component of 1.
+    let unit = |v: Vec<f64>| {
+        let peak = v
+            .iter()
+            .copied()
+            .fold(0.0f64, |m, x| if x.abs() > m.abs() { x } else { m });
+        v.iter()
+            .map(|x| x / if peak == 0.0 { 1.0 } else { peak })
+            .collect::<Vec<f64>>()
+    };
+    let floors: Vec<f64> = (1..=id.frfs.len()).map(|i| i as f64).collect();
+    let analytical = models
+        .first()
+        .and_then(|(_, s)| rths_models::structure::normal_modes(&s.m, &s.k).ok())
+        .unwrap_or_default();
+    let mut shapes = Vec::new();
+    for (i, m) in id.modes.iter().enumerate() {
+        shapes.push(Series {
+            label: format!("mode {} identified ({:.2} Hz)", i + 1, m.frequency_hz),
+            x: floors.clone(),
+            y: unit(real_shape(&m.shape)),
+        });
+        if let Some((_, v)) = analytical.get(i) {
+            shapes.push(Series {
+                label: format!("mode {} analytical", i + 1),
+                x: floors.clone(),
+                y: unit(v.iter().copied().collect()),
+            });
+        }
+    }
+    let svg = svg::render(&svg::Plot {
+        markers: true,
+        ..svg::Plot::lines("Mode shapes", "floor", "shape", &shapes)
+    });
+    std::fs::write(dir.join("shapes.svg"), svg)
+        .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
+    let _ = write!(html, "<h2>Mode shapes</h2><img src=\"shapes.svg\">");
+    count += 1;
     let (mut stable, mut unstable) = (
         Series {
             label: "stable".into(),

@@ -24,6 +24,7 @@ pub struct RunSummary {
     pub outcome: String,
     /// Wall time from the start to the end of the run [s].
     pub elapsed_s: f64,
+    /// The steps the structure took per second of `elapsed_s`.
     pub steps_per_s: f64,
     /// Whether the run log was complete (it ends with its summary section).
     pub log_complete: bool,

@@ -8,7 +8,7 @@ use std::{collections::BTreeMap, fmt::Write as _, path::PathBuf, time::Duration}
 use anyhow::{Context, Result};
 use rths_app::{bad_input, error::describe, load};
 use rths_host::steal;
-use rths_messages::{Mode, Status, keys};
+use rths_messages::{Mode, NodeKind, Status, keys};
 use rths_models::{sample::Sample, sim::Simulation};
 use rths_recording::{
     runlog::{
@@ -41,15 +41,21 @@ pub(super) fn write(plan: &Plan, outcome: &Outcome) -> Result<String> {
     let logged = crate::log::read(&bytes, &mcap.display().to_string())?;
     let (steps, rate, mode) = (plan.steps, plan.rate_hz(), plan.mode());
     let elapsed = outcome.elapsed.as_secs_f64();
+    // The rate of the steps the structure took, not of those planned: an
+    // aborted run did fewer.
+    let done = outcome
+        .statuses
+        .get(NodeKind::Numerical.name())
+        .map_or(steps, |s| s.counters.steps.min(steps));
+    let steps_per_s = done as f64 / elapsed.max(1e-9);
     let mut text = String::new();
     let _ = writeln!(
         text,
-        "run {}: {} in {elapsed:.2} s ({:.0} steps/s), log {}",
+        "run {}: {} in {elapsed:.2} s ({done} steps, {steps_per_s:.0} steps/s), log {}",
         plan.run,
         outcome
             .fault
             .map_or("completed".to_string(), |f| format!("ABORTED ({f})")),
-        steps as f64 / elapsed.max(1e-9),
         mcap.display()
     );
     let topics = topic_counts(&logged, &plan.run, &mut text);
@@ -88,7 +94,7 @@ pub(super) fn write(plan: &Plan, outcome: &Outcome) -> Result<String> {
             .fault
             .map_or("completed".to_string(), |f| format!("aborted: {f}")),
         elapsed_s: elapsed,
-        steps_per_s: steps as f64 / elapsed.max(1e-9),
+        steps_per_s,
         log_complete: logged.complete,
         topics,
         nodes: outcome.statuses.clone(),
