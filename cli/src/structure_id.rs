@@ -62,6 +62,14 @@ pub struct IdentifyArgs {
     columns: usize,
     #[arg(long, default_value_t = 12)]
     order: usize,
+    /// Base excitation: the correlations' largest lag [s].
+    #[arg(long, default_value_t = 20.0)]
+    lags: f64,
+    /// MCK: Eq. 3.32's weights W on the mass matrix's elements, n² values
+    /// row by row (default all 1: every element kept as close to the
+    /// analytical mass as the others).
+    #[arg(long, value_delimiter = ',')]
+    weights: Vec<f64>,
     #[arg(long)]
     json: Option<PathBuf>,
     /// A folder for the report (FRFs of the data and the models, the
@@ -130,8 +138,15 @@ fn identification(args: &IdentifyArgs, dofs: usize) -> Result<(Identification, &
             columns: args.columns,
             order: args.order,
         },
+        segment_s: args.lags,
         ..Options::default()
     };
+    if !(args.lags.is_finite() && args.lags > 0.0) {
+        return Err(bad_input(format!(
+            "--lags: a time > 0 s, got {}",
+            args.lags
+        )));
+    }
     if !(opts.band_hz.is_finite() && opts.band_hz > 0.0) {
         return Err(bad_input(format!(
             "--band: a frequency > 0 Hz, got {}",
@@ -251,10 +266,20 @@ pub fn identify(args: &IdentifyArgs) -> Result<()> {
         shapes: Some(shapes.clone()),
     };
     let method = Method::from(args.method);
+    let weights = match args.weights.len() {
+        0 => None,
+        k if k == n * n => Some(DMatrix::from_row_slice(n, n, &args.weights)),
+        k => {
+            return Err(bad_input(format!(
+                "--weights: {k} values; the {n}×{n} mass matrix needs {}",
+                n * n
+            )));
+        }
+    };
     let ck = update::update(&analytical, &table, Method::Ck, None).map_err(bad_input)?;
     // MCK needs shapes that some positive-definite mass makes orthogonal;
     // without --method mck its failure is only reported.
-    let mck = match update::update(&analytical, &table, Method::Mck, None) {
+    let mck = match update::update(&analytical, &table, Method::Mck, weights.as_ref()) {
         Ok(m) => Some(m),
         Err(e) if method == Method::Mck => {
             return Err(bad_input(format!(

@@ -1052,6 +1052,22 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["order 40", "rank"],
         ),
         case(
+            "identify structure: MCK weights of the wrong size",
+            &[
+                "identify",
+                "structure",
+                &hammer,
+                "--structure",
+                "configs/structures/baseline-eq-3.39.toml",
+                "--weights",
+                "1,1,1",
+                "--out",
+                &d.join("id-w.toml").display().to_string(),
+            ],
+            &["--weights", "3 values", "needs 9"],
+        )
+        .no_output(&d.join("id-w.toml")),
+        case(
             "update structure: damping in percent",
             &[
                 "update",
