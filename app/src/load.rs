@@ -27,16 +27,20 @@ pub struct Model {
 pub fn model(path: &Path) -> Result<Model> {
     let source = path.display().to_string();
     let file = ModelFile::from_toml(&read(path)?, &source).map_err(bad_input)?;
-    let structure_path = relative_to(path, &file.structure.file);
-    let structure_source = structure_path.display().to_string();
-    let structure = StructureFile::from_toml(&read(&structure_path)?, &structure_source)
-        .and_then(|s| s.structure(&structure_source))
-        .map_err(bad_input)?;
+    let structure = structure(&relative_to(path, &file.structure.file))?;
     Ok(Model {
         path: path.to_path_buf(),
         file,
         structure,
     })
+}
+
+/// A structure file (`configs/structures/*.toml`).
+pub fn structure(path: &Path) -> Result<Structure> {
+    let source = path.display().to_string();
+    StructureFile::from_toml(&read(path)?, &source)
+        .and_then(|s| s.structure(&source))
+        .map_err(bad_input)
 }
 
 fn relative_to(model: &Path, reference: &str) -> PathBuf {

@@ -2,12 +2,18 @@
 //! a numerical substructure from impact-hammer or base-excitation tests,
 //! through ERA and the CK or MCK updating, written as a structure file.
 
-use std::{fmt::Write as _, path::PathBuf};
+use std::{
+    fmt::Write as _,
+    path::{Path, PathBuf},
+};
 
 use anyhow::Result;
 use nalgebra::{Complex, DMatrix};
-use rths_app::error::{bad_input, print_stdout};
-use rths_models::{config::StructureFile, structure::Structure};
+use rths_app::{
+    error::{bad_input, print_stdout},
+    load,
+};
+use rths_models::structure::Structure;
 use rths_validation::{
     measured::Measured,
     modal::{
@@ -98,15 +104,6 @@ pub struct UpdateArgs {
     out: PathBuf,
 }
 
-fn load_structure(path: &PathBuf) -> Result<Structure> {
-    let source = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| bad_input(format!("{source}: cannot read: {e}")))?;
-    StructureFile::from_toml(&text, &source)
-        .and_then(|f| f.structure(&source))
-        .map_err(bad_input)
-}
-
 /// The numbered columns `prefix1…prefixn` of `m` that exist.
 fn numbered<'a>(m: &'a Measured, prefix: &str, n: usize) -> Vec<(usize, &'a [f64])> {
     (0..n)
@@ -138,7 +135,7 @@ fn identification(args: &IdentifyArgs, dofs: usize) -> Result<(Identification, &
             columns: args.columns,
             order: args.order,
         },
-        segment_s: args.lags,
+        lags_s: args.lags,
         ..Options::default()
     };
     if !(args.lags.is_finite() && args.lags > 0.0) {
@@ -228,7 +225,7 @@ fn structure_toml(s: &Structure, name: &str, source: &str, header: &str) -> Stri
     t
 }
 
-fn write(path: &PathBuf, text: &str, what: &str) -> Result<()> {
+fn write(path: &Path, text: &str, what: &str) -> Result<()> {
     if let Some(d) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(d)
             .map_err(|e| bad_input(format!("{what} {}: {e}", path.display())))?;
@@ -256,7 +253,7 @@ fn matrix_json(m: &DMatrix<f64>) -> serde_json::Value {
 }
 
 pub fn identify(args: &IdentifyArgs) -> Result<()> {
-    let analytical = load_structure(&args.structure)?;
+    let analytical = load::structure(&args.structure)?;
     let n = analytical.dofs();
     let (id, kind) = identification(args, n)?;
     let shapes: Vec<Vec<f64>> = id.modes.iter().map(|m| real_shape(&m.shape)).collect();
@@ -411,11 +408,10 @@ pub fn identify(args: &IdentifyArgs) -> Result<()> {
     Ok(())
 }
 
-/// The report: each measured FRF magnitude against the models' (the
-/// seed's Fig. 3.8–3.11) and the stabilization diagram.
-fn report(dir: &PathBuf, id: &Identification, models: &[(&str, &Structure)]) -> Result<usize> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
+/// The report: each measured FRF's magnitude and phase against the
+/// models' (the seed's Fig. 3.8–3.9), the mode shapes (Fig. 3.10) and the
+/// stabilization diagram. [`write`] makes the folder.
+fn report(dir: &Path, id: &Identification, models: &[(&str, &Structure)]) -> Result<usize> {
     let mut html = String::from(
         "<!doctype html><meta charset=utf-8><title>rths identify structure</title>\
          <h1>Structure identification</h1>",
@@ -483,8 +479,7 @@ fn report(dir: &PathBuf, id: &Identification, models: &[(&str, &Structure)]) -> 
             ];
             let _ = write!(html, "<h2>{title}</h2>");
             for (file, svg) in plots {
-                std::fs::write(dir.join(&file), svg)
-                    .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
+                write(&dir.join(&file), &svg, "--report")?;
                 let _ = write!(html, "<img src=\"{file}\">");
                 count += 1;
             }
@@ -525,8 +520,7 @@ fn report(dir: &PathBuf, id: &Identification, models: &[(&str, &Structure)]) -> 
         markers: true,
         ..svg::Plot::lines("Mode shapes", "floor", "shape", &shapes)
     });
-    std::fs::write(dir.join("shapes.svg"), svg)
-        .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
+    write(&dir.join("shapes.svg"), &svg, "--report")?;
     let _ = write!(html, "<h2>Mode shapes</h2><img src=\"shapes.svg\">");
     count += 1;
     let (mut stable, mut unstable) = (
@@ -553,14 +547,12 @@ fn report(dir: &PathBuf, id: &Identification, models: &[(&str, &Structure)]) -> 
         scatter: true,
         ..svg::Plot::lines("Stabilization diagram", "f [Hz]", "model order", &series)
     });
-    std::fs::write(dir.join("stabilization.svg"), svg)
-        .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
+    write(&dir.join("stabilization.svg"), &svg, "--report")?;
     let _ = write!(
         html,
         "<h2>Stabilization</h2><img src=\"stabilization.svg\">"
     );
-    std::fs::write(dir.join("index.html"), html)
-        .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
+    write(&dir.join("index.html"), &html, "--report")?;
     Ok(count + 1)
 }
 
@@ -596,7 +588,7 @@ fn read_shapes(path: &PathBuf, n: usize) -> Result<Vec<Vec<f64>>> {
 }
 
 pub fn update_structure(args: &UpdateArgs) -> Result<()> {
-    let analytical = load_structure(&args.structure)?;
+    let analytical = load::structure(&args.structure)?;
     let n = analytical.dofs();
     // A mode damped 30 % or more hardly vibrates: such a value is a
     // percentage given as a fraction.

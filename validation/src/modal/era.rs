@@ -48,83 +48,130 @@ pub struct Realization {
     pub modes: Vec<IdentifiedMode>,
 }
 
-/// ERA on the Markov parameters `markov[k]` (p outputs × m inputs), the
-/// impulse response at `k·dt` with `markov[0]` the feedthrough (Eq. 3.10's
-/// Y(1) is `markov[1]`).
-pub fn era(markov: &[DMatrix<f64>], dt: f64, sizes: EraSizes) -> Result<Realization, Error> {
-    let EraSizes {
-        rows: r,
-        columns: s,
-        order: n,
-    } = sizes;
-    let (p, m) = markov
-        .first()
-        .map(|y| (y.nrows(), y.ncols()))
-        .ok_or_else(|| Error::Data("ERA: no impulse response".into()))?;
-    if r == 0 || s == 0 || n == 0 {
-        return Err(Error::Data(
-            "ERA: the Hankel sizes and the order must be positive".into(),
-        ));
-    }
-    if markov.len() < r + s + 1 {
-        return Err(Error::Data(format!(
-            "ERA: {r} rows + {s} columns need {} samples of impulse response, the data has {}",
-            r + s + 1,
-            markov.len()
-        )));
-    }
-    if n > (r * p).min(s * m) {
-        return Err(Error::Data(format!(
-            "ERA: order {n} above the Hankel matrix's rank bound {} ({r}·{p} × {s}·{m})",
-            (r * p).min(s * m)
-        )));
-    }
-    let hankel = |shift: usize| {
-        DMatrix::from_fn(r * p, s * m, |i, j| {
-            markov[1 + shift + i / p + j / m][(i % p, j % m)]
+/// The Hankel matrices H(0), H(1) of Eq. 3.11 and the SVD of H(0)
+/// (Eq. 3.12), once: every model order realizes from them ([`Hankel::realize`]).
+pub struct Hankel {
+    /// Outputs p, inputs m, block rows r, block columns s.
+    p: usize,
+    m: usize,
+    r: usize,
+    s: usize,
+    dt: f64,
+    h1: DMatrix<f64>,
+    /// Left and right singular vectors, columns by decreasing singular value.
+    u: DMatrix<f64>,
+    v: DMatrix<f64>,
+    /// H(0)'s singular values, largest first.
+    pub singular_values: Vec<f64>,
+}
+
+impl Hankel {
+    /// The Markov parameters `markov[k]` (p outputs × m inputs) are the
+    /// impulse response at `k·dt`, `markov[0]` the feedthrough (Eq. 3.10's
+    /// Y(1) is `markov[1]`); `rows` × `columns` blocks.
+    pub fn new(
+        markov: &[DMatrix<f64>],
+        dt: f64,
+        rows: usize,
+        columns: usize,
+    ) -> Result<Self, Error> {
+        let (r, s) = (rows, columns);
+        let (p, m) = markov
+            .first()
+            .map(|y| (y.nrows(), y.ncols()))
+            .ok_or_else(|| Error::Data("ERA: no impulse response".into()))?;
+        if r == 0 || s == 0 {
+            return Err(Error::Data(
+                "ERA: the Hankel sizes and the order must be positive".into(),
+            ));
+        }
+        if markov.len() < r + s + 1 {
+            return Err(Error::Data(format!(
+                "ERA: {r} rows + {s} columns need {} samples of impulse response, the data has {}",
+                r + s + 1,
+                markov.len()
+            )));
+        }
+        let hankel = |shift: usize| {
+            DMatrix::from_fn(r * p, s * m, |i, j| {
+                markov[1 + shift + i / p + j / m][(i % p, j % m)]
+            })
+        };
+        let svd = hankel(0).svd(true, true);
+        let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
+            return Err(Error::Data("ERA: the SVD did not converge".into()));
+        };
+        // nalgebra orders singular values largest first only after sorting.
+        let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
+        order.sort_by(|a, b| svd.singular_values[*b].total_cmp(&svd.singular_values[*a]));
+        Ok(Self {
+            p,
+            m,
+            r,
+            s,
+            dt,
+            h1: hankel(1),
+            u: DMatrix::from_fn(r * p, order.len(), |i, j| u[(i, order[j])]),
+            v: DMatrix::from_fn(s * m, order.len(), |i, j| vt[(order[j], i)]),
+            singular_values: order.iter().map(|i| svd.singular_values[*i]).collect(),
         })
-    };
-    let h0 = hankel(0);
-    let svd = h0.svd(true, true);
-    let (Some(u), Some(vt)) = (svd.u, svd.v_t) else {
-        return Err(Error::Data("ERA: the SVD did not converge".into()));
-    };
-    // nalgebra orders singular values largest first only after sorting.
-    let mut order: Vec<usize> = (0..svd.singular_values.len()).collect();
-    order.sort_by(|a, b| svd.singular_values[*b].total_cmp(&svd.singular_values[*a]));
-    let singular_values: Vec<f64> = order.iter().map(|i| svd.singular_values[*i]).collect();
-    if singular_values[n - 1] <= singular_values[0] * 1e-13 {
-        return Err(Error::Data(format!(
-            "ERA: order {n} above the data's rank ({} singular values above the noise floor)",
-            singular_values
-                .iter()
-                .take_while(|v| **v > singular_values[0] * 1e-13)
-                .count()
-        )));
     }
-    let pn = DMatrix::from_fn(r * p, n, |i, j| u[(i, order[j])]);
-    let qn = DMatrix::from_fn(s * m, n, |i, j| vt[(order[j], i)]);
-    let d_half = DVector::from_fn(n, |i, _| singular_values[i].sqrt());
-    let d_inv_half = d_half.map(|v| 1.0 / v);
-    // Eq. 3.13.
-    let h1 = hankel(1);
-    let a = DMatrix::from_diagonal(&d_inv_half)
-        * pn.transpose()
-        * h1
-        * &qn
-        * DMatrix::from_diagonal(&d_inv_half);
-    let observability = &pn * DMatrix::from_diagonal(&d_half);
-    let controllability = DMatrix::from_diagonal(&d_half) * qn.transpose();
-    let b = controllability.columns(0, m).into_owned();
-    let c = observability.rows(0, p).into_owned();
-    let modes = modes_of(&a, &observability, &controllability, (p, m), (r, s), dt)?;
-    Ok(Realization {
-        a,
-        b,
-        c,
-        singular_values,
-        modes,
-    })
+
+    /// The realization of order `n` (Eq. 3.13) and its modes.
+    pub fn realize(&self, n: usize) -> Result<Realization, Error> {
+        let Self { p, m, r, s, .. } = *self;
+        if n == 0 {
+            return Err(Error::Data(
+                "ERA: the Hankel sizes and the order must be positive".into(),
+            ));
+        }
+        if n > (r * p).min(s * m) {
+            return Err(Error::Data(format!(
+                "ERA: order {n} above the Hankel matrix's rank bound {} ({r}·{p} × {s}·{m})",
+                (r * p).min(s * m)
+            )));
+        }
+        let sv = &self.singular_values;
+        if sv[n - 1] <= sv[0] * 1e-13 {
+            return Err(Error::Data(format!(
+                "ERA: order {n} above the data's rank ({} singular values above the noise floor)",
+                sv.iter().take_while(|v| **v > sv[0] * 1e-13).count()
+            )));
+        }
+        let pn = self.u.columns(0, n);
+        let qn = self.v.columns(0, n);
+        let d_half = DVector::from_fn(n, |i, _| sv[i].sqrt());
+        let d_inv_half = d_half.map(|v| 1.0 / v);
+        let a = DMatrix::from_diagonal(&d_inv_half)
+            * pn.transpose()
+            * &self.h1
+            * qn
+            * DMatrix::from_diagonal(&d_inv_half);
+        let observability = pn * DMatrix::from_diagonal(&d_half);
+        let controllability = DMatrix::from_diagonal(&d_half) * qn.transpose();
+        let b = controllability.columns(0, m).into_owned();
+        let c = observability.rows(0, p).into_owned();
+        let modes = modes_of(
+            &a,
+            &observability,
+            &controllability,
+            (p, m),
+            (r, s),
+            self.dt,
+        )?;
+        Ok(Realization {
+            a,
+            b,
+            c,
+            singular_values: sv.clone(),
+            modes,
+        })
+    }
+}
+
+/// ERA of order `sizes.order` on the Markov parameters ([`Hankel::new`]).
+pub fn era(markov: &[DMatrix<f64>], dt: f64, sizes: EraSizes) -> Result<Realization, Error> {
+    Hankel::new(markov, dt, sizes.rows, sizes.columns)?.realize(sizes.order)
 }
 
 /// Eq. 3.14 and the modal quality of each eigenvalue of `a` with a

@@ -7,7 +7,7 @@
 //! Two kinds of test give the transfer functions: impact-hammer hits (the
 //! force at one floor, the floors' accelerations; H1 per hit with the
 //! exponential window, averaged) and base excitation (the ground
-//! acceleration and the floors' absolute accelerations; H1 by Welch).
+//! acceleration and the floors' absolute accelerations; the correlogram).
 
 pub mod era;
 pub mod hammer;
@@ -51,7 +51,7 @@ pub struct Options {
     pub min_emac: f64,
     pub min_mpc: f64,
     /// Base excitation: the correlations' largest lag [s].
-    pub segment_s: f64,
+    pub lags_s: f64,
 }
 
 impl Default for Options {
@@ -66,7 +66,7 @@ impl Default for Options {
             },
             min_emac: 0.8,
             min_mpc: 0.5,
-            segment_s: 20.0,
+            lags_s: 20.0,
         }
     }
 }
@@ -285,7 +285,7 @@ pub fn identify_hammer(
 
 /// Identification from a base-excitation test: the ground-to-floor
 /// absolute-acceleration FRFs by the correlogram method (lags up to
-/// `opts.segment_s`, the exponential window's damping taken back out).
+/// `opts.lags_s`, the exponential window's damping taken back out).
 pub fn identify_base(
     test: &BaseTest,
     dofs: usize,
@@ -297,11 +297,11 @@ pub fn identify_base(
         ));
     }
     let n = test.ag.len() as f64 * test.dt;
-    if n < 4.0 * opts.segment_s {
+    if n < 4.0 * opts.lags_s {
         return Err(Error::Data(format!(
             "a base-excitation test of {n:.1} s: at least {:.0} s (4 × the {} s of lags) are needed",
-            4.0 * opts.segment_s,
-            opts.segment_s
+            4.0 * opts.lags_s,
+            opts.lags_s
         )));
     }
     let mut tau = f64::INFINITY;
@@ -309,8 +309,7 @@ pub fn identify_base(
         .responses
         .iter()
         .map(|y| {
-            let (f, t) =
-                frf::correlogram_frf(&test.ag, y, test.dt, opts.segment_s, opts.window_end);
+            let (f, t) = frf::correlogram_frf(&test.ag, y, test.dt, opts.lags_s, opts.window_end);
             tau = tau.min(t);
             vec![f]
         })
@@ -353,7 +352,8 @@ fn identify_frfs(
         }
         modes
     };
-    let realization = era::era(&markov, dt, opts.sizes)?;
+    let hankel = era::Hankel::new(&markov, dt, opts.sizes.rows, opts.sizes.columns)?;
+    let realization = hankel.realize(opts.sizes.order)?;
     let candidates = corrected(realization.modes.clone());
     let mut physical: Vec<IdentifiedMode> = candidates
         .iter()
@@ -405,14 +405,14 @@ fn identify_frfs(
     let mut stabilization = Vec::new();
     let mut previous: Vec<IdentifiedMode> = Vec::new();
     for order in (2..=opts.sizes.order).step_by(2) {
-        let sizes = EraSizes {
-            order,
-            ..opts.sizes
+        let modes = if order == opts.sizes.order {
+            candidates.clone()
+        } else {
+            match hankel.realize(order) {
+                Ok(r) => corrected(r.modes),
+                Err(_) => continue,
+            }
         };
-        let Ok(r) = era::era(&markov, dt, sizes) else {
-            continue;
-        };
-        let modes = corrected(r.modes);
         let row = modes
             .iter()
             .filter(|md| md.frequency_hz < opts.band_hz)
