@@ -212,11 +212,3 @@ pub fn run_steps(m: &Model, record: &Record, launch_duration_s: Option<f64>) -> 
         None => record.accel.len() as u64,
     }
 }
-
-/// The parts of the launch file's model (each node takes the one it runs).
-pub fn parts(launch: &crate::Launch) -> Result<rths_models::assembly::Parts> {
-    let path = launch.model_path();
-    let m = model(&path)?;
-    rths_models::assembly::Parts::from_model(&m.file, &m.structure)
-        .map_err(|e| bad_input(format!("{}: {e}", path.display())))
-}

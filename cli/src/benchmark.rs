@@ -9,8 +9,9 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use rths_analysis::{benchmark::Criteria, criteria::rms};
 use rths_app::{bad_input, fault, load};
+use rths_nodes::sim::Simulation;
 use rths_models::{
-    config::ModelFile, numerical::NumericalSubstructure, sim::Simulation, structure::Structure,
+    config::ModelFile, numerical::NumericalSubstructure, structure::Structure,
     tracking::TrackingSpec,
 };
 use serde_json::{Map, Value, json};
@@ -62,18 +63,18 @@ fn run_rths(
     structure: &Structure,
     ground: &[f64],
 ) -> Result<Result<Run, String>> {
-    let mut sim = Simulation::from_model(file, structure).map_err(bad_input)?;
+    let mut sim = Simulation::from_model(file, structure, ground.to_vec())?;
     let dt = sim.dt();
     let shift = usize::from(sim.reads_at_end_of_step());
     let n = ground.len();
     let mut xm = vec![0.0; shift];
     let mut yn: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(n));
-    for (k, &ag) in ground.iter().enumerate() {
-        let s = match sim.step(ag) {
+    for k in 0..n {
+        let s = match sim.step() {
             Ok(s) => s,
             Err(e) => return Ok(Err(format!("{e} at t = {:.4} s", k as f64 * dt))),
         };
-        if s.values().iter().any(|v| !v.is_finite()) {
+        if s.x.iter().chain(&s.a).chain([&s.xd]).any(|v| !v.is_finite()) {
             return Ok(Err(format!(
                 "unstable: non-finite response at t = {:.4} s",
                 s.t
@@ -94,7 +95,7 @@ fn reference(structure: &Structure, ground: &[f64], dt: f64) -> Result<[Vec<f64>
     let mut s = NumericalSubstructure::new(structure, dt, 0).map_err(bad_input)?;
     let mut xr: [Vec<f64>; 3] = std::array::from_fn(|_| Vec::with_capacity(ground.len()));
     for &ag in ground {
-        let r = s.respond(0.0, ag);
+        let r = s.respond(&[0.0], ag);
         for (f, x) in xr.iter_mut().enumerate() {
             x.push(r.x[f]);
         }

@@ -10,7 +10,8 @@ use std::{
 
 use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
-use rths_models::{sample::Sample, sim::Simulation};
+use rths_models::sample::Sample;
+use rths_nodes::sim::Simulation;
 use rths_recording::table::{CsvWriter, McapTableWriter, SIMULATE_TOPIC};
 
 use rths_app::{bad_input, fault, load};
@@ -221,10 +222,10 @@ pub fn run(args: &Args) -> Result<()> {
     )?;
     let steps = ground.len();
 
-    let mut sim = Simulation::from_model(&model.file, &model.structure)
-        .map_err(|e| bad_input(format!("{}: {e}", model.path.display())))?;
+    let mut sim = Simulation::from_model(&model.file, &model.structure, ground)
+        .map_err(|e| e.context(model.path.display().to_string()))?;
 
-    let columns = Sample::columns(sim.floors());
+    let columns = Sample::columns(sim.floors(), sim.substructures());
     let metadata = BTreeMap::from([
         ("model".to_string(), model.path.display().to_string()),
         ("model_name".to_string(), model.file.name.clone()),
@@ -258,15 +259,17 @@ pub fn run(args: &Args) -> Result<()> {
     let started = Instant::now();
     let mut write_error = None;
     let mut tripped = None;
-    for (k, &ag) in ground.iter().enumerate() {
-        let s = match sim.step(ag) {
-            Ok(s) => s,
+    // One row buffer for the whole run.
+    let mut values = Vec::with_capacity(columns.len());
+    for k in 0..steps {
+        let s = match sim.step() {
+            Ok(s) => *s,
             Err(e) => {
                 tripped = Some(format!("{e} at t = {:.4} s", k as f64 / rate));
                 break;
             }
         };
-        let values = s.values();
+        s.values_into(&mut values);
         if values.iter().any(|v| !v.is_finite()) {
             return Err(fault(format!(
                 "the simulation diverged at t = {:.4} s (non-finite response); nothing was written as complete",

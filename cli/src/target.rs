@@ -1,19 +1,29 @@
 //! `rths target <launch.toml>`: an emulator of the lab's real-time target
-//! the launch file's plant faces (`backend = "udp"`, `[target]`), on its own
-//! host and clock ([`rths_lab_target::emulator`]).
+//! a plant node of the launch file faces (`backend = "udp"`, its
+//! `[target]`), on its own host and clock ([`rths_lab_target::emulator`]).
 
 use std::{fs::File, io::BufWriter, path::PathBuf};
 
 use anyhow::Result;
 use rths_app::{Launch, bad_input, error::print_stdout, load};
-use rths_lab_target::emulator::{self, Faults, Options};
+use rths_graph::{BackendConfig, NodeSpec};
+use rths_lab_target::{
+    backend::{self, UDP},
+    emulator::{self, Faults, Options},
+};
+use rths_models::assembly;
 
 use crate::launch::CliMode;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Launch file with a `[target]` table (e.g. launch/lab-target.toml).
+    /// Launch file with a plant on `backend = "udp"` (e.g.
+    /// launch/lab-target.toml).
     launch: PathBuf,
+    /// The plant node whose target to emulate (needed when several use
+    /// `backend = "udp"`).
+    #[arg(long)]
+    node: Option<String>,
     /// Answer each command with that step's measurement (for lockstep runs).
     #[arg(long)]
     stepped: bool,
@@ -63,16 +73,53 @@ pub struct Args {
 pub fn run(args: &Args) -> Result<()> {
     let launch = Launch::load(&args.launch).map_err(bad_input)?;
     let file = launch.path.display().to_string();
-    let Some(section) = &launch.file.target else {
-        return Err(bad_input(format!(
-            "{file}: no [target] table: nothing to emulate"
-        )));
+    let specs = crate::registry().specs(&launch)?;
+    let udp: Vec<&NodeSpec> = specs
+        .iter()
+        .filter(|s| s.backend.as_deref() == Some(UDP.name))
+        .filter(|s| args.node.as_ref().is_none_or(|n| *n == s.name))
+        .collect();
+    let spec = match (udp.as_slice(), &args.node) {
+        ([one], _) => *one,
+        ([], Some(n)) => {
+            return Err(bad_input(format!(
+                "--node {n}: {file} has no plant node {n:?} with backend = \"udp\""
+            )));
+        }
+        ([], None) => {
+            return Err(bad_input(format!(
+                "{file}: no plant node has backend = \"udp\": nothing to emulate"
+            )));
+        }
+        (more, _) => {
+            let names: Vec<&str> = more.iter().map(|s| s.name.as_str()).collect();
+            return Err(bad_input(format!(
+                "{file}: the plant nodes {names:?} face targets: pass --node NAME"
+            )));
+        }
     };
     let model = load::model(&launch.model_path())?;
     let rate = model.file.run.rate_hz;
-    // The specimen: the model's actuator (and its perturbation), damper and
-    // sensors, at rest; each run starts from a copy.
-    let specimen = load::parts(&launch)?.plant.into_backend();
+    let section = backend::section(&BackendConfig {
+        section: spec.backend_section.clone(),
+        field: format!("{}.target", spec.field),
+        mode: launch.file.mode.into(),
+        dt: 1.0 / rate,
+        max_age_steps: launch.file.max_age_steps,
+    })?;
+    let section = &section;
+    // The specimen: the substructure's actuator (and its perturbation),
+    // damper and sensors, at rest; each run starts from a copy.
+    let sub = model
+        .file
+        .substructures()
+        .into_iter()
+        .nth(spec.substructure.unwrap_or(1).saturating_sub(1))
+        .ok_or_else(|| bad_input(format!("{}.substructure: not in the model", spec.field)))?;
+    let limits = sub.limits;
+    let specimen = assembly::plant(&model.file, &sub)
+        .map_err(|e| bad_input(format!("{}: {e}", model.path.display())))?
+        .into_backend();
     let make_plant = move || specimen.clone();
     let stepped = args.stepped || args.mode == Some(CliMode::Lockstep);
     let opts = Options {
@@ -113,7 +160,7 @@ pub fn run(args: &Args) -> Result<()> {
     let report = emulator::run(
         section,
         rate,
-        model.file.limits,
+        limits,
         &make_plant,
         &opts,
         &mut out,

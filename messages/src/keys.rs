@@ -1,16 +1,59 @@
 //! Every key expression of the graph, defined once: `rths/<run>/<topic>`.
+//!
+//! A topic is a path of key chunks (`ground/accel`, `plant/measurement/2`)
+//! that the node kind publishing it declares; [`topics`] names those of the
+//! built-in kinds, so that the tables and reports that read them find them
+//! by the same names.
 
-pub use crate::graph::Topic;
+/// The built-in node kinds' topics. A topic of one physical substructure
+/// ends in its number (1-based): `plant/measurement/2`.
+pub mod topics {
+    /// Ground acceleration, from `ground-motion`.
+    pub const GROUND: &str = "ground/accel";
+    /// Floor responses, from `numerical`.
+    pub const RESPONSE: &str = "numerical/response";
+
+    /// The desired motion of substructure `i`, from `numerical`.
+    pub fn desired(i: usize) -> String {
+        format!("numerical/desired/{i}")
+    }
+
+    /// The actuator command of substructure `i`, from its `actuator`.
+    pub fn command(i: usize) -> String {
+        format!("actuator/command/{i}")
+    }
+
+    /// The measured force and displacement of substructure `i`, from its
+    /// `plant`.
+    pub fn measurement(i: usize) -> String {
+        format!("plant/measurement/{i}")
+    }
+
+    /// The damper command of substructure `i`, from `damper`.
+    pub fn damper_command(i: usize) -> String {
+        format!("damper/command/{i}")
+    }
+
+    /// The substructure a per-substructure topic `base/i` belongs to.
+    pub fn substructure_of<'a>(topic: &'a str, base: &str) -> Option<usize> {
+        topic
+            .strip_prefix(base)?
+            .strip_prefix('/')?
+            .parse()
+            .ok()
+            .filter(|i| *i >= 1)
+    }
+}
 
 /// Key of a data topic.
-pub fn topic(run: &str, t: Topic) -> String {
-    format!("rths/{run}/{}", t.suffix())
+pub fn topic(run: &str, topic: &str) -> String {
+    format!("rths/{run}/{topic}")
 }
 
 /// Key of a topic's log batches ([`crate::batch`]), which the logger
 /// records instead of subscribing to the topic itself.
-pub fn log(run: &str, t: Topic) -> String {
-    format!("rths/{run}/log/{}", t.suffix())
+pub fn log(run: &str, topic: &str) -> String {
+    format!("rths/{run}/log/{topic}")
 }
 
 /// Every topic's log batches.
@@ -18,14 +61,19 @@ pub fn all_log(run: &str) -> String {
     format!("rths/{run}/log/**")
 }
 
-/// The data topic of `key` (`rths/<any run>/<topic>`), if it is one.
-pub fn data_topic(key: &str) -> Option<Topic> {
-    Topic::from_suffix(key.strip_prefix("rths/")?.split_once('/')?.1)
+/// The topic whose log batches travel on `key`, if `key` is one of `run`.
+pub fn logged_topic<'a>(key: &'a str, run: &str) -> Option<&'a str> {
+    strip_run(key, run)?
+        .strip_prefix("log/")
+        .filter(|t| valid_topic(t))
 }
 
-/// The topic whose log batches travel on `key`, if `key` is one of `run`.
-pub fn logged_topic(key: &str, run: &str) -> Option<Topic> {
-    Topic::from_suffix(strip_run(key, run)?.strip_prefix("log/")?)
+/// The data topic of `key` (`rths/<any run>/<topic>`), if it is one: not a
+/// status, the control or a log batch.
+pub fn data_topic(key: &str) -> Option<&str> {
+    let rest = key.strip_prefix("rths/")?.split_once('/')?.1;
+    let first = rest.split('/').next()?;
+    (!matches!(first, "log" | "status" | "control") && valid_topic(rest)).then_some(rest)
 }
 
 /// Key of a node's status (heartbeats and the final report).
@@ -55,13 +103,32 @@ pub fn strip_run<'a>(key: &'a str, run: &str) -> Option<&'a str> {
         .strip_prefix('/')
 }
 
-/// A run id is a key-expression chunk: no `/`, `*`, `$`, `?`, `#`, spaces.
-pub fn valid_run_id(run: &str) -> bool {
-    !run.is_empty()
-        && run.len() <= 64
-        && run
-            .chars()
+/// A chunk of a key expression: 1–64 letters, digits, `-`, `_` or `.`
+/// (no `/`, `*`, `$`, `?`, `#`, spaces).
+fn valid_chunk(s: &str) -> bool {
+    !s.is_empty()
+        && s.len() <= 64
+        && s.chars()
             .all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_' || c == '.')
+}
+
+/// A run id is a key-expression chunk.
+pub fn valid_run_id(run: &str) -> bool {
+    valid_chunk(run)
+}
+
+/// A topic is one to eight chunks joined by `/`, the first not one the
+/// run's own keys use (`log`, `status`, `control`).
+pub fn valid_topic(topic: &str) -> bool {
+    let chunks: Vec<&str> = topic.split('/').collect();
+    (1..=8).contains(&chunks.len())
+        && chunks.iter().all(|c| valid_chunk(c))
+        && !matches!(chunks[0], "log" | "status" | "control")
+}
+
+/// A node name is a key-expression chunk (it names a status key).
+pub fn valid_node_name(name: &str) -> bool {
+    valid_chunk(name)
 }
 
 #[cfg(test)]
@@ -70,19 +137,34 @@ mod tests {
 
     #[test]
     fn keys_round_trip() {
-        for t in Topic::ALL {
-            let k = topic("r-1", t);
-            assert_eq!(Topic::from_suffix(strip_run(&k, "r-1").unwrap()), Some(t));
+        for t in [
+            topics::GROUND.to_string(),
+            topics::RESPONSE.to_string(),
+            topics::measurement(2),
+            topics::damper_command(1),
+        ] {
+            let k = topic("r-1", &t);
+            assert_eq!(strip_run(&k, "r-1"), Some(t.as_str()));
             assert!(strip_run(&k, "r-2").is_none());
-            assert_eq!(data_topic(&k), Some(t));
-            assert_eq!(data_topic(&log("r-1", t)), None);
-            assert_eq!(logged_topic(&log("r-1", t), "r-1"), Some(t));
+            assert_eq!(data_topic(&k), Some(t.as_str()));
+            assert_eq!(data_topic(&log("r-1", &t)), None);
+            assert_eq!(logged_topic(&log("r-1", &t), "r-1"), Some(t.as_str()));
             assert_eq!(logged_topic(&k, "r-1"), None);
-            assert_eq!(logged_topic(&log("r-1", t), "r-2"), None);
+            assert_eq!(logged_topic(&log("r-1", &t), "r-2"), None);
         }
         assert_eq!(data_topic(&status("r-1", "plant")), None);
         assert_eq!(data_topic(&control("r-1")), None);
         assert!(valid_run_id("20261213-120000-ab"));
         assert!(!valid_run_id("a/b") && !valid_run_id("*") && !valid_run_id(""));
+        assert!(valid_topic("plant/measurement/2"));
+        assert!(!valid_topic("status/x") && !valid_topic("a//b") && !valid_topic("a/*"));
+        assert_eq!(
+            topics::substructure_of("plant/measurement/2", "plant/measurement"),
+            Some(2)
+        );
+        assert_eq!(
+            topics::substructure_of("plant/measurement/0", "plant/measurement"),
+            None
+        );
     }
 }

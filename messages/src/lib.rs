@@ -19,13 +19,11 @@
 use serde::{Deserialize, Serialize};
 
 pub mod batch;
-pub mod floors;
-pub mod graph;
 pub mod keys;
+pub mod row;
 pub mod ticks;
 
-pub use floors::{Floors, MAX_FLOORS};
-pub use graph::NodeKind;
+pub use rths_models::floors::{Floors, MAX_FLOORS};
 pub use ticks::Ticks;
 
 /// Two bytes that open every rths sample ("RT").
@@ -34,8 +32,9 @@ pub const MAGIC: [u8; 2] = *b"RT";
 /// graph's protocol (3: the logger takes samples in [`batch`]es on the `log`
 /// keys instead of subscribing to the data topics; 4: the start carries the
 /// nodes' [`RunParams`]; 5: a status carries the plant backend's counts;
-/// 6: a response carries any number of floors, [`Floors`]).
-pub const WIRE_VERSION: u16 = 6;
+/// 6: a response carries any number of floors, [`Floors`]; 7: topics of
+/// several physical substructures, a response carries each one's force).
+pub const WIRE_VERSION: u16 = 7;
 /// Largest sample accepted from the wire [bytes]: a status message with its
 /// detail text is the largest legitimate one, far below this.
 pub const MAX_SAMPLE_BYTES: usize = 64 * 1024;
@@ -67,8 +66,9 @@ pub struct GroundSample {
     pub ag: f64,
 }
 
-/// Desired damper (floor-1) displacement [m] and velocity [m/s] at step k
-/// (`numerical` → `actuator`), with the age of the measured force it was
+/// Desired displacement [m] and velocity [m/s] of one physical substructure
+/// (its story's drift) at step k (`numerical` → `actuator`), with the age
+/// of the measured force it was
 /// computed from: steps between k − 1 (the force lockstep uses) and the
 /// measurement realtime had. 0 in lockstep; the actuator adds it to the
 /// loop delay it compensates.
@@ -86,7 +86,8 @@ pub struct ActuatorCommand {
     pub v: f64,
 }
 
-/// Measured damper force [N] and displacement [m] (`plant` → `numerical`, `damper`).
+/// Measured force [N] and displacement [m] of one physical substructure
+/// (`plant` → `numerical`, `damper`).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct PlantMeasurement {
     pub fd: f64,
@@ -103,14 +104,15 @@ pub struct DamperCommand {
 
 /// Floor responses at step k (`numerical` → `damper`, logger): relative
 /// displacements [m] and velocities [m/s], absolute accelerations [m/s²], and
-/// the ground acceleration and damper force they were computed with.
+/// the ground acceleration and the physical substructures' forces [N] (one
+/// each, in order) they were computed with.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub struct Response {
     pub x: Floors,
     pub v: Floors,
     pub a: Floors,
     pub ag: f64,
-    pub fd: f64,
+    pub fd: Floors,
 }
 
 /// Life cycle of a node.
@@ -209,7 +211,8 @@ pub enum Control {
     Abort { reason: String },
 }
 
-/// The payload of a sample, one variant per topic.
+/// The payload of a sample: one variant per payload type ([`payloads!`]),
+/// a node's status and the run control.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Body {
     Ground(GroundSample),
@@ -222,56 +225,77 @@ pub enum Body {
     Control(Control),
 }
 
-impl Body {
-    /// The variant's name, for messages.
-    pub fn kind(&self) -> &'static str {
-        match self {
-            Body::Ground(_) => "Ground",
-            Body::Desired(_) => "Desired",
-            Body::Command(_) => "Command",
-            Body::Measurement(_) => "Measurement",
-            Body::DamperCommand(_) => "DamperCommand",
-            Body::Response(_) => "Response",
-            Body::Status(_) => "Status",
-            Body::Control(_) => "Control",
-        }
-    }
-}
-
-/// The payload type of a data topic: each topic carries one, so a node's
-/// inputs and outputs are typed by what they carry.
-pub trait Payload: Sized {
-    /// The topic that carries it.
-    const TOPIC: keys::Topic;
+/// A payload type: what a data topic carries. A node's inputs and outputs
+/// are typed by it, and the in-process executive keeps each topic's newest
+/// sample in the [`Slots`] of its type.
+pub trait Payload: Copy + Default + Send + 'static {
+    /// Its name ([`Body::kind`]), for declarations and messages.
+    const NAME: &'static str;
     fn into_body(self) -> Body;
-    /// The payload; `None` when the body is another topic's.
-    fn from_body(body: Body) -> Option<Self>;
+    /// The payload; `None` when the body is another type's.
+    fn from_body(body: &Body) -> Option<&Self>;
+    /// The in-process slots of its type.
+    fn slots(slots: &Slots) -> &Vec<Self>;
+    fn slots_mut(slots: &mut Slots) -> &mut Vec<Self>;
 }
 
-macro_rules! payload {
-    ($($ty:ty => $topic:ident / $variant:ident),* $(,)?) => {$(
-        impl Payload for $ty {
-            const TOPIC: keys::Topic = keys::Topic::$topic;
-            fn into_body(self) -> Body {
-                Body::$variant(self)
+/// Registers the payload types, one line each: `Type => Variant`. Each
+/// gets its [`Payload`] implementation, its [`Body::kind`] name and its
+/// vector of [`Slots`].
+macro_rules! payloads {
+    ($($ty:ident => $variant:ident),* $(,)?) => {
+        $(
+            impl Payload for $ty {
+                const NAME: &'static str = stringify!($variant);
+                fn into_body(self) -> Body {
+                    Body::$variant(self)
+                }
+                fn from_body(body: &Body) -> Option<&Self> {
+                    match body {
+                        Body::$variant(v) => Some(v),
+                        _ => None,
+                    }
+                }
+                fn slots(slots: &Slots) -> &Vec<Self> {
+                    &slots.$variant
+                }
+                fn slots_mut(slots: &mut Slots) -> &mut Vec<Self> {
+                    &mut slots.$variant
+                }
             }
-            fn from_body(body: Body) -> Option<Self> {
-                match body {
-                    Body::$variant(v) => Some(v),
-                    _ => None,
+        )*
+
+        /// The in-process executive's storage: for each payload type, the
+        /// newest sample of each topic of that type, by slot.
+        #[derive(Debug, Clone, Default)]
+        #[allow(non_snake_case)]
+        pub struct Slots {
+            $($variant: Vec<$ty>,)*
+        }
+
+        impl Body {
+            /// The variant's name, for messages.
+            pub fn kind(&self) -> &'static str {
+                match self {
+                    $(Body::$variant(_) => stringify!($variant),)*
+                    Body::Status(_) => "Status",
+                    Body::Control(_) => "Control",
                 }
             }
         }
-    )*};
+
+        /// Every payload type's name, in registration order.
+        pub const PAYLOADS: &[&str] = &[$(stringify!($variant)),*];
+    };
 }
 
-payload! {
-    GroundSample => Ground / Ground,
-    Desired => Desired / Desired,
-    ActuatorCommand => Command / Command,
-    PlantMeasurement => Measurement / Measurement,
-    DamperCommand => DamperCommand / DamperCommand,
-    Response => Response / Response,
+payloads! {
+    GroundSample => Ground,
+    Desired => Desired,
+    ActuatorCommand => Command,
+    PlantMeasurement => Measurement,
+    DamperCommand => DamperCommand,
+    Response => Response,
 }
 
 /// A sample: header and body.
@@ -374,32 +398,49 @@ mod tests {
     }
 
     #[test]
-    fn each_topic_has_one_payload_type() {
-        fn topic_of<T: Payload>(v: T) -> (keys::Topic, &'static str) {
-            (T::TOPIC, v.into_body().kind())
+    fn each_payload_type_has_its_variant_and_its_slots() {
+        fn check<T: Payload + PartialEq + std::fmt::Debug>(v: T) -> &'static str {
+            let body = v.into_body();
+            assert_eq!(T::from_body(&body), Some(&v));
+            assert_eq!(body.kind(), T::NAME);
+            let mut slots = Slots::default();
+            T::slots_mut(&mut slots).push(v);
+            assert_eq!(T::slots(&slots), &[v]);
+            T::NAME
         }
-        let all = [
-            topic_of(GroundSample { ag: 0.0 }),
-            topic_of(Desired {
-                x: 0.0,
-                v: 0.0,
-                force_age: 0,
+        let names = [
+            check(GroundSample { ag: 1.0 }),
+            check(Desired {
+                x: 1.0,
+                v: 2.0,
+                force_age: 3,
             }),
-            topic_of(Response {
+            check(ActuatorCommand { x: 1.0, v: 0.5 }),
+            check(PlantMeasurement { fd: 1.0, xm: 2.0 }),
+            check(DamperCommand { v: 1.7, fc: 3.0 }),
+            check(Response {
                 x: Floors::zeros(3),
                 v: Floors::zeros(3),
                 a: Floors::zeros(3),
                 ag: 0.0,
-                fd: 0.0,
+                fd: Floors::zeros(1),
             }),
-            topic_of(ActuatorCommand { x: 0.0, v: 0.0 }),
-            topic_of(PlantMeasurement { fd: 0.0, xm: 0.0 }),
-            topic_of(DamperCommand { v: 0.0, fc: 0.0 }),
         ];
-        let topics: Vec<keys::Topic> = all.iter().map(|(t, _)| *t).collect();
-        assert_eq!(topics, keys::Topic::ALL);
-        let wrong = PlantMeasurement::from_body(Body::Ground(GroundSample { ag: 1.0 }));
+        assert_eq!(names, PAYLOADS);
+        let wrong = PlantMeasurement::from_body(&Body::Ground(GroundSample { ag: 1.0 }));
         assert_eq!(wrong, None);
+    }
+
+    #[test]
+    fn floors_on_the_wire_are_their_count_and_values_and_no_more_than_the_cap() {
+        let cfg = bincode::config::standard();
+        let f = Floors::from_slice(&[1.0, 2.0, 3.0, 4.0, 5.0]);
+        let bytes = bincode::serde::encode_to_vec(f, cfg).unwrap();
+        let (back, _): (Floors, usize) = bincode::serde::decode_from_slice(&bytes, cfg).unwrap();
+        assert_eq!(back, f);
+        assert_eq!(bytes.len(), 1 + 5 * 8);
+        let nine = bincode::serde::encode_to_vec([0.0f64; 9].to_vec(), cfg).unwrap();
+        assert!(bincode::serde::decode_from_slice::<Floors, _>(&nine, cfg).is_err());
     }
 
     #[test]

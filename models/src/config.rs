@@ -73,6 +73,68 @@ pub struct ModelFile {
     pub specimen: Option<SpecimenSection>,
     /// The tracking controller's converters; absent: ideal.
     pub daq: Option<Daq>,
+    /// Physical substructures beyond the first (which the tables above
+    /// describe, across story 1): each an MR damper on its own actuator
+    /// across its own story, coupled to the same numerical substructure.
+    #[serde(default)]
+    pub substructures: Vec<SubstructureSection>,
+}
+
+/// `[[substructures]]`: one more physical substructure, an MR damper
+/// across story `story` driven by its own actuator, tracking compensator,
+/// sensors and interlocks (the same tables as the first one's).
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SubstructureSection {
+    /// The story it spans (1: the ground and floor 1; s: floors s − 1 and s).
+    pub story: usize,
+    pub damper: DamperSection,
+    pub actuator: Option<ActuatorSection>,
+    pub tracking: Option<TrackingSpec>,
+    pub sensors: Option<SensorNoise>,
+    pub limits: Option<Limits>,
+    pub daq: Option<Daq>,
+}
+
+/// One physical substructure of a model, the first or one of
+/// `[[substructures]]`, as the plant and actuator nodes build it.
+#[derive(Debug, Clone, Copy)]
+pub struct Substructure<'a> {
+    /// 1-based: the first is the model file's top-level tables.
+    pub index: usize,
+    /// The story it spans (1-based).
+    pub story: usize,
+    pub damper: &'a DamperSection,
+    pub actuator: Option<&'a ActuatorSection>,
+    pub tracking: Option<&'a TrackingSpec>,
+    pub sensors: Option<SensorNoise>,
+    pub limits: Option<Limits>,
+    pub daq: Option<Daq>,
+}
+
+impl Substructure<'_> {
+    /// Whether it holds an MR damper (which the damper controller commands).
+    pub fn has_damper(&self) -> bool {
+        self.damper.model != "none"
+    }
+
+    /// The field prefix of its tables in messages (`substructures[0].` for
+    /// the second; none for the first).
+    pub fn field(&self, name: &str) -> String {
+        match self.index {
+            1 => name.to_string(),
+            i => format!("substructures[{}].{name}", i - 2),
+        }
+    }
+
+    /// The nominal actuator model a model-based compensator is designed on
+    /// (the first substructure's is [`ModelFile::design_plant`]).
+    pub fn actuator_model(&self) -> Result<Option<crate::actuator::TransferFunction>> {
+        match self.actuator {
+            Some(a) => crate::actuator::by_name(&a.model),
+            None => Ok(None),
+        }
+    }
 }
 
 /// The physical substructure when it is not the MR damper, tagged by `kind`.
@@ -186,7 +248,150 @@ pub enum ControllerSection {
     },
 }
 
+impl DamperSection {
+    /// The model names a known damper with its parameters; `field` is the
+    /// table's name in messages (`damper`, `substructures[0].damper`).
+    fn validate(&self, field: &str) -> Result<()> {
+        match (self.model.as_str(), &self.parameters) {
+            ("spencer", Some(p)) => p.validate(&format!("{field}.parameters."))?,
+            ("spencer", None) => {
+                return Err(Error::invalid(
+                    format!("{field}.parameters"),
+                    format!(
+                        "the spencer model needs its [{field}.parameters] table (Table 4.1)"
+                    ),
+                ));
+            }
+            ("viscous", _) => match &self.viscous {
+                Some(v) => v.validate(&format!("{field}.viscous."))?,
+                None => {
+                    return Err(Error::invalid(
+                        format!("{field}.viscous"),
+                        format!(
+                            "the viscous model needs its [{field}.viscous] table (c_a, c_b, eta)"
+                        ),
+                    ));
+                }
+            },
+            ("none", _) => {}
+            (other, _) => {
+                return Err(Error::invalid(
+                    format!("{field}.model"),
+                    format!(
+                        "unknown model {other:?}; expected \"spencer\", \"viscous\" or \"none\""
+                    ),
+                ));
+            }
+        }
+        if self.substeps == 0 || self.substeps > 1000 {
+            return Err(Error::invalid(
+                format!("{field}.substeps"),
+                format!("must be 1..=1000, got {}", self.substeps),
+            ));
+        }
+        Ok(())
+    }
+}
+
 impl ModelFile {
+    /// Every physical substructure: the first (the top-level tables, across
+    /// story 1, or the linear specimen's DOF) and `[[substructures]]`.
+    pub fn substructures(&self) -> Vec<Substructure<'_>> {
+        let first = Substructure {
+            index: 1,
+            story: self.linear_specimen().map_or(1, |s| s.dof),
+            damper: &self.damper,
+            actuator: self.actuator.as_ref(),
+            tracking: self.tracking.as_ref(),
+            sensors: self.sensors,
+            limits: self.limits,
+            daq: self.daq,
+        };
+        let others = self.substructures.iter().enumerate().map(|(i, s)| Substructure {
+            index: i + 2,
+            story: s.story,
+            damper: &s.damper,
+            actuator: s.actuator.as_ref(),
+            tracking: s.tracking.as_ref(),
+            sensors: s.sensors,
+            limits: s.limits,
+            daq: s.daq,
+        });
+        std::iter::once(first).chain(others).collect()
+    }
+
+    /// `[[substructures]]`: each a damper with a valid actuator, tracking,
+    /// limits and converters, beside a first substructure that is a damper
+    /// too (a linear specimen's partitioned structure couples one).
+    fn validate_substructures(&self) -> Result<()> {
+        let max = crate::sample::MAX_SUBSTRUCTURES;
+        if self.substructures.len() + 1 > max {
+            return Err(Error::invalid(
+                "substructures",
+                format!(
+                    "{} substructures in all; a run couples at most {max}",
+                    self.substructures.len() + 1
+                ),
+            ));
+        }
+        if !self.substructures.is_empty() && self.specimen.is_some() {
+            return Err(Error::invalid(
+                "substructures",
+                "a model with a linear [specimen] couples that one substructure only",
+            ));
+        }
+        for sub in self.substructures().into_iter().skip(1) {
+            if sub.story == 0 {
+                return Err(Error::invalid(
+                    sub.field("story"),
+                    "stories count from 1 (the ground to floor 1)",
+                ));
+            }
+            sub.damper.validate(&sub.field("damper"))?;
+            if sub.damper.model == "none" {
+                return Err(Error::invalid(
+                    sub.field("damper.model"),
+                    "a further substructure is a damper: \"spencer\" or \"viscous\"",
+                ));
+            }
+            let plant = match sub.actuator {
+                Some(a) => {
+                    if a.csi.is_some() || a.uncertainty.is_some() || a.draw_seed.is_some() {
+                        return Err(Error::invalid(
+                            sub.field("actuator.model"),
+                            "the csi actuator drives the first substructure's linear specimen only",
+                        ));
+                    }
+                    let tf = crate::actuator::by_name(&a.model)
+                        .map_err(|e| Error::invalid(sub.field("actuator.model"), e.to_string()))?;
+                    if let Some(tf) = &tf {
+                        tf.perturbed(a.perturbation, a.perturbation_seed)?;
+                    }
+                    tf
+                }
+                None => None,
+            };
+            if let Some(l) = &sub.limits {
+                l.validate()?;
+            }
+            if let Some(d) = &sub.daq {
+                d.validate()?;
+            }
+            if let Some(t) = sub.tracking {
+                crate::tracking::Tracking::new(
+                    t,
+                    &crate::tracking::Design {
+                        dt: 1.0 / self.run.rate_hz,
+                        plant: plant.as_ref(),
+                        daq: sub.daq,
+                    },
+                )
+                .map_err(|e| Error::invalid(sub.field("tracking"), e.to_string()))?;
+            }
+        }
+        Ok(())
+    }
+
     pub fn from_toml(text: &str, source: &str) -> Result<Self> {
         let m: ModelFile = parse(text, source)?;
         m.validate().map_err(|e| Error::Parse {
@@ -244,43 +449,12 @@ impl ModelFile {
             crate::ground_motion::AccelUnit::parse(u, "ground_motion.units")?;
         }
         let d = &self.damper;
-        match (d.model.as_str(), &d.parameters) {
-            ("spencer", Some(p)) => p.validate("damper.parameters.")?,
-            ("spencer", None) => {
-                return Err(Error::invalid(
-                    "damper.parameters",
-                    "the spencer model needs its [damper.parameters] table (Table 4.1)",
-                ));
-            }
-            ("viscous", _) => match &d.viscous {
-                Some(v) => v.validate("damper.viscous.")?,
-                None => {
-                    return Err(Error::invalid(
-                        "damper.viscous",
-                        "the viscous model needs its [damper.viscous] table (c_a, c_b, eta)",
-                    ));
-                }
-            },
-            ("none", _) => {}
-            (other, _) => {
-                return Err(Error::invalid(
-                    "damper.model",
-                    format!(
-                        "unknown model {other:?}; expected \"spencer\", \"viscous\" or \"none\""
-                    ),
-                ));
-            }
-        }
+        d.validate("damper")?;
         for (i, e) in self.effects.iter().enumerate() {
             e.validate(&format!("effects[{i}] ({})", e.name()))?;
         }
-        if d.substeps == 0 || d.substeps > 1000 {
-            return Err(Error::invalid(
-                "damper.substeps",
-                format!("must be 1..=1000, got {}", d.substeps),
-            ));
-        }
         self.physical()?;
+        self.validate_substructures()?;
         if let Some(d) = &self.daq {
             d.validate()?;
         }

@@ -2,22 +2,24 @@
 //! voltage and the clipped-optimal controller (Eq. 4.4) around an H2/LQG
 //! regulator (Eq. 4.5–4.15).
 
-use nalgebra::{DMatrix, SVector};
+use nalgebra::{DMatrix, DVector, SVector};
 use serde::{Deserialize, Serialize};
 
 use crate::{
     Error, Result, linalg,
-    state_space::{Discrete, StateSpace},
+    sample::Floors,
+    state_space::{Discrete, DiscreteDyn, StateSpace},
     structure::Structure,
 };
 
-/// What the damper controller measures at a step: the three floor absolute
-/// accelerations [m/s²], the damper displacement [m] and the damper force [N].
-#[derive(Debug, Clone, Copy, PartialEq, Default)]
-pub struct Measurement {
-    pub accel: crate::sample::Floors,
-    pub xd: f64,
-    pub fd: f64,
+/// What the damper controller measures at a step: the floor absolute
+/// accelerations [m/s²], and each damper's displacement [m] and force [N]
+/// (one entry per damper the controller commands, in substructure order).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Measurement<'a> {
+    pub accel: &'a Floors,
+    pub xd: &'a [f64],
+    pub fd: &'a [f64],
 }
 
 /// A constant-voltage (passive) damper: passive-off at 0 V, passive-on at
@@ -67,8 +69,9 @@ pub struct LqgDesign {
     pub l: DMatrix<f64>,
     pub regulator_residual: f64,
     pub estimator_residual: f64,
-    /// The estimator as a continuous system: inputs [a1, a2, a3, xd, fd],
-    /// state x̂, output f_c = −K x̂ (Eq. 4.5–4.6).
+    /// The estimator as a continuous system: inputs [a1…an, xd1…xdm,
+    /// fd1…fdm] (n floors, m dampers), state x̂, outputs f_c = −K x̂
+    /// (Eq. 4.5–4.6).
     pub estimator: StateSpace,
     /// Closed-loop matrices A − B K and A − L C (for stability checks).
     pub regulator_closed_loop: DMatrix<f64>,
@@ -79,9 +82,17 @@ impl LqgDesign {
     /// Designs the regulator on the structure model with the damper force as
     /// the control input (it acts as −f on floor 1), weighting the absolute
     /// floor accelerations (MATLAB `lqry`), and the Kalman filter with the
-    /// ground acceleration as process noise (`lqew`), measuring the three floor
+    /// ground acceleration as process noise (`lqew`), measuring the floor
     /// accelerations and the damper displacement.
     pub fn new(structure: &Structure, w: &LqgWeights) -> Result<Self> {
+        Self::for_dampers(structure, w, &[1])
+    }
+
+    /// As [`Self::new`] for a damper across each of `stories` (1-based):
+    /// one control force per damper (each acts as −f along its story,
+    /// Eq. 3.1's P), one displacement measurement per damper (its story's
+    /// drift), R = r·I over the forces.
+    pub fn for_dampers(structure: &Structure, w: &LqgWeights, stories: &[usize]) -> Result<Self> {
         for (name, v) in [
             ("q_accel", w.q_accel),
             ("r_force", w.r_force),
@@ -96,42 +107,65 @@ impl LqgDesign {
                 ));
             }
         }
-        let ss = structure.state_space()?;
         let n = structure.dofs();
+        let m = stories.len();
+        if m == 0 {
+            return Err(Error::invalid(
+                "controller",
+                "clipped-optimal control commands at least one damper",
+            ));
+        }
         let ns = 2 * n;
+        let inputs = stories
+            .iter()
+            .map(|s| structure.story_input(*s))
+            .collect::<Result<Vec<_>>>()?;
+        let ss = structure.state_space_with_input(&inputs[0])?;
         let a = ss.a.clone();
-        // Damper-force input: the structure receives −fd on floor 1.
-        let bu = -ss.b.columns(0, 1).into_owned();
         let g = ss.b.columns(1, 1).into_owned();
         let cz = ss.c.rows(2 * n, n).into_owned();
-        let dz = -ss.d.view((2 * n, 0), (n, 1)).into_owned();
+        // Damper-force inputs: the structure receives −f_j along P_j.
+        let mut bu = DMatrix::zeros(ns, m);
+        let mut dz = DMatrix::zeros(n, m);
+        for (j, p) in inputs.iter().enumerate() {
+            let sj = structure.state_space_with_input(p)?;
+            bu.column_mut(j).copy_from(&-sj.b.column(0));
+            dz.column_mut(j).copy_from(&-sj.d.view((2 * n, 0), (n, 1)));
+        }
 
         let qy = DMatrix::<f64>::identity(n, n) * w.q_accel;
         let q = cz.transpose() * &qy * &cz;
-        let r = DMatrix::from_element(1, 1, w.r_force) + dz.transpose() * &qy * &dz;
+        let r = DMatrix::<f64>::identity(m, m) * w.r_force + dz.transpose() * &qy * &dz;
         let nn = cz.transpose() * &qy * &dz;
         let reg = linalg::care(&a, &bu, &q, &r, Some(&nn))?;
 
-        // Measurements y_m = [a1..an, x1].
-        let mut cm = DMatrix::zeros(n + 1, ns);
+        // Measurements y_m = [a1..an, P_1ᵀq … P_mᵀq].
+        let mut cm = DMatrix::zeros(n + m, ns);
         cm.rows_mut(0, n).copy_from(&cz);
-        cm[(n, 0)] = 1.0;
-        let mut dm = DMatrix::zeros(n + 1, 1);
+        for (j, p) in inputs.iter().enumerate() {
+            for i in 0..n {
+                cm[(n + j, i)] = p[i];
+            }
+        }
+        let mut dm = DMatrix::zeros(n + m, m);
         dm.rows_mut(0, n).copy_from(&dz);
-        let mut rv = DMatrix::zeros(n + 1, n + 1);
+        let mut rv = DMatrix::zeros(n + m, n + m);
         for i in 0..n {
             rv[(i, i)] = w.accel_noise;
         }
-        rv[(n, n)] = w.displacement_noise;
+        for j in 0..m {
+            rv[(n + j, n + j)] = w.displacement_noise;
+        }
         let qn = &g * g.transpose() * w.process_noise;
         let est = linalg::care(&a.transpose(), &cm.transpose(), &qn, &rv, None)?;
         let l = est.k.transpose(); // L = P Cᵀ R⁻¹ (Eq. 4.15 with H = 0)
 
         let ae = &a - &l * &cm;
-        let mut be = DMatrix::zeros(ns, n + 2);
-        be.columns_mut(0, n + 1).copy_from(&l);
-        be.column_mut(n + 1).copy_from(&(&bu - &l * &dm));
-        let estimator = StateSpace::new(ae.clone(), be, -&reg.k, DMatrix::zeros(1, n + 2))?;
+        let mut be = DMatrix::zeros(ns, n + 2 * m);
+        be.columns_mut(0, n + m).copy_from(&l);
+        be.columns_mut(n + m, m).copy_from(&(&bu - &l * &dm));
+        let estimator =
+            StateSpace::new(ae.clone(), be, -&reg.k, DMatrix::zeros(m, n + 2 * m))?;
         Ok(Self {
             regulator_closed_loop: &a - &bu * &reg.k,
             estimator_closed_loop: ae,
@@ -144,16 +178,30 @@ impl LqgDesign {
     }
 }
 
-/// Clipped-optimal control, Eq. 4.4: v = V_max·H((f_c − f_m)·f_m), with f_c
-/// from the discretized LQG estimator/regulator of a 3-story structure.
+/// Clipped-optimal control, Eq. 4.4: v_j = V_max·H((f_cj − f_mj)·f_mj) for
+/// each damper j, with f_c from the discretized LQG estimator/regulator.
 #[derive(Debug, Clone)]
 pub struct ClippedOptimal {
-    estimator: Discrete<6, 5, 1>,
-    x_hat: SVector<f64, 6>,
+    estimator: Estimator,
     /// Maximum command voltage [V].
     pub v_max: f64,
-    /// The desired force of the last step [N] (for logging).
-    pub last_desired_force: f64,
+    /// The desired forces of the last step [N] (for logging).
+    pub last_desired_force: Floors,
+}
+
+/// The estimator and regulator in discrete form: fixed sizes for the seed's
+/// three floors and one damper (the hot loop's case), run-time sizes else.
+#[derive(Debug, Clone)]
+enum Estimator {
+    Seed {
+        model: Box<Discrete<6, 5, 1>>,
+        x_hat: SVector<f64, 6>,
+    },
+    Any {
+        model: Box<DiscreteDyn>,
+        u: DVector<f64>,
+        floors: usize,
+    },
 }
 
 impl ClippedOptimal {
@@ -164,34 +212,64 @@ impl ClippedOptimal {
                 format!("must be a positive voltage, got {v_max}"),
             ));
         }
+        let e = &design.estimator;
+        let (dampers, floors) = (e.outputs(), e.states() / 2);
+        let estimator = if (floors, dampers) == (3, 1) {
+            Estimator::Seed {
+                model: Box::new(e.discretize(dt)?),
+                x_hat: SVector::zeros(),
+            }
+        } else {
+            Estimator::Any {
+                model: Box::new(e.discretize_dyn(dt)?),
+                u: DVector::zeros(e.inputs()),
+                floors,
+            }
+        };
         Ok(Self {
-            estimator: design.estimator.discretize(dt).map_err(|e| match e {
-                Error::Numerical { .. } => Error::invalid(
-                    "structure",
-                    "clipped-optimal control is designed for 3-story structures",
-                ),
-                other => other,
-            })?,
-            x_hat: SVector::zeros(),
+            estimator,
             v_max,
-            last_desired_force: 0.0,
+            last_desired_force: Floors::zeros(dampers),
         })
     }
 
-    /// The command voltage for this step; advances the estimator.
+    /// The command voltages for this step, one per damper, into `v`;
+    /// advances the estimator.
     #[inline]
-    pub fn command(&mut self, m: &Measurement) -> f64 {
-        let u = SVector::<f64, 5>::new(m.accel[0], m.accel[1], m.accel[2], m.xd, m.fd);
-        let (y, next) = self.estimator.output_and_advance(&self.x_hat, &u);
-        let fc = y[0];
-        self.x_hat = next;
-        self.last_desired_force = fc;
-        if (fc - m.fd) * m.fd > 0.0 {
-            self.v_max
-        } else {
-            0.0
+    pub fn command(&mut self, m: &Measurement, v: &mut [f64]) {
+        match &mut self.estimator {
+            Estimator::Seed { model, x_hat } => {
+                let (xd, fd) = (first(m.xd), first(m.fd));
+                let u = SVector::<f64, 5>::new(m.accel[0], m.accel[1], m.accel[2], xd, fd);
+                let (y, next) = model.output_and_advance(x_hat, &u);
+                *x_hat = next;
+                self.last_desired_force[0] = y[0];
+            }
+            Estimator::Any { model, u, floors } => {
+                let (n, d) = (*floors, self.last_desired_force.len());
+                for i in 0..n {
+                    u[i] = m.accel.get(i).copied().unwrap_or(0.0);
+                }
+                for j in 0..d {
+                    u[n + j] = m.xd.get(j).copied().unwrap_or(0.0);
+                    u[n + d + j] = m.fd.get(j).copied().unwrap_or(0.0);
+                }
+                let y = model.step(u);
+                for (f, y) in self.last_desired_force.iter_mut().zip(y.iter()) {
+                    *f = *y;
+                }
+            }
+        }
+        for ((v, fc), fm) in v.iter_mut().zip(self.last_desired_force.iter()).zip(m.fd) {
+            *v = if (fc - fm) * fm > 0.0 { self.v_max } else { 0.0 };
         }
     }
+}
+
+/// The first entry, 0 without one.
+#[inline]
+fn first(v: &[f64]) -> f64 {
+    v.first().copied().unwrap_or(0.0)
 }
 
 /// The damper controllers a model file can name.
@@ -202,11 +280,24 @@ pub enum DamperController {
 }
 
 impl DamperController {
+    /// The command of each damper of `m` this step [V], into `v`.
     #[inline]
-    pub fn command(&mut self, m: &Measurement) -> f64 {
+    pub fn command(&mut self, m: &Measurement, v: &mut [f64]) {
         match self {
-            DamperController::Passive(p) => p.voltage,
-            DamperController::ClippedOptimal(c) => c.command(m),
+            DamperController::Passive(p) => v.fill(p.voltage),
+            DamperController::ClippedOptimal(c) => c.command(m, v),
+        }
+    }
+
+    /// The desired force behind damper `j`'s last command [N] (0 for a
+    /// passive controller).
+    #[inline]
+    pub fn desired_force(&self, j: usize) -> f64 {
+        match self {
+            DamperController::ClippedOptimal(c) => {
+                c.last_desired_force.get(j).copied().unwrap_or(0.0)
+            }
+            DamperController::Passive(_) => 0.0,
         }
     }
 
@@ -269,12 +360,15 @@ mod tests {
         let d = LqgDesign::new(&s, &LqgWeights::default()).unwrap();
         let mut c = ClippedOptimal::new(&d, 1.7, 2e-4).unwrap();
         // x̂ = 0 → f_c = 0: (0 − f)·f < 0 for any f ≠ 0 → 0 V.
-        assert_eq!(
-            c.command(&Measurement {
-                fd: 10.0,
-                ..Default::default()
-            }),
-            0.0
+        let mut v = [1.0];
+        c.command(
+            &Measurement {
+                accel: &Floors::zeros(3),
+                xd: &[0.0],
+                fd: &[10.0],
+            },
+            &mut v,
         );
+        assert_eq!(v, [0.0]);
     }
 }

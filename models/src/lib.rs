@@ -3,10 +3,9 @@
 //! up to eight floors with a linear specimen behind an actuator with
 //! control–structure interaction (the RTHS benchmark problem).
 //!
-//! Everything here is pure: no I/O, no async, no clocks. The in-process
-//! simulator ([`sim::Simulation`]) and the distributed nodes call the same
-//! types, so a distributed run executes exactly the arithmetic of an
-//! in-process one.
+//! Everything here is pure: no I/O, no async, no clocks, no wire types. The
+//! node kinds (`nodes/`) step these types, in the distributed graph and in
+//! the in-process simulation alike, so both execute the same arithmetic.
 //!
 //! Units are SI throughout (m, s, N, kg, V) unless a field name says otherwise.
 //! Equation numbers refer to the seed report, "Verification of Real-time
@@ -27,6 +26,7 @@ pub mod control;
 pub mod damper;
 pub mod effects;
 pub mod error;
+pub mod floors;
 pub mod ground_motion;
 pub mod inverse;
 pub mod linalg;
@@ -35,7 +35,6 @@ pub mod pi_lead;
 pub mod plant;
 pub mod riac;
 pub mod sample;
-pub mod sim;
 pub mod state_space;
 pub mod structure;
 pub mod tracking;

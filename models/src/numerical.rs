@@ -1,5 +1,8 @@
 //! The numerical substructure as the `numerical` node runs it: the structure
-//! model, exact ZOH (Eq. 3.9), stepping on the measured damper force.
+//! model, exact ZOH (Eq. 3.9), stepping on the measured forces of its
+//! physical substructures, each across its own story (the seed's damper
+//! across story 1, Eq. 3.1's P; further ones through their own ZOH input
+//! columns, exact alike).
 //!
 //! The frame has any number of floors; `appendage` effects add coupled DOFs
 //! after them (up to [`MAX_APPENDAGES`]), integrated with the frame in the
@@ -41,9 +44,12 @@ pub struct NumericalSubstructure {
     frame: Frame,
     /// The floors it reports (the DOFs before the appended ones).
     floors: usize,
-    /// The measured forces still to be used, oldest first, as many as the
-    /// force-feedback delay's steps (none without one).
-    forces: std::collections::VecDeque<f64>,
+    /// Per physical substructure, the measured forces still to be used,
+    /// oldest first, as many as the force-feedback delay's steps (none
+    /// without one).
+    forces: Vec<std::collections::VecDeque<f64>>,
+    /// Whether there is a force-feedback delay.
+    delayed: bool,
 }
 
 /// The discretized model by its number of DOFs (states S = 2n, outputs
@@ -79,9 +85,24 @@ macro_rules! each {
 
 #[derive(Debug, Clone)]
 struct Core<const S: usize, const P: usize> {
+    /// Inputs [−f₁ along the first substructure's P, ẍg].
     model: Discrete<S, 2, P>,
     x: SVector<f64, S>,
+    /// Each physical substructure's displacement and velocity selectors.
+    selectors: Vec<Selector<S>>,
+    /// The ZOH input columns of the substructures after the first.
+    others: Vec<(SVector<f64, S>, SVector<f64, P>)>,
     explicit: Vec<Explicit<S, P>>,
+}
+
+/// Which combination of the state a physical substructure's motion is.
+#[derive(Debug, Clone)]
+enum Selector<const S: usize> {
+    /// Story 1: the first floor's displacement and velocity (the seed's
+    /// damper; the hot loop's case).
+    First,
+    /// Pᵀq and Pᵀq̇, as rows over the state.
+    Rows(Box<(SVector<f64, S>, SVector<f64, S>)>),
 }
 
 /// A nonlinear force from the state at step k, held over the step through
@@ -129,12 +150,55 @@ impl Law {
 }
 
 impl<const S: usize, const P: usize> Core<S, P> {
-    fn new(structure: &Structure, dt: f64) -> Result<Self> {
-        Ok(Self {
-            model: structure.state_space()?.discretize(dt)?,
+    fn new(structure: &Structure, dt: f64, stories: &[usize]) -> Result<Self> {
+        let n = S / 2;
+        let inputs = stories
+            .iter()
+            .map(|s| structure.story_input(*s))
+            .collect::<Result<Vec<_>>>()?;
+        let first = inputs.first().ok_or_else(|| {
+            Error::invalid("substructures", "the numerical substructure couples at least one")
+        })?;
+        let model: Discrete<S, 2, P> = structure.state_space_with_input(first)?.discretize(dt)?;
+        let selectors = stories
+            .iter()
+            .zip(&inputs)
+            .map(|(s, p)| {
+                if *s == 1 {
+                    return Selector::First;
+                }
+                let (mut x, mut v) = (SVector::zeros(), SVector::zeros());
+                for i in 0..n {
+                    x[i] = p[i];
+                    v[n + i] = p[i];
+                }
+                Selector::Rows(Box::new((x, v)))
+            })
+            .collect();
+        let mut core = Self {
+            model,
             x: SVector::zeros(),
+            selectors,
+            others: Vec::new(),
             explicit: Vec::new(),
-        })
+        };
+        for p in &inputs[1..] {
+            let c = core.columns_of(structure, p)?;
+            core.others.push(c);
+        }
+        Ok(core)
+    }
+
+    /// The ZOH input columns (B, D) of a unit force distributed by `p`.
+    fn columns_of(
+        &self,
+        structure: &Structure,
+        p: &nalgebra::DVector<f64>,
+    ) -> Result<(SVector<f64, S>, SVector<f64, P>)> {
+        let d: Discrete<S, 2, P> = structure
+            .state_space_with_input(p)?
+            .discretize(self.model.dt)?;
+        Ok((d.b.column(0).into_owned(), d.d.column(0).into_owned()))
     }
 
     /// The ZOH input columns (B, D) of a unit force on 0-based `floor`.
@@ -143,10 +207,9 @@ impl<const S: usize, const P: usize> Core<S, P> {
         structure: &Structure,
         floor: usize,
     ) -> Result<(SVector<f64, S>, SVector<f64, P>)> {
-        let d: Discrete<S, 2, P> = structure
-            .state_space_with_force_at(floor)?
-            .discretize(self.model.dt)?;
-        Ok((d.b.column(0).into_owned(), d.d.column(0).into_owned()))
+        let mut p = nalgebra::DVector::zeros(S / 2);
+        p[floor] = 1.0;
+        self.columns_of(structure, &p)
     }
 
     fn add(&mut self, structure: &Structure, law: Law) -> Result<()> {
@@ -174,18 +237,28 @@ impl<const S: usize, const P: usize> Core<S, P> {
     }
 
     #[inline]
-    fn desired(&self) -> Kinematics {
-        Kinematics {
-            x: self.x[0],
-            v: self.x[S / 2],
+    fn desired(&self, i: usize) -> Kinematics {
+        match &self.selectors[i] {
+            Selector::First => Kinematics {
+                x: self.x[0],
+                v: self.x[S / 2],
+            },
+            Selector::Rows(r) => Kinematics {
+                x: r.0.dot(&self.x),
+                v: r.1.dot(&self.x),
+            },
         }
     }
 
     #[inline]
-    fn respond(&mut self, fd: f64, ag: f64, floors: usize) -> Response {
+    fn respond(&mut self, forces: &[f64], ag: f64, floors: usize) -> Response {
         let n = S / 2;
-        let u = Vector2::new(-fd, ag);
+        let u = Vector2::new(-forces.first().copied().unwrap_or(0.0), ag);
         let (mut y, mut next) = self.model.output_and_advance(&self.x, &u);
+        for ((b, d), f) in self.others.iter().zip(forces.get(1..).unwrap_or_default()) {
+            y -= d * *f;
+            next -= b * *f;
+        }
         for e in &mut self.explicit {
             let now = e.law.force(&self.x);
             // The output sees the force of this instant; the step holds
@@ -212,10 +285,23 @@ impl<const S: usize, const P: usize> Core<S, P> {
 }
 
 impl NumericalSubstructure {
-    /// At rest, discretized at `dt`. `structure` is the frame with
+    /// At rest, discretized at `dt`, with one physical substructure across
+    /// story 1 (the seed's damper). `structure` is the frame with
     /// `appended` DOFs after its floors (`effects::apply_structure` appends
     /// one per `appendage` effect).
     pub fn new(structure: &Structure, dt: f64, appended: usize) -> Result<Self> {
+        Self::coupled(structure, dt, appended, &[1])
+    }
+
+    /// As [`Self::new`] with a physical substructure across each of
+    /// `stories` (1-based), in that order: the forces of
+    /// [`Self::respond`] and the kinematics of [`Self::desired`] are theirs.
+    pub fn coupled(
+        structure: &Structure,
+        dt: f64,
+        appended: usize,
+        stories: &[usize],
+    ) -> Result<Self> {
         let n = structure.dofs();
         if appended > MAX_APPENDAGES || n <= appended || n > MAX_DOFS {
             return Err(Error::invalid(
@@ -225,20 +311,30 @@ impl NumericalSubstructure {
                 ),
             ));
         }
+        if let Some(s) = stories.iter().find(|s| **s == 0 || **s > n - appended) {
+            return Err(Error::invalid(
+                "story",
+                format!(
+                    "a physical substructure across story {s}: the frame has stories 1 to {}",
+                    n - appended
+                ),
+            ));
+        }
         let frame = match n {
-            1 => Frame::Dof1(Box::new(Core::new(structure, dt)?)),
-            2 => Frame::Dof2(Box::new(Core::new(structure, dt)?)),
-            3 => Frame::Dof3(Box::new(Core::new(structure, dt)?)),
-            4 => Frame::Dof4(Box::new(Core::new(structure, dt)?)),
-            5 => Frame::Dof5(Box::new(Core::new(structure, dt)?)),
-            6 => Frame::Dof6(Box::new(Core::new(structure, dt)?)),
-            7 => Frame::Dof7(Box::new(Core::new(structure, dt)?)),
-            _ => Frame::Dof8(Box::new(Core::new(structure, dt)?)),
+            1 => Frame::Dof1(Box::new(Core::new(structure, dt, stories)?)),
+            2 => Frame::Dof2(Box::new(Core::new(structure, dt, stories)?)),
+            3 => Frame::Dof3(Box::new(Core::new(structure, dt, stories)?)),
+            4 => Frame::Dof4(Box::new(Core::new(structure, dt, stories)?)),
+            5 => Frame::Dof5(Box::new(Core::new(structure, dt, stories)?)),
+            6 => Frame::Dof6(Box::new(Core::new(structure, dt, stories)?)),
+            7 => Frame::Dof7(Box::new(Core::new(structure, dt, stories)?)),
+            _ => Frame::Dof8(Box::new(Core::new(structure, dt, stories)?)),
         };
         Ok(Self {
             frame,
             floors: n - appended,
-            forces: std::collections::VecDeque::new(),
+            forces: vec![std::collections::VecDeque::new(); stories.len()],
+            delayed: false,
         })
     }
 
@@ -246,7 +342,10 @@ impl NumericalSubstructure {
     /// newest (zero before the run has that many): a force-feedback delay,
     /// the RTHS benchmark's one sample. At rest before the first force.
     pub fn with_force_delay(mut self, steps: usize) -> Self {
-        self.forces = std::iter::repeat_n(0.0, steps).collect();
+        for f in &mut self.forces {
+            *f = std::iter::repeat_n(0.0, steps).collect();
+        }
+        self.delayed = steps > 0;
         self
     }
 
@@ -304,26 +403,36 @@ impl NumericalSubstructure {
         self.floors
     }
 
-    /// The damper (floor-1) displacement and velocity the physical side must
-    /// impose at this step: states, so known before the force is.
-    #[inline]
-    pub fn desired(&self) -> Kinematics {
-        each!(&self.frame, c => c.desired())
+    /// The physical substructures it couples.
+    pub fn substructures(&self) -> usize {
+        self.forces.len()
     }
 
-    /// Outputs at this step with the measured damper force `fd` (acting as
-    /// −fd on floor 1) and ground acceleration `ag`, then the ZOH step to the
-    /// next sample with both held.
+    /// The displacement and velocity that physical substructure `i`
+    /// (0-based) must impose at this step, its story's drift: states, so
+    /// known before the force is.
     #[inline]
-    pub fn respond(&mut self, fd: f64, ag: f64) -> Response {
-        let fd = if self.forces.is_empty() {
-            fd
-        } else {
-            self.forces.push_back(fd);
-            self.forces.pop_front().unwrap_or(0.0)
-        };
+    pub fn desired(&self, i: usize) -> Kinematics {
+        each!(&self.frame, c => c.desired(i))
+    }
+
+    /// Outputs at this step with the measured forces `forces` of the
+    /// physical substructures (each resisting its story's drift: −f on its
+    /// upper floor, +f on the lower) and the ground acceleration `ag`, then
+    /// the ZOH step to the next sample with both held.
+    #[inline]
+    pub fn respond(&mut self, forces: &[f64], ag: f64) -> Response {
         let floors = self.floors;
-        each!(&mut self.frame, c => c.respond(fd, ag, floors))
+        if self.delayed {
+            let mut used = [0.0; crate::sample::MAX_SUBSTRUCTURES];
+            for ((u, f), ring) in used.iter_mut().zip(forces).zip(&mut self.forces) {
+                ring.push_back(*f);
+                *u = ring.pop_front().unwrap_or(0.0);
+            }
+            let used = &used[..self.forces.len()];
+            return each!(&mut self.frame, c => c.respond(used, ag, floors));
+        }
+        each!(&mut self.frame, c => c.respond(forces, ag, floors))
     }
 }
 
@@ -341,7 +450,7 @@ mod tests {
             .with_force_delay(2);
         let force = |k: usize| 100.0 * (0.01 * k as f64).sin() + if k == 3 { 50.0 } else { 0.0 };
         let (a, b): (Vec<Response>, Vec<Response>) = (0..400)
-            .map(|k| (now.respond(force(k), 0.0), late.respond(force(k), 0.0)))
+            .map(|k| (now.respond(&[force(k)], 0.0), late.respond(&[force(k)], 0.0)))
             .unzip();
         for k in 0..398 {
             assert_eq!(b[k + 2], a[k], "step {k}");

@@ -1,7 +1,48 @@
 //! One row of a run: the measurement-table channels plus the floor
 //! velocities, as the in-process simulation and the graph's log give them.
 
-pub use rths_messages::{Floors, MAX_FLOORS};
+pub use crate::floors::{Floors, MAX_FLOORS};
+
+/// The most physical substructures a run couples (the first and up to
+/// three more, `[[substructures]]`).
+pub const MAX_SUBSTRUCTURES: usize = 4;
+
+/// What a sample records of the substructures after the first: each one's
+/// force [N], displacement [m] and command [V], in `[[substructures]]`
+/// order (substructure 2 first). Empty for a run of one.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Others {
+    n: u8,
+    v: [[f64; 3]; MAX_SUBSTRUCTURES - 1],
+}
+
+impl Others {
+    /// `n` substructures after the first, at rest.
+    pub fn zeros(n: usize) -> Self {
+        Self {
+            n: n.min(MAX_SUBSTRUCTURES - 1) as u8,
+            v: [[0.0; 3]; MAX_SUBSTRUCTURES - 1],
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        usize::from(self.n)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// Substructure `i` (0 = the second of the run): [fd, xd, v_cmd].
+    pub fn get(&self, i: usize) -> Option<&[f64; 3]> {
+        self.v[..self.len()].get(i)
+    }
+
+    pub fn get_mut(&mut self, i: usize) -> Option<&mut [f64; 3]> {
+        let n = self.len();
+        self.v[..n].get_mut(i)
+    }
+}
 
 /// One row of a run: the measurement-table channels plus velocities.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -22,18 +63,40 @@ pub struct Sample {
     pub xd: f64,
     /// Damper command voltage [V].
     pub v_cmd: f64,
+    /// The same of the run's other physical substructures, if any.
+    pub others: Others,
+}
+
+/// The names of substructure `i`'s (1-based) force, displacement and
+/// command channels: `fd`, `xd`, `v_cmd` for the first, `fd_2`, `xd_2`,
+/// `v_cmd_2` for the second, …
+pub fn device_channels(i: usize) -> [String; 3] {
+    if i <= 1 {
+        ["fd".into(), "xd".into(), "v_cmd".into()]
+    } else {
+        [format!("fd_{i}"), format!("xd_{i}"), format!("v_cmd_{i}")]
+    }
 }
 
 impl Sample {
-    /// Column names of a run of `floors` floors, in the order of
-    /// [`Sample::values`]: t, ag, x1…xn, v1…vn, a1…an, fd, xd, v_cmd.
-    pub fn columns(floors: usize) -> Vec<String> {
+    /// Column names of a run of `floors` floors and `substructures`
+    /// physical substructures, in the order of [`Sample::values`]: t, ag,
+    /// x1…xn, v1…vn, a1…an, fd, xd, v_cmd, then fd_2, xd_2, v_cmd_2, … of
+    /// the others.
+    pub fn columns(floors: usize, substructures: usize) -> Vec<String> {
         let mut c = vec!["t".to_string(), "ag".to_string()];
         for q in ["x", "v", "a"] {
             c.extend((1..=floors).map(|i| format!("{q}{i}")));
         }
-        c.extend(["fd", "xd", "v_cmd"].map(String::from));
+        for i in 1..=substructures.max(1) {
+            c.extend(device_channels(i));
+        }
         c
+    }
+
+    /// The physical substructures it records (at least the first).
+    pub fn substructures(&self) -> usize {
+        1 + self.others.len()
     }
 
     /// The number of floors.
@@ -54,6 +117,12 @@ impl Sample {
             "fd" => return Some(&mut self.fd),
             "xd" => return Some(&mut self.xd),
             _ => {}
+        }
+        for (prefix, j) in [("fd_", 0), ("xd_", 1)] {
+            if let Some(i) = name.strip_prefix(prefix) {
+                let i = i.parse::<usize>().ok()?.checked_sub(2)?;
+                return self.others.get_mut(i).map(|d| &mut d[j]);
+            }
         }
         let (a, i) = Self::floor_channel(name)?;
         (if a { &mut self.a } else { &mut self.x }).get_mut(i)
@@ -95,12 +164,22 @@ impl Sample {
 
     /// The row in [`Sample::columns`] order.
     pub fn values(&self) -> Vec<f64> {
-        let mut v = Vec::with_capacity(5 + 3 * self.floors());
-        v.extend([self.t, self.ag]);
-        v.extend_from_slice(&self.x);
-        v.extend_from_slice(&self.v);
-        v.extend_from_slice(&self.a);
-        v.extend([self.fd, self.xd, self.v_cmd]);
+        let mut v = Vec::with_capacity(5 + 3 * self.floors() + 3 * self.others.len());
+        self.values_into(&mut v);
         v
+    }
+
+    /// The row in [`Sample::columns`] order into `out` (cleared first),
+    /// reusing its allocation: a run's loop writes every row through one.
+    pub fn values_into(&self, out: &mut Vec<f64>) {
+        out.clear();
+        out.extend([self.t, self.ag]);
+        out.extend_from_slice(&self.x);
+        out.extend_from_slice(&self.v);
+        out.extend_from_slice(&self.a);
+        out.extend([self.fd, self.xd, self.v_cmd]);
+        for i in 0..self.others.len() {
+            out.extend_from_slice(&self.others.v[i]);
+        }
     }
 }

@@ -1,7 +1,7 @@
 //! Linear time-invariant systems: the continuous form of Eq. 3.4–3.5 and its
 //! exact zero-order-hold discretization (Eq. 3.9).
 
-use nalgebra::{Complex, DMatrix, SMatrix, SVector};
+use nalgebra::{Complex, DMatrix, DVector, SMatrix, SVector};
 
 use crate::{Error, Result, linalg};
 
@@ -92,6 +92,60 @@ impl StateSpace {
             d: SMatrix::from_iterator(self.d.iter().copied()),
             dt,
         })
+    }
+}
+
+impl StateSpace {
+    /// Exact ZOH discretization at `dt` seconds into a system of any size
+    /// that steps without allocating ([`DiscreteDyn`]): for the sizes a
+    /// model file decides (a controller of n floors and m devices).
+    pub fn discretize_dyn(&self, dt: f64) -> Result<DiscreteDyn> {
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(Error::invalid(
+                "dt",
+                format!("must be a positive time step, got {dt}"),
+            ));
+        }
+        let (a, b) = linalg::zoh(&self.a, &self.b, dt);
+        Ok(DiscreteDyn {
+            x: DVector::zeros(self.states()),
+            next: DVector::zeros(self.states()),
+            y: DVector::zeros(self.outputs()),
+            a,
+            b,
+            c: self.c.clone(),
+            d: self.d.clone(),
+        })
+    }
+}
+
+/// [`Discrete`] of run-time sizes with its state: each step computes into
+/// buffers made at construction.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DiscreteDyn {
+    a: DMatrix<f64>,
+    b: DMatrix<f64>,
+    c: DMatrix<f64>,
+    d: DMatrix<f64>,
+    x: DVector<f64>,
+    next: DVector<f64>,
+    y: DVector<f64>,
+}
+
+impl DiscreteDyn {
+    /// y[k] = C x[k] + D u[k], then x[k+1] = A x[k] + B u[k]; returns y[k].
+    /// `u` has the system's inputs.
+    pub fn step(&mut self, u: &DVector<f64>) -> &DVector<f64> {
+        self.y.gemv(1.0, &self.c, &self.x, 0.0);
+        self.y.gemv(1.0, &self.d, u, 1.0);
+        self.next.gemv(1.0, &self.a, &self.x, 0.0);
+        self.next.gemv(1.0, &self.b, u, 1.0);
+        std::mem::swap(&mut self.x, &mut self.next);
+        &self.y
+    }
+
+    pub fn inputs(&self) -> usize {
+        self.b.ncols()
     }
 }
 

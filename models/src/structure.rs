@@ -250,6 +250,41 @@ impl Structure {
                 format!("the structure has {n} floors, no floor {}", floor + 1),
             ));
         }
+        let mut p = DVector::zeros(n);
+        p[floor] = 1.0;
+        self.state_space_with_input(&p)
+    }
+
+    /// The input vector of a device across story `story` (1-based; story 1
+    /// spans the ground and floor 1): P = e_s − e_{s−1}, so its force pushes
+    /// floor s and pulls floor s − 1, and its displacement is the story's
+    /// drift Pᵀq (Eq. 3.1's P for story 1).
+    pub fn story_input(&self, story: usize) -> Result<DVector<f64>> {
+        let n = self.dofs();
+        if story == 0 || story > n {
+            return Err(Error::invalid(
+                "story",
+                format!("the structure has stories 1 to {n}, no story {story}"),
+            ));
+        }
+        let mut p = DVector::zeros(n);
+        p[story - 1] = 1.0;
+        if story > 1 {
+            p[story - 2] = -1.0;
+        }
+        Ok(p)
+    }
+
+    /// As [`Structure::state_space`] with the force input distributed by `p`
+    /// (n entries, Eq. 3.1's P).
+    pub fn state_space_with_input(&self, p: &DVector<f64>) -> Result<StateSpace> {
+        let n = self.dofs();
+        if p.len() != n {
+            return Err(Error::invalid(
+                "input",
+                format!("{} entries for a structure of {n} DOFs", p.len()),
+            ));
+        }
         let m_inv = self
             .m
             .clone()
@@ -257,8 +292,6 @@ impl Structure {
             .ok_or_else(|| Error::invalid("mass", "is singular"))?;
         let mk = -(&m_inv * &self.k);
         let mc = -(&m_inv * &self.c);
-        let mut p = DVector::zeros(n);
-        p[floor] = 1.0;
         let mp = &m_inv * p;
         // The ground column −M⁻¹G·1 (−1 when G = M, Eq. 3.6).
         let ground = match &self.ground_mass {

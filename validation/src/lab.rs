@@ -6,9 +6,8 @@
 use rand_core::SeedableRng;
 use rand_distr::{Distribution, StandardNormal};
 use rand_pcg::Pcg64Mcg;
-use rths_models::{
-    config::ModelFile, effects, sample::Sample, sim::Simulation, structure::Structure,
-};
+use rths_models::{config::ModelFile, effects, sample::Sample, structure::Structure};
+use rths_nodes::sim::Simulation;
 
 use crate::Error;
 
@@ -47,11 +46,11 @@ pub fn run_raw(
 ) -> Result<Vec<Sample>, Error> {
     let mut m = model.clone();
     m.run.rate_hz = rate_hz;
-    let mut sim = Simulation::from_model(&m, structure)?;
+    let mut sim = Simulation::from_model(&m, structure, held(ag)).map_err(Error::from_build)?;
     let mut out = Vec::with_capacity(ag.len());
-    for (k, &g) in held(ag).iter().enumerate() {
-        let mut s = sim
-            .step(g)
+    for k in 0..ag.len() {
+        let mut s = *sim
+            .step()
             .map_err(|e| Error::Run(format!("{e} at step {k}")))?;
         s.ag = ag[k];
         if !s.values().iter().all(|v| v.is_finite()) {

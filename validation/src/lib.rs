@@ -18,10 +18,20 @@ pub mod modal;
 pub enum Error {
     #[error(transparent)]
     Model(#[from] rths_models::Error),
+    /// The model's graph could not be built (its message names the field).
+    #[error("{0}")]
+    Build(String),
     /// The model could not be run (an interlock, divergence).
     #[error("{0}")]
     Run(String),
     /// The data does not support what was asked.
     #[error("{0}")]
     Data(String),
+}
+
+impl Error {
+    /// A graph-building error (bad model input), in words.
+    pub fn from_build(e: anyhow::Error) -> Self {
+        Error::Build(rths_app::error::describe(&e))
+    }
 }

@@ -5,12 +5,10 @@ use std::collections::BTreeMap;
 use rths_messages::Mode;
 use serde::Deserialize;
 
-/// The plant backends a plant node may name (`nodes[].backend`): the
-/// simulation, or a lab's real-time target over UDP (`[target]`).
-pub const PLANT_BACKENDS: [&str; 2] = ["sim", "udp"];
-
+/// A launch file. Besides the keys below it may hold tables that configure
+/// a plant backend for every plant node that uses it (`[target]` of the
+/// `udp` backend): [`LaunchFile::tables`].
 #[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct LaunchFile {
     pub name: String,
     /// Model file, relative to the launch file.
@@ -79,9 +77,10 @@ pub struct LaunchFile {
     pub nodes: Vec<NodeEntry>,
     /// Mutual TLS and access control for multi-site runs (absent: plain links).
     pub security: Option<Security>,
-    /// The lab's real-time target the plant talks to with `backend =
-    /// "udp"`: its address and the datagrams' layouts.
-    pub target: Option<rths_lab_target::layout::TargetSection>,
+    /// Every other key: the tables of plant backends (their sections,
+    /// which the registry's backends name and check).
+    #[serde(flatten)]
+    pub tables: BTreeMap<String, toml::Value>,
 }
 
 /// `[security]`: every link is `tls/` with mutual authentication against one
@@ -156,15 +155,24 @@ pub struct Site {
     pub via: Option<String>,
 }
 
+/// A node of the graph, `[[nodes]]`. Besides the keys below it may hold
+/// its plant backend's table (`[nodes.target]`), which wins over the
+/// launch file's shared one: [`NodeEntry::tables`].
 #[derive(Debug, Clone, Deserialize)]
-#[serde(deny_unknown_fields)]
 pub struct NodeEntry {
+    /// Unique in the file: its status, its process's and its log's name.
     pub name: String,
+    /// Its node kind; its name when absent (`numerical`, `plant`, …).
+    pub kind: Option<String>,
     pub site: String,
     /// Zenoh endpoint this node's process listens on; every other process
     /// connects to it. Nodes with the same endpoint are one process.
     pub listen: String,
-    /// Plant backend, one of [`PLANT_BACKENDS`]; `sim` when absent.
+    /// The physical substructure (1-based, the model's `[[substructures]]`
+    /// after the first) an actuator or plant node serves; 1 when absent.
+    pub substructure: Option<usize>,
+    /// Plant backend (`sim`, `udp`, or one registered by the build); `sim`
+    /// when absent.
     pub backend: Option<String>,
     /// Realtime: the CPU the process's threads run on (its loop nodes,
     /// Zenoh's threads; not the logger). A process's nodes then hand each
@@ -173,11 +181,27 @@ pub struct NodeEntry {
     /// process give the same CPU or none.
     #[serde(default)]
     pub cpu: Option<usize>,
+    /// Topics the node uses under other names: `"its topic" = "the topic
+    /// it uses instead"` (a node of one's own between two others).
+    #[serde(default)]
+    pub remap: BTreeMap<String, String>,
+    /// Every other key: its backend's table.
+    #[serde(flatten)]
+    pub tables: BTreeMap<String, toml::Value>,
 }
 
 impl NodeEntry {
-    /// The node's kind; `None` only for a name that validation refuses.
-    pub fn kind(&self) -> Option<rths_messages::NodeKind> {
-        rths_messages::NodeKind::from_name(&self.name)
+    /// The node's kind: `kind`, else its name.
+    pub fn kind(&self) -> &str {
+        self.kind.as_deref().unwrap_or(&self.name)
+    }
+
+    /// Whether it runs the run's steps (paced in realtime, on its
+    /// process's executive), unlike the logger.
+    pub fn is_loop(&self) -> bool {
+        self.kind() != LOGGER
     }
 }
+
+/// The kind of the run's recorder (`nodes/runtime`'s logger).
+pub const LOGGER: &str = "logger";

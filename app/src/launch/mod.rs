@@ -35,9 +35,9 @@ mod validate;
 
 use std::path::{Path, PathBuf};
 
-use rths_messages::{NodeKind, RunParams};
+use rths_messages::RunParams;
 
-pub use file::{LaunchFile, ModeName, NodeEntry, PLANT_BACKENDS, Security, Site};
+pub use file::{LOGGER, LaunchFile, ModeName, NodeEntry, Security, Site};
 pub use topology::process_label;
 
 /// A launch file with its location (for relative paths).
@@ -123,10 +123,7 @@ impl Launch {
         self.processes(site)
             .iter()
             .map(|p| {
-                let loops = p
-                    .iter()
-                    .filter(|n| n.kind().is_some_and(NodeKind::is_loop))
-                    .count();
+                let loops = p.iter().filter(|n| n.is_loop()).count();
                 if self.file.ordered_ticks {
                     loops.min(1)
                 } else {

@@ -1,8 +1,19 @@
 //! Checks of a launch file beyond its schema; each error names the field.
 
-use rths_messages::NodeKind;
+use std::collections::BTreeMap;
 
-use super::{Launch, PLANT_BACKENDS};
+use super::Launch;
+
+/// Keys beside the schema's must be tables (a backend's section): anything
+/// else is a mistake, named.
+fn only_tables(field: &str, tables: &BTreeMap<String, toml::Value>) -> Result<(), String> {
+    match tables.iter().find(|(_, v)| !v.is_table()) {
+        Some((k, _)) => Err(format!(
+            "{field}{k}: unknown key (a table here configures a plant backend, as [target] does)"
+        )),
+        None => Ok(()),
+    }
+}
 
 impl Launch {
     pub(super) fn validate(&self) -> Result<(), String> {
@@ -13,36 +24,30 @@ impl Launch {
                 "sites: exactly one site must have coordinator = true, found {coordinators}"
             ));
         }
-        for name in NodeKind::NAMES {
-            let n = f.nodes.iter().filter(|n| n.name == name).count();
-            if n != 1 {
-                return Err(format!(
-                    "nodes: the graph needs exactly one {name:?} node, found {n}"
-                ));
-            }
+        if f.nodes.is_empty() {
+            return Err("nodes: the launch file lists no [[nodes]]".to_string());
         }
+        only_tables("", &f.tables)?;
         for (name, site) in &f.sites {
             check_endpoint(&format!("sites.{name}.launcher"), &site.launcher)?;
         }
         for (i, n) in f.nodes.iter().enumerate() {
-            if !NodeKind::NAMES.contains(&n.name.as_str()) {
+            if let Some(first) = f.nodes[..i].iter().position(|m| m.name == n.name) {
                 return Err(format!(
-                    "nodes[{i}].name: unknown node {:?}; expected one of {:?}",
-                    n.name,
-                    NodeKind::NAMES
+                    "nodes[{i}].name: {:?} is nodes[{first}]'s name too; node names are unique",
+                    n.name
                 ));
             }
             if !f.sites.contains_key(&n.site) {
                 return Err(format!("nodes[{i}].site: no site {:?} in [sites]", n.site));
             }
             check_endpoint(&format!("nodes[{i}].listen"), &n.listen)?;
-            if let Some(b) = &n.backend
-                && !PLANT_BACKENDS.contains(&b.as_str())
-            {
+            if n.substructure == Some(0) {
                 return Err(format!(
-                    "nodes[{i}].backend: unknown backend {b:?}; expected one of {PLANT_BACKENDS:?}"
+                    "nodes[{i}].substructure: substructures count from 1"
                 ));
             }
+            only_tables(&format!("nodes[{i}]."), &n.tables)?;
         }
         for (i, n) in f.nodes.iter().enumerate() {
             if let Some(c) = n.cpu {
@@ -105,21 +110,6 @@ impl Launch {
                     "sites.{name}.via: {v:?} is not a host such as 127.0.0.1 (the ports stay the endpoints' own)"
                 ));
             }
-        }
-        let udp = f.nodes.iter().any(|n| n.backend.as_deref() == Some("udp"));
-        match (&f.target, udp) {
-            (None, true) => {
-                return Err(
-                    "target: the plant's backend is \"udp\": the launch file needs a [target] table (the target's address and the datagrams' layouts)".to_string(),
-                );
-            }
-            (Some(t), _) => {
-                rths_lab_target::layout::Layouts::new(t).map_err(|e| e.to_string())?;
-                for (field, a) in [("target.address", &t.address), ("target.listen", &t.listen)] {
-                    rths_lab_target::client::address(field, a)?;
-                }
-            }
-            (None, false) => {}
         }
         if let Some([a, b]) = f.shake_table_window_s
             && !(a.is_finite() && b.is_finite() && a >= 0.0 && b > a)

@@ -12,7 +12,7 @@ use anyhow::{Result, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
 use rths_app::fault;
 use rths_messages::{
-    Body, Control, Envelope, Header, NodeKind, NodeState, Status, decode, encode, keys,
+    Body, Control, Envelope, Header, NodeState, Status, decode, encode, keys,
 };
 use rths_node_runtime::{session, wall_ns};
 use zenoh::{
@@ -46,7 +46,7 @@ impl Coordinator {
         let eff = &plan.launch;
         let me = eff.file.sites[&plan.site].launcher.clone();
         let others = eff.connect_endpoints(&plan.site, &me);
-        let identity = session::identity(eff, &format!("launcher-{}", plan.site));
+        let identity = session::identity(eff, &format!("launcher-{}", plan.site), &plan.graph);
         let (tx, rx) = mpsc::channel();
         let run_id = plan.run.clone();
         thread::spawn(move || {
@@ -138,10 +138,7 @@ impl Coordinator {
         let t_ready = Instant::now();
         loop {
             self.drain();
-            if NodeKind::NAMES
-                .iter()
-                .all(|n| self.statuses.contains_key(*n))
-            {
+            if plan.nodes().all(|n| self.statuses.contains_key(n)) {
                 return Ok(());
             }
             if let Some((n, st)) = children.failed() {
@@ -151,9 +148,8 @@ impl Coordinator {
                 return Err(node_failed(plan, &n, st));
             }
             if t_ready.elapsed() > plan.startup() {
-                let missing: Vec<&str> = NodeKind::NAMES
-                    .iter()
-                    .copied()
+                let missing: Vec<&str> = plan
+                    .nodes()
                     .filter(|n| !self.statuses.contains_key(*n))
                     .collect();
                 self.publish(Control::Abort {
@@ -208,17 +204,16 @@ impl Coordinator {
             if let Some((n, st)) = children.failed() {
                 break Some(format!("node {n} {}", ended(st)));
             }
-            if NodeKind::NAMES.iter().all(|n| {
+            if plan.nodes().all(|n| {
                 self.statuses
-                    .get(*n)
+                    .get(n)
                     .is_some_and(|s| s.state == NodeState::Done)
             }) {
                 break None;
             }
             // Each unfinished node: how long since its last heartbeat.
-            let quiet: Vec<(&str, Duration)> = NodeKind::NAMES
-                .iter()
-                .copied()
+            let quiet: Vec<(&str, Duration)> = plan
+                .nodes()
                 .filter(|n| {
                     !self
                         .statuses
@@ -241,7 +236,7 @@ impl Coordinator {
                 ));
             }
             // The structure's steps are the run's.
-            if let Some(s) = self.statuses.get(NodeKind::Numerical.name()) {
+            if let Some(s) = plan.structure_node().and_then(|n| self.statuses.get(n)) {
                 progress.set_position(s.counters.steps);
             }
             thread::sleep(Duration::from_millis(10));
@@ -266,11 +261,7 @@ fn silence(plan: &Plan, quiet: &[(&str, Duration)], first: &str, limit: Duration
         .keys()
         .filter(|s| **s != plan.site)
         .find_map(|site| {
-            let nodes: Vec<&str> = NodeKind::NAMES
-                .iter()
-                .copied()
-                .filter(|n| site_of(n) == site)
-                .collect();
+            let nodes: Vec<&str> = plan.nodes().filter(|n| site_of(n) == site).collect();
             let quiet_all = nodes
                 .iter()
                 .all(|n| unheard_for(n).is_some_and(|d| d > Duration::from_millis(400)));

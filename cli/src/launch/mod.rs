@@ -23,11 +23,12 @@ use rths_app::{
     Launch, bad_input,
     error::print_stdout,
     fault,
-    launch::{ModeName, process_label},
+    launch::{LOGGER, ModeName, process_label},
     load,
 };
 use rths_host::steal;
-use rths_messages::{Control, Mode, NodeKind, keys};
+use rths_graph::Graph;
+use rths_messages::{Control, Mode, keys};
 use rths_models::{effects::Place, ground_motion::Record};
 use rths_node_runtime::{session, wall_ns};
 
@@ -73,6 +74,8 @@ pub(super) struct Plan {
     record: Record,
     steps: u64,
     out: PathBuf,
+    /// The graph the launch file describes (every site builds it alike).
+    graph: Graph,
 }
 
 /// The virtual shake table the run is compared with.
@@ -101,8 +104,25 @@ impl Plan {
     /// Whether this site runs the logger (and so writes the summary).
     fn logs_here(&self) -> bool {
         self.launch
-            .node(NodeKind::Logger.name())
-            .is_some_and(|n| n.site == self.site)
+            .file
+            .nodes
+            .iter()
+            .any(|n| n.kind() == LOGGER && n.site == self.site)
+    }
+
+    /// Every node of the run, by name.
+    fn nodes(&self) -> impl Iterator<Item = &str> {
+        self.launch.file.nodes.iter().map(|n| n.name.as_str())
+    }
+
+    /// The node whose steps are the run's: the numerical substructure's.
+    fn structure_node(&self) -> Option<&str> {
+        self.launch
+            .file
+            .nodes
+            .iter()
+            .find(|n| n.kind() == "numerical")
+            .map(|n| n.name.as_str())
     }
 
     fn shake_table(&self) -> Option<ShakeTable> {
@@ -213,6 +233,13 @@ fn plan(args: &Args) -> Result<Plan> {
     let out = out.canonicalize().unwrap_or(out);
     let eff_path = effective_launch(&launch, args, &out, &run)?;
     let eff = Launch::load(&eff_path).map_err(bad_input)?;
+    let graph = rths_node_runtime::process::graph(&eff, crate::registry())?;
+    if !eff.file.nodes.iter().any(|n| n.kind() == LOGGER) {
+        return Err(bad_input(format!(
+            "{}: nodes: no logger node: a run keeps its log (add a node of kind \"logger\")",
+            launch.path.display()
+        )));
+    }
     Ok(Plan {
         coordinator: eff.coordinator_site() == site,
         launch: eff,
@@ -222,6 +249,7 @@ fn plan(args: &Args) -> Result<Plan> {
         record,
         steps,
         out,
+        graph,
     })
 }
 
@@ -250,7 +278,7 @@ fn check_identities(plan: &Plan) -> Result<()> {
         .into_iter()
         .map(|p| process_label(&p));
     for name in processes.chain([format!("launcher-{site}")]) {
-        if let Some(id) = session::identity(&plan.launch, &name) {
+        if let Some(id) = session::identity(&plan.launch, &name, &plan.graph) {
             id.check().map_err(bad_input)?;
         }
     }

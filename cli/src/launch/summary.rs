@@ -8,8 +8,9 @@ use std::{collections::BTreeMap, fmt::Write as _, path::PathBuf, time::Duration}
 use anyhow::{Context, Result};
 use rths_app::{bad_input, error::describe, load};
 use rths_host::steal;
-use rths_messages::{Mode, NodeKind, Status, keys};
-use rths_models::{sample::Sample, sim::Simulation};
+use rths_messages::{Mode, Status, keys};
+use rths_models::sample::Sample;
+use rths_nodes::sim::Simulation;
 use rths_recording::{
     runlog::{
         RunLog,
@@ -43,9 +44,9 @@ pub(super) fn write(plan: &Plan, outcome: &Outcome) -> Result<String> {
     let elapsed = outcome.elapsed.as_secs_f64();
     // The rate of the steps the structure took, not of those planned: an
     // aborted run did fewer.
-    let done = outcome
-        .statuses
-        .get(NodeKind::Numerical.name())
+    let done = plan
+        .structure_node()
+        .and_then(|n| outcome.statuses.get(n))
         .map_or(steps, |s| s.counters.steps.min(steps));
     let steps_per_s = done as f64 / elapsed.max(1e-9);
     let mut text = String::new();
@@ -205,34 +206,44 @@ fn node_table(statuses: &BTreeMap<String, Status>, text: &mut String) {
     }
 }
 
-/// Runs `model` in-process on the ground motion `ag`, one row a step,
-/// until the end or an interlock; returns the table.
-fn simulate_on(model: &load::Model, ag: &[f64]) -> Result<Table> {
-    let mut sim = Simulation::from_model(&model.file, &model.structure)
-        .map_err(|e| bad_input(format!("{}: {e}", model.path.display())))?;
-    let names = Sample::columns(sim.floors());
-    let mut columns = vec![Vec::with_capacity(ag.len()); names.len()];
-    for &g in ag {
-        // An interlock ends the in-process run where it ended the RTHS run.
-        let Ok(s) = sim.step(g) else { break };
-        for (c, v) in columns.iter_mut().zip(s.values()) {
-            c.push(v);
+/// Runs `sim` in-process to its end, one row a step, or to the fault (an
+/// interlock) that stops it; returns the table.
+fn table_of(mut sim: Simulation) -> Table {
+    let names = Sample::columns(sim.floors(), sim.substructures());
+    let mut columns: Vec<Vec<f64>> = vec![Vec::new(); names.len()];
+    let mut values = Vec::with_capacity(names.len());
+    // An interlock ends the in-process run where it ended the RTHS run.
+    let _ = sim.run(|s| {
+        s.values_into(&mut values);
+        for (c, v) in columns.iter_mut().zip(&values) {
+            c.push(*v);
         }
-    }
-    Ok(Table { names, columns })
+    });
+    Table { names, columns }
 }
 
-/// The RTHS run against the in-process `rths simulate` of the same model on
-/// the same record: max |difference| / peak per channel.
+/// Runs `model` in-process on the ground motion `ag`; returns the table.
+fn simulate_on(model: &load::Model, ag: &[f64]) -> Result<Table> {
+    let sim = Simulation::from_model(&model.file, &model.structure, ag.to_vec())
+        .map_err(|e| e.context(model.path.display().to_string()))?;
+    Ok(table_of(sim))
+}
+
+/// The RTHS run against the in-process run of the same graph (the launch
+/// file's nodes, every plant simulated) on the same record: max
+/// |difference| / peak per channel.
 fn in_process(plan: &Plan, logged: &Table, text: &mut String) -> Result<BTreeMap<String, f64>> {
     let n = logged.rows();
     let ag: Vec<f64> = (0..n)
         .map(|k| plan.record.accel.get(k).copied().unwrap_or(0.0))
         .collect();
-    let want = simulate_on(&plan.model, &ag)?;
+    let m = &plan.model;
+    let sim = Simulation::from_launch(crate::registry(), &plan.launch, &m.file, &m.structure, ag)
+        .map_err(|e| e.context(m.path.display().to_string()))?;
+    let want = table_of(sim);
     let _ = writeln!(
         text,
-        "RTHS run vs in-process `rths simulate` of the same model ({n} steps):"
+        "RTHS run vs the in-process run of the same graph ({n} steps):"
     );
     let mut comparison = BTreeMap::new();
     let (mut worst, mut worst_name, mut structure) = (0.0f64, String::new(), 0.0f64);

@@ -1,54 +1,64 @@
-//! The actuator (tracking) controller node: turns the desired damper
-//! displacement into the actuator command (pass-through, polynomial
-//! extrapolation or the model-based inverse, `[tracking]` in the model
-//! file). The adaptive inverse also subscribes to the plant's measurement
-//! and learns from it after each command, as the in-process run does.
+//! The actuator (tracking) controller node of one physical substructure:
+//! turns its desired motion into the actuator command (pass-through,
+//! polynomial extrapolation, the model-based inverse, RIAC or PI-lead:
+//! `[tracking]` of the substructure). A compensator that learns from the
+//! measured displacement (adaptive inverse, feedback) has a second stage
+//! that reads the plant's measurement after each command, as the loop
+//! makes it.
 
 use anyhow::Result;
-use rths_app::load;
-use rths_messages::{ActuatorCommand, Desired, Mode, NodeKind, PlantMeasurement};
+use rths_app::bad_input;
+use rths_graph::{DynNode, End, Fault, Input, Io, Kind, Node, Output, Ports, Setup, Stage};
+use rths_messages::{ActuatorCommand, Desired, Mode, PlantMeasurement, keys::topics};
 use rths_models::{
+    assembly,
     damper::Kinematics,
     tracking::{Lead, LoopDelay, Tracking},
 };
-use rths_node_runtime::{
-    Input, LoopNode, NodeArgs, NodeContext, Output, Start, Step, run_loop_node,
+
+pub static KIND: Kind = Kind {
+    name: "actuator",
+    about: "tracking compensation of one substructure's actuator command",
+    per_substructure: true,
+    build,
 };
 
-pub const ABOUT: &str = "rths actuator node: tracking compensation of the actuator command";
-
-pub fn main(args: &NodeArgs) -> i32 {
-    run_loop_node(
-        NodeKind::Actuator,
-        args,
-        |launch| load::parts(launch).map(|p| p.tracking),
-        |ctx, tracking| {
-            Ok(Actuator {
-                out: ctx.output()?,
-                desired: ctx.input(Desired::default())?,
-                measured: if tracking.learns() {
-                    Some(ctx.input(PlantMeasurement::default())?)
-                } else {
-                    None
-                },
-                tracking,
-                observed: None,
-                fed: None,
-                c: Kinematics::default(),
-                lead: Lead::default(),
-                delay: LoopDelay::default(),
-            })
-        },
-    )
+fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
+    let sub = setup.substructure()?;
+    let tracking = assembly::tracking(setup.model, &sub)
+        .map_err(|e| bad_input(format!("{}: {}: {e}", setup.source, sub.field("tracking"))))?;
+    let i = sub.index;
+    let command = ports.stage("command");
+    let desired = ports.input(command, &topics::desired(i), Desired::default(), 0)?;
+    let out = ports.output(command, &topics::command(i))?;
+    let measured = if tracking.learns() {
+        let observe = ports.stage("observe");
+        Some(ports.input(observe, &topics::measurement(i), PlantMeasurement::default(), 0)?)
+    } else {
+        None
+    };
+    Ok(Box::new(Actuator {
+        command,
+        out,
+        desired,
+        measured,
+        tracking,
+        observed: None,
+        fed: None,
+        c: Kinematics::default(),
+        lead: Lead::default(),
+        delay: LoopDelay::default(),
+    }))
 }
 
-struct Actuator {
+pub struct Actuator {
     tracking: Tracking,
+    command: Stage,
     out: Output<ActuatorCommand>,
     desired: Input<Desired>,
-    /// The adaptive inverse's measurement input.
+    /// The learning compensator's measurement input.
     measured: Option<Input<PlantMeasurement>>,
-    /// The step of the last measurement the inverse learnt from.
+    /// The step of the last measurement the compensator learnt from.
     observed: Option<u64>,
     /// The compensator's history must be the desired signal itself, one
     /// entry per desired step: a repeated or skipped sample would look like
@@ -67,12 +77,19 @@ impl Actuator {
     /// Feeds the compensator the desired steps that came since the last
     /// one fed (realtime may skip some: they are interpolated) and takes the
     /// command from the newest; with nothing new, holds the last command.
-    fn follow(&mut self, step: &Step) -> Result<()> {
-        let d = *step.read(&mut self.desired)?;
+    /// Lockstep reads each step's own: it feeds it.
+    fn follow<I: Io + ?Sized>(&mut self, io: &mut I) -> Result<(), Fault> {
+        let d = *io.read(&mut self.desired)?;
+        let now = Kinematics { x: d.x, v: d.v };
+        if io.run().mode == Mode::Lockstep {
+            // Every step's desired motion, in order: nothing to fill in,
+            // and neither a lead nor a loop delay.
+            self.c = self.tracking.command(now);
+            return Ok(());
+        }
         let Some(dk) = self.desired.k() else {
             return Ok(());
         };
-        let now = Kinematics { x: d.x, v: d.v };
         let (lead, tracking) = (&mut self.lead, &mut self.tracking);
         let mut feed = |x: Kinematics| {
             lead.push(x);
@@ -94,27 +111,26 @@ impl Actuator {
         self.c = feed(now);
         self.fed = Some((dk, now));
         self.delay
-            .record(step.k.saturating_sub(dk), u64::from(d.force_age));
+            .record(io.k().saturating_sub(dk), u64::from(d.force_age));
         Ok(())
     }
 }
 
-impl LoopNode for Actuator {
-    fn step(&mut self, step: &Step) -> Result<()> {
-        self.follow(step)?;
-        if step.start.mode == Mode::Realtime
-            && step.start.params.lead_loop_delay
-            && step.k.is_multiple_of(64)
-        {
-            self.lead.set_target(self.delay.lead_steps());
+impl Node for Actuator {
+    fn step<I: Io + ?Sized>(&mut self, stage: Stage, io: &mut I) -> Result<(), Fault> {
+        if stage == self.command {
+            self.follow(io)?;
+            let run = *io.run();
+            if run.mode == Mode::Realtime && run.params.lead_loop_delay && io.k().is_multiple_of(64)
+            {
+                self.lead.set_target(self.delay.lead_steps());
+            }
+            let c = self.c;
+            return io.publish(&self.out, ActuatorCommand { x: c.x, v: c.v });
         }
-        let c = self.c;
-        step.publish(&mut self.out, ActuatorCommand { x: c.x, v: c.v })?;
-        // The measurement that follows this command (lockstep waits for
-        // it, before the next command: the in-process order); each new one
-        // once.
+        // The measurement that follows this command, each new one once.
         if let Some(m) = self.measured.as_mut() {
-            let xm = step.read(m)?.xm;
+            let xm = io.read(m)?.xm;
             if let Some(mk) = m.k()
                 && self.observed.is_none_or(|o| mk > o)
             {
@@ -125,28 +141,28 @@ impl LoopNode for Actuator {
         Ok(())
     }
 
-    /// The inverse's learnt model and, in realtime, the loop delay and lead.
-    fn finish(&mut self, ctx: &NodeContext, start: &Start, _outcome: &Result<()>) {
+    /// The compensator's learnt model and, in realtime, the loop delay and
+    /// lead.
+    fn finish(&mut self, end: &End) -> Option<String> {
         let mut detail: Vec<String> = self.tracking.learned().into_iter().collect();
-        if start.mode == Mode::Realtime {
+        let run = end.run;
+        if run.mode == Mode::Realtime {
             let (a, b) = self.delay.medians();
-            let ms = |n: u64| 1e3 * n as f64 / start.rate_hz;
+            let ms = |n: u64| 1e3 * n as f64 / run.rate_hz;
             detail.push(format!(
                 "loop delay: desired {a} steps old on arrival + force {b} steps old at the numerical node = {:.1} ms; {}",
                 ms(a + b),
-                if start.params.lead_loop_delay {
+                if run.params.lead_loop_delay {
                     format!(
                         "led by {:.1} steps ({:.1} ms)",
                         self.lead.steps(),
-                        1e3 * self.lead.steps() / start.rate_hz
+                        1e3 * self.lead.steps() / run.rate_hz
                     )
                 } else {
                     "not compensated (lead_loop_delay = false)".to_string()
                 }
             ));
         }
-        if !detail.is_empty() {
-            ctx.set_detail(detail.join("; "));
-        }
+        (!detail.is_empty()).then(|| detail.join("; "))
     }
 }

@@ -1,50 +1,83 @@
 //! The damper (semi-active) controller node: passive-off, passive-on or
-//! clipped-optimal with the LQG estimator; publishes the command voltage.
+//! clipped-optimal with the LQG estimator (Eq. 4.4–4.15), for every
+//! physical substructure that holds an MR damper; publishes each one's
+//! command voltage.
 
 use anyhow::Result;
-use rths_app::load;
-use rths_messages::{DamperCommand, NodeKind, PlantMeasurement, Response};
-use rths_models::control::{DamperController, Measurement};
-use rths_node_runtime::{Input, LoopNode, NodeArgs, Output, Step, run_loop_node};
+use rths_app::bad_input;
+use rths_graph::{DynNode, Fault, Input, Io, Kind, Node, Output, Ports, Setup, Stage};
+use rths_messages::{DamperCommand, PlantMeasurement, Response, keys::topics};
+use rths_models::{
+    assembly,
+    control::{DamperController, Measurement},
+    sample::MAX_SUBSTRUCTURES,
+};
 
-pub const ABOUT: &str = "rths damper node: semi-active damper control (Eq. 4.4)";
+pub static KIND: Kind = Kind {
+    name: "damper",
+    about: "semi-active damper control (Eq. 4.4) of every MR damper",
+    per_substructure: false,
+    build,
+};
 
-pub fn main(args: &NodeArgs) -> i32 {
-    run_loop_node(
-        NodeKind::Damper,
-        args,
-        |launch| load::parts(launch).map(|p| p.controller),
-        |ctx, controller| {
-            Ok(Damper {
-                controller,
-                out: ctx.output()?,
-                response: ctx.input(Response::default())?,
-                meas: ctx.input(PlantMeasurement::default())?,
-            })
-        },
-    )
+fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
+    let dampers: Vec<usize> = assembly::dampers(setup.model)
+        .iter()
+        .map(|s| s.index)
+        .collect();
+    if dampers.is_empty() {
+        return Err(bad_input(format!(
+            "{}: the model has no damper to command (damper.model = \"none\"): leave the damper node out",
+            setup.source
+        )));
+    }
+    let controller = assembly::controller(setup.model, setup.structure)
+        .map_err(|e| bad_input(format!("{}: controller: {e}", setup.source)))?;
+    let command = ports.stage("command");
+    Ok(Box::new(Damper {
+        controller,
+        response: ports.input(command, topics::RESPONSE, Response::default(), 0)?,
+        measured: dampers
+            .iter()
+            .map(|i| ports.input(command, &topics::measurement(*i), PlantMeasurement::default(), 0))
+            .collect::<Result<_>>()?,
+        out: dampers
+            .iter()
+            .map(|i| ports.output(command, &topics::damper_command(*i)))
+            .collect::<Result<_>>()?,
+    }))
 }
 
-struct Damper {
+pub struct Damper {
     controller: DamperController,
-    out: Output<DamperCommand>,
     response: Input<Response>,
-    meas: Input<PlantMeasurement>,
+    measured: Vec<Input<PlantMeasurement>>,
+    out: Vec<Output<DamperCommand>>,
 }
 
-impl LoopNode for Damper {
-    fn step(&mut self, step: &Step) -> Result<()> {
-        let accel = step.read(&mut self.response)?.a;
-        let p = *step.read(&mut self.meas)?;
-        let v = self.controller.command(&Measurement {
-            accel,
-            xd: p.xm,
-            fd: p.fd,
-        });
-        let fc = match &self.controller {
-            DamperController::ClippedOptimal(c) => c.last_desired_force,
-            DamperController::Passive(_) => 0.0,
-        };
-        step.publish(&mut self.out, DamperCommand { v, fc })
+impl Node for Damper {
+    #[inline]
+    fn step<I: Io + ?Sized>(&mut self, _: Stage, io: &mut I) -> Result<(), Fault> {
+        let n = self.measured.len();
+        let (mut xd, mut fd) = ([0.0; MAX_SUBSTRUCTURES], [0.0; MAX_SUBSTRUCTURES]);
+        for ((x, f), m) in xd.iter_mut().zip(&mut fd).zip(&mut self.measured) {
+            let p = io.read(m)?;
+            (*x, *f) = (p.xm, p.fd);
+        }
+        let mut v = [0.0; MAX_SUBSTRUCTURES];
+        let accel = &io.read(&mut self.response)?.a;
+        self.controller.command(
+            &Measurement {
+                accel,
+                xd: &xd[..n],
+                fd: &fd[..n],
+            },
+            &mut v[..n],
+        );
+        for (j, (out, v)) in self.out.iter().zip(v).enumerate() {
+            let fc = self.controller.desired_force(j);
+            io.publish(out, DamperCommand { v, fc })?;
+        }
+        Ok(())
     }
 }

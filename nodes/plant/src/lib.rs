@@ -1,129 +1,164 @@
-//! The plant node: the physical substructure behind its backend
-//! ([`rths_models::plant::PlantBackend`]) with the `[limits]` interlocks
-//! around it. Backend `sim`: the actuator transfer function moving the
-//! Spencer damper, with seeded sensor noise (the same `SimPlant` the
-//! in-process simulation uses). On any stop the plant goes to its safe
-//! state: damper command 0 V, the actuator held, then returned to zero at
-//! the limits' bounded speed, then the backend's own safe state.
+//! The plant node of one physical substructure: the specimen behind its
+//! backend ([`rths_models::plant::PlantBackend`]) with the `[limits]`
+//! interlocks around it. Backend `sim` ([`SIM`]): the actuator transfer
+//! function moving the Spencer damper, with seeded sensor noise, or the
+//! `csi` plant with a linear specimen; other backends (a lab's target over
+//! UDP) register beside it. On any stop the plant goes to its safe state:
+//! damper command 0 V, the actuator held, then returned to zero at the
+//! limits' bounded speed, then the backend's own safe state.
 
 use anyhow::Result;
-use rths_app::{
-    Launch, bad_input, fault,
-    launch::{ModeName, PLANT_BACKENDS},
-    load,
+use rths_app::bad_input;
+use rths_graph::{
+    Backend, BackendConfig, DynNode, End, Fault, Input, Io, Kind, Node, Output, Ports, Setup,
+    Stage,
 };
-use rths_lab_target::client::{Answering, UdpTarget};
-use rths_messages::{ActuatorCommand, DamperCommand, NodeKind, PlantMeasurement};
+use rths_messages::{ActuatorCommand, DamperCommand, PlantMeasurement, keys::topics};
 use rths_models::{
+    assembly,
     damper::Kinematics,
-    plant::{Interlocked, PlantBackend, Trial},
-};
-use rths_node_runtime::{
-    Input, LoopNode, NodeArgs, NodeContext, Output, Start, Step, run_loop_node,
+    plant::{Interlocked, PlantBackend, SimPlant, Trial},
 };
 
-pub const ABOUT: &str =
-    "rths plant node: the physical substructure (backend: sim, or a lab's target over udp)";
+pub static KIND: Kind = Kind {
+    name: "plant",
+    about: "one physical substructure behind its backend (sim, or a lab's target)",
+    per_substructure: true,
+    build,
+};
 
-/// The plant of the launch file's model behind the backend its plant node
-/// names, with the model's interlocks: the simulation, or the lab's target
-/// over UDP (`[target]`), stepped in lockstep and free-running in realtime.
-fn plant(launch: &Launch) -> Result<(Interlocked<Box<dyn PlantBackend>>, f64)> {
-    let parts = load::parts(launch)?;
-    let v0 = parts.controller.initial_voltage();
-    let backend = launch
-        .node(NodeKind::Plant.name())
-        .and_then(|n| n.backend.as_deref())
-        .unwrap_or("sim");
-    let file = launch.path.display();
-    match (backend, &launch.file.target) {
-        ("sim", _) => Ok((parts.plant.boxed(), v0)),
-        ("udp", Some(target)) => {
-            let answering = match launch.file.mode {
-                ModeName::Lockstep => Answering::Stepped,
-                ModeName::Realtime => Answering::FreeRunning,
-            };
-            let dt = parts.numerical.dt();
-            let udp = UdpTarget::new(target, answering, dt, launch.file.max_age_steps)
-                .map_err(|e| bad_input(format!("{file}: {e}")))?;
-            Ok((parts.plant.with_backend(udp).boxed(), v0))
-        }
-        (other, _) => Err(bad_input(format!(
-            "{file}: plant backend {other:?}: expected one of {PLANT_BACKENDS:?}, and [target] for udp"
-        ))),
+/// The simulated plant: the model's own physics as the backend.
+pub static SIM: Backend = Backend {
+    name: "sim",
+    section: None,
+    check: |_| Ok(()),
+    open: |_, sim| Ok(Box::new(sim)),
+};
+
+fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
+    let sub = setup.substructure()?;
+    let sim = assembly::plant(setup.model, &sub)
+        .map_err(|e| bad_input(format!("{}: {e}", setup.source)))?;
+    let backend = setup.backend()?;
+    let config = BackendConfig {
+        section: setup.node.backend_section.clone(),
+        field: format!(
+            "{}.{}",
+            setup.node.field,
+            backend.section.unwrap_or("backend")
+        ),
+        mode: setup.mode,
+        dt: 1.0 / setup.model.run.rate_hz,
+        max_age_steps: setup.max_age_steps,
+    };
+    if backend.section.is_some() && config.section.is_none() {
+        return Err(bad_input(format!(
+            "{}: backend {:?} needs its [{}] table (the node's own, or the launch file's)",
+            setup.node.field,
+            backend.name,
+            backend.section.unwrap_or_default()
+        )));
     }
+    (backend.check)(&config)?;
+    let i = sub.index;
+    let step = ports.stage("step");
+    Ok(Box::new(Plant {
+        command: ports.input(step, &topics::command(i), ActuatorCommand::default(), 0)?,
+        // The damper's command of step k − 1 is in force at step k: the
+        // damper computes it from this step's measurement.
+        voltage: if sub.has_damper() {
+            let v0 = assembly::initial_voltage(setup.model);
+            Some(ports.input(step, &topics::damper_command(i), DamperCommand { v: v0, fc: 0.0 }, 1)?)
+        } else {
+            None
+        },
+        out: ports.output(step, &topics::measurement(i))?,
+        plant: None,
+        unopened: Some(Box::new(Unopened {
+            sim,
+            backend,
+            config,
+        })),
+        held: Kinematics::default(),
+    }))
 }
 
-pub fn main(args: &NodeArgs) -> i32 {
-    run_loop_node(NodeKind::Plant, args, plant, |ctx, (plant, v0)| {
-        Ok(Plant {
-            plant,
-            out: ctx.output()?,
-            command: ctx.input(ActuatorCommand::default())?,
-            // The damper's command of step k − 1 is in force at step k: the
-            // damper computes it from this step's measurement.
-            voltage: ctx.input(DamperCommand { v: v0, fc: 0.0 })?.lagging(1),
-            held: Kinematics::default(),
-        })
-    })
+/// The plant as built: the simulated plant with its interlocks, and the
+/// backend to open in its place.
+struct Unopened {
+    sim: Interlocked<SimPlant>,
+    backend: &'static Backend,
+    config: BackendConfig,
 }
 
-struct Plant {
-    plant: Interlocked<Box<dyn PlantBackend>>,
-    out: Output<PlantMeasurement>,
+pub struct Plant {
+    /// The plant behind its backend, once [`Node::prepare`] opened it.
+    plant: Option<Interlocked<Box<dyn PlantBackend>>>,
+    unopened: Option<Box<Unopened>>,
     command: Input<ActuatorCommand>,
-    voltage: Input<DamperCommand>,
+    voltage: Option<Input<DamperCommand>>,
+    out: Output<PlantMeasurement>,
     /// The last command applied.
     held: Kinematics,
 }
 
-impl LoopNode for Plant {
-    fn step(&mut self, step: &Step) -> Result<()> {
-        let cmd = *step.read(&mut self.command)?;
-        let v = step.read(&mut self.voltage)?.v;
+impl Node for Plant {
+    /// Opens the backend: the simulated plant, or the lab's target.
+    fn prepare(&mut self) -> Result<()> {
+        if let Some(u) = self.unopened.take() {
+            let b = (u.backend.open)(&u.config, u.sim.backend().clone())?;
+            self.plant = Some(u.sim.with_backend(b));
+        }
+        Ok(())
+    }
+
+    #[inline]
+    fn step<I: Io + ?Sized>(&mut self, _: Stage, io: &mut I) -> Result<(), Fault> {
+        let cmd = *io.read(&mut self.command)?;
+        let v = match self.voltage.as_mut() {
+            Some(input) => io.read(input)?.v,
+            None => 0.0,
+        };
         let c = Kinematics { x: cmd.x, v: cmd.v };
-        let m = self
+        let k = io.k();
+        let t = io.t();
+        let plant = self
             .plant
+            .as_mut()
+            .ok_or_else(|| Fault::new("plant: its backend was not opened"))?;
+        let m = plant
             .step(Trial {
                 actuator: c,
                 damper_command: v,
             })
-            .map_err(|e| {
-                fault(format!(
-                    "plant at step {} (t = {:.4} s): {e}",
-                    step.k,
-                    step.t()
-                ))
-            })?;
+            .map_err(|e| Fault::new(format!("plant at step {k} (t = {t:.4} s): {e}")))?;
         self.held = c;
-        if step.k.is_multiple_of(256) {
-            step.ctx.set_backend_counts(&self.plant.backend().counts());
-        }
-        step.publish(&mut self.out, PlantMeasurement { fd: m.fd, xm: m.xm })
+        io.publish(&self.out, PlantMeasurement { fd: m.fd, xm: m.xm })
     }
 
     /// Safe state, however the steps ended: the damper switched off, the
     /// actuator held at its last position, then ramped back to zero at a
     /// bounded speed, then the backend's own safe state.
-    fn finish(&mut self, ctx: &NodeContext, _start: &Start, _outcome: &Result<()>) {
+    fn finish(&mut self, end: &End) -> Option<String> {
         let held = self.held.x;
-        let detail = match self.plant.return_to_zero(held) {
+        let Some(plant) = self.plant.as_mut() else {
+            return Some("safe state: the backend was never opened".to_string());
+        };
+        let detail = match plant.return_to_zero(held) {
             Ok(r) => format!(
                 "safe state: damper 0 V; actuator held at {:.6} m after {} steps, returned to 0 at ≤ {:.4} m/s in {:.3} s (final {:.2e} m)",
-                r.from_m,
-                ctx.counters().steps,
-                r.peak_speed_m_s,
-                r.seconds,
-                r.final_m
+                r.from_m, end.steps, r.peak_speed_m_s, r.seconds, r.final_m
             ),
             Err(e) => format!(
                 "safe state: damper 0 V; actuator held at {held:.6} m (return to zero stopped: {e})"
             ),
         };
-        ctx.set_detail(format!(
-            "{detail}; backend: {}",
-            self.plant.backend().describe()
-        ));
-        ctx.set_backend_counts(&self.plant.backend().counts());
+        Some(format!("{detail}; backend: {}", plant.backend().describe()))
+    }
+
+    fn counts(&self) -> Vec<(&'static str, u64)> {
+        self.plant
+            .as_ref()
+            .map_or_else(Vec::new, |p| p.backend().counts())
     }
 }

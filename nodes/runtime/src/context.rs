@@ -11,11 +11,12 @@ use std::{
     time::{Duration, Instant},
 };
 
-use anyhow::{Context as _, Result, anyhow, bail};
+use anyhow::{Result, anyhow, bail};
 use rths_app::{Launch, fault};
+use rths_graph::RunInfo;
 use rths_messages::{
-    Body, Control, Counters, Envelope, Header, Mode, NodeKind, NodeState, RunParams, Status, Ticks,
-    decode, encode_into, keys,
+    Body, Control, Counters, Envelope, Header, Mode, NodeState, RunParams, Status, Ticks, decode,
+    encode_into, keys,
 };
 use zenoh::{
     Session, Wait,
@@ -47,6 +48,16 @@ impl Start {
     pub fn ticks(&self) -> Ticks {
         Ticks::new(self.t0_wall_ns, self.rate_hz)
     }
+
+    /// What a node's step sees of it.
+    pub fn info(&self) -> RunInfo {
+        RunInfo {
+            steps: self.steps,
+            rate_hz: self.rate_hz,
+            mode: self.mode,
+            params: self.params,
+        }
+    }
 }
 
 /// What the nodes of one process share with each node's context: their
@@ -69,14 +80,12 @@ pub struct SiblingFailed {
 
 /// A node's connection to the run.
 pub struct NodeContext {
-    pub kind: NodeKind,
     pub name: String,
     pub run: String,
     pub launch: Launch,
     pub(crate) session: Session,
-    /// The process this node shares, if any; `None`: it opened `session`
-    /// (and closes it when it finishes).
-    process: Option<Membership>,
+    /// The process it runs in, whose session it shares.
+    process: Membership,
     status: Publisher<'static>,
     control: Subscriber<FifoChannelHandler<Sample>>,
     pub(crate) shared: SharedRef,
@@ -110,27 +119,16 @@ fn status_envelope(name: &str, run: &str, state: NodeState, shared: &Shared, seq
 }
 
 impl NodeContext {
-    /// Opens the session of node `kind` as the launch file describes it, or
-    /// joins its `process`'s one.
-    pub fn open(
-        kind: NodeKind,
-        launch: Launch,
-        run: &str,
-        process: Option<Membership>,
-    ) -> Result<Self> {
-        let name = kind.name();
+    /// Joins the run as node `name` of the launch file, on its process's
+    /// session.
+    pub fn open(name: &str, launch: Launch, run: &str, process: Membership) -> Result<Self> {
         if !keys::valid_run_id(run) {
             bail!("--run {run:?}: a run id is 1–64 letters, digits, '-', '_' or '.'");
         }
-        let entry = launch
-            .node(name)
-            .ok_or_else(|| anyhow!("{}: no node {name:?} in [[nodes]]", launch.path.display()))?
-            .clone();
-        let session = match &process {
-            Some(p) => p.session.clone(),
-            None => crate::session::open_for(&launch, &entry, run)
-                .with_context(|| format!("node {name}: opening the Zenoh session"))?,
-        };
+        if launch.node(name).is_none() {
+            bail!("{}: no node {name:?} in [[nodes]]", launch.path.display());
+        }
+        let session = process.session.clone();
         let status = session
             .declare_publisher(keys::status(run, name))
             .congestion_control(CongestionControl::Block)
@@ -151,7 +149,6 @@ impl NodeContext {
             None => Duration::from_micros(launch.file.spin_us),
         };
         Ok(Self {
-            kind,
             name: name.to_string(),
             run: run.to_string(),
             launch,
@@ -214,7 +211,7 @@ impl NodeContext {
         let deadline = Instant::now() + Duration::from_secs_f64(self.launch.file.startup_timeout_s);
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
-            if let Some((node, code)) = self.process.as_ref().and_then(|p| p.failed.get()) {
+            if let Some((node, code)) = self.process.failed.get() {
                 return Err(SiblingFailed {
                     node: node.clone(),
                     code: *code,
@@ -343,8 +340,7 @@ impl NodeContext {
         Pacer::new(start.ticks(), self.spin)
     }
 
-    /// Publishes the final status (Done, or Failed with the reason) and
-    /// closes the session if it is the node's own.
+    /// Publishes the final status (Done, or Failed with the reason).
     pub fn finish(mut self, outcome: &Result<()>) {
         let state = match outcome {
             Ok(()) => NodeState::Done,
@@ -371,9 +367,6 @@ impl NodeContext {
         for _ in 0..3 {
             let _ = self.status.put(buf.clone()).wait();
             thread::sleep(Duration::from_millis(20));
-        }
-        if self.process.is_none() {
-            let _ = self.session.close().wait();
         }
     }
 

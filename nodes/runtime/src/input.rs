@@ -1,8 +1,9 @@
-//! A node's typed input on one topic, read once per step with the same call
-//! in both modes ([`Input::read`]): lockstep waits for the step's sample,
-//! realtime takes the newest. What it returns is never made up: until the
-//! first sample it is the input's initial value (the system at rest), and
-//! when samples stop or come late it is the last one, held, and counted.
+//! A node's input on one topic over Zenoh, read once per step with the same
+//! call in both modes ([`RemoteInput::read`]): lockstep waits for the
+//! step's sample, realtime takes the newest. What it returns is never made
+//! up: none until the first sample (the node reads its initial value, the
+//! system at rest), and when samples stop or come late the last one, held,
+//! and counted.
 
 use std::{
     collections::BTreeMap,
@@ -10,9 +11,10 @@ use std::{
     time::{Duration, Instant},
 };
 
-use anyhow::{Result, anyhow, ensure};
+use anyhow::{Result, anyhow};
 use rths_app::fault;
-use rths_messages::{Mode, Payload, decode, keys};
+use rths_graph::{PortDecl, Role};
+use rths_messages::{Body, Mode, decode, keys};
 use zenoh::{Session, Wait, handlers::RingChannelHandler, pubsub::Subscriber, sample::Sample};
 
 use crate::{
@@ -21,25 +23,11 @@ use crate::{
     wall_ns,
 };
 
-impl NodeContext {
-    /// An input on topic `T::TOPIC` that reads `initial` until a sample
-    /// comes ([`Input`]).
-    pub fn input<T: Payload>(&self, initial: T) -> Result<Input<T>> {
-        ensure!(
-            self.kind.reads().contains(&T::TOPIC),
-            "node {} does not read {}",
-            self.name,
-            T::TOPIC.suffix()
-        );
-        Input::declare(&self.session, &self.run, self.shared.clone(), initial)
-    }
-}
-
 /// How many samples of later steps a lockstep input holds before it calls
 /// the stream broken.
 const MAX_EARLY: usize = 65_536;
 
-/// The input of topic `T::TOPIC` ([`NodeContext::input`]).
+/// The input of one declared port.
 ///
 /// Its samples queue in a ring of 16 384 that drops the oldest when full, so
 /// Zenoh's receive path never blocks on it. A blocked receive would stall
@@ -50,100 +38,112 @@ const MAX_EARLY: usize = 65_536;
 /// one counts as missing; in lockstep the ground window keeps every queue
 /// far below the ring's size, and a sample lost anyway stops the run as
 /// lost, never misread.
-pub struct Input<T> {
+pub(crate) struct RemoteInput {
     sub: Subscriber<RingChannelHandler<Sample>>,
     run: String,
     shared: SharedRef,
+    topic: String,
+    /// The payload type it carries ([`rths_messages::Payload::NAME`]).
+    payload: &'static str,
+    /// The node that publishes it, for messages.
+    publisher: String,
     next_seq: u64,
-    /// What the node reads: the newest sample, or the initial value.
-    current: T,
-    /// The step of `current`; `None` while it is the initial value.
-    current_k: Option<u64>,
+    /// The newest sample and its step; `None` while none has come.
+    current: Option<(u64, Body)>,
     /// Lockstep: samples of later steps that arrived before the one awaited
     /// (Zenoh can reorder while a peer's direct link replaces a brokered path).
-    early: BTreeMap<u64, T>,
-    /// Steps the input runs behind the reader ([`Input::lagging`]).
-    lag: u64,
+    early: BTreeMap<u64, Body>,
 }
 
-impl<T: Payload> Input<T> {
-    fn declare(session: &Session, run: &str, shared: SharedRef, initial: T) -> Result<Self> {
+impl RemoteInput {
+    pub(crate) fn declare(
+        session: &Session,
+        run: &str,
+        shared: SharedRef,
+        decl: &PortDecl,
+        publisher: &str,
+    ) -> Result<Self> {
         let sub = session
-            .declare_subscriber(keys::topic(run, T::TOPIC))
+            .declare_subscriber(keys::topic(run, &decl.topic))
             .with(zenoh::handlers::RingChannel::new(16_384))
             .wait()
-            .map_err(|e| anyhow!("declaring subscriber {}: {e}", T::TOPIC.suffix()))?;
+            .map_err(|e| anyhow!("declaring subscriber {}: {e}", decl.topic))?;
         Ok(Self {
             sub,
             run: run.to_string(),
             shared,
+            topic: decl.topic.clone(),
+            payload: decl.payload,
+            publisher: publisher.to_string(),
             next_seq: 0,
-            current: initial,
-            current_k: None,
+            current: None,
             early: BTreeMap::new(),
-            lag: 0,
         })
     }
 
-    /// An input whose publisher runs after its reader in each step: at step
-    /// k, lockstep reads step k − `steps` (the initial value before step
-    /// `steps`), and realtime does not count it stale before then. The
-    /// plant's damper command is one step behind: the damper node computes
-    /// it from the plant's measurement.
-    pub fn lagging(mut self, steps: u64) -> Self {
-        self.lag = steps;
-        self
-    }
-
-    /// The input at this step: lockstep, the sample of step k (less the
-    /// lag), waiting for it up to `input_timeout_s`; realtime, the newest
-    /// sample, counting it stale when it is more than `max_age_steps` old.
-    /// A sample of another run, another wire version or another topic's
+    /// The input at step `k` as `role` reads it: lockstep, the sample of
+    /// step k − lag, waiting for it up to `input_timeout_s` (a flow input:
+    /// k − `ground_window`); realtime, the newest sample, counting it stale
+    /// when it is more than `max_age_steps` old (a flow input is not read).
+    /// A sample of another run, another wire version or another payload
     /// type is rejected and counted in both modes.
-    pub fn read(&mut self, ctx: &NodeContext, start: &Start, k: u64) -> Result<&T> {
-        match start.mode {
-            Mode::Lockstep => match k.checked_sub(self.lag) {
-                Some(k) => self.wait_for(ctx, k),
-                None => Ok(&self.current),
-            },
-            Mode::Realtime => Ok(self.newest(k, start.params.max_age_steps)),
+    pub(crate) fn read(
+        &mut self,
+        ctx: &NodeContext,
+        start: &Start,
+        k: u64,
+        role: Role,
+    ) -> Result<Option<(u64, &Body)>> {
+        let wanted = match role {
+            Role::Data { lag } => k.checked_sub(lag),
+            Role::Flow => k.checked_sub(start.params.ground_window.max(1)),
+        };
+        match (start.mode, role) {
+            (Mode::Lockstep, _) => {
+                if let Some(step) = wanted {
+                    self.wait_for(ctx, step)?;
+                }
+                Ok(self.held())
+            }
+            (Mode::Realtime, Role::Data { lag }) => {
+                self.newest(k, start.params.max_age_steps, lag);
+                Ok(self.held())
+            }
+            (Mode::Realtime, Role::Flow) => Ok(None),
         }
     }
 
-    /// The step of the sample [`Input::read`] gave last; `None` while it
-    /// gave the initial value.
-    pub fn k(&self) -> Option<u64> {
-        self.current_k
+    fn held(&self) -> Option<(u64, &Body)> {
+        self.current.as_ref().map(|(k, b)| (*k, b))
     }
 
     /// Decodes and accounts one raw sample; `None` when rejected.
-    fn accept(&mut self, s: &Sample) -> Option<(u64, T)> {
+    fn accept(&mut self, s: &Sample) -> Option<(u64, Body)> {
         let now = wall_ns();
         let mut sh = lock(&self.shared);
         let decoded = decode(&s.payload().to_bytes())
             .ok()
-            .filter(|env| env.header.run == self.run)
-            .and_then(|env| Some((env.header, T::from_body(env.body)?)));
-        let Some((header, value)) = decoded else {
+            .filter(|env| env.header.run == self.run && env.body.kind() == self.payload);
+        let Some(env) = decoded else {
             sh.counters.rejected += 1;
             return None;
         };
+        let header = env.header;
         sh.counters.received += 1;
         if header.seq > self.next_seq {
             sh.counters.missing += header.seq - self.next_seq;
         }
         self.next_seq = header.seq + 1;
         let latency = now.saturating_sub(header.wall_ns);
-        let topic = T::TOPIC.suffix();
-        match sh.latency.get_mut(topic) {
+        match sh.latency.get_mut(&self.topic) {
             Some(l) => l.record(latency),
             None => sh
                 .latency
-                .entry(topic.to_string())
+                .entry(self.topic.clone())
                 .or_default()
                 .record(latency),
         }
-        Some((header.k, value))
+        Some((header.k, env.body))
     }
 
     /// Lockstep: the sample of step `k`. Waits (spinning `spin_us`, then
@@ -151,13 +151,16 @@ impl<T: Payload> Input<T> {
     /// aborts. Samples of later steps that come first are kept for their
     /// turn, and repeats of earlier steps are ignored, so only a sample that
     /// never comes stops the run.
-    pub fn wait_for(&mut self, ctx: &NodeContext, k: u64) -> Result<&T> {
+    fn wait_for(&mut self, ctx: &NodeContext, k: u64) -> Result<()> {
+        if self.current.as_ref().is_some_and(|(ck, _)| *ck == k) {
+            return Ok(());
+        }
         while let Some(e) = self.early.first_entry() {
             match e.key().cmp(&k) {
                 std::cmp::Ordering::Less => drop(e.remove()),
                 std::cmp::Ordering::Equal => {
-                    let value = e.remove();
-                    return Ok(self.hold(k, value));
+                    self.current = Some((k, e.remove()));
+                    return Ok(());
                 }
                 std::cmp::Ordering::Greater => break,
             }
@@ -173,12 +176,12 @@ impl<T: Payload> Input<T> {
                         "lost on the way: step {first} and {} later ones arrived",
                         self.early.len() - 1
                     ),
-                    None => format!("publisher {} silent", T::TOPIC.publisher()),
+                    None => format!("publisher {} silent", self.publisher),
                 };
                 return Err(fault(format!(
                     "node {}: no {} sample for step {k} within {:.1} s ({why})",
                     ctx.name,
-                    T::TOPIC.suffix(),
+                    self.topic,
                     timeout.as_secs_f64(),
                 )));
             }
@@ -204,14 +207,16 @@ impl<T: Payload> Input<T> {
                 continue;
             };
             match sk.cmp(&k) {
-                std::cmp::Ordering::Equal => return Ok(self.hold(k, value)),
+                std::cmp::Ordering::Equal => {
+                    self.current = Some((k, value));
+                    return Ok(());
+                }
                 std::cmp::Ordering::Less => continue, // a repeat of an older step
                 std::cmp::Ordering::Greater => {
                     if self.early.len() >= MAX_EARLY {
                         return Err(fault(format!(
                             "node {}: input {} is {MAX_EARLY} samples past step {k}, which never came",
-                            ctx.name,
-                            T::TOPIC.suffix()
+                            ctx.name, self.topic
                         )));
                     }
                     self.early.insert(sk, value);
@@ -220,17 +225,12 @@ impl<T: Payload> Input<T> {
         }
     }
 
-    fn hold(&mut self, k: u64, value: T) -> &T {
-        self.current = value;
-        self.current_k = Some(k);
-        &self.current
-    }
-
-    /// Realtime: drains the queue and returns the newest sample, counting
+    /// Realtime: drains the queue and keeps the newest sample, counting
     /// samples that arrive more than `max_age` steps after their step
     /// (late) and steps that read a sample older than that, or none yet
-    /// (stale).
-    fn newest(&mut self, k: u64, max_age: u64) -> &T {
+    /// (stale), from step `lag` on (an input that lags is not expected
+    /// before).
+    fn newest(&mut self, k: u64, max_age: u64, lag: u64) {
         while let Ok(Some(s)) = self.sub.try_recv() {
             let Some((sk, value)) = self.accept(&s) else {
                 continue;
@@ -238,108 +238,18 @@ impl<T: Payload> Input<T> {
             if sk + max_age < k {
                 lock(&self.shared).counters.late += 1;
             }
-            if self.current_k.is_none_or(|nk| sk >= nk) {
-                self.current = value;
-                self.current_k = Some(sk);
+            if self.current.as_ref().is_none_or(|(nk, _)| sk >= *nk) {
+                self.current = Some((sk, value));
             }
         }
-        let expected = k >= self.lag;
-        if expected && self.current_k.is_none_or(|nk| nk + max_age < k) {
+        let expected = k >= lag;
+        if expected
+            && self
+                .current
+                .as_ref()
+                .is_none_or(|(nk, _)| nk + max_age < k)
+        {
             lock(&self.shared).counters.stale += 1;
         }
-        &self.current
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use std::path::Path;
-
-    use rths_app::Launch;
-    use rths_messages::{
-        Body, Envelope, GroundSample, Header, NodeKind, PlantMeasurement, RunParams, encode,
-        keys::Topic,
-    };
-
-    use super::*;
-    use crate::{context::Membership, session};
-
-    /// A realtime input whose samples are lost and then stop holds the last
-    /// one (never 0) and counts it; a sample of another topic's type is
-    /// rejected and counted in both modes.
-    #[test]
-    fn a_lost_or_late_sample_is_held_and_counted_never_zero() {
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
-        let launch = Launch::load(&root.join("all-simulated-by-site.toml")).unwrap();
-        let session = session::open(&[], &[], None).unwrap();
-        let member = Membership {
-            session: session.clone(),
-            failed: Default::default(),
-        };
-        let ctx = NodeContext::open(NodeKind::Numerical, launch, "held", Some(member)).unwrap();
-        let mut ground = ctx.input(GroundSample { ag: 0.0 }).unwrap();
-        let publisher = session
-            .declare_publisher(keys::topic("held", Topic::Ground))
-            .wait()
-            .unwrap();
-        // A sample of the same session reaches its subscriber inside put.
-        let send = |seq: u64, k: u64, body: Body| {
-            let header = Header {
-                run: "held".into(),
-                publisher: "ground-motion".into(),
-                seq,
-                k,
-                t: 0.0,
-                wall_ns: wall_ns(),
-            };
-            publisher
-                .put(encode(&Envelope { header, body }))
-                .wait()
-                .unwrap();
-        };
-        let ag = |a: f64| Body::Ground(GroundSample { ag: a });
-        let start = |mode| Start {
-            steps: 100,
-            rate_hz: 1000.0,
-            mode,
-            t0_wall_ns: 0,
-            params: RunParams {
-                max_age_steps: 2,
-                ground_window: 64,
-                lead_loop_delay: false,
-            },
-        };
-        let (realtime, lockstep) = (start(Mode::Realtime), start(Mode::Lockstep));
-        let read = |ground: &mut Input<GroundSample>, start: &Start, k: u64| {
-            *ground.read(&ctx, start, k).unwrap()
-        };
-
-        // Before any sample: the initial value (at rest), counted stale.
-        assert_eq!(read(&mut ground, &realtime, 0).ag, 0.0);
-        assert_eq!(ctx.counters().stale, 1);
-        for k in 0..=4 {
-            send(k, k, ag(1.0 + k as f64));
-        }
-        assert_eq!(read(&mut ground, &realtime, 4).ag, 5.0);
-        // Sample 5 is lost on the way; 6 and 7 come.
-        send(6, 6, ag(7.0));
-        send(7, 7, ag(8.0));
-        assert_eq!(read(&mut ground, &realtime, 7).ag, 8.0);
-        assert_eq!(ctx.counters().missing, 1);
-        // Then the samples stop: step 10 reads sample 7, held and stale.
-        assert_eq!(read(&mut ground, &realtime, 10).ag, 8.0);
-        let c = ctx.counters();
-        assert_eq!((c.received, c.stale, c.rejected), (7, 2, 0));
-        // A measurement on the ground key is rejected, not read as ground.
-        let wrong = Body::Measurement(PlantMeasurement { fd: 1e3, xm: 1.0 });
-        send(8, 11, wrong.clone());
-        assert_eq!(read(&mut ground, &realtime, 11).ag, 8.0);
-        assert_eq!(ctx.counters().rejected, 1);
-        // Lockstep waits for its step's sample and rejects the wrong type too.
-        send(9, 12, wrong);
-        send(10, 12, ag(13.0));
-        assert_eq!(read(&mut ground, &lockstep, 12).ag, 13.0);
-        assert_eq!(ctx.counters().rejected, 2);
-        assert_eq!(ground.k(), Some(12));
     }
 }

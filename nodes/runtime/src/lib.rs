@@ -1,40 +1,40 @@
-//! What every rths node shares, so that a node's own code is "load config →
-//! build the library object → loop over steps" (the STYLE of dora-rs
-//! nodes): the Zenoh session (peer mode, explicit endpoints, multicast
-//! scouting off), typed inputs and outputs, the start and abort, wall-clock
-//! pacing, status heartbeats with counters and latency, and the process
-//! that runs several nodes on one session and, in realtime, one loop thread.
+//! The Zenoh runtime of the rths graph: it runs a launch file's nodes, each
+//! its kind's [`rths_graph::Node`], with their samples on the wire. A
+//! process builds the graph from the launch file, opens its session (peer
+//! mode, explicit endpoints, multicast scouting off), declares its nodes'
+//! ports from their declarations, waits for the start and runs their
+//! steps: in lockstep each node on its own thread, waiting for its inputs;
+//! in realtime paced by the wall clock, the process's loop nodes on one
+//! thread (its cyclic executive). Status heartbeats with counters and
+//! latency, the abort, and the logger, which records the run.
 //!
+//! - [`process`]: a process of the graph ([`process::run_process`]);
 //! - [`context`]: a node's connection to the run ([`NodeContext`], [`Start`]);
-//! - [`input`], [`output`]: typed topics ([`Input`], [`Output`]);
-//! - [`step`]: what a node implements ([`LoopNode`], [`Step`]);
-//! - [`node`]: the node shell ([`run_loop_node`]);
-//! - [`process`]: nodes sharing a process ([`process::run_process`]);
+//! - `node`, `wire`, `input`, `output`: a node's life, its ports on Zenoh;
 //! - [`executive`]: one process's loop nodes on one thread in realtime;
 //! - [`pacer`]: wall-clock ticks; [`priority`]: realtime scheduling;
-//! - [`session`]: Zenoh sessions, TLS and access control.
+//! - [`session`]: Zenoh sessions, TLS and access control;
+//! - `logger`: the run log.
 
 pub mod context;
 mod counters;
 pub mod executive;
-pub mod input;
-pub mod node;
-pub mod output;
+mod input;
+mod logger;
+mod node;
+mod output;
 pub mod pacer;
 pub mod priority;
 pub mod process;
 pub mod session;
-pub mod step;
+mod wire;
 
 use std::time::{SystemTime, UNIX_EPOCH};
 
 pub use context::{NodeContext, Start};
-pub use input::Input;
-pub use node::{run_loop_node, run_node};
-pub use output::Output;
+pub use output::LOG_BATCH_PERIOD_NS;
 pub use pacer::Pacer;
 pub use process::NodeArgs;
-pub use step::{LoopNode, Step};
 
 /// Wall-clock time [ns since the Unix epoch].
 pub fn wall_ns() -> u64 {

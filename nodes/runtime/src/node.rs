@@ -1,120 +1,158 @@
-//! The shell every node shares: config loading (bad input → exit 2),
-//! session, start, the node's steps, the final report (fault → exit 3). A
-//! node's own crate gives its setup and its [`LoopNode`].
+//! A loop node's life in its process: joining the run, its ports, its
+//! backend opened, the start, its steps (on its own thread, or handed to
+//! the process's executive), its safe state and final report (bad input →
+//! exit 2, a fault → exit 3).
 
 use anyhow::Result;
 use rths_app::{
-    Launch,
-    error::{bad_input, describe, exit_code},
+    error::{describe, exit_code},
+    fault,
 };
-use rths_messages::{Mode, NodeKind};
+use rths_graph::{DynNode, End, Fault, Instance, Stage};
+use rths_messages::Mode;
 
-use crate::{LoopNode, NodeContext, context::SiblingFailed, process::NodeArgs, step::run_steps};
+use crate::{
+    NodeContext, Pacer, Start,
+    context::SiblingFailed,
+    process::Process,
+    wire::{Stepping, Wire},
+};
 
-/// Runs node `kind`: `setup` loads its configuration before it joins the
-/// run, `body` declares its inputs and outputs, calls
-/// [`NodeContext::wait_start`] (which announces Ready) and does its work.
-/// Returns the process exit code.
-pub fn run_node<T>(
-    kind: NodeKind,
-    args: &NodeArgs,
-    setup: impl FnOnce(&Launch) -> Result<T>,
-    body: impl FnOnce(&mut NodeContext, T) -> Result<()>,
-) -> i32 {
-    let (mut ctx, state) = match open_node(kind, args, setup) {
-        Ok(o) => o,
-        Err(code) => return code,
-    };
-    let outcome = body(&mut ctx, state);
-    conclude(kind, args, ctx, &outcome)
+/// How often a node's own counts (a backend's) go into its status [steps].
+const COUNTS_EVERY: u64 = 256;
+
+/// A loop node of this process: its context, its kind's node and its ports.
+pub(crate) struct LoopNode {
+    pub(crate) ctx: NodeContext,
+    node: Box<dyn DynNode>,
+    wire: Wire,
+    /// Its stages, in order.
+    pub(crate) stages: usize,
 }
 
-/// Runs loop node `kind`: `setup` loads its configuration, `build` declares
-/// its inputs and outputs and makes the [`LoopNode`]; then the node waits for
-/// the start and runs its steps, in realtime paced by the wall clock, on the
-/// process's executive when it shares one. Returns the exit code.
-pub fn run_loop_node<T, N: LoopNode + 'static>(
-    kind: NodeKind,
-    args: &NodeArgs,
-    setup: impl FnOnce(&Launch) -> Result<T>,
-    build: impl FnOnce(&mut NodeContext, T) -> Result<N>,
-) -> i32 {
+impl LoopNode {
+    /// Stage `stage` of step `k`.
+    pub(crate) fn step(&mut self, stage: Stage, start: &Start, k: u64) -> Result<(), Fault> {
+        let mut io = Stepping {
+            ctx: &self.ctx,
+            start,
+            info: start.info(),
+            k,
+            wire: &mut self.wire,
+        };
+        self.node.step_remote(stage, &mut io)
+    }
+
+    /// After the last stage of step `k`: the step counted, its deadline
+    /// checked, the node's counts now and then.
+    pub(crate) fn end_step(&self, start: &Start, k: u64, pacer: &Pacer) -> Result<()> {
+        if k.is_multiple_of(COUNTS_EVERY) {
+            self.ctx.set_backend_counts(&self.node.counts());
+        }
+        self.ctx.end_step(k, start.mode, pacer)
+    }
+
+    /// Every stage of the node's steps on its own thread: in realtime each
+    /// step after its tick.
+    fn run_steps(&mut self, start: &Start) -> Result<()> {
+        let pacer = self.ctx.pacer(start);
+        for k in 0..start.steps {
+            if start.mode == Mode::Realtime {
+                pacer.wait(k);
+            }
+            for s in 0..self.stages {
+                self.step(Stage::nth(s), start, k).map_err(fault)?;
+            }
+            self.end_step(start, k, &pacer)?;
+        }
+        Ok(())
+    }
+
+    /// Its safe state and closing words, however the steps ended.
+    fn finish(&mut self, start: &Start, outcome: &Result<()>) {
+        let end = End {
+            run: start.info(),
+            steps: self.ctx.counters().steps,
+            outcome: outcome.as_ref().map(|_| ()).map_err(describe),
+        };
+        if let Some(detail) = self.node.finish(&end) {
+            self.ctx.set_detail(detail);
+        }
+        self.ctx.set_backend_counts(&self.node.counts());
+    }
+}
+
+/// Runs node `instance` of the process: joins the run, declares its ports,
+/// opens what it drives, waits for the start and runs its steps, in
+/// realtime on the process's executive when it has one. Returns the exit
+/// code.
+pub(crate) fn run_loop_node(instance: Instance, process: &Process) -> i32 {
+    let name = instance.spec.name.clone();
     // Held from here, so that on any early end the executive stops waiting.
-    let seat = args.process.as_ref().and_then(|p| p.seat(kind));
-    let (mut ctx, state) = match open_node(kind, args, setup) {
-        Ok(o) => o,
-        Err(code) => return code,
+    let seat = process.seat(&name);
+    let stages = instance.stages.len();
+    let publisher = |t: &str| process.publisher_of(t);
+    let ready = NodeContext::open(&name, process.launch.clone(), &process.run, process.member.clone())
+        .and_then(|ctx| {
+            let wire = Wire::declare(&ctx, &instance, publisher)?;
+            Ok((ctx, wire))
+        });
+    let (ctx, wire) = match ready {
+        Ok(r) => r,
+        Err(e) => return report(&name, process, &e),
     };
-    let ready = build(&mut ctx, state).and_then(|node| Ok((node, ctx.wait_start()?)));
-    let (ctx, outcome) = match ready {
-        Err(e) => (ctx, Err(e)),
-        Ok((node, start)) => {
-            let mut node: Box<dyn LoopNode> = Box::new(node);
-            // Lockstep: every node steps on its own thread, waiting for its
-            // inputs.
-            let seat = seat.filter(|_| start.mode == Mode::Realtime);
-            let (ctx, mut node, outcome) = match seat {
-                Some(seat) => match seat.run(ctx, node, start) {
-                    Some(r) => r,
-                    None => {
-                        eprintln!("{kind}: error: the process's executive failed");
-                        return 3;
-                    }
-                },
-                None => {
-                    let outcome = run_steps(&mut ctx, &mut *node, &start);
-                    (ctx, node, outcome)
-                }
-            };
-            node.finish(&ctx, &start, &outcome);
-            (ctx, outcome)
+    let mut node = instance.node;
+    if let Err(e) = node.prepare() {
+        let code = report(&name, process, &e);
+        ctx.finish(&Err(e));
+        return code;
+    }
+    let mut live = LoopNode {
+        ctx,
+        node,
+        wire,
+        stages,
+    };
+    let start = match live.ctx.wait_start() {
+        Ok(s) => s,
+        Err(e) => {
+            let code = report(&name, process, &e);
+            live.ctx.finish(&Err(e));
+            return code;
         }
     };
-    conclude(kind, args, ctx, &outcome)
-}
-
-/// Reports a node's error and returns its exit code; a node of a shared
-/// process also records it for its siblings.
-fn report(kind: NodeKind, args: &NodeArgs, e: &anyhow::Error) -> i32 {
-    if let Some(s) = e.downcast_ref::<SiblingFailed>() {
-        return s.code;
-    }
-    eprintln!("{kind}: error: {}", describe(e));
-    let code = exit_code(e);
-    if let Some(p) = &args.process {
-        p.record_failure(kind, code);
-    }
+    // Lockstep: every node steps on its own thread, waiting for its inputs.
+    let seat = seat.filter(|_| start.mode == Mode::Realtime);
+    let (mut live, outcome) = match seat {
+        Some(seat) => match seat.run(live, start) {
+            Some(r) => r,
+            None => {
+                eprintln!("{name}: error: the process's executive failed");
+                return 3;
+            }
+        },
+        None => {
+            let outcome = live.run_steps(&start);
+            (live, outcome)
+        }
+    };
+    live.finish(&start, &outcome);
+    let code = match &outcome {
+        Ok(()) => 0,
+        Err(e) => report(&name, process, e),
+    };
+    live.ctx.finish(&outcome);
     code
 }
 
-/// Loads the launch file and the node's configuration, enters realtime
-/// scheduling (a node on its own) and joins the run; or the exit code.
-fn open_node<T>(
-    kind: NodeKind,
-    args: &NodeArgs,
-    setup: impl FnOnce(&Launch) -> Result<T>,
-) -> Result<(NodeContext, T), i32> {
-    let launch = Launch::load(&args.launch).map_err(|e| report(kind, args, &bad_input(e)))?;
-    let state = setup(&launch).map_err(|e| report(kind, args, &e))?;
-    if args.process.is_none()
-        && kind.is_loop()
-        && let Some(entry) = launch.node(kind.name())
-        && let Err(e) = crate::priority::enter_realtime(&launch, &[entry])
-    {
-        return Err(report(kind, args, &e));
+/// Reports a node's error and returns its exit code, recording it for the
+/// other nodes of its process.
+pub(crate) fn report(name: &str, process: &Process, e: &anyhow::Error) -> i32 {
+    if let Some(s) = e.downcast_ref::<SiblingFailed>() {
+        return s.code;
     }
-    let member = args.process.as_ref().map(|p| p.member.clone());
-    let ctx =
-        NodeContext::open(kind, launch, &args.run, member).map_err(|e| report(kind, args, &e))?;
-    Ok((ctx, state))
-}
-
-/// The node's final report: its exit code, and its last status.
-fn conclude(kind: NodeKind, args: &NodeArgs, ctx: NodeContext, outcome: &Result<()>) -> i32 {
-    let code = match outcome {
-        Ok(()) => 0,
-        Err(e) => report(kind, args, e),
-    };
-    ctx.finish(outcome);
+    eprintln!("{name}: error: {}", describe(e));
+    let code = exit_code(e);
+    process.record_failure(name, code);
     code
 }

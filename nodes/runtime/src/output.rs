@@ -1,13 +1,11 @@
-//! A node's typed output on one topic: it stamps every sample's header,
-//! sends it to the topic's readers at once and to the logger in batches.
+//! A node's output on one topic over Zenoh: it stamps every sample's
+//! header, sends it to the topic's readers at once and to the logger in
+//! batches.
 
-use std::{
-    marker::PhantomData,
-    sync::{Arc, OnceLock},
-};
+use std::sync::{Arc, OnceLock};
 
-use anyhow::{Result, anyhow, ensure};
-use rths_messages::{Envelope, Header, Payload, batch::Batch, encode_into, keys};
+use anyhow::{Result, anyhow};
+use rths_messages::{Body, Envelope, Header, batch::Batch, encode_into, keys};
 use zenoh::{
     Session, Wait,
     pubsub::Publisher,
@@ -15,40 +13,19 @@ use zenoh::{
 };
 
 use crate::{
-    NodeContext, Start,
+    Start,
     counters::{SharedRef, lock},
     wall_ns,
 };
-
-impl NodeContext {
-    /// The output of this node's topic `T::TOPIC`, with its log batches.
-    pub fn output<T: Payload>(&self) -> Result<Output<T>> {
-        ensure!(
-            T::TOPIC.publisher() == self.kind,
-            "node {} does not publish {} (its publisher is {})",
-            self.name,
-            T::TOPIC.suffix(),
-            T::TOPIC.publisher()
-        );
-        Output::declare(
-            &self.session,
-            &self.run,
-            &self.name,
-            self.shared.clone(),
-            self.start.clone(),
-        )
-    }
-}
 
 /// How long a sample waits in its log batch at most [ns]: the samples a
 /// killed node had not yet sent to the logger.
 pub const LOG_BATCH_PERIOD_NS: u64 = 20_000_000;
 
-/// The output of topic `T::TOPIC` ([`crate::NodeContext::output`]): every
-/// sample goes to its consumers at once (express, realtime priority) and to
-/// the logger in batches ([`rths_messages::batch`]) of up to 8 KiB or
-/// [`LOG_BATCH_PERIOD_NS`].
-pub struct Output<T> {
+/// The output of one declared port: every sample goes to its consumers at
+/// once (express, realtime priority) and to the logger in batches
+/// ([`rths_messages::batch`]) of up to 8 KiB or [`LOG_BATCH_PERIOD_NS`].
+pub(crate) struct RemoteOutput {
     publisher: Publisher<'static>,
     log: Publisher<'static>,
     batch: Batch,
@@ -58,18 +35,17 @@ pub struct Output<T> {
     buf: Vec<u8>,
     shared: SharedRef,
     start: Arc<OnceLock<Start>>,
-    _payload: PhantomData<fn(T)>,
 }
 
-impl<T: Payload> Output<T> {
-    fn declare(
+impl RemoteOutput {
+    pub(crate) fn declare(
         session: &Session,
         run: &str,
         name: &str,
+        topic: &str,
         shared: SharedRef,
         start: Arc<OnceLock<Start>>,
     ) -> Result<Self> {
-        let topic = T::TOPIC;
         let declare = |key: String, express: bool| {
             session
                 .declare_publisher(key)
@@ -81,7 +57,7 @@ impl<T: Payload> Output<T> {
                 })
                 .express(express)
                 .wait()
-                .map_err(|e| anyhow!("declaring publisher {}: {e}", topic.suffix()))
+                .map_err(|e| anyhow!("declaring publisher {topic}: {e}"))
         };
         Ok(Self {
             publisher: declare(keys::topic(run, topic), true)?,
@@ -99,12 +75,11 @@ impl<T: Payload> Output<T> {
             buf: Vec::with_capacity(256),
             shared,
             start,
-            _payload: PhantomData,
         })
     }
 
-    /// Publishes `value` as the sample of step `k` (at t = k / rate).
-    pub fn publish(&mut self, k: u64, value: T) -> Result<()> {
+    /// Publishes `body` as the sample of step `k` (at t = k · dt).
+    pub(crate) fn publish(&mut self, k: u64, body: Body) -> Result<()> {
         self.header.k = k;
         // k · dt, as the in-process simulation's clock (not k / rate, which
         // rounds differently).
@@ -116,7 +91,7 @@ impl<T: Payload> Output<T> {
         self.header.wall_ns = now;
         let env = Envelope {
             header: self.header.clone(),
-            body: value.into_body(),
+            body,
         };
         encode_into(&env, &mut self.buf);
         self.publisher
@@ -134,9 +109,7 @@ impl<T: Payload> Output<T> {
         }
         Ok(())
     }
-}
 
-impl<T> Output<T> {
     /// Sends the log batch now.
     fn flush_log(&mut self) -> Result<()> {
         if self.batch.is_empty() {
@@ -153,7 +126,7 @@ impl<T> Output<T> {
 
 /// The node's loop has ended, by its last step or by a fault: what it
 /// published goes to the logger before the node's final status.
-impl<T> Drop for Output<T> {
+impl Drop for RemoteOutput {
     fn drop(&mut self) {
         let _ = self.flush_log();
     }

@@ -1,66 +1,66 @@
 //! A process of the graph: the nodes of a launch file that share a listen
 //! endpoint run as threads of one process, with one Zenoh session and, in
-//! realtime, one loop thread (the cyclic executive).
+//! realtime, one loop thread (the cyclic executive). Every process builds
+//! the whole graph from the launch file (its wiring checked, the access
+//! policy made from every node's outputs) and runs its own nodes.
+
+use std::{collections::BTreeMap, path::PathBuf, sync::Arc};
 
 use anyhow::Result;
 use rths_app::{
     Launch,
     error::{bad_input, describe, exit_code},
-    launch::{ModeName, NodeEntry},
+    launch::{LOGGER, ModeName, NodeEntry},
+    load,
 };
-use rths_messages::NodeKind;
-
-use std::path::PathBuf;
+use rths_graph::{Context, Graph, Registry};
 
 use crate::{
     context::Membership,
     executive::{self, Seat, Seats},
+    logger, node,
 };
 
-/// What the nodes of one process share ([`run_process`]): the session, the
-/// executive that runs their realtime ticks, and the first of them that
-/// failed, so the others do not wait for a start that the launcher will
-/// never send.
-#[derive(Debug, Clone)]
+/// What the nodes of one process share ([`run_process`]): the launch file,
+/// the session, the executive that runs their realtime ticks, the topics'
+/// publishers, and the first of them that failed, so the others do not
+/// wait for a start that the launcher will never send.
+#[derive(Clone)]
 pub struct Process {
+    pub(crate) launch: Launch,
+    pub(crate) run: String,
     /// The session and the first failure, which each node's context sees.
     pub(crate) member: Membership,
     /// Realtime with `ordered_ticks`: the loop nodes' seats in the process's
     /// cyclic executive ([`executive`]).
     seats: Option<Seats>,
+    /// Every topic of the graph and its publisher's node name.
+    publishers: Arc<BTreeMap<String, String>>,
 }
 
 impl Process {
-    /// The nodes of one process: their session and, in realtime with
-    /// `ordered_ticks`, their seats in its executive.
-    pub fn new(session: zenoh::Session, seats: Option<Seats>) -> Self {
-        Self {
-            member: Membership {
-                session,
-                failed: Default::default(),
-            },
-            seats,
-        }
+    /// Records that node `name` failed with `code`, if none did before.
+    pub(crate) fn record_failure(&self, name: &str, code: i32) {
+        let _ = self.member.failed.set((name.to_string(), code));
     }
 
-    /// Records that node `kind` failed with `code`, if none did before.
-    pub(crate) fn record_failure(&self, kind: NodeKind, code: i32) {
-        let _ = self.member.failed.set((kind.name().to_string(), code));
+    /// The seat of loop node `name` in the process's executive, if it runs one.
+    pub(crate) fn seat(&self, name: &str) -> Option<Seat> {
+        self.seats.as_ref()?.seat(name)
     }
 
-    /// The seat of loop node `kind` in the process's executive, if it runs one.
-    pub(crate) fn seat(&self, kind: NodeKind) -> Option<Seat> {
-        self.seats.as_ref()?.seat(kind)
+    /// The node that publishes `topic`.
+    pub(crate) fn publisher_of(&self, topic: &str) -> String {
+        self.publishers
+            .get(topic)
+            .cloned()
+            .unwrap_or_else(|| "(none)".to_string())
     }
 }
 
-/// `rths-<node> --launch FILE --run ID` (also `rths node <name> …`).
+/// `rths node <name>… --launch FILE --run ID`.
 #[derive(Debug, Clone, clap::Args)]
 pub struct NodeArgs {
-    /// The process this node shares with other nodes ([`run_process`]);
-    /// `None`: the node opens its own session.
-    #[arg(skip)]
-    pub process: Option<Process>,
     /// Launch file describing the deployment (endpoints, model, mode).
     #[arg(long)]
     pub launch: PathBuf,
@@ -69,19 +69,48 @@ pub struct NodeArgs {
     pub run: String,
 }
 
-/// A node's entry point (`rths_node_<kind>::main`).
-pub type NodeMain = fn(&NodeArgs) -> i32;
+/// The graph of a launch file: every node but the logger built by its kind
+/// from the launch file's model, the wiring checked. Bad input names the
+/// file and field.
+pub fn graph(launch: &Launch, registry: &Registry) -> Result<Graph> {
+    let path = launch.model_path();
+    let model = load::model(&path)?;
+    let source = path.display().to_string();
+    let record = || {
+        let r = load::model_record(&model)?;
+        let rate = model.file.run.rate_hz;
+        if (1.0 / r.dt - rate).abs() > 1e-6 * rate {
+            return Err(bad_input(format!(
+                "{source}: the record's rate differs from run.rate_hz after resampling"
+            )));
+        }
+        Ok(r.accel)
+    };
+    let specs = registry.specs(launch)?;
+    Graph::build(
+        registry,
+        &specs,
+        &Context {
+            model: &model.file,
+            structure: &model.structure,
+            source: &source,
+            mode: launch.file.mode.into(),
+            max_age_steps: launch.file.max_age_steps,
+            record: &record,
+        },
+    )
+}
 
-/// Runs the nodes `kinds` as one process: the nodes of the launch file that
+/// Runs the nodes `names` of the launch file as one process: the nodes that
 /// share a listen endpoint, each on its own thread, sharing one Zenoh
 /// session, so the samples between them are handed over in memory; in
 /// realtime with `ordered_ticks`, their steps run on one thread, the
 /// process's cyclic executive ([`executive`]). The session is opened here,
 /// before any node thread starts, so its threads keep this thread's
-/// priority whatever a node sets for its own. `main_of` gives each node's
-/// entry point. Returns the worst exit code (3 over 2 over 1 over 0).
-pub fn run_process(kinds: &[NodeKind], args: &NodeArgs, main_of: fn(NodeKind) -> NodeMain) -> i32 {
-    let label = kinds.iter().map(|k| k.name()).collect::<Vec<_>>().join("+");
+/// priority whatever a node sets for its own. Returns the worst exit code
+/// (3 over 2 over 1 over 0).
+pub fn run_process(names: &[String], args: &NodeArgs, registry: &Registry) -> i32 {
+    let label = names.join("+");
     let report = |e: &anyhow::Error| {
         eprintln!("{label}: error: {}", describe(e));
         exit_code(e)
@@ -90,29 +119,37 @@ pub fn run_process(kinds: &[NodeKind], args: &NodeArgs, main_of: fn(NodeKind) ->
         Ok(l) => l,
         Err(e) => return report(&bad_input(e)),
     };
-    let entries = match process_entries(&launch, kinds) {
+    let entries = match process_entries(&launch, names) {
         Ok(e) => e,
         Err(e) => return report(&bad_input(e)),
     };
-    if let [only] = kinds {
-        return main_of(*only)(args);
-    }
+    let graph = match graph(&launch, registry) {
+        Ok(g) => g,
+        Err(e) => return report(&e),
+    };
     if let Err(e) = crate::priority::enter_realtime(&launch, &entries) {
         return report(&e);
     }
-    let session = match crate::session::open_for(&launch, entries[0], &args.run) {
+    let session = match crate::session::open_for(&launch, entries[0], &args.run, &graph) {
         Ok(s) => s,
         Err(e) => return report(&e.context(format!("process {label}"))),
     };
-    let loop_nodes: Vec<NodeKind> = NodeKind::LOOP
-        .into_iter()
-        .filter(|k| kinds.contains(k))
+    let loop_nodes: Vec<String> = entries
+        .iter()
+        .filter(|n| n.is_loop())
+        .map(|n| n.name.clone())
+        .collect();
+    let order: Vec<(String, rths_graph::Stage)> = graph
+        .order
+        .iter()
+        .map(|(i, s)| (graph.nodes[*i].spec.name.clone(), *s))
+        .filter(|(n, _)| loop_nodes.contains(n))
         .collect();
     let (seats, executive) = if launch.file.ordered_ticks
         && launch.file.mode == ModeName::Realtime
         && !loop_nodes.is_empty()
     {
-        let (seats, run) = executive::executive(loop_nodes);
+        let (seats, run) = executive::executive(loop_nodes.clone(), order);
         let launch = launch.clone();
         let t = std::thread::Builder::new()
             .name("loop".into())
@@ -124,19 +161,40 @@ pub fn run_process(kinds: &[NodeKind], args: &NodeArgs, main_of: fn(NodeKind) ->
     } else {
         (None, None)
     };
-    let process = Process::new(session.clone(), seats);
-    let threads: Vec<_> = kinds
+    let publishers = graph
+        .publishers()
+        .into_iter()
+        .map(|(t, n)| (t.to_string(), n.to_string()))
+        .collect();
+    let process = Process {
+        launch: launch.clone(),
+        run: args.run.clone(),
+        member: Membership {
+            session: session.clone(),
+            failed: Default::default(),
+        },
+        seats,
+        publishers: Arc::new(publishers),
+    };
+    let mut instances: BTreeMap<String, rths_graph::Instance> = graph
+        .nodes
+        .into_iter()
+        .map(|n| (n.spec.name.clone(), n))
+        .collect();
+    let threads: Vec<_> = entries
         .iter()
-        .map(|&kind| {
-            let args = NodeArgs {
-                process: Some(process.clone()),
-                ..args.clone()
-            };
-            let main = main_of(kind);
-            let t = std::thread::Builder::new()
-                .name(kind.name().to_string())
-                .spawn(move || main(&args));
-            (kind.name().to_string(), t)
+        .map(|entry| {
+            let process = process.clone();
+            let name = entry.name.clone();
+            let instance = instances.remove(&name);
+            let logger = entry.kind() == LOGGER;
+            let t = std::thread::Builder::new().name(name.clone()).spawn(move || {
+                match instance {
+                    Some(instance) if !logger => node::run_loop_node(instance, &process),
+                    _ => logger::main(&name, &process),
+                }
+            });
+            (entry.name.clone(), t)
         })
         .collect();
     let mut worst = 0;
@@ -166,17 +224,16 @@ pub fn run_process(kinds: &[NodeKind], args: &NodeArgs, main_of: fn(NodeKind) ->
     worst
 }
 
-/// The launch-file entries of `kinds`, which must be every node of one
+/// The launch-file entries of `names`, which must be every node of one
 /// process (the nodes that share a listen endpoint), each once.
-fn process_entries<'a>(launch: &'a Launch, kinds: &[NodeKind]) -> Result<Vec<&'a NodeEntry>> {
+fn process_entries<'a>(launch: &'a Launch, names: &[String]) -> Result<Vec<&'a NodeEntry>> {
     let file = launch.path.display();
     let mut entries: Vec<&NodeEntry> = Vec::new();
-    for kind in kinds {
-        let name = kind.name();
+    for name in names {
         let e = launch
             .node(name)
             .ok_or_else(|| anyhow::anyhow!("{file}: no node {name:?} in [[nodes]]"))?;
-        if entries.iter().any(|m| m.name == name) {
+        if entries.iter().any(|m| &m.name == name) {
             anyhow::bail!("node {name:?} is named twice");
         }
         entries.push(e);
@@ -190,7 +247,7 @@ fn process_entries<'a>(launch: &'a Launch, kinds: &[NodeKind]) -> Result<Vec<&'a
         .iter()
         .map(|n| n.name.as_str())
         .collect();
-    let mut asked: Vec<&str> = kinds.iter().map(|k| k.name()).collect();
+    let mut asked: Vec<&str> = names.iter().map(String::as_str).collect();
     asked.sort_unstable();
     let mut sorted = process.clone();
     sorted.sort_unstable();

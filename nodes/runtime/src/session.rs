@@ -4,7 +4,8 @@
 use std::path::PathBuf;
 
 use anyhow::{Result, anyhow};
-use rths_messages::keys::{self, Topic};
+use rths_graph::Graph;
+use rths_messages::keys;
 use zenoh::{Config, Session, Wait};
 
 use rths_app::{
@@ -30,8 +31,9 @@ pub struct Identity {
     pub cert: PathBuf,
     pub key: PathBuf,
     pub acl: bool,
-    /// Every node process of the run: its name and its nodes.
-    pub processes: Vec<(String, Vec<String>)>,
+    /// Every node process of the run: its name, its nodes and the topics
+    /// they publish.
+    pub processes: Vec<(String, Vec<String>, Vec<String>)>,
     /// Every site launcher's name (`launcher-<site>`).
     pub launchers: Vec<String>,
 }
@@ -93,16 +95,11 @@ impl Identity {
         let mut subjects = Vec::new();
         let mut policies = Vec::new();
         let mut all = Vec::new();
-        for (process, nodes) in &self.processes {
-            let own: Vec<String> = nodes
+        for (process, nodes, topics) in &self.processes {
+            let own: Vec<String> = topics
                 .iter()
-                .flat_map(|node| {
-                    Topic::ALL
-                        .iter()
-                        .filter(move |t| t.publisher().name() == node)
-                        .flat_map(|t| [keys::topic(run, *t), keys::log(run, *t)])
-                        .chain([keys::status(run, node)])
-                })
+                .flat_map(|t| [keys::topic(run, t), keys::log(run, t)])
+                .chain(nodes.iter().map(|node| keys::status(run, node)))
                 .collect();
             rules.push(format!(
                 "{{id: \"put-{process}\", messages: [\"put\"], flows: [\"ingress\"], permission: \"allow\", key_exprs: {}}}",
@@ -199,10 +196,11 @@ pub fn open(
 
 /// Opens the session of the process that `node` runs in, as the launch
 /// file describes it: its listen endpoint, the connections it opens
-/// ([`Launch::connect_endpoints`]) and, with `[security]`, its identity.
-pub fn open_for(launch: &Launch, node: &NodeEntry, run: &str) -> Result<Session> {
+/// ([`Launch::connect_endpoints`]) and, with `[security]`, its identity
+/// (the access policy from the `graph`'s outputs).
+pub fn open_for(launch: &Launch, node: &NodeEntry, run: &str, graph: &Graph) -> Result<Session> {
     let connect = launch.connect_endpoints(&node.site, &node.listen);
-    let identity = identity(launch, &launch.process_name(node));
+    let identity = identity(launch, &launch.process_name(node), graph);
     open(
         std::slice::from_ref(&node.listen),
         &connect,
@@ -211,8 +209,9 @@ pub fn open_for(launch: &Launch, node: &NodeEntry, run: &str) -> Result<Session>
 }
 
 /// The TLS identity of process `name` (a [`Launch::process_name`] or
-/// `launcher-<site>`), when the launch file has `[security]`.
-pub fn identity(launch: &Launch, name: &str) -> Option<Identity> {
+/// `launcher-<site>`), when the launch file has `[security]`; each process
+/// may publish the topics of its nodes in `graph`.
+pub fn identity(launch: &Launch, name: &str, graph: &Graph) -> Option<Identity> {
     let s = launch.file.security.as_ref()?;
     let dir = launch.relative(&s.certs);
     Some(Identity {
@@ -225,8 +224,13 @@ pub fn identity(launch: &Launch, name: &str) -> Option<Identity> {
             .all_processes()
             .into_iter()
             .map(|p| {
-                let nodes = p.iter().map(|n| n.name.clone()).collect();
-                (process_label(&p), nodes)
+                let nodes: Vec<String> = p.iter().map(|n| n.name.clone()).collect();
+                let topics = nodes
+                    .iter()
+                    .filter_map(|n| graph.index_of(n))
+                    .flat_map(|i| graph.nodes[i].outputs().map(String::from))
+                    .collect();
+                (process_label(&p), nodes, topics)
             })
             .collect(),
         launchers: launch

@@ -4,7 +4,10 @@
 
 use std::collections::BTreeMap;
 
-use rths_messages::{HopLatency, Ticks, keys::Topic};
+use rths_messages::{
+    HopLatency, Ticks,
+    keys::{self, topics},
+};
 
 use super::RunLog;
 use crate::latency::Latency;
@@ -65,7 +68,7 @@ pub fn tick_lateness(log: &RunLog) -> Vec<TickLateness> {
     };
     log.channels
         .iter()
-        .filter_map(|(key, c)| Some((rths_messages::keys::data_topic(key)?, c)))
+        .filter_map(|(key, c)| Some((keys::data_topic(key)?, c)))
         .map(|(topic, c)| {
             let mut hist = Latency::default();
             let (mut late, mut bursts, mut was_late) = (0, 0, false);
@@ -83,7 +86,7 @@ pub fn tick_lateness(log: &RunLog) -> Vec<TickLateness> {
                 was_late = is_late;
             }
             TickLateness {
-                lateness: hist.summary(topic.suffix()),
+                lateness: hist.summary(topic),
                 late,
                 bursts,
             }
@@ -91,11 +94,12 @@ pub fn tick_lateness(log: &RunLog) -> Vec<TickLateness> {
         .collect()
 }
 
-/// The loop's latencies from the logged publish wall times:
-/// desired(k) → measurement(k) is the physical side's answer (two hops),
-/// desired(k) → desired(k+1) the whole step round trip (the lockstep period).
+/// The loop's latencies from the logged publish wall times, of the first
+/// physical substructure: desired(k) → measurement(k) is the physical
+/// side's answer (two hops), desired(k) → desired(k+1) the whole step round
+/// trip (the lockstep period).
 pub fn loop_latencies(log: &RunLog) -> Vec<(String, HopLatency)> {
-    let wall_by_k = |t: Topic| -> BTreeMap<u64, u64> {
+    let wall_by_k = |t: &str| -> BTreeMap<u64, u64> {
         log.topic(t)
             .map(|c| {
                 c.messages
@@ -105,8 +109,8 @@ pub fn loop_latencies(log: &RunLog) -> Vec<(String, HopLatency)> {
             })
             .unwrap_or_default()
     };
-    let desired = wall_by_k(Topic::Desired);
-    let measured = wall_by_k(Topic::Measurement);
+    let desired = wall_by_k(&topics::desired(1));
+    let measured = wall_by_k(&topics::measurement(1));
     let mut answer = Latency::default();
     let mut step = Latency::default();
     for (k, t) in &desired {

@@ -49,12 +49,13 @@ pub type Message = serde_json::Map<String, serde_json::Value>;
 pub use writer::RunLogWriter;
 
 /// The run-log format's version: bump on any change of the channels, the
-/// message fields or their meaning.
-pub const FORMAT_VERSION: u32 = 1;
+/// message fields or their meaning (2: the topics of each physical
+/// substructure, `plant/measurement/1`; a response's `fd` per substructure).
+pub const FORMAT_VERSION: u32 = 2;
 const _: () = assert!(FORMAT_VERSION >= 1, "0 is no version");
 
 /// The MCAP profile of a run log, with its version.
-pub const PROFILE: &str = "rths-run-log-v1";
+pub const PROFILE: &str = "rths-run-log-v2";
 /// The profile's prefix: a file with another version is refused, not misread.
 pub const PROFILE_PREFIX: &str = "rths-run-log-v";
 

@@ -6,7 +6,11 @@ use std::{
     io::{Seek, Write},
 };
 
-use rths_messages::keys::{self, Topic};
+use rths_messages::{
+    DamperCommand, PlantMeasurement, Response,
+    keys::{self, topics},
+    row,
+};
 use rths_models::sample::Sample;
 
 use super::{FORMAT_VERSION, Message, PROFILE_PREFIX};
@@ -126,7 +130,7 @@ pub fn read(bytes: &[u8], source: &str) -> Result<RunLog> {
 
 impl RunLog {
     /// The channel of data topic `t`.
-    pub fn topic(&self, t: Topic) -> Option<&Channel> {
+    pub fn topic(&self, t: &str) -> Option<&Channel> {
         self.channels
             .iter()
             .find(|(k, _)| keys::data_topic(k) == Some(t))
@@ -145,18 +149,19 @@ impl RunLog {
     }
 
     /// The measurement table of the run ([`Sample::columns`] of its
-    /// floors, as many as the responses carry): one row per
-    /// step k that has a response, a plant measurement and a damper
-    /// command. A log that ends early is refused rather than read as if it
-    /// were the whole run.
+    /// floors and substructures, as many as its responses and measurement
+    /// channels carry): one row per step k that has a response and a
+    /// measurement of every substructure (and a damper command of each that
+    /// has a damper), made as the in-process run makes its rows
+    /// ([`row::fill`]). A log that ends early is refused rather than read
+    /// as if it were the whole run.
     pub fn table(&self, source: &str) -> Result<Table> {
         if !self.complete {
             return Err(self.truncated(source));
         }
-        let channel = |t: Topic| {
-            self.topic(t)
-                .ok_or_else(|| format_err(source, format!("no {} channel in the log", t.suffix())))
-        };
+        let resp = self.topic(topics::RESPONSE).ok_or_else(|| {
+            format_err(source, format!("no {} channel in the log", topics::RESPONSE))
+        })?;
         let by_k = |c: &Channel| -> BTreeMap<u64, usize> {
             c.messages
                 .iter()
@@ -164,52 +169,76 @@ impl RunLog {
                 .filter_map(|(i, m)| m.get("k").and_then(|v| v.as_u64()).map(|k| (k, i)))
                 .collect()
         };
-        let (resp, meas, volt) = (
-            channel(Topic::Response)?,
-            channel(Topic::Measurement)?,
-            channel(Topic::DamperCommand)?,
-        );
-        let (mk, vk) = (by_k(meas), by_k(volt));
+        let mut devices = Vec::new();
+        for i in 1.. {
+            let Some(m) = self.topic(&topics::measurement(i)) else {
+                break;
+            };
+            let c = self.topic(&topics::damper_command(i));
+            devices.push(((m, by_k(m)), c.map(|c| (c, by_k(c)))));
+        }
+        if devices.is_empty() {
+            return Err(format_err(
+                source,
+                format!("no {} channel in the log", topics::measurement(1)),
+            ));
+        }
+        // A sample's payload from its logged fields (the header's are ignored).
+        fn payload<T: serde::de::DeserializeOwned>(m: &Message) -> Option<T> {
+            serde_json::from_value(serde_json::Value::Object(m.clone())).ok()
+        }
         let floors = resp
             .messages
             .iter()
             .find_map(|r| r.get("x").and_then(|x| x.as_array()).map(|x| x.len()))
             .unwrap_or(0);
-        let names = Sample::columns(floors);
+        let names = Sample::columns(floors, devices.len());
         let mut columns = vec![Vec::new(); names.len()];
-        for r in &resp.messages {
+        let mut sample = Sample::default();
+        let mut values = Vec::with_capacity(names.len());
+        let bad = |k: u64, what: &str| {
+            format_err(
+                source,
+                format!("step {k}: its {what} lacks a field of the measurement table"),
+            )
+        };
+        'steps: for r in &resp.messages {
             let Some(k) = r.get("k").and_then(|v| v.as_u64()) else {
                 continue;
             };
-            let (Some(&mi), Some(&vi)) = (mk.get(&k), vk.get(&k)) else {
-                continue;
-            };
-            let (m, v) = (&meas.messages[mi], &volt.messages[vi]);
-            let mut row = vec![num(r, "t", None), num(r, "ag", None)];
-            for q in ["x", "v", "a"] {
-                row.extend((0..floors).map(|i| num(r, q, Some(i))));
+            let response: Response = payload(r).ok_or_else(|| bad(k, topics::RESPONSE))?;
+            let mut parts = Vec::with_capacity(devices.len());
+            for (i, ((m, mk), c)) in devices.iter().enumerate() {
+                let Some(&mi) = mk.get(&k) else {
+                    continue 'steps;
+                };
+                let meas: PlantMeasurement = payload(&m.messages[mi])
+                    .ok_or_else(|| bad(k, &topics::measurement(i + 1)))?;
+                let cmd = match c {
+                    Some((c, ck)) => {
+                        let Some(&ci) = ck.get(&k) else {
+                            continue 'steps;
+                        };
+                        let cmd: DamperCommand = payload(&c.messages[ci])
+                            .ok_or_else(|| bad(k, &topics::damper_command(i + 1)))?;
+                        Some(cmd)
+                    }
+                    None => None,
+                };
+                parts.push((meas, cmd));
             }
-            row.extend([num(r, "fd", None), num(m, "xm", None), num(v, "v", None)]);
-            let row: Option<Vec<f64>> = row.into_iter().collect();
-            let row = row.ok_or_else(|| {
-                format_err(
-                    source,
-                    format!("step {k} lacks a field of the measurement table"),
-                )
-            })?;
-            for (c, x) in columns.iter_mut().zip(row) {
-                c.push(x);
+            let t = r.get("t").and_then(|v| v.as_f64()).ok_or_else(|| bad(k, "t"))?;
+            row::fill(&mut sample, t, &response, parts.len(), |i| {
+                parts
+                    .get(i)
+                    .map_or([0.0; 3], |(m, c)| row::device(m, c.as_ref()))
+            });
+            sample.values_into(&mut values);
+            for (c, x) in columns.iter_mut().zip(&values) {
+                c.push(*x);
             }
         }
         Ok(Table { names, columns })
-    }
-}
-
-fn num(m: &Message, key: &str, idx: Option<usize>) -> Option<f64> {
-    let v = m.get(key)?;
-    match idx {
-        Some(i) => v.as_array()?.get(i)?.as_f64(),
-        None => v.as_f64(),
     }
 }
 

@@ -30,7 +30,7 @@ pub(super) fn attribute(
             .iter()
             .zip(&ev.ag)
             .map(|(&f, &g)| {
-                let r = num.respond(f, g);
+                let r = num.respond(&[f], g);
                 Sample {
                     ag: g,
                     x: r.x,

@@ -3,7 +3,7 @@
 //! array so a sample stays `Copy` and allocation-free on the hot path. It
 //! reads as a slice of its floors (`x[0]`, `x.iter()`, `x.len()`), and is
 //! encoded as the sequence of its floors' values: `[x1, x2, x3]` in the run
-//! log's JSON, length-prefixed in bincode.
+//! log's JSON, length-prefixed on the wire.
 
 use serde::{Deserialize, Deserializer, Serialize, Serializer, de};
 
@@ -136,19 +136,13 @@ mod tests {
     use super::*;
 
     #[test]
-    fn reads_as_its_floors_and_refuses_too_many_on_the_wire() {
+    fn reads_as_its_floors_and_serializes_as_their_sequence() {
         let f = Floors::from_slice(&[1.0, 2.0, 3.0, 4.0, 5.0]);
         assert_eq!(f.len(), 5);
         assert_eq!(f[4], 5.0);
         assert_eq!(f.iter().sum::<f64>(), 15.0);
-        let cfg = bincode::config::standard();
-        let bytes = bincode::serde::encode_to_vec(f, cfg).unwrap();
-        let (back, _): (Floors, usize) = bincode::serde::decode_from_slice(&bytes, cfg).unwrap();
-        assert_eq!(back, f);
-        // Five values and their count, nothing else.
-        assert_eq!(bytes.len(), 1 + 5 * 8);
-        let nine = bincode::serde::encode_to_vec([0.0f64; 9].to_vec(), cfg).unwrap();
-        assert!(bincode::serde::decode_from_slice::<Floors, _>(&nine, cfg).is_err());
+        let nine: Result<Floors, _> = serde_json::from_str("[0,0,0,0,0,0,0,0,0]");
+        assert!(nine.is_err(), "more than MAX_FLOORS values is malformed");
         assert_eq!(
             serde_json::to_string(&Floors::from([1.0, 2.0, 3.0])).unwrap(),
             "[1.0,2.0,3.0]"

@@ -1,0 +1,263 @@
+//! A graph from a node list: each node built by its kind, declaring its
+//! ports; then the wiring checked (every input has a publisher of its
+//! payload type, every topic one publisher) and the loop's order derived
+//! from the declarations alone.
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use anyhow::Result;
+use rths_app::bad_input;
+use rths_messages::{Mode, keys};
+use rths_models::{config::ModelFile, structure::Structure};
+
+use crate::{
+    kind::{LOGGER, NodeSpec, Registry, Setup},
+    node::DynNode,
+    ports::{Direction, PortDecl, Ports, Role, Stage, Topics},
+};
+
+/// One node of a graph: its spec, its kind's node and its declaration.
+pub struct Instance {
+    pub spec: NodeSpec,
+    pub node: Box<dyn DynNode>,
+    /// Its stages' names, in order.
+    pub stages: Vec<&'static str>,
+    pub ports: Vec<PortDecl>,
+}
+
+impl Instance {
+    /// The topics it publishes.
+    pub fn outputs(&self) -> impl Iterator<Item = &str> {
+        self.ports
+            .iter()
+            .filter(|p| p.direction == Direction::Output)
+            .map(|p| p.topic.as_str())
+    }
+}
+
+/// What every node of a graph is built with besides its spec.
+pub struct Context<'a> {
+    pub model: &'a ModelFile,
+    pub structure: &'a Structure,
+    /// The model file, for messages.
+    pub source: &'a str,
+    pub mode: Mode,
+    pub max_age_steps: u64,
+    /// The run's ground acceleration, loaded on demand.
+    pub record: &'a dyn Fn() -> Result<Vec<f64>>,
+}
+
+/// The graph: its nodes (the logger aside) and the loop's order, every
+/// node's stages in an order in which each lag-0 input comes after its
+/// publisher's stage and each lag-1 input before it.
+pub struct Graph {
+    pub nodes: Vec<Instance>,
+    /// (node, stage) pairs, the whole loop of one step.
+    pub order: Vec<(usize, Stage)>,
+    pub topics: Topics,
+}
+
+impl Graph {
+    /// Builds every node of `specs` but the logger and checks the wiring.
+    pub fn build(registry: &Registry, specs: &[NodeSpec], cx: &Context) -> Result<Self> {
+        let mut topics = Topics::default();
+        let mut nodes: Vec<Instance> = Vec::new();
+        for spec in specs.iter().filter(|s| s.kind != LOGGER) {
+            if !keys::valid_node_name(&spec.name) {
+                return Err(bad_input(format!(
+                    "{}.name: {:?} is not 1–64 letters, digits, '-', '_' or '.'",
+                    spec.field, spec.name
+                )));
+            }
+            if nodes.iter().any(|n| n.spec.name == spec.name) {
+                return Err(bad_input(format!(
+                    "{}.name: a second node named {:?}; node names are unique",
+                    spec.field, spec.name
+                )));
+            }
+            let kind = registry.kind(&spec.kind).ok_or_else(|| {
+                bad_input(format!(
+                    "{}.kind: unknown node kind {:?}; expected one of {:?}",
+                    spec.field,
+                    spec.kind,
+                    registry.kind_names()
+                ))
+            })?;
+            if spec.substructure.is_some() && !kind.per_substructure {
+                return Err(bad_input(format!(
+                    "{}.substructure: a {} node serves the whole graph, not one substructure",
+                    spec.field, kind.name
+                )));
+            }
+            let setup = Setup {
+                node: spec,
+                model: cx.model,
+                structure: cx.structure,
+                source: cx.source,
+                mode: cx.mode,
+                max_age_steps: cx.max_age_steps,
+                record: cx.record,
+                backends: registry.backends(),
+            };
+            let mut ports = Ports::new(&spec.name, &spec.remap, &mut topics);
+            let node = (kind.build)(&setup, &mut ports)
+                .map_err(|e| e.context(format!("node {} ({})", spec.name, kind.name)))?;
+            let (stages, ports) = ports.finish();
+            nodes.push(Instance {
+                spec: spec.clone(),
+                node,
+                stages,
+                ports,
+            });
+        }
+        check_wiring(&nodes)?;
+        let order = loop_order(&nodes)?;
+        Ok(Self {
+            nodes,
+            order,
+            topics,
+        })
+    }
+
+    /// The node named `name`.
+    pub fn index_of(&self, name: &str) -> Option<usize> {
+        self.nodes.iter().position(|n| n.spec.name == name)
+    }
+
+    /// Every topic with its publisher's node name.
+    pub fn publishers(&self) -> BTreeMap<&str, &str> {
+        self.nodes
+            .iter()
+            .flat_map(|n| n.outputs().map(move |t| (t, n.spec.name.as_str())))
+            .collect()
+    }
+}
+
+/// Every topic has one publisher, and every input a publisher.
+fn check_wiring(nodes: &[Instance]) -> Result<()> {
+    let mut publisher: BTreeMap<&str, &str> = BTreeMap::new();
+    for n in nodes {
+        for t in n.outputs() {
+            if let Some(other) = publisher.insert(t, &n.spec.name) {
+                return Err(bad_input(format!(
+                    "{}: node {} publishes {t}, which node {other} publishes too; a topic has one publisher",
+                    n.spec.field, n.spec.name
+                )));
+            }
+        }
+    }
+    for n in nodes {
+        for p in n.ports.iter().filter(|p| p.direction == Direction::Input) {
+            if !publisher.contains_key(p.topic.as_str()) {
+                return Err(bad_input(format!(
+                    "{}: node {} ({}) reads {}, which no node of the graph publishes: add the node that does{}, or remap the input ([nodes.remap])",
+                    n.spec.field,
+                    n.spec.name,
+                    n.spec.kind,
+                    p.topic,
+                    hint(&p.topic)
+                )));
+            }
+        }
+    }
+    Ok(())
+}
+
+/// Which built-in node a missing topic asks for.
+fn hint(topic: &str) -> String {
+    use keys::topics;
+    let of = |base: &str, kind: &str| {
+        topics::substructure_of(topic, base)
+            .map(|i| format!(" (a {kind} node with substructure = {i})"))
+    };
+    of("actuator/command", "actuator")
+        .or_else(|| of("plant/measurement", "plant"))
+        .or_else(|| of("numerical/desired", "numerical").map(|_| " (the numerical node)".into()))
+        .or_else(|| of("damper/command", "damper").map(|_| " (the damper node)".into()))
+        .or_else(|| match topic {
+            topics::GROUND => Some(" (the ground-motion node)".into()),
+            topics::RESPONSE => Some(" (the numerical node)".into()),
+            _ => None,
+        })
+        .unwrap_or_default()
+}
+
+/// The loop's order: a topological order of the stages under their
+/// declarations, the earliest node of the list first among the ready ones
+/// (any such order computes the same numbers).
+fn loop_order(nodes: &[Instance]) -> Result<Vec<(usize, Stage)>> {
+    let publisher: BTreeMap<&str, (usize, Stage)> = nodes
+        .iter()
+        .enumerate()
+        .flat_map(|(i, n)| {
+            n.ports
+                .iter()
+                .filter(|p| p.direction == Direction::Output)
+                .map(move |p| (p.topic.as_str(), (i, p.stage)))
+        })
+        .collect();
+    let vertices: Vec<(usize, Stage)> = nodes
+        .iter()
+        .enumerate()
+        .flat_map(|(i, n)| (0..n.stages.len()).map(move |s| (i, Stage(s))))
+        .collect();
+    let mut edges: BTreeSet<((usize, Stage), (usize, Stage))> = BTreeSet::new();
+    for (i, n) in nodes.iter().enumerate() {
+        for s in 1..n.stages.len() {
+            edges.insert(((i, Stage(s - 1)), (i, Stage(s))));
+        }
+        for p in n.ports.iter().filter(|p| p.direction == Direction::Input) {
+            let Some(&from) = publisher.get(p.topic.as_str()) else {
+                continue;
+            };
+            let to = (i, p.stage);
+            match p.role {
+                Role::Data { lag: 0 } => {
+                    if from == to {
+                        return Err(bad_input(format!(
+                            "{}: node {} reads its own {} in the stage that publishes it (lag 0)",
+                            n.spec.field, n.spec.name, p.topic
+                        )));
+                    }
+                    edges.insert((from, to));
+                }
+                Role::Data { .. } if from != to => {
+                    edges.insert((to, from));
+                }
+                _ => {}
+            }
+        }
+    }
+    let mut indegree: BTreeMap<(usize, Stage), usize> = vertices.iter().map(|v| (*v, 0)).collect();
+    for (_, to) in &edges {
+        *indegree.entry(*to).or_default() += 1;
+    }
+    let mut order = Vec::with_capacity(vertices.len());
+    let mut ready: BTreeSet<(usize, Stage)> = indegree
+        .iter()
+        .filter(|(_, d)| **d == 0)
+        .map(|(v, _)| *v)
+        .collect();
+    while let Some(v) = ready.pop_first() {
+        order.push(v);
+        for (_, to) in edges.iter().filter(|(from, _)| *from == v) {
+            let d = indegree.entry(*to).or_default();
+            *d -= 1;
+            if *d == 0 {
+                ready.insert(*to);
+            }
+        }
+    }
+    if order.len() < vertices.len() {
+        let stuck: Vec<String> = vertices
+            .iter()
+            .filter(|v| !order.contains(v))
+            .map(|(i, s)| format!("{}.{}", nodes[*i].spec.name, nodes[*i].stages[s.0]))
+            .collect();
+        return Err(bad_input(format!(
+            "nodes: the graph's inputs form a loop within one step through {}: one of them must lag a step",
+            stuck.join(", ")
+        )));
+    }
+    Ok(order)
+}

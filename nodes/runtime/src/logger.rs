@@ -1,0 +1,176 @@
+//! The logger: records every topic of the run (from its publishers' log
+//! batches), the statuses and the run control in one run log
+//! ([`rths_recording::runlog`]), `<out_dir>/<run>.mcap`, flushed every
+//! second so a crash loses at most the last second. It is the runtime's own
+//! node (kind `logger`), no part of the graph: it records whatever the
+//! graph's nodes publish.
+
+use std::{
+    collections::BTreeSet,
+    fs::File,
+    io::BufWriter,
+    sync::mpsc,
+    time::{Duration, Instant},
+};
+
+use anyhow::{Context, Result, anyhow};
+use rths_app::bad_input;
+use rths_messages::{Body, Control, Envelope, NodeState, batch, decode, keys};
+use rths_recording::runlog::{self, FLUSH_PERIOD, RunLogWriter};
+use zenoh::Wait;
+
+use crate::{NodeContext, node::report, process::Process};
+
+/// Decodes what arrived on `key` (a log batch, or one status or control
+/// sample), writes every sample of the run and returns the status or
+/// control sample; counts each sample received or rejected. A batch's
+/// samples are logged at their publish time, on their topic's channel.
+fn accept(
+    log: &mut RunLogWriter<BufWriter<File>>,
+    ctx: &NodeContext,
+    key: &str,
+    bytes: &[u8],
+    recv_ns: u64,
+) -> Result<Option<Envelope>> {
+    let ours = |bytes: &[u8]| decode(bytes).ok().filter(|e| e.header.run == ctx.run);
+    let Some(topic) = keys::logged_topic(key, &ctx.run) else {
+        let Some(env) = ours(bytes) else {
+            ctx.count_rejected();
+            return Ok(None);
+        };
+        ctx.count_received();
+        log.write(key, &env, recv_ns)?;
+        return Ok(Some(env));
+    };
+    let Ok(parts) = batch::split(bytes) else {
+        ctx.count_rejected();
+        return Ok(None);
+    };
+    let channel = keys::topic(&ctx.run, topic);
+    for part in parts {
+        match ours(part) {
+            Some(env) => {
+                ctx.count_received();
+                log.write(&channel, &env, env.header.wall_ns)?;
+            }
+            None => ctx.count_rejected(),
+        }
+    }
+    Ok(None)
+}
+
+/// Runs the logger node `name` of the process; returns its exit code.
+pub(crate) fn main(name: &str, process: &Process) -> i32 {
+    crate::priority::yield_to_the_loop();
+    let mut ctx = match NodeContext::open(
+        name,
+        process.launch.clone(),
+        &process.run,
+        process.member.clone(),
+    ) {
+        Ok(c) => c,
+        Err(e) => return report(name, process, &e),
+    };
+    let outcome = record(&mut ctx);
+    let code = match &outcome {
+        Ok(()) => 0,
+        Err(e) => report(name, process, e),
+    };
+    ctx.finish(&outcome);
+    code
+}
+
+/// Subscribes to the run, waits for its start and records until every
+/// loop node has reported its end (or the run was aborted).
+fn record(ctx: &mut NodeContext) -> Result<()> {
+    let dir = ctx.launch.out_dir();
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| bad_input(format!("out_dir {}: {e}", dir.display())))?;
+    let path = runlog::path(&dir, &ctx.run);
+    let file =
+        File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+    let mut rec = RunLogWriter::new(
+        BufWriter::new(file),
+        concat!("rths-logger ", env!("CARGO_PKG_VERSION")),
+    )?;
+    // Zenoh's receive path only pushes into an unbounded queue; this
+    // thread decodes and writes, so nothing is dropped under load.
+    // The data topics come in their publishers' log batches, not as
+    // a second delivery of every sample.
+    let (tx, rx) = mpsc::channel::<(String, Vec<u8>, u64)>();
+    let mut subscribers = Vec::new();
+    for key in [
+        keys::all_log(&ctx.run),
+        keys::all_status(&ctx.run),
+        keys::control(&ctx.run),
+    ] {
+        let tx = tx.clone();
+        subscribers.push(
+            ctx.session()
+                .declare_subscriber(&key)
+                .callback(move |s| {
+                    let _ = tx.send((
+                        s.key_expr().to_string(),
+                        s.payload().to_bytes().into_owned(),
+                        crate::wall_ns(),
+                    ));
+                })
+                .wait()
+                .map_err(|e| anyhow!("subscribing to {key}: {e}"))?,
+        );
+    }
+    drop(tx);
+    ctx.wait_start()?;
+    let launch = ctx.launch.clone();
+    let others: BTreeSet<&str> = launch
+        .file
+        .nodes
+        .iter()
+        .filter(|n| n.is_loop())
+        .map(|n| n.name.as_str())
+        .collect();
+    let mut finished: BTreeSet<String> = BTreeSet::new();
+    let mut last_flush = Instant::now();
+    let mut stop_at: Option<Instant> = None;
+    loop {
+        match rx.recv_timeout(Duration::from_millis(50)) {
+            Ok((key, bytes, recv_ns)) => {
+                if let Some(env) = accept(&mut rec, ctx, &key, &bytes, recv_ns)? {
+                    if let Body::Status(st) = &env.body
+                        && matches!(st.state, NodeState::Done | NodeState::Failed)
+                    {
+                        finished.insert(st.node.clone());
+                    }
+                    if let Body::Control(Control::Abort { .. }) = &env.body {
+                        stop_at.get_or_insert(Instant::now() + Duration::from_millis(500));
+                    }
+                }
+            }
+            Err(mpsc::RecvTimeoutError::Timeout) => {}
+            Err(mpsc::RecvTimeoutError::Disconnected) => break,
+        }
+        if last_flush.elapsed() >= FLUSH_PERIOD {
+            rec.flush()?;
+            last_flush = Instant::now();
+        }
+        if stop_at.is_none() && others.iter().all(|n| finished.contains(*n)) {
+            // Every publisher sent its final status after its last
+            // log batch, on the same link.
+            stop_at = Some(Instant::now() + Duration::from_millis(200));
+        }
+        if stop_at.is_some_and(|t| Instant::now() >= t) {
+            while let Ok((key, bytes, recv_ns)) = rx.try_recv() {
+                accept(&mut rec, ctx, &key, &bytes, recv_ns)?;
+            }
+            break;
+        }
+        ctx.check_abort().or_else(|_| {
+            stop_at.get_or_insert(Instant::now() + Duration::from_millis(500));
+            Ok::<(), anyhow::Error>(())
+        })?;
+    }
+    drop(subscribers);
+    rec.finish()?;
+    ctx.set_detail(format!("wrote {}", path.display()));
+    Ok(())
+}
