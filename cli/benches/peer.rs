@@ -1,5 +1,5 @@
 //! The linear 3-DOF run against a peer tool, side by side:
-//! `cargo bench -p rths-models --bench peer`.
+//! `cargo bench -p rths-cli --bench peer`.
 //!
 //! - rths: `Simulation::run` of `configs/models/uncontrolled.toml` (the MCK
 //!   frame, Eq. 3.41, no damper) on El Centro at 50 %, 5 kHz, every sample
@@ -22,11 +22,11 @@ use std::{
     time::Instant,
 };
 
+use rths_nodes::sim::Simulation;
 use rths_models::{
     config::{ModelFile, StructureFile},
     ground_motion,
     sample::Sample,
-    sim::Simulation,
     structure::Structure,
 };
 
@@ -60,11 +60,10 @@ fn rths(model: &ModelFile, structure: &Structure, ag: &[f64]) -> (f64, Vec<Sampl
     let mut kept: Vec<Sample> = Vec::with_capacity(ag.len());
     let mut times = Vec::with_capacity(REPEATS);
     for _ in 0..REPEATS {
-        let mut sim = Simulation::from_model(model, structure).expect("simulation");
+        let mut sim = Simulation::from_model(model, structure, ag.to_vec()).expect("simulation");
         kept.clear();
         let t = Instant::now();
-        sim.run(black_box(ag), |s| kept.push(*s))
-            .expect("no interlock");
+        sim.run(|s| kept.push(*s)).expect("no interlock");
         times.push(t.elapsed().as_secs_f64() * 1e9 / ag.len() as f64);
         black_box(&kept);
     }

@@ -771,7 +771,7 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
                     t.replace("backend = \"sim\"", "backend = \"udp\"")
                 }),
             ],
-            &["l-udp.toml", "target:", "[target] table"],
+            &["l-udp.toml", "nodes[4]", "[target] table"],
         ),
         case(
             "launch: target layout with an unknown type",

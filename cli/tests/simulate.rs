@@ -6,11 +6,11 @@ use std::{
     process::{Command, Output},
 };
 
+use rths_nodes::sim::Simulation;
 use rths_models::{
     config::{ModelFile, StructureFile},
     ground_motion,
     sample::Sample,
-    sim::Simulation,
 };
 use rths_recording::table::{Table, read_csv, read_mcap};
 
@@ -61,7 +61,7 @@ fn el_centro_50_percent_study_orders_the_control_cases() {
         "shake-table-sa",
     ] {
         let t = simulate(m, &tmp(&format!("{m}.csv")), &[]);
-        assert_eq!(t.names, Sample::columns(3));
+        assert_eq!(t.names, Sample::columns(3, 1));
         // The whole bundled record (31.18 s) at 5 kHz.
         assert_eq!(t.rows(), 155_901);
         // The run is driven by El Centro at 50 %: PGA 0.5 · 0.3188 g (after
@@ -111,12 +111,9 @@ fn in_process(model: &str, seconds: f64) -> Vec<Vec<f64>> {
         .resampled(5000.0)
         .unwrap()
         .baseline_corrected();
-    let mut sim = Simulation::from_model(&file, &s).unwrap();
     let n = (seconds * 5000.0).round() as usize + 1;
-    rec.accel[..n]
-        .iter()
-        .map(|&a| sim.step(a).unwrap().values())
-        .collect()
+    let mut sim = Simulation::from_model(&file, &s, rec.accel[..n].to_vec()).unwrap();
+    (0..n).map(|_| sim.step().unwrap().values()).collect()
 }
 
 #[test]
@@ -167,7 +164,7 @@ fn at2_record_file_runs() {
 #[test]
 fn a_five_story_structure_runs_reads_back_and_compares_on_five_floors() {
     let t = simulate("five-story", &tmp("five.csv"), &[]);
-    assert_eq!(t.names, Sample::columns(5));
+    assert_eq!(t.names, Sample::columns(5, 1));
     let m = simulate("five-story", &tmp("five.mcap"), &[]);
     assert_eq!(m.names, t.names);
     assert_eq!(m.column("x5"), t.column("x5"));

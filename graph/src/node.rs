@@ -74,6 +74,18 @@ pub trait Io {
     /// Publishes `value` as this step's sample on `output`.
     fn publish<T: Payload>(&mut self, output: &Output<T>, value: T) -> Result<(), Fault>;
 
+    /// Publishes the sample `fill` writes, every field of it (in-process:
+    /// into the topic's slot, without a copy); nothing when it fails.
+    fn publish_with<T: Payload>(
+        &mut self,
+        output: &Output<T>,
+        fill: impl FnOnce(&mut T) -> Result<(), Fault>,
+    ) -> Result<(), Fault> {
+        let mut value = T::default();
+        fill(&mut value)?;
+        self.publish(output, value)
+    }
+
     /// The step's time k·dt [s].
     fn t(&self) -> f64 {
         self.k() as f64 * (1.0 / self.run().rate_hz)
@@ -177,6 +189,17 @@ impl Io for Local<'_> {
     fn publish<T: Payload>(&mut self, output: &Output<T>, value: T) -> Result<(), Fault> {
         T::slots_mut(self.slots)[output.slot] = value;
         Ok(())
+    }
+
+    /// Writes into the slot itself; a failed fill leaves it half written,
+    /// and the run stops at its fault.
+    #[inline]
+    fn publish_with<T: Payload>(
+        &mut self,
+        output: &Output<T>,
+        fill: impl FnOnce(&mut T) -> Result<(), Fault>,
+    ) -> Result<(), Fault> {
+        fill(&mut T::slots_mut(self.slots)[output.slot])
     }
 }
 

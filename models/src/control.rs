@@ -212,9 +212,15 @@ impl ClippedOptimal {
                 format!("must be a positive voltage, got {v_max}"),
             ));
         }
+        Self::with_path(design, v_max, dt, true)
+    }
+
+    /// `seed`: the fixed-size estimator where the sizes are the seed's
+    /// (else, and for any other sizes, the run-time sized one).
+    fn with_path(design: &LqgDesign, v_max: f64, dt: f64, seed: bool) -> Result<Self> {
         let e = &design.estimator;
         let (dampers, floors) = (e.outputs(), e.states() / 2);
-        let estimator = if (floors, dampers) == (3, 1) {
+        let estimator = if seed && (floors, dampers) == (3, 1) {
             Estimator::Seed {
                 model: Box::new(e.discretize(dt)?),
                 x_hat: SVector::zeros(),
@@ -352,6 +358,56 @@ mod tests {
         };
         let open = slowest(&s.state_space().unwrap().a);
         assert!(slowest(&d.regulator_closed_loop) > 2.0 * open);
+    }
+
+    /// The run-time sized estimator computes what the seed's fixed-size
+    /// one does, for the seed's three floors and one damper.
+    #[test]
+    fn the_estimator_of_any_size_equals_the_seeds_fixed_one() {
+        let s = Structure::mck_eq_3_41();
+        let d = LqgDesign::new(&s, &LqgWeights::default()).unwrap();
+        let mut fixed = ClippedOptimal::with_path(&d, 1.7, 2e-4, true).unwrap();
+        let mut any = ClippedOptimal::with_path(&d, 1.7, 2e-4, false).unwrap();
+        let (mut va, mut vb) = ([0.0], [0.0]);
+        for k in 0..2000 {
+            let t = k as f64 * 2e-4;
+            let accel = Floors::from_slice(&[(9.0 * t).sin(), (20.0 * t).cos(), 0.3 * t]);
+            let m = Measurement {
+                accel: &accel,
+                xd: &[1e-3 * (9.0 * t).sin()],
+                fd: &[100.0 * (9.0 * t).cos()],
+            };
+            fixed.command(&m, &mut va);
+            any.command(&m, &mut vb);
+            let (a, b) = (fixed.last_desired_force[0], any.last_desired_force[0]);
+            assert!((a - b).abs() <= 1e-9 * a.abs().max(1.0), "step {k}: {a} vs {b}");
+            assert_eq!(va, vb, "step {k}");
+        }
+    }
+
+    /// Two dampers, across stories 1 and 2: both Riccati equations solved,
+    /// both closed loops stable, and the regulator damps the first mode
+    /// more than one damper does.
+    #[test]
+    fn lqg_for_two_dampers_is_stable_and_damps_more_than_one() {
+        let s = Structure::mck_eq_3_41();
+        let w = LqgWeights::default();
+        let one = LqgDesign::new(&s, &w).unwrap();
+        let two = LqgDesign::for_dampers(&s, &w, &[1, 2]).unwrap();
+        assert!(two.regulator_residual < 1e-9 && two.estimator_residual < 1e-9);
+        assert!(linalg::is_hurwitz(&two.regulator_closed_loop));
+        assert!(linalg::is_hurwitz(&two.estimator_closed_loop));
+        assert_eq!((two.k.nrows(), two.k.ncols()), (2, 6));
+        assert_eq!(two.estimator.inputs(), 3 + 2 + 2);
+        let slowest = |a: &DMatrix<f64>| {
+            a.clone()
+                .complex_eigenvalues()
+                .iter()
+                .map(|l| -l.re)
+                .fold(f64::INFINITY, f64::min)
+        };
+        assert!(slowest(&two.regulator_closed_loop) > slowest(&one.regulator_closed_loop));
+        assert!(LqgDesign::for_dampers(&s, &w, &[4]).is_err(), "no story 4");
     }
 
     #[test]

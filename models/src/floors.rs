@@ -70,6 +70,16 @@ impl Floors {
         }
     }
 
+    /// Sets it to `f(i)` for floors i = 0…n−1, in place ([`Floors::from_fn`]).
+    #[inline]
+    pub fn set_from_fn(&mut self, n: usize, f: impl Fn(usize) -> f64) {
+        let n = n.min(MAX_FLOORS);
+        self.n = n as u8;
+        for (i, v) in self.v.iter_mut().enumerate() {
+            *v = if i < n { f(i) } else { 0.0 };
+        }
+    }
+
     /// The first [`MAX_FLOORS`] values of `values`.
     #[inline]
     pub fn from_slice(values: &[f64]) -> Self {

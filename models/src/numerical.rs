@@ -251,7 +251,7 @@ impl<const S: usize, const P: usize> Core<S, P> {
     }
 
     #[inline]
-    fn respond(&mut self, forces: &[f64], ag: f64, floors: usize) -> Response {
+    fn respond(&mut self, forces: &[f64], ag: f64, floors: usize, out: [&mut Floors; 3]) {
         let n = S / 2;
         let u = Vector2::new(-forces.first().copied().unwrap_or(0.0), ag);
         let (mut y, mut next) = self.model.output_and_advance(&self.x, &u);
@@ -276,11 +276,10 @@ impl<const S: usize, const P: usize> Core<S, P> {
             next += e.b * held;
         }
         self.x = next;
-        Response {
-            x: Floors::from_fn(floors, |i| y[i]),
-            v: Floors::from_fn(floors, |i| y[n + i]),
-            a: Floors::from_fn(floors, |i| y[2 * n + i]),
-        }
+        let [x, v, a] = out;
+        x.set_from_fn(floors, |i| y[i]);
+        v.set_from_fn(floors, |i| y[n + i]);
+        a.set_from_fn(floors, |i| y[2 * n + i]);
     }
 }
 
@@ -422,6 +421,15 @@ impl NumericalSubstructure {
     /// the ZOH step to the next sample with both held.
     #[inline]
     pub fn respond(&mut self, forces: &[f64], ag: f64) -> Response {
+        let mut r = Response::default();
+        self.respond_into(forces, ag, [&mut r.x, &mut r.v, &mut r.a]);
+        r
+    }
+
+    /// [`Self::respond`] into the displacements, velocities and
+    /// accelerations `out` (the hot loop's form: no copy of the floors).
+    #[inline]
+    pub fn respond_into(&mut self, forces: &[f64], ag: f64, out: [&mut Floors; 3]) {
         let floors = self.floors;
         if self.delayed {
             let mut used = [0.0; crate::sample::MAX_SUBSTRUCTURES];
@@ -430,15 +438,39 @@ impl NumericalSubstructure {
                 *u = ring.pop_front().unwrap_or(0.0);
             }
             let used = &used[..self.forces.len()];
-            return each!(&mut self.frame, c => c.respond(used, ag, floors));
+            return each!(&mut self.frame, c => c.respond(used, ag, floors, out));
         }
-        each!(&mut self.frame, c => c.respond(forces, ag, floors))
+        each!(&mut self.frame, c => c.respond(forces, ag, floors, out))
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A constant force across story 2 (−f on floor 2, +f on floor 1)
+    /// settles to the static solution x = −K⁻¹P f, and the second
+    /// substructure's desired motion is that story's drift x2 − x1.
+    #[test]
+    fn a_force_across_story_2_settles_to_the_static_drift() {
+        let s = Structure::mck_eq_3_41();
+        let dt = 1e-3;
+        let mut n = NumericalSubstructure::coupled(&s, dt, 0, &[1, 2]).unwrap();
+        let f = 100.0;
+        let mut r = Response::default();
+        for _ in 0..120_000 {
+            r = n.respond(&[0.0, f], 0.0);
+        }
+        let p = s.story_input(2).unwrap();
+        let x = -(s.k.clone().try_inverse().unwrap() * p) * f;
+        for i in 0..3 {
+            assert!((r.x[i] - x[i]).abs() < 0.02 * x.amax(), "floor {}: {} vs {}", i + 1, r.x[i], x[i]);
+        }
+        let d = n.desired(1);
+        assert!((d.x - (r.x[1] - r.x[0])).abs() < 0.02 * x.amax(), "{d:?}");
+        assert!((n.desired(0).x - r.x[0]).abs() < 1e-3 * x.amax());
+        assert!(NumericalSubstructure::coupled(&s, dt, 0, &[4]).is_err(), "no story 4");
+    }
 
     #[test]
     fn a_force_delay_shifts_the_force_driven_response_by_its_steps() {

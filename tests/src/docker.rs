@@ -197,6 +197,8 @@ pub struct Deployment {
     pub wan: String,
     pub lab: String,
     pub run: String,
+    /// The compose file (docker/compose.yaml or docker/three-site.yaml).
+    file: PathBuf,
     env: Vec<(String, String)>,
     /// Containers started outside compose (the rogue), removed on drop.
     extra: std::cell::RefCell<Vec<String>>,
@@ -273,6 +275,7 @@ impl Deployment {
             wan,
             lab,
             run,
+            file: root().join("docker/compose.yaml"),
             env: env.to_vec(),
             extra: Default::default(),
         };
@@ -281,11 +284,77 @@ impl Deployment {
         d
     }
 
-    /// `docker-compose -p <project> -f docker/compose.yaml -f override …`.
+    /// `docker/three-site.yaml`'s five containers (the numerical site, two
+    /// labs, each lab's target) as one test's deployment, as
+    /// [`Deployment::new`] makes the two-site one.
+    pub fn three_site(tag: u8, name: &str, mode: &str, duration_s: f64) -> Self {
+        let pid = std::process::id();
+        let project = format!("rths-it-{pid}-{tag}");
+        let dir = tmp(&format!("docker-{name}"));
+        let wan = format!("10.{}.{tag}", 180 + pid % 40);
+        let lab = format!("10.{}.{tag}", 230 + pid % 20);
+        let lab2 = format!("10.{}.{tag}", 160 + pid % 20);
+        let test = dir.join("test");
+        std::fs::create_dir_all(&test).expect("test dir");
+        std::fs::create_dir_all(dir.join("out")).expect("out dir");
+        let deployment = std::fs::read_to_string(root().join("docker/three-site.toml"))
+            .expect("docker/three-site.toml")
+            .replace("10.78.0.", &format!("{wan}."))
+            .replace("10.79.0.", &format!("{lab}."))
+            .replace("10.80.0.", &format!("{lab2}."))
+            .replace("\"../configs/", "\"/rths/configs/");
+        std::fs::write(test.join("three-site.toml"), deployment).expect("launch variant");
+        make_certs(
+            &dir.join("certs"),
+            &[format!("{wan}.10"), format!("{wan}.21"), format!("{wan}.22")],
+            Some(
+                "ground-motion+numerical+damper+logger actuator-lab1+plant-lab1 \
+                 actuator-lab2+plant-lab2 launcher-numerical launcher-lab1 launcher-lab2",
+            ),
+        );
+        let mount = format!("      - {}:/test:ro\n", test.display());
+        let services: String = ["numerical", "lab1", "lab2", "target1", "target2"]
+            .iter()
+            .map(|s| format!("  {s}:\n    volumes:\n{mount}"))
+            .collect();
+        std::fs::write(
+            dir.join("override.yaml"),
+            format!("version: \"2.4\"\nservices:\n{services}"),
+        )
+        .expect("override");
+        let run = format!("dk{pid}-{tag}");
+        let env = [
+            ("RTHS_IMAGE", image()),
+            ("RTHS_RUN", run.clone()),
+            ("RTHS_MODE", mode.to_string()),
+            ("RTHS_DURATION", format!("{duration_s}")),
+            ("RTHS_LAUNCH", "/test/three-site.toml".into()),
+            ("RTHS_OUT", dir.join("out").display().to_string()),
+            ("RTHS_CERTS", dir.join("certs").display().to_string()),
+            ("RTHS_WAN", wan.clone()),
+            ("RTHS_LAB", lab.clone()),
+            ("RTHS_LAB2", lab2),
+        ]
+        .map(|(k, v)| (k.to_string(), v));
+        let d = Deployment {
+            project,
+            dir,
+            wan,
+            lab,
+            run,
+            file: root().join("docker/three-site.yaml"),
+            env: env.to_vec(),
+            extra: Default::default(),
+        };
+        d.down();
+        d
+    }
+
+    /// `docker-compose -p <project> -f <compose file> -f override …`.
     pub fn compose(&self, args: &[&str]) -> Output {
         Command::new("docker-compose")
             .args(["-p", &self.project, "-f"])
-            .arg(root().join("docker/compose.yaml"))
+            .arg(&self.file)
             .arg("-f")
             .arg(self.dir.join("override.yaml"))
             .args(args)

@@ -3,6 +3,7 @@
 //! log through `rths_recording`.
 
 pub mod docker;
+pub mod probe;
 
 use rths_recording::{
     runlog::{Message, RunLog},
@@ -25,9 +26,14 @@ pub fn root() -> PathBuf {
 
 /// The `rths` binary cargo built beside this test (target/<profile>/rths).
 pub fn rths_bin() -> PathBuf {
+    bin("rths")
+}
+
+/// The workspace binary `name` cargo built beside this test.
+pub fn bin(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test exe");
     let dir = exe.parent().and_then(Path::parent).expect("target dir");
-    let bin = dir.join("rths");
+    let bin = dir.join(name);
     assert!(
         bin.exists(),
         "{} not built: run the workspace tests (cargo test --workspace)",

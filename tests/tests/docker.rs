@@ -345,14 +345,62 @@ fn a_rogue_container_with_a_foreign_certificate_gets_nothing_and_changes_nothing
     assert_eq!(p.rejected, 0, "{p:?}");
 }
 
-/// The image's tag, the compose file's default and `docker/build`'s agree
+/// The image's tag, the compose files' default and `docker/build`'s agree
 /// with the workspace version, so the README's two commands meet.
 #[test]
 fn the_compose_file_runs_the_image_docker_build_tags() {
-    let compose = std::fs::read_to_string(root().join("docker/compose.yaml")).expect("compose");
     let tag = image();
-    assert!(
-        compose.contains(&format!("${{RTHS_IMAGE:-{tag}}}")),
-        "docker/compose.yaml does not default to {tag}"
+    for file in ["docker/compose.yaml", "docker/three-site.yaml"] {
+        let compose = std::fs::read_to_string(root().join(file)).expect("compose");
+        assert!(
+            compose.contains(&format!("${{RTHS_IMAGE:-{tag}}}")),
+            "{file} does not default to {tag}"
+        );
+    }
+}
+
+/// `docker/three-site.yaml`: the numerical site and two labs, each lab's
+/// plant facing its own target emulator on its own lab network. Lockstep
+/// equals the in-process run of the same graph; each target answered its
+/// plant's every command, and no lab reaches the other's target.
+#[test]
+fn three_sites_in_containers_in_lockstep_equal_the_in_process_run() {
+    let _one = serial();
+    let d = Deployment::three_site(6, "three-site", "lockstep", 4.0);
+    let o = d.up();
+    let out = text(&o);
+    println!("{out}");
+    for service in ["numerical", "lab1", "lab2", "target1", "target2"] {
+        assert_eq!(
+            d.wait_exit(service, Duration::from_secs(30)),
+            Some(0),
+            "{service}: {}",
+            d.logs(service)
+        );
+    }
+    let s = summary(&d.out());
+    assert_eq!(s.outcome, "completed", "{s:?}");
+    let steps = 20_001;
+    assert_eq!(s.steps, steps);
+    for (k, v) in &s.topics {
+        if v.gaps.is_some() {
+            assert_eq!(v.gaps, Some(0), "{k}");
+        }
+    }
+    let rel = s.vs_in_process["max_relative"];
+    assert!(rel <= 1e-12, "the containers' run differs by {rel:e}");
+    for (plant, target) in [("plant-lab1", "target1"), ("plant-lab2", "target2")] {
+        assert_eq!(s.nodes[plant].counters.steps, steps, "{plant}");
+        let b = &s.nodes[plant].backend;
+        assert!(b.get("received").copied().unwrap_or(0) >= steps, "{plant}: {b:?}");
+        assert!(d.logs(target).contains("1 run(s)"), "{}", d.logs(target));
+    }
+    let nets = |c: &str| d.inspect(&d.container(c), "{{json .NetworkSettings.Networks}}");
+    assert!(!nets("lab1").contains(&d.network("lab2")));
+    assert!(!nets("lab2").contains(&d.network("lab1")));
+    assert!(!nets("numerical").contains(&d.network("lab1")));
+    println!(
+        "three sites in containers: {} steps in {:.2} s ({:.0} steps/s), max |difference| / peak {rel:e}",
+        s.steps, s.elapsed_s, s.steps_per_s
     );
 }

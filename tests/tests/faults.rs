@@ -269,7 +269,7 @@ fn an_interlock_inside_a_site_process_stops_the_run_at_once() {
         after < 1_000,
         "the site went on {after} steps after the trip"
     );
-    let ks = steps(&logged(&mcap_file(&dir.join("out")), "plant/measurement"));
+    let ks = steps(&logged(&mcap_file(&dir.join("out")), "plant/measurement/1"));
     assert_eq!(ks.len() as u64, tripped);
     assert!(contiguous_from_zero(&ks), "gaps in the log");
 }

@@ -323,18 +323,18 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     let lat = &s.nodes["numerical"].latency;
     assert!(
         lat.iter()
-            .any(|l| l.topic == "plant/measurement" && l.count > 9000)
+            .any(|l| l.topic == "plant/measurement/1" && l.count > 9000)
     );
     // Tick lateness from the log: every sample of every data topic, most
     // published within their period, and a sample published a period late
     // means its step ended late, so its publisher counted a deadline miss.
     for (topic, node) in [
         ("ground/accel", "ground-motion"),
-        ("numerical/desired", "numerical"),
+        ("numerical/desired/1", "numerical"),
         ("numerical/response", "numerical"),
-        ("actuator/command", "actuator"),
-        ("damper/command", "damper"),
-        ("plant/measurement", "plant"),
+        ("actuator/command/1", "actuator"),
+        ("damper/command/1", "damper"),
+        ("plant/measurement/1", "plant"),
     ] {
         let t = &s.tick_lateness[topic];
         println!("tick lateness {topic}: {t:?}");
@@ -352,10 +352,10 @@ fn realtime_graph_at_1_khz_completes_with_counts() {
     let o = rths(&["log", "info", mcap.to_str().unwrap()]);
     let info = String::from_utf8_lossy(&o.stdout);
     assert_eq!(info.matches("tick lateness ").count(), 6, "{info}");
-    let t = &s.tick_lateness["plant/measurement"];
+    let t = &s.tick_lateness["plant/measurement/1"];
     assert!(
         info.contains(&format!(
-            "tick lateness plant/measurement: p50 {:.0} µs",
+            "tick lateness plant/measurement/1: p50 {:.0} µs",
             t.p50_ns as f64 / 1e3
         )),
         "{info}"
@@ -640,7 +640,7 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
         None,
     )
     .unwrap();
-    let key = keys::topic("garbage", keys::Topic::Measurement);
+    let key = keys::topic("garbage", &keys::topics::measurement(1));
     let mut other_version = encode(&Envelope {
         header: Header {
             run: "garbage".into(),
@@ -717,7 +717,7 @@ fn interlock_aborts_the_run_keeps_the_log_and_names_the_limit() {
     println!("plant: {detail}");
     assert!(detail.contains("safe state: damper 0 V"), "{detail}");
     // Every sample up to the trip is in the log, without a hole.
-    let ks = steps(&logged(&mcap_file(&dir.join("out")), "plant/measurement"));
+    let ks = steps(&logged(&mcap_file(&dir.join("out")), "plant/measurement/1"));
     assert!(
         !ks.is_empty() && ks.len() < 50_001,
         "{} measurements",

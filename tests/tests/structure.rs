@@ -318,6 +318,7 @@ fn crates() -> Vec<(String, PathBuf)> {
         "analysis",
         "app",
         "cli",
+        "graph",
         "host",
         "lab-target",
         "messages",
@@ -421,30 +422,59 @@ fn the_pure_crates_and_the_application_layer_do_not_link_zenoh() {
         "rths-validation",
         "rths-recording",
         "rths-app",
+        "rths-graph",
         "rths-host",
         "rths-lab-target",
         "rths-messages",
+        "rths-nodes",
+        "rths-node-numerical",
+        "rths-node-plant",
     ] {
-        let o = std::process::Command::new(env!("CARGO"))
-            .args([
-                "tree",
-                "--offline",
-                "-e",
-                "normal",
-                "-p",
-                krate,
-                "--prefix",
-                "none",
-            ])
-            .current_dir(root())
-            .output()
-            .expect("cargo tree");
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        let tree = String::from_utf8_lossy(&o.stdout);
-        assert!(tree.lines().count() > 1, "{krate}: empty tree");
+        let tree = tree_of(krate);
         assert!(
             !tree.lines().any(|l| l.starts_with("zenoh")),
             "{krate} links zenoh:\n{tree}"
+        );
+    }
+}
+
+/// `cargo tree` of `krate`'s normal dependencies, one crate a line.
+fn tree_of(krate: &str) -> String {
+    let o = std::process::Command::new(env!("CARGO"))
+        .args([
+            "tree",
+            "--offline",
+            "-e",
+            "normal",
+            "-p",
+            krate,
+            "--prefix",
+            "none",
+        ])
+        .current_dir(root())
+        .output()
+        .expect("cargo tree");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let tree = String::from_utf8_lossy(&o.stdout).into_owned();
+    assert!(tree.lines().count() > 1, "{krate}: empty tree");
+    tree
+}
+
+/// The physics knows no wire type, the launch layer and the graph no
+/// backend's schema, and the node kinds no transport.
+#[test]
+fn each_layer_depends_only_on_the_layers_below_it() {
+    for (krate, below_it) in [
+        ("rths-models", "rths-messages"),
+        ("rths-app", "rths-lab-target"),
+        ("rths-graph", "rths-lab-target"),
+        ("rths-node-plant", "rths-lab-target"),
+        ("rths-node-numerical", "rths-node-runtime"),
+    ] {
+        let tree = tree_of(krate);
+        assert!(
+            !tree.lines().any(|l| l.starts_with(&format!("{below_it} "))),
+            "{krate} depends on {below_it}:\n{tree}"
         );
     }
 }

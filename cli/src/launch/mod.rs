@@ -231,9 +231,11 @@ fn plan(args: &Args) -> Result<Plan> {
     std::fs::create_dir_all(&out)
         .map_err(|e| bad_input(format!("out dir {}: {e}", out.display())))?;
     let out = out.canonicalize().unwrap_or(out);
+    // The graph as the user's file describes it, so that a mistake names
+    // that file.
+    let graph = rths_node_runtime::process::graph(&launch, crate::registry())?;
     let eff_path = effective_launch(&launch, args, &out, &run)?;
     let eff = Launch::load(&eff_path).map_err(bad_input)?;
-    let graph = rths_node_runtime::process::graph(&eff, crate::registry())?;
     if !eff.file.nodes.iter().any(|n| n.kind() == LOGGER) {
         return Err(bad_input(format!(
             "{}: nodes: no logger node: a run keeps its log (add a node of kind \"logger\")",

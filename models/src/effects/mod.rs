@@ -42,23 +42,80 @@ mod structure;
 pub use sensors::{apply_sensors, backlash, column, extra_mode_response, set_column, shift};
 pub use structure::{appendages, apply_structure, story_stiffnesses};
 
-/// The effect names, part of the interface, in the order the diagnosis tries them.
-pub const NAMES: [&str; 14] = [
-    "time_offset",
-    "sensor_backlash",
-    "sensor_highpass",
-    "sensor_gain",
-    "story_stiffness",
-    "floor_mass",
-    "modal_damping",
-    "friction",
-    "appendage",
-    "story_restoring_force",
-    "extra_mode",
-    "damper_hysteresis",
-    "damper_voltage_lag",
-    "actuator_dynamics",
-];
+/// The kinds of effect, without their parameters: what a model file names
+/// (`effect = "…"`) and the diagnosis registers its searches by.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Kind {
+    TimeOffset,
+    SensorBacklash,
+    SensorHighpass,
+    SensorGain,
+    StoryStiffness,
+    FloorMass,
+    ModalDamping,
+    Friction,
+    Appendage,
+    StoryRestoringForce,
+    ExtraMode,
+    DamperHysteresis,
+    DamperVoltageLag,
+    ActuatorDynamics,
+}
+
+impl Kind {
+    /// Every kind, in the order the diagnosis tries them.
+    pub const ALL: [Kind; 14] = [
+        Kind::TimeOffset,
+        Kind::SensorBacklash,
+        Kind::SensorHighpass,
+        Kind::SensorGain,
+        Kind::StoryStiffness,
+        Kind::FloorMass,
+        Kind::ModalDamping,
+        Kind::Friction,
+        Kind::Appendage,
+        Kind::StoryRestoringForce,
+        Kind::ExtraMode,
+        Kind::DamperHysteresis,
+        Kind::DamperVoltageLag,
+        Kind::ActuatorDynamics,
+    ];
+
+    /// The name, part of the interface (`effect = "time_offset"`).
+    pub const fn name(self) -> &'static str {
+        match self {
+            Kind::TimeOffset => "time_offset",
+            Kind::SensorBacklash => "sensor_backlash",
+            Kind::SensorHighpass => "sensor_highpass",
+            Kind::SensorGain => "sensor_gain",
+            Kind::StoryStiffness => "story_stiffness",
+            Kind::FloorMass => "floor_mass",
+            Kind::ModalDamping => "modal_damping",
+            Kind::Friction => "friction",
+            Kind::Appendage => "appendage",
+            Kind::StoryRestoringForce => "story_restoring_force",
+            Kind::ExtraMode => "extra_mode",
+            Kind::DamperHysteresis => "damper_hysteresis",
+            Kind::DamperVoltageLag => "damper_voltage_lag",
+            Kind::ActuatorDynamics => "actuator_dynamics",
+        }
+    }
+
+    pub fn from_name(name: &str) -> Option<Kind> {
+        Kind::ALL.into_iter().find(|k| k.name() == name)
+    }
+}
+
+/// The effect names, in [`Kind::ALL`]'s order.
+pub const NAMES: [&str; 14] = {
+    let mut names = [""; 14];
+    let mut i = 0;
+    while i < 14 {
+        names[i] = Kind::ALL[i].name();
+        i += 1;
+    }
+    names
+};
 
 fn default_gain() -> f64 {
     1.0
@@ -183,24 +240,29 @@ fn check_channel(field: &str, c: &str) -> Result<()> {
 }
 
 impl Effect {
+    /// The effect's kind.
+    pub fn kind(&self) -> Kind {
+        match self {
+            Effect::TimeOffset { .. } => Kind::TimeOffset,
+            Effect::SensorBacklash { .. } => Kind::SensorBacklash,
+            Effect::SensorHighpass { .. } => Kind::SensorHighpass,
+            Effect::SensorGain { .. } => Kind::SensorGain,
+            Effect::StoryStiffness { .. } => Kind::StoryStiffness,
+            Effect::FloorMass { .. } => Kind::FloorMass,
+            Effect::ModalDamping { .. } => Kind::ModalDamping,
+            Effect::Friction { .. } => Kind::Friction,
+            Effect::Appendage { .. } => Kind::Appendage,
+            Effect::StoryRestoringForce { .. } => Kind::StoryRestoringForce,
+            Effect::ExtraMode { .. } => Kind::ExtraMode,
+            Effect::DamperHysteresis { .. } => Kind::DamperHysteresis,
+            Effect::DamperVoltageLag { .. } => Kind::DamperVoltageLag,
+            Effect::ActuatorDynamics { .. } => Kind::ActuatorDynamics,
+        }
+    }
+
     /// The effect's name, as model files and the diagnosis spell it.
     pub fn name(&self) -> &'static str {
-        match self {
-            Effect::TimeOffset { .. } => "time_offset",
-            Effect::SensorBacklash { .. } => "sensor_backlash",
-            Effect::SensorHighpass { .. } => "sensor_highpass",
-            Effect::SensorGain { .. } => "sensor_gain",
-            Effect::StoryStiffness { .. } => "story_stiffness",
-            Effect::FloorMass { .. } => "floor_mass",
-            Effect::ModalDamping { .. } => "modal_damping",
-            Effect::Friction { .. } => "friction",
-            Effect::Appendage { .. } => "appendage",
-            Effect::StoryRestoringForce { .. } => "story_restoring_force",
-            Effect::ExtraMode { .. } => "extra_mode",
-            Effect::DamperHysteresis { .. } => "damper_hysteresis",
-            Effect::DamperVoltageLag { .. } => "damper_voltage_lag",
-            Effect::ActuatorDynamics { .. } => "actuator_dynamics",
-        }
+        self.kind().name()
     }
 
     /// The continuous parameters (what a fit adjusts), in a fixed order.

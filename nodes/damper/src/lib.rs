@@ -25,15 +25,15 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
         .iter()
         .map(|s| s.index)
         .collect();
+    let command = ports.stage("command");
+    // A model without a damper leaves the node nothing to command: it
+    // reads nothing and publishes nothing (a launch file made for the
+    // seed's model runs a bare structure unchanged).
     if dampers.is_empty() {
-        return Err(bad_input(format!(
-            "{}: the model has no damper to command (damper.model = \"none\"): leave the damper node out",
-            setup.source
-        )));
+        return Ok(Box::new(Idle));
     }
     let controller = assembly::controller(setup.model, setup.structure)
         .map_err(|e| bad_input(format!("{}: controller: {e}", setup.source)))?;
-    let command = ports.stage("command");
     Ok(Box::new(Damper {
         controller,
         response: ports.input(command, topics::RESPONSE, Response::default(), 0)?,
@@ -79,5 +79,18 @@ impl Node for Damper {
             io.publish(out, DamperCommand { v, fc })?;
         }
         Ok(())
+    }
+}
+
+/// The damper node of a model with no damper.
+struct Idle;
+
+impl Node for Idle {
+    fn step<I: Io + ?Sized>(&mut self, _: Stage, _: &mut I) -> Result<(), Fault> {
+        Ok(())
+    }
+
+    fn finish(&mut self, _: &rths_graph::End) -> Option<String> {
+        Some("no damper to command: the model has none (damper.model = \"none\")".into())
     }
 }

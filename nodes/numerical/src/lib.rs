@@ -83,23 +83,19 @@ impl Node for Numerical {
             *f = io.read(m)?.fd;
         }
         let forces = &forces[..self.measured.len()];
-        let r = self.structure.respond(forces, ag);
-        // A sum is finite only when every term is (a NaN or an infinity
-        // carries through it).
-        if !(r.x.iter().sum::<f64>() + r.a.iter().sum::<f64>()).is_finite() {
-            return Err(Fault::new(format!(
-                "numerical: the structure diverged at step {k}"
-            )));
-        }
-        io.publish(
-            &self.response_out,
-            Response {
-                x: r.x,
-                v: r.v,
-                a: r.a,
-                ag,
-                fd: Floors::from_slice(forces),
-            },
-        )
+        let structure = &mut self.structure;
+        io.publish_with(&self.response_out, |r: &mut Response| {
+            structure.respond_into(forces, ag, [&mut r.x, &mut r.v, &mut r.a]);
+            // A sum is finite only when every term is (a NaN or an
+            // infinity carries through it).
+            if !(r.x.iter().sum::<f64>() + r.a.iter().sum::<f64>()).is_finite() {
+                return Err(Fault::new(format!(
+                    "numerical: the structure diverged at step {k}"
+                )));
+            }
+            r.ag = ag;
+            r.fd = Floors::from_slice(forces);
+            Ok(())
+        })
     }
 }

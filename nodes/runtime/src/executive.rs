@@ -29,7 +29,7 @@ use anyhow::Result;
 use rths_app::{Launch, fault};
 use rths_graph::Stage;
 
-use crate::{Pacer, Start, node::LoopNode, priority};
+use crate::{Pacer, Start, live::LoopNode, priority};
 
 /// A loop node handed to the executive, and where it goes back.
 pub(crate) struct Member {
@@ -188,4 +188,200 @@ fn step(m: &mut Member, stage: Stage, last: bool, k: u64, pacer: &Pacer) -> Resu
         m.live.end_step(&m.start, k, pacer)?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use std::{
+        path::Path,
+        sync::{Arc, Mutex},
+        thread,
+    };
+
+    use rths_graph::{Fault, Io, Node};
+    use rths_messages::Mode;
+
+    use super::*;
+    use crate::{NodeContext, context::Membership, live::LoopNode, session, wall_ns};
+
+    type Trace = Arc<Mutex<Vec<(u64, String, usize)>>>;
+    /// A probe's outcome, its step count and when it came back.
+    type Ended = (Result<()>, u64, std::time::Instant);
+
+    /// A node of two stages that records them, and fails or panics at a
+    /// step.
+    struct Probe {
+        name: String,
+        trace: Trace,
+        fail_at: Option<u64>,
+        panic_at: Option<u64>,
+    }
+
+    impl Node for Probe {
+        fn step<I: Io + ?Sized>(&mut self, stage: Stage, io: &mut I) -> Result<(), Fault> {
+            let k = io.k();
+            if self.panic_at == Some(k) {
+                panic!("probe {} panics", self.name);
+            }
+            if self.fail_at == Some(k) {
+                return Err(Fault::new(format!("probe {} fails", self.name)));
+            }
+            self.trace
+                .lock()
+                .unwrap()
+                .push((k, self.name.clone(), stage.index()));
+            Ok(())
+        }
+    }
+
+    /// Runs the probes `(name, fail_at, panic_at)` of one process on its
+    /// executive, each of two stages, handed over from its own thread,
+    /// started in reverse order, in the schedule `order`; `absent` have a
+    /// seat but never come. Returns the trace and each probe's outcome and
+    /// step count.
+    fn run_probes(
+        probes: &[(&str, Option<u64>, Option<u64>)],
+        absent: &[&str],
+        order: &[(&str, usize)],
+        steps: u64,
+    ) -> (Vec<(u64, String, usize)>, Vec<Ended>) {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
+        let mut launch = Launch::load(&root.join("all-simulated-by-site.toml")).unwrap();
+        // A panic's report (a backtrace, in a debug build) takes longer than
+        // the default: the nodes after it would stop on the overrun.
+        launch.file.max_lag_s = 30.0;
+        let names: Vec<String> = probes
+            .iter()
+            .map(|p| p.0)
+            .chain(absent.iter().copied())
+            .map(String::from)
+            .collect();
+        let order = order
+            .iter()
+            .map(|(n, s)| (n.to_string(), Stage::nth(*s)))
+            .collect();
+        let (seats, exec) = executive(names, order);
+        let exec = {
+            let launch = launch.clone();
+            thread::spawn(move || exec(&launch))
+        };
+        let member = Membership {
+            session: session::open(&[], &[], None).unwrap(),
+            failed: Default::default(),
+        };
+        drop(absent.iter().map(|n| seats.seat(n)).collect::<Vec<_>>());
+        // Far enough ahead that the threads have joined (an overrun of
+        // max_lag_s would fault every node).
+        let start = Start {
+            steps,
+            rate_hz: 2_000.0,
+            mode: Mode::Realtime,
+            t0_wall_ns: wall_ns() + 300_000_000,
+            params: launch.run_params(),
+        };
+        let trace = Trace::default();
+        let threads: Vec<_> = probes
+            .iter()
+            .rev()
+            .map(|&(name, fail_at, panic_at)| {
+                let (launch, member, trace) = (launch.clone(), member.clone(), trace.clone());
+                let seat = seats.seat(name).unwrap();
+                let name = name.to_string();
+                thread::spawn(move || {
+                    let ctx = NodeContext::open(&name, launch, "probe", member).unwrap();
+                    let probe = Probe {
+                        name,
+                        trace,
+                        fail_at,
+                        panic_at,
+                    };
+                    let live = LoopNode::bare(ctx, Box::new(probe), 2);
+                    let (live, outcome) = seat.run(live, start).unwrap();
+                    (outcome, live.ctx.counters().steps, std::time::Instant::now())
+                })
+            })
+            .collect();
+        let mut outcomes: Vec<_> = threads.into_iter().map(|t| t.join().unwrap()).collect();
+        outcomes.reverse();
+        exec.join().unwrap();
+        let trace = trace.lock().unwrap().clone();
+        (trace, outcomes)
+    }
+
+    /// Three nodes of two stages each, handed over from three threads:
+    /// each tick runs their stages in the loop's order (interleaved across
+    /// the nodes, as the numerical node's two stages bracket the others'),
+    /// 400 times, and each counts its 400 steps.
+    #[test]
+    fn the_executive_runs_each_tick_in_the_loops_order() {
+        let order = [
+            ("ground-motion", 0),
+            ("numerical", 0),
+            ("damper", 0),
+            ("numerical", 1),
+            ("ground-motion", 1),
+            ("damper", 1),
+        ];
+        let (trace, outcomes) = run_probes(
+            &[
+                ("ground-motion", None, None),
+                ("numerical", None, None),
+                ("damper", None, None),
+            ],
+            &[],
+            &order,
+            400,
+        );
+        let want: Vec<(u64, String, usize)> = (0..400)
+            .flat_map(|k| order.iter().map(move |(n, s)| (k, n.to_string(), *s)))
+            .collect();
+        assert_eq!(trace, want);
+        for (outcome, steps, _) in outcomes {
+            assert!(outcome.is_ok());
+            assert_eq!(steps, 400);
+        }
+    }
+
+    /// A node that fails leaves the schedule with its fault, at once, one
+    /// that panics with a fault naming the step, one that never comes holds
+    /// nobody up, and the others run every step.
+    #[test]
+    fn a_failed_or_panicked_node_leaves_and_the_others_go_on() {
+        let order = [
+            ("ground-motion", 0),
+            ("ground-motion", 1),
+            ("numerical", 0),
+            ("numerical", 1),
+            ("damper", 0),
+            ("damper", 1),
+            ("actuator", 0),
+            ("actuator", 1),
+        ];
+        let (trace, outcomes) = run_probes(
+            &[
+                ("ground-motion", None, None),
+                ("numerical", Some(5), None),
+                ("damper", None, Some(7)),
+            ],
+            &["actuator"],
+            &order,
+            50,
+        );
+        let count = |n: &str| trace.iter().filter(|(_, m, s)| m == n && *s == 0).count();
+        assert_eq!(
+            (count("ground-motion"), count("numerical"), count("damper")),
+            (50, 5, 7)
+        );
+        assert!(outcomes[0].0.is_ok() && outcomes[0].1 == 50);
+        let fault = |i: usize| format!("{:#}", outcomes[i].0.as_ref().unwrap_err());
+        assert_eq!(fault(1), "probe numerical fails");
+        assert!(
+            fault(2).contains("node damper: panicked at step 7: probe damper panics"),
+            "{}",
+            fault(2)
+        );
+        assert_eq!((outcomes[1].1, outcomes[2].1), (5, 7));
+        // Each stopped node came back when it stopped, to report at once.
+        assert!(outcomes[1].2 < outcomes[2].2 && outcomes[2].2 < outcomes[0].2);
+    }
 }

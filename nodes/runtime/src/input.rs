@@ -253,3 +253,110 @@ impl RemoteInput {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use std::path::Path;
+
+    use rths_app::Launch;
+    use rths_graph::{Direction, Stage};
+    use rths_messages::{
+        Envelope, GroundSample, Header, Payload, PlantMeasurement, RunParams, encode,
+        keys::topics,
+    };
+
+    use super::*;
+    use crate::{context::Membership, session};
+
+    /// A realtime input whose samples are lost and then stop holds the last
+    /// one (never 0) and counts it; a sample of another payload type is
+    /// rejected and counted in both modes.
+    #[test]
+    fn a_lost_or_late_sample_is_held_and_counted_never_zero() {
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
+        let launch = Launch::load(&root.join("all-simulated-by-site.toml")).unwrap();
+        let session = session::open(&[], &[], None).unwrap();
+        let member = Membership {
+            session: session.clone(),
+            failed: Default::default(),
+        };
+        let ctx = NodeContext::open("numerical", launch, "held", member).unwrap();
+        let decl = PortDecl {
+            topic: topics::GROUND.to_string(),
+            payload: GroundSample::NAME,
+            stage: Stage::nth(0),
+            direction: Direction::Input,
+            role: Role::Data { lag: 0 },
+            port: 0,
+        };
+        let mut ground =
+            RemoteInput::declare(&session, "held", ctx.shared.clone(), &decl, "ground-motion")
+                .unwrap();
+        let publisher = session
+            .declare_publisher(keys::topic("held", topics::GROUND))
+            .wait()
+            .unwrap();
+        // A sample of the same session reaches its subscriber inside put.
+        let send = |seq: u64, k: u64, body: Body| {
+            let header = Header {
+                run: "held".into(),
+                publisher: "ground-motion".into(),
+                seq,
+                k,
+                t: 0.0,
+                wall_ns: wall_ns(),
+            };
+            publisher
+                .put(encode(&Envelope { header, body }))
+                .wait()
+                .unwrap();
+        };
+        let ag = |a: f64| Body::Ground(GroundSample { ag: a });
+        let start = |mode| Start {
+            steps: 100,
+            rate_hz: 1000.0,
+            mode,
+            t0_wall_ns: 0,
+            params: RunParams {
+                max_age_steps: 2,
+                ground_window: 64,
+                lead_loop_delay: false,
+            },
+        };
+        let (realtime, lockstep) = (start(Mode::Realtime), start(Mode::Lockstep));
+        let data = Role::Data { lag: 0 };
+        let read = |ground: &mut RemoteInput, start: &Start, k: u64| {
+            ground
+                .read(&ctx, start, k, data)
+                .unwrap()
+                .map(|(k, b)| (k, GroundSample::from_body(b).unwrap().ag))
+        };
+
+        // Before any sample: none (the node reads its initial value), counted stale.
+        assert_eq!(read(&mut ground, &realtime, 0), None);
+        assert_eq!(ctx.counters().stale, 1);
+        for k in 0..=4 {
+            send(k, k, ag(1.0 + k as f64));
+        }
+        assert_eq!(read(&mut ground, &realtime, 4), Some((4, 5.0)));
+        // Sample 5 is lost on the way; 6 and 7 come.
+        send(6, 6, ag(7.0));
+        send(7, 7, ag(8.0));
+        assert_eq!(read(&mut ground, &realtime, 7), Some((7, 8.0)));
+        assert_eq!(ctx.counters().missing, 1);
+        // Then the samples stop: step 10 reads sample 7, held and stale.
+        assert_eq!(read(&mut ground, &realtime, 10), Some((7, 8.0)));
+        let c = ctx.counters();
+        assert_eq!((c.received, c.stale, c.rejected), (7, 2, 0));
+        // A measurement on the ground key is rejected, not read as ground.
+        let wrong = Body::Measurement(PlantMeasurement { fd: 1e3, xm: 1.0 });
+        send(8, 11, wrong.clone());
+        assert_eq!(read(&mut ground, &realtime, 11), Some((7, 8.0)));
+        assert_eq!(ctx.counters().rejected, 1);
+        // Lockstep waits for its step's sample and rejects the wrong type too.
+        send(9, 12, wrong);
+        send(10, 12, ag(13.0));
+        assert_eq!(read(&mut ground, &lockstep, 12), Some((12, 13.0)));
+        assert_eq!(ctx.counters().rejected, 2);
+    }
+}

@@ -10,7 +10,7 @@
 //!
 //! - [`process`]: a process of the graph ([`process::run_process`]);
 //! - [`context`]: a node's connection to the run ([`NodeContext`], [`Start`]);
-//! - `node`, `wire`, `input`, `output`: a node's life, its ports on Zenoh;
+//! - `live`, `wire`, `input`, `output`: a loop node, its ports on Zenoh;
 //! - [`executive`]: one process's loop nodes on one thread in realtime;
 //! - [`pacer`]: wall-clock ticks; [`priority`]: realtime scheduling;
 //! - [`session`]: Zenoh sessions, TLS and access control;
@@ -20,8 +20,8 @@ pub mod context;
 mod counters;
 pub mod executive;
 mod input;
+mod live;
 mod logger;
-mod node;
 mod output;
 pub mod pacer;
 pub mod priority;

@@ -19,7 +19,7 @@ use rths_messages::{Body, Control, Envelope, NodeState, batch, decode, keys};
 use rths_recording::runlog::{self, FLUSH_PERIOD, RunLogWriter};
 use zenoh::Wait;
 
-use crate::{NodeContext, node::report, process::Process};
+use crate::NodeContext;
 
 /// Decodes what arrived on `key` (a log batch, or one status or control
 /// sample), writes every sample of the run and returns the status or
@@ -59,30 +59,9 @@ fn accept(
     Ok(None)
 }
 
-/// Runs the logger node `name` of the process; returns its exit code.
-pub(crate) fn main(name: &str, process: &Process) -> i32 {
-    crate::priority::yield_to_the_loop();
-    let mut ctx = match NodeContext::open(
-        name,
-        process.launch.clone(),
-        &process.run,
-        process.member.clone(),
-    ) {
-        Ok(c) => c,
-        Err(e) => return report(name, process, &e),
-    };
-    let outcome = record(&mut ctx);
-    let code = match &outcome {
-        Ok(()) => 0,
-        Err(e) => report(name, process, e),
-    };
-    ctx.finish(&outcome);
-    code
-}
-
 /// Subscribes to the run, waits for its start and records until every
 /// loop node has reported its end (or the run was aborted).
-fn record(ctx: &mut NodeContext) -> Result<()> {
+pub(crate) fn record(ctx: &mut NodeContext) -> Result<()> {
     let dir = ctx.launch.out_dir();
     std::fs::create_dir_all(&dir)
         .map_err(|e| bad_input(format!("out_dir {}: {e}", dir.display())))?;

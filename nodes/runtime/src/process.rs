@@ -13,12 +13,16 @@ use rths_app::{
     launch::{LOGGER, ModeName, NodeEntry},
     load,
 };
-use rths_graph::{Context, Graph, Registry};
+use rths_graph::{Context, Graph, Instance, Registry};
+use rths_messages::Mode;
 
 use crate::{
-    context::Membership,
+    NodeContext,
+    context::{Membership, SiblingFailed},
     executive::{self, Seat, Seats},
-    logger, node,
+    live::LoopNode,
+    logger,
+    wire::Wire,
 };
 
 /// What the nodes of one process share ([`run_process`]): the launch file,
@@ -47,6 +51,11 @@ impl Process {
     /// The seat of loop node `name` in the process's executive, if it runs one.
     pub(crate) fn seat(&self, name: &str) -> Option<Seat> {
         self.seats.as_ref()?.seat(name)
+    }
+
+    /// Node `name`'s connection to the run, on the process's session.
+    fn context(&self, name: &str) -> Result<NodeContext> {
+        NodeContext::open(name, self.launch.clone(), &self.run, self.member.clone())
     }
 
     /// The node that publishes `topic`.
@@ -190,8 +199,8 @@ pub fn run_process(names: &[String], args: &NodeArgs, registry: &Registry) -> i3
             let logger = entry.kind() == LOGGER;
             let t = std::thread::Builder::new().name(name.clone()).spawn(move || {
                 match instance {
-                    Some(instance) if !logger => node::run_loop_node(instance, &process),
-                    _ => logger::main(&name, &process),
+                    Some(instance) if !logger => run_loop_node(instance, &process),
+                    _ => run_logger(&name, &process),
                 }
             });
             (entry.name.clone(), t)
@@ -259,4 +268,88 @@ fn process_entries<'a>(launch: &'a Launch, names: &[String]) -> Result<Vec<&'a N
         );
     }
     Ok(entries)
+}
+
+/// Runs node `instance` of the process: joins the run, declares its ports,
+/// opens what it drives, waits for the start and runs its steps, in
+/// realtime on the process's executive when it has one. Returns the exit
+/// code.
+fn run_loop_node(instance: Instance, process: &Process) -> i32 {
+    let name = instance.spec.name.clone();
+    // Held from here, so that on any early end the executive stops waiting.
+    let seat = process.seat(&name);
+    let stages = instance.stages.len();
+    let publisher = |t: &str| process.publisher_of(t);
+    let ready = process.context(&name).and_then(|ctx| {
+        let wire = Wire::declare(&ctx, &instance, publisher)?;
+        Ok((ctx, wire))
+    });
+    let (ctx, wire) = match ready {
+        Ok(r) => r,
+        Err(e) => return report(&name, process, &e),
+    };
+    let mut live = LoopNode::new(ctx, instance.node, wire, stages);
+    if let Err(e) = live.prepare() {
+        let code = report(&name, process, &e);
+        live.ctx.finish(&Err(e));
+        return code;
+    }
+    let start = match live.ctx.wait_start() {
+        Ok(s) => s,
+        Err(e) => {
+            let code = report(&name, process, &e);
+            live.ctx.finish(&Err(e));
+            return code;
+        }
+    };
+    // Lockstep: every node steps on its own thread, waiting for its inputs.
+    let seat = seat.filter(|_| start.mode == Mode::Realtime);
+    let (mut live, outcome) = match seat {
+        Some(seat) => match seat.run(live, start) {
+            Some(r) => r,
+            None => {
+                eprintln!("{name}: error: the process's executive failed");
+                return 3;
+            }
+        },
+        None => {
+            let outcome = live.run_steps(&start);
+            (live, outcome)
+        }
+    };
+    live.finish(&start, &outcome);
+    let code = match &outcome {
+        Ok(()) => 0,
+        Err(e) => report(&name, process, e),
+    };
+    live.ctx.finish(&outcome);
+    code
+}
+
+/// Reports a node's error and returns its exit code, recording it for the
+/// other nodes of its process.
+fn report(name: &str, process: &Process, e: &anyhow::Error) -> i32 {
+    if let Some(s) = e.downcast_ref::<SiblingFailed>() {
+        return s.code;
+    }
+    eprintln!("{name}: error: {}", describe(e));
+    let code = exit_code(e);
+    process.record_failure(name, code);
+    code
+}
+
+/// Runs the logger node `name` of the process; returns its exit code.
+fn run_logger(name: &str, process: &Process) -> i32 {
+    crate::priority::yield_to_the_loop();
+    let mut ctx = match process.context(name) {
+        Ok(c) => c,
+        Err(e) => return report(name, process, &e),
+    };
+    let outcome = logger::record(&mut ctx);
+    let code = match &outcome {
+        Ok(()) => 0,
+        Err(e) => report(name, process, e),
+    };
+    ctx.finish(&outcome);
+    code
 }

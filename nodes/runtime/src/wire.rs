@@ -21,6 +21,12 @@ pub(crate) struct Wire {
 }
 
 impl Wire {
+    /// No ports.
+    #[cfg(test)]
+    pub(crate) fn empty() -> Self {
+        Self { ports: Vec::new() }
+    }
+
     /// Subscribes to the node's inputs and declares its outputs;
     /// `publisher` names each input's publisher (for messages).
     pub(crate) fn declare(

@@ -320,7 +320,7 @@ mod tests {
                     xm: 0.0,
                 }),
             };
-            w.write(&keys::topic("r", Topic::Measurement), &env, 10 + k)
+            w.write(&keys::topic("r", &topics::measurement(1)), &env, 10 + k)
                 .unwrap();
         }
         w.finish().unwrap().into_inner()
@@ -331,7 +331,7 @@ mod tests {
         let bytes = log_of(None);
         let log = read(&bytes, "t.mcap").unwrap();
         assert!(log.complete);
-        let key = keys::topic("r", Topic::Measurement);
+        let key = keys::topic("r", &topics::measurement(1));
         let c = &log.channels[&key];
         assert_eq!(c.steps(), [0, 1, 3]);
         assert_eq!(c.by_step("fd")[&3], 3.0);
@@ -349,11 +349,15 @@ mod tests {
 
     #[test]
     fn a_log_of_another_format_version_or_no_mcap_is_refused() {
-        let e = read(&log_of(Some(2)), "new.mcap").unwrap_err().to_string();
-        assert_eq!(
-            e,
-            "new.mcap: a run log of format version 2; this build reads version 1"
-        );
+        for v in [1, FORMAT_VERSION + 1] {
+            let e = read(&log_of(Some(v)), "other.mcap").unwrap_err().to_string();
+            assert_eq!(
+                e,
+                format!(
+                    "other.mcap: a run log of format version {v}; this build reads version {FORMAT_VERSION}"
+                )
+            );
+        }
         let e = read(b"PK\x03\x04 a zip file", "x.zip")
             .unwrap_err()
             .to_string();

@@ -74,11 +74,11 @@ fn main() {
         .wait()
         .expect("subscriber");
     let cmd = s
-        .declare_publisher(keys::topic(&run, keys::Topic::Command))
+        .declare_publisher(keys::topic(&run, &keys::topics::command(1)))
         .wait()
         .expect("publisher");
     let volt = s
-        .declare_publisher(keys::topic(&run, keys::Topic::DamperCommand))
+        .declare_publisher(keys::topic(&run, &keys::topics::damper_command(1)))
         .wait()
         .expect("publisher");
     let (t0, mut n, mut buf) = (Instant::now(), 0u64, Vec::new());

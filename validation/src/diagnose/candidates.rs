@@ -1,8 +1,12 @@
 //! The candidate effects' fits: each one searches its parameters (scan,
-//! golden section, Nelder–Mead) for the least normalized residual.
+//! golden section, Nelder–Mead) for the least normalized residual. Each
+//! effect's [`Search`] is registered beside its fit, in [`SEARCHES`].
 
 use rths_analysis::spectral::welch;
-use rths_models::effects::{self, Effect};
+use rths_models::{
+    config::ControllerSection,
+    effects::{self, Effect, Kind},
+};
 
 use super::{
     evaluator::{Channels, Evaluator, dot, median},
@@ -99,18 +103,20 @@ pub(super) fn fit_highpass(ev: &Evaluator) -> Option<(Effect, usize)> {
         .map(|(_, e)| (e, 2))
 }
 
-pub(super) fn fit_structural(ev: &Evaluator, name: &str) -> Option<(Effect, usize)> {
+/// A structural effect of `kind` (story stiffness, floor mass, modal
+/// damping or friction): the best of each floor's (story's, mode's) fit.
+pub(super) fn fit_structural(ev: &Evaluator, kind: Kind) -> Option<(Effect, usize)> {
     let make = |i: usize, p: f64| -> Effect {
-        match name {
-            "story_stiffness" => Effect::StoryStiffness {
+        match kind {
+            Kind::StoryStiffness => Effect::StoryStiffness {
                 story: i,
                 factor: p,
             },
-            "floor_mass" => Effect::FloorMass {
+            Kind::FloorMass => Effect::FloorMass {
                 floor: i,
                 factor: p,
             },
-            "modal_damping" => Effect::ModalDamping {
+            Kind::ModalDamping => Effect::ModalDamping {
                 mode: i,
                 ratio: p.exp(),
             },
@@ -123,10 +129,10 @@ pub(super) fn fit_structural(ev: &Evaluator, name: &str) -> Option<(Effect, usiz
     };
     let (_, best) = (1..=3)
         .map(|i| {
-            let (lo, hi, grid) = match name {
-                "story_stiffness" => (0.6, 1.4, 41),
-                "floor_mass" => (0.7, 1.4, 36),
-                "modal_damping" => (3e-4f64.ln(), 0.1f64.ln(), 12),
+            let (lo, hi, grid) = match kind {
+                Kind::StoryStiffness => (0.6, 1.4, 41),
+                Kind::FloorMass => (0.7, 1.4, 36),
+                Kind::ModalDamping => (3e-4f64.ln(), 0.1f64.ln(), 12),
                 _ => {
                     let m = ev.structure.m[(i - 1, i - 1)];
                     let a = ev
@@ -304,4 +310,132 @@ pub(super) fn fit_hysteresis_structural(ev: &Evaluator) -> Option<(Effect, usize
         Effect::DamperHysteresis { parameters: p },
         damper_fit::FITTED,
     ))
+}
+
+/// One fit of a search: a task the diagnosis runs on any core.
+pub(super) type Task<'s> = Box<dyn Fn() -> Option<(Effect, usize)> + Send + Sync + 's>;
+
+/// What a search sees: the model against the data, the localization, the
+/// nominal model's channels and modes.
+pub(super) struct Scope<'a> {
+    pub ev: &'a Evaluator<'a>,
+    pub loc: &'a Localization,
+    pub y0: &'a Channels,
+    pub modes: &'a [f64],
+}
+
+impl Scope<'_> {
+    /// Whether the model has a damper (the damper and actuator effects act
+    /// on it).
+    fn has_damper(&self) -> bool {
+        self.ev.model.damper.model != "none"
+    }
+}
+
+/// A candidate effect's search: its kind (the verdict's name is the
+/// effect's own) and its fits, none where the effect cannot apply.
+pub(super) struct Search {
+    pub kind: Kind,
+    pub tasks: for<'s> fn(&'s Scope<'s>) -> Vec<Task<'s>>,
+}
+
+/// Every effect's search, in the order they are tried.
+pub(super) const SEARCHES: &[Search] = &[
+    Search {
+        kind: Kind::TimeOffset,
+        tasks: |s| vec![Box::new(move || Some(fit_time_offset(s.ev, s.loc)))],
+    },
+    Search {
+        kind: Kind::SensorGain,
+        tasks: |s| vec![Box::new(move || fit_gain(s.ev, s.y0))],
+    },
+    Search {
+        kind: Kind::SensorBacklash,
+        tasks: |s| vec![Box::new(move || fit_backlash(s.ev))],
+    },
+    Search {
+        kind: Kind::SensorHighpass,
+        tasks: |s| vec![Box::new(move || fit_highpass(s.ev))],
+    },
+    Search {
+        kind: Kind::ExtraMode,
+        tasks: |s| vec![Box::new(move || fit_extra_mode(s.ev, s.y0))],
+    },
+    Search {
+        kind: Kind::Appendage,
+        // One search per floor, so the floors share the cores.
+        tasks: |s| {
+            (1..=3)
+                .map(|floor| -> Task { Box::new(move || fit_appendage(s.ev, s.modes, floor)) })
+                .collect()
+        },
+    },
+    Search {
+        kind: Kind::StoryRestoringForce,
+        tasks: |s| vec![Box::new(move || super::restoring::fit_restoring_force(s.ev))],
+    },
+    Search {
+        kind: Kind::StoryStiffness,
+        tasks: |s| vec![Box::new(move || fit_structural(s.ev, Kind::StoryStiffness))],
+    },
+    Search {
+        kind: Kind::FloorMass,
+        tasks: |s| vec![Box::new(move || fit_structural(s.ev, Kind::FloorMass))],
+    },
+    Search {
+        kind: Kind::ModalDamping,
+        tasks: |s| vec![Box::new(move || fit_structural(s.ev, Kind::ModalDamping))],
+    },
+    Search {
+        kind: Kind::Friction,
+        tasks: |s| vec![Box::new(move || fit_structural(s.ev, Kind::Friction))],
+    },
+    Search {
+        kind: Kind::DamperVoltageLag,
+        // A constant command leaves the lag nothing to show.
+        tasks: |s| {
+            let varying = !matches!(s.ev.model.controller, ControllerSection::Passive { .. });
+            if s.has_damper() && varying {
+                vec![Box::new(move || fit_voltage_lag(s.ev))]
+            } else {
+                Vec::new()
+            }
+        },
+    },
+    Search {
+        kind: Kind::ActuatorDynamics,
+        tasks: |s| {
+            if s.has_damper() {
+                vec![Box::new(move || fit_actuator(s.ev))]
+            } else {
+                Vec::new()
+            }
+        },
+    },
+    Search {
+        kind: Kind::DamperHysteresis,
+        // Hysteresis replaces a viscous damper; a Spencer one has it.
+        tasks: |s| {
+            if s.ev.model.damper.model == "viscous" {
+                vec![Box::new(move || fit_hysteresis_structural(s.ev))]
+            } else {
+                Vec::new()
+            }
+        },
+    },
+];
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Every effect a model file can name has one search, so the diagnosis
+    /// can propose each.
+    #[test]
+    fn every_effect_has_a_search() {
+        for k in Kind::ALL {
+            let n = SEARCHES.iter().filter(|s| s.kind == k).count();
+            assert_eq!(n, 1, "{}: {n} searches", k.name());
+        }
+    }
 }

@@ -36,8 +36,8 @@ pub mod significance;
 
 use rths_analysis::filter::Butterworth;
 use rths_models::{
-    config::{ControllerSection, ModelFile},
-    effects::{self, Effect},
+    config::ModelFile,
+    effects::{self, Effect, Kind},
     structure::Structure,
 };
 
@@ -129,76 +129,24 @@ pub fn diagnose(
     let attribution = attribute::attribute(&ev, model, structure, &nominal, e0);
     let floor = significance::noise_floor(&ev, &nominal, &modes);
 
-    let wanted = |name: &str| opts.only.is_empty() || opts.only.iter().any(|o| o == name);
-    type Search<'s> = Box<dyn Fn() -> Option<(Effect, usize)> + Send + Sync + 's>;
-    let mut searches: Vec<(&str, Search)> = Vec::new();
-    let ev_ref = &ev;
-    let loc_ref = &loc;
-    let y0_ref = &y0;
-    if wanted("time_offset") {
-        searches.push((
-            "time_offset",
-            Box::new(move || Some(fit_time_offset(ev_ref, loc_ref))),
-        ));
-    }
-    if wanted("sensor_gain") {
-        searches.push(("sensor_gain", Box::new(move || fit_gain(ev_ref, y0_ref))));
-    }
-    if wanted("sensor_backlash") {
-        searches.push(("sensor_backlash", Box::new(move || fit_backlash(ev_ref))));
-    }
-    if wanted("sensor_highpass") {
-        searches.push(("sensor_highpass", Box::new(move || fit_highpass(ev_ref))));
-    }
-    if wanted("extra_mode") {
-        searches.push((
-            "extra_mode",
-            Box::new(move || fit_extra_mode(ev_ref, y0_ref)),
-        ));
-    }
-    if wanted("appendage") {
-        let modes_ref = &modes;
-        for floor in 1..=3 {
-            searches.push((
-                "appendage",
-                Box::new(move || fit_appendage(ev_ref, modes_ref, floor)),
-            ));
-        }
-    }
-    if wanted("story_restoring_force") {
-        searches.push((
-            "story_restoring_force",
-            Box::new(move || restoring::fit_restoring_force(ev_ref)),
-        ));
-    }
-    for name in ["story_stiffness", "floor_mass", "modal_damping", "friction"] {
-        if wanted(name) {
-            searches.push((name, Box::new(move || fit_structural(ev_ref, name))));
-        }
-    }
-    let has_damper = model.damper.model != "none";
-    let varying_command = !matches!(model.controller, ControllerSection::Passive { .. });
-    if has_damper && varying_command && wanted("damper_voltage_lag") {
-        searches.push((
-            "damper_voltage_lag",
-            Box::new(move || fit_voltage_lag(ev_ref)),
-        ));
-    }
-    if has_damper && wanted("actuator_dynamics") {
-        searches.push(("actuator_dynamics", Box::new(move || fit_actuator(ev_ref))));
-    }
-    if model.damper.model == "viscous" && wanted("damper_hysteresis") {
-        searches.push((
-            "damper_hysteresis",
-            Box::new(move || fit_hysteresis_structural(ev_ref)),
-        ));
-    }
+    let wanted = |k: Kind| opts.only.is_empty() || opts.only.iter().any(|o| o == k.name());
+    let scope = Scope {
+        ev: &ev,
+        loc: &loc,
+        y0: &y0,
+        modes: &modes,
+    };
+    let searches: Vec<(Kind, Task)> = SEARCHES
+        .iter()
+        .filter(|s| wanted(s.kind))
+        .flat_map(|s| (s.tasks)(&scope).into_iter().map(move |t| (s.kind, t)))
+        .collect();
     // The candidates are independent: search them on all cores.
     let found: Vec<(Effect, usize)> = std::thread::scope(|scope| {
         let workers = std::thread::available_parallelism()
             .map_or(1, |n| n.get())
             .max(1);
-        let chunks: Vec<Vec<&(&str, Search)>> = (0..workers)
+        let chunks: Vec<Vec<&(Kind, Task)>> = (0..workers)
             .map(|w| searches.iter().skip(w).step_by(workers).collect())
             .collect();
         let handles: Vec<_> = chunks
@@ -257,11 +205,11 @@ pub fn diagnose(
     // are what a lab can act on (friction is a sign_v law, too).
     let library = candidates
         .iter()
-        .find(|c| c.effect != "story_restoring_force")
+        .find(|c| c.fitted.kind() != Kind::StoryRestoringForce)
         .filter(qualifies);
     let discovered = candidates
         .iter()
-        .find(|c| c.effect == "story_restoring_force")
+        .find(|c| c.fitted.kind() == Kind::StoryRestoringForce)
         .filter(qualifies);
     let verdict = match (library, discovered) {
         (Some(l), Some(d)) if d.error < l.error - floor => d.effect.clone(),
