@@ -22,13 +22,13 @@ use std::{
     time::Instant,
 };
 
-use rths_nodes::sim::Simulation;
 use rths_models::{
     config::{ModelFile, StructureFile},
     ground_motion,
     sample::Sample,
     structure::Structure,
 };
+use rths_nodes::sim::Simulation;
 
 const RATE_HZ: f64 = 5000.0;
 const ROUNDS: usize = 3;

@@ -9,11 +9,11 @@ use std::path::PathBuf;
 use anyhow::{Context, Result};
 use rths_analysis::{benchmark::Criteria, criteria::rms};
 use rths_app::{bad_input, fault, load};
-use rths_nodes::sim::Simulation;
 use rths_models::{
     config::ModelFile, numerical::NumericalSubstructure, structure::Structure,
     tracking::TrackingSpec,
 };
+use rths_nodes::sim::Simulation;
 use serde_json::{Map, Value, json};
 
 #[derive(clap::Args)]
@@ -74,7 +74,12 @@ fn run_rths(
             Ok(s) => s,
             Err(e) => return Ok(Err(format!("{e} at t = {:.4} s", k as f64 * dt))),
         };
-        if s.x.iter().chain(&s.a).chain([&s.xd]).any(|v| !v.is_finite()) {
+        if s.x
+            .iter()
+            .chain(&s.a)
+            .chain([&s.xd])
+            .any(|v| !v.is_finite())
+        {
             return Ok(Err(format!(
                 "unstable: non-finite response at t = {:.4} s",
                 s.t

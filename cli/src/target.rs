@@ -157,15 +157,8 @@ pub fn run(args: &Args) -> Result<()> {
         section.listen,
         record.display()
     );
-    let report = emulator::run(
-        section,
-        rate,
-        limits,
-        &make_plant,
-        &opts,
-        &mut out,
-    )
-    .map_err(|e| bad_input(format!("{file}: {e}")))?;
+    let report = emulator::run(section, rate, limits, &make_plant, &opts, &mut out)
+        .map_err(|e| bad_input(format!("{file}: {e}")))?;
     print_stdout(&format!("{report}\n"));
     Ok(())
 }

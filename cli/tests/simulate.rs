@@ -6,12 +6,12 @@ use std::{
     process::{Command, Output},
 };
 
-use rths_nodes::sim::Simulation;
 use rths_models::{
     config::{ModelFile, StructureFile},
     ground_motion,
     sample::Sample,
 };
+use rths_nodes::sim::Simulation;
 use rths_recording::table::{Table, read_csv, read_mcap};
 
 fn root() -> PathBuf {

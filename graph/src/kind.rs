@@ -93,7 +93,11 @@ impl<'a> Setup<'a> {
                 self.node.field,
                 self.source,
                 if n == 1 { "" } else { "s" },
-                if n > 1 { format!("–{n}") } else { String::new() }
+                if n > 1 {
+                    format!("–{n}")
+                } else {
+                    String::new()
+                }
             ))
         })
     }
@@ -200,7 +204,12 @@ impl Registry {
     pub fn specs(&self, launch: &Launch) -> Result<Vec<NodeSpec>> {
         let file = launch.path.display();
         let sections: Vec<&str> = self.backends.iter().filter_map(|b| b.section).collect();
-        if let Some(k) = launch.file.tables.keys().find(|k| !sections.contains(&k.as_str())) {
+        if let Some(k) = launch
+            .file
+            .tables
+            .keys()
+            .find(|k| !sections.contains(&k.as_str()))
+        {
             return Err(bad_input(format!(
                 "{file}: [{k}]: unknown table; the backends' tables are {sections:?}"
             )));
@@ -209,7 +218,11 @@ impl Registry {
         for (i, n) in launch.file.nodes.iter().enumerate() {
             let field = format!("{file}: nodes[{i}]");
             let section = match n.backend.as_deref() {
-                Some(b) => self.backends.iter().find(|x| x.name == b).and_then(|x| x.section),
+                Some(b) => self
+                    .backends
+                    .iter()
+                    .find(|x| x.name == b)
+                    .and_then(|x| x.section),
                 None => None,
             };
             if let Some(k) = n.tables.keys().find(|k| Some(k.as_str()) != section) {
@@ -242,10 +255,6 @@ impl Registry {
 
     /// Every kind a launch file may name: the registry's and the logger.
     pub fn kind_names(&self) -> Vec<&'static str> {
-        self.kinds
-            .iter()
-            .map(|k| k.name)
-            .chain([LOGGER])
-            .collect()
+        self.kinds.iter().map(|k| k.name).chain([LOGGER]).collect()
     }
 }

@@ -51,7 +51,11 @@ impl InProcess {
 
 impl<N: LocalNode> InProcess<N> {
     /// As [`InProcess::new`], each node made an `N` by `wrap`.
-    pub fn with_nodes(graph: Graph, run: RunInfo, mut wrap: impl FnMut(Box<dyn DynNode>) -> N) -> Self {
+    pub fn with_nodes(
+        graph: Graph,
+        run: RunInfo,
+        mut wrap: impl FnMut(Box<dyn DynNode>) -> N,
+    ) -> Self {
         let (names, nodes) = graph
             .nodes
             .into_iter()
@@ -106,7 +110,7 @@ impl<N: LocalNode> InProcess<N> {
         let end = End {
             run: self.run,
             steps: self.k,
-            outcome: outcome.clone().map_err(|f| f.0),
+            outcome: outcome.clone().map_err(|f| f.message().to_string()),
         };
         self.names
             .iter()

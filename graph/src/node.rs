@@ -9,14 +9,20 @@ use rths_messages::{Body, Mode, Payload, RunParams, Slots};
 use crate::ports::{Input, Output, Role, Stage};
 
 /// Why a step stopped the run (exit 3): an interlock, a lost input, a
-/// diverged model; the message says which, and where.
+/// diverged model; the message says which, and where. Two words wide, so
+/// a step's `Result` comes back in registers.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{0}")]
-pub struct Fault(pub String);
+pub struct Fault(Box<str>);
 
 impl Fault {
     pub fn new(message: impl Into<String>) -> Self {
-        Self(message.into())
+        Self(message.into().into_boxed_str())
+    }
+
+    /// The message.
+    pub fn message(&self) -> &str {
+        &self.0
     }
 }
 

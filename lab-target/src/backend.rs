@@ -44,7 +44,10 @@ fn check(config: &BackendConfig) -> Result<()> {
     Ok(())
 }
 
-fn open(config: &BackendConfig, _sim: rths_models::plant::SimPlant) -> Result<Box<dyn PlantBackend>> {
+fn open(
+    config: &BackendConfig,
+    _sim: rths_models::plant::SimPlant,
+) -> Result<Box<dyn PlantBackend>> {
     let s = section(config)?;
     let answering = match config.mode {
         Mode::Lockstep => Answering::Stepped,

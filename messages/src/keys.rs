@@ -35,7 +35,7 @@ pub mod topics {
     }
 
     /// The substructure a per-substructure topic `base/i` belongs to.
-    pub fn substructure_of<'a>(topic: &'a str, base: &str) -> Option<usize> {
+    pub fn substructure_of(topic: &str, base: &str) -> Option<usize> {
         topic
             .strip_prefix(base)?
             .strip_prefix('/')?

@@ -15,12 +15,21 @@ pub fn device(m: &PlantMeasurement, c: Option<&DamperCommand>) -> [f64; 3] {
 /// (with the ground acceleration), and each physical substructure's part
 /// (`devices(i)`, [`device`]) for the `n` substructures, first one first.
 #[inline]
-pub fn fill(s: &mut Sample, t: f64, response: &Response, n: usize, devices: impl Fn(usize) -> [f64; 3]) {
+pub fn fill(
+    s: &mut Sample,
+    t: f64,
+    response: &Response,
+    n: usize,
+    devices: impl Fn(usize) -> [f64; 3],
+) {
     s.t = t;
     s.ag = response.ag;
-    s.x = response.x;
-    s.v = response.v;
-    s.a = response.a;
+    // Floor by floor, as the numerical node wrote them: a copy of the
+    // whole array would wait for those stores to drain.
+    let floors = response.x.len();
+    s.x.set_from_fn(floors, |i| response.x[i]);
+    s.v.set_from_fn(floors, |i| response.v[i]);
+    s.a.set_from_fn(floors, |i| response.a[i]);
     [s.fd, s.xd, s.v_cmd] = devices(0);
     if s.others.len() + 1 != n {
         s.others = Others::zeros(n.saturating_sub(1));
@@ -33,7 +42,11 @@ pub fn fill(s: &mut Sample, t: f64, response: &Response, n: usize, devices: impl
 }
 
 /// The row of a step ([`fill`]) from its samples.
-pub fn row(t: f64, response: &Response, devices: &[(PlantMeasurement, Option<DamperCommand>)]) -> Sample {
+pub fn row(
+    t: f64,
+    response: &Response,
+    devices: &[(PlantMeasurement, Option<DamperCommand>)],
+) -> Sample {
     let mut s = Sample::default();
     fill(&mut s, t, response, devices.len().max(1), |i| {
         devices

@@ -257,9 +257,7 @@ impl DamperSection {
             ("spencer", None) => {
                 return Err(Error::invalid(
                     format!("{field}.parameters"),
-                    format!(
-                        "the spencer model needs its [{field}.parameters] table (Table 4.1)"
-                    ),
+                    format!("the spencer model needs its [{field}.parameters] table (Table 4.1)"),
                 ));
             }
             ("viscous", _) => match &self.viscous {
@@ -307,16 +305,20 @@ impl ModelFile {
             limits: self.limits,
             daq: self.daq,
         };
-        let others = self.substructures.iter().enumerate().map(|(i, s)| Substructure {
-            index: i + 2,
-            story: s.story,
-            damper: &s.damper,
-            actuator: s.actuator.as_ref(),
-            tracking: s.tracking.as_ref(),
-            sensors: s.sensors,
-            limits: s.limits,
-            daq: s.daq,
-        });
+        let others = self
+            .substructures
+            .iter()
+            .enumerate()
+            .map(|(i, s)| Substructure {
+                index: i + 2,
+                story: s.story,
+                damper: &s.damper,
+                actuator: s.actuator.as_ref(),
+                tracking: s.tracking.as_ref(),
+                sensors: s.sensors,
+                limits: s.limits,
+                daq: s.daq,
+            });
         std::iter::once(first).chain(others).collect()
     }
 

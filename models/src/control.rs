@@ -164,8 +164,7 @@ impl LqgDesign {
         let mut be = DMatrix::zeros(ns, n + 2 * m);
         be.columns_mut(0, n + m).copy_from(&l);
         be.columns_mut(n + m, m).copy_from(&(&bu - &l * &dm));
-        let estimator =
-            StateSpace::new(ae.clone(), be, -&reg.k, DMatrix::zeros(m, n + 2 * m))?;
+        let estimator = StateSpace::new(ae.clone(), be, -&reg.k, DMatrix::zeros(m, n + 2 * m))?;
         Ok(Self {
             regulator_closed_loop: &a - &bu * &reg.k,
             estimator_closed_loop: ae,
@@ -267,7 +266,11 @@ impl ClippedOptimal {
             }
         }
         for ((v, fc), fm) in v.iter_mut().zip(self.last_desired_force.iter()).zip(m.fd) {
-            *v = if (fc - fm) * fm > 0.0 { self.v_max } else { 0.0 };
+            *v = if (fc - fm) * fm > 0.0 {
+                self.v_max
+            } else {
+                0.0
+            };
         }
     }
 }
@@ -380,7 +383,10 @@ mod tests {
             fixed.command(&m, &mut va);
             any.command(&m, &mut vb);
             let (a, b) = (fixed.last_desired_force[0], any.last_desired_force[0]);
-            assert!((a - b).abs() <= 1e-9 * a.abs().max(1.0), "step {k}: {a} vs {b}");
+            assert!(
+                (a - b).abs() <= 1e-9 * a.abs().max(1.0),
+                "step {k}: {a} vs {b}"
+            );
             assert_eq!(va, vb, "step {k}");
         }
     }

@@ -157,7 +157,10 @@ impl<const S: usize, const P: usize> Core<S, P> {
             .map(|s| structure.story_input(*s))
             .collect::<Result<Vec<_>>>()?;
         let first = inputs.first().ok_or_else(|| {
-            Error::invalid("substructures", "the numerical substructure couples at least one")
+            Error::invalid(
+                "substructures",
+                "the numerical substructure couples at least one",
+            )
         })?;
         let model: Discrete<S, 2, P> = structure.state_space_with_input(first)?.discretize(dt)?;
         let selectors = stories
@@ -464,12 +467,21 @@ mod tests {
         let p = s.story_input(2).unwrap();
         let x = -(s.k.clone().try_inverse().unwrap() * p) * f;
         for i in 0..3 {
-            assert!((r.x[i] - x[i]).abs() < 0.02 * x.amax(), "floor {}: {} vs {}", i + 1, r.x[i], x[i]);
+            assert!(
+                (r.x[i] - x[i]).abs() < 0.02 * x.amax(),
+                "floor {}: {} vs {}",
+                i + 1,
+                r.x[i],
+                x[i]
+            );
         }
         let d = n.desired(1);
         assert!((d.x - (r.x[1] - r.x[0])).abs() < 0.02 * x.amax(), "{d:?}");
         assert!((n.desired(0).x - r.x[0]).abs() < 1e-3 * x.amax());
-        assert!(NumericalSubstructure::coupled(&s, dt, 0, &[4]).is_err(), "no story 4");
+        assert!(
+            NumericalSubstructure::coupled(&s, dt, 0, &[4]).is_err(),
+            "no story 4"
+        );
     }
 
     #[test]
@@ -482,7 +494,12 @@ mod tests {
             .with_force_delay(2);
         let force = |k: usize| 100.0 * (0.01 * k as f64).sin() + if k == 3 { 50.0 } else { 0.0 };
         let (a, b): (Vec<Response>, Vec<Response>) = (0..400)
-            .map(|k| (now.respond(&[force(k)], 0.0), late.respond(&[force(k)], 0.0)))
+            .map(|k| {
+                (
+                    now.respond(&[force(k)], 0.0),
+                    late.respond(&[force(k)], 0.0),
+                )
+            })
             .unzip();
         for k in 0..398 {
             assert_eq!(b[k + 2], a[k], "step {k}");

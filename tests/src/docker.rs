@@ -306,7 +306,11 @@ impl Deployment {
         std::fs::write(test.join("three-site.toml"), deployment).expect("launch variant");
         make_certs(
             &dir.join("certs"),
-            &[format!("{wan}.10"), format!("{wan}.21"), format!("{wan}.22")],
+            &[
+                format!("{wan}.10"),
+                format!("{wan}.21"),
+                format!("{wan}.22"),
+            ],
             Some(
                 "ground-motion+numerical+damper+logger actuator-lab1+plant-lab1 \
                  actuator-lab2+plant-lab2 launcher-numerical launcher-lab1 launcher-lab2",

@@ -392,7 +392,10 @@ fn three_sites_in_containers_in_lockstep_equal_the_in_process_run() {
     for (plant, target) in [("plant-lab1", "target1"), ("plant-lab2", "target2")] {
         assert_eq!(s.nodes[plant].counters.steps, steps, "{plant}");
         let b = &s.nodes[plant].backend;
-        assert!(b.get("received").copied().unwrap_or(0) >= steps, "{plant}: {b:?}");
+        assert!(
+            b.get("received").copied().unwrap_or(0) >= steps,
+            "{plant}: {b:?}"
+        );
         assert!(d.logs(target).contains("1 run(s)"), "{}", d.logs(target));
     }
     let nets = |c: &str| d.inspect(&d.container(c), "{{json .NetworkSettings.Networks}}");

@@ -131,7 +131,10 @@ fn a_node_kind_of_ones_own_runs_in_process_and_over_zenoh_alike() {
     );
     let want = in_process(&launch);
     let (stdout, got) = over_zenoh(&launch);
-    assert!(stdout.contains("max |difference| / peak over all channels: 0.000e0"), "{stdout}");
+    assert!(
+        stdout.contains("max |difference| / peak over all channels: 0.000e0"),
+        "{stdout}"
+    );
     assert_bit_equal(&want, &got);
     // Without the kind: the plain graph, twice the response.
     let plain_dir = tmp("ext-plain");
@@ -178,7 +181,10 @@ fn a_plant_backend_of_ones_own_is_configured_by_its_table_and_runs_alike() {
     let (_, got) = over_zenoh(&launch);
     assert_bit_equal(&want, &got);
     let (fd, xd) = (got.column("fd").unwrap(), got.column("xd").unwrap());
-    assert!(fd.iter().any(|f| f.abs() > 10.0), "the spring carried force");
+    assert!(
+        fd.iter().any(|f| f.abs() > 10.0),
+        "the spring carried force"
+    );
     for (i, (f, x)) in fd.iter().zip(xd).enumerate() {
         assert_eq!(f.to_bits(), (k * x).to_bits(), "step {i}");
     }

@@ -148,7 +148,11 @@ fn three_sites_in_lockstep_equal_the_in_process_run_and_two_dampers_cut_both_sto
         let log = run_log(&mcap);
         log.table(&mcap.display().to_string()).expect("table")
     };
-    assert!(table.names.contains(&"fd_2".to_string()), "{:?}", table.names);
+    assert!(
+        table.names.contains(&"fd_2".to_string()),
+        "{:?}",
+        table.names
+    );
     let graph = peak_drifts(&floors_of(&table));
     let one = peak_drifts(&in_process_floors(
         &root().join("configs/models/rths-sa.toml"),
@@ -160,7 +164,11 @@ fn three_sites_in_lockstep_equal_the_in_process_run_and_two_dampers_cut_both_sto
         &root().join("configs/models/rths-sa.toml"),
         usize::MAX,
     ));
-    let mm = |d: &[f64]| d.iter().map(|v| format!("{:.3}", 1e3 * v)).collect::<Vec<_>>();
+    let mm = |d: &[f64]| {
+        d.iter()
+            .map(|v| format!("{:.3}", 1e3 * v))
+            .collect::<Vec<_>>()
+    };
     println!(
         "peak story drifts [mm], 6 s: one damper {:?}, two over the graph {:?}; whole record: one {:?}, two {:?}",
         mm(&one),
@@ -171,7 +179,11 @@ fn three_sites_in_lockstep_equal_the_in_process_run_and_two_dampers_cut_both_sto
     for story in 0..2 {
         // A physical cut, not a rounding: at least 5 % of the drift.
         assert!(graph[story] < 0.95 * one[story], "story {}", story + 1);
-        assert!(two_full[story] < 0.95 * one_full[story], "story {}", story + 1);
+        assert!(
+            two_full[story] < 0.95 * one_full[story],
+            "story {}",
+            story + 1
+        );
     }
 }
 

@@ -222,7 +222,10 @@ fn lockstep_through_a_delaying_relay_equals_in_process() {
     );
     // Measured on the numerical side: plant → numerical crosses the relay.
     let lat = &s.nodes["numerical"].latency;
-    let hop = lat.iter().find(|l| l.topic == "plant/measurement/1").unwrap();
+    let hop = lat
+        .iter()
+        .find(|l| l.topic == "plant/measurement/1")
+        .unwrap();
     let p50 = hop.p50_ns as f64 * 1e-3;
     assert!(
         p50 >= 1000.0,

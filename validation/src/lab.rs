@@ -48,12 +48,15 @@ pub fn run_raw(
     m.run.rate_hz = rate_hz;
     let mut sim = Simulation::from_model(&m, structure, held(ag)).map_err(Error::from_build)?;
     let mut out = Vec::with_capacity(ag.len());
-    for k in 0..ag.len() {
+    for (k, &g) in ag.iter().enumerate() {
         let mut s = *sim
             .step()
             .map_err(|e| Error::Run(format!("{e} at step {k}")))?;
-        s.ag = ag[k];
-        if !s.values().iter().all(|v| v.is_finite()) {
+        s.ag = g;
+        let finite = s.x.iter().chain(&s.v).chain(&s.a).all(|v| v.is_finite())
+            && s.fd.is_finite()
+            && s.xd.is_finite();
+        if !finite {
             return Err(Error::Run(format!(
                 "the model diverged at t = {:.4} s",
                 k as f64 / rate_hz

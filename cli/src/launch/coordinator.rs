@@ -11,9 +11,7 @@ use std::{
 use anyhow::{Result, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
 use rths_app::fault;
-use rths_messages::{
-    Body, Control, Envelope, Header, NodeState, Status, decode, encode, keys,
-};
+use rths_messages::{Body, Control, Envelope, Header, NodeState, Status, decode, encode, keys};
 use rths_node_runtime::{session, wall_ns};
 use zenoh::{
     Wait,

@@ -26,8 +26,8 @@ use rths_app::{
     launch::{LOGGER, ModeName, process_label},
     load,
 };
-use rths_host::steal;
 use rths_graph::Graph;
+use rths_host::steal;
 use rths_messages::{Control, Mode, keys};
 use rths_models::{effects::Place, ground_motion::Record};
 use rths_node_runtime::{session, wall_ns};

@@ -33,7 +33,12 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
     let out = ports.output(command, &topics::command(i))?;
     let measured = if tracking.learns() {
         let observe = ports.stage("observe");
-        Some(ports.input(observe, &topics::measurement(i), PlantMeasurement::default(), 0)?)
+        Some(ports.input(
+            observe,
+            &topics::measurement(i),
+            PlantMeasurement::default(),
+            0,
+        )?)
     } else {
         None
     };
@@ -78,17 +83,28 @@ impl Actuator {
     /// one fed (realtime may skip some: they are interpolated) and takes the
     /// command from the newest; with nothing new, holds the last command.
     /// Lockstep reads each step's own: it feeds it.
-    fn follow<I: Io + ?Sized>(&mut self, io: &mut I) -> Result<(), Fault> {
-        let d = *io.read(&mut self.desired)?;
-        let now = Kinematics { x: d.x, v: d.v };
+    fn follow<I: Io + ?Sized>(&mut self, io: &mut I) -> Result<Kinematics, Fault> {
+        // Field by field: the numerical node stored them so, and a load as
+        // wide as the whole sample would wait for those stores to drain.
+        let d = io.read(&mut self.desired)?;
+        let (now, force_age) = (Kinematics { x: d.x, v: d.v }, d.force_age);
         if io.run().mode == Mode::Lockstep {
             // Every step's desired motion, in order: nothing to fill in,
             // and neither a lead nor a loop delay.
-            self.c = self.tracking.command(now);
-            return Ok(());
+            let c = self.tracking.command(now);
+            self.c = c;
+            return Ok(c);
         }
+        self.follow_realtime(now, force_age, io.k());
+        Ok(self.c)
+    }
+
+    /// Realtime's part of [`Self::follow`]: the newest desired sample `d`
+    /// at step `k`, the ones it skipped interpolated, led by the loop delay.
+    #[inline(never)]
+    fn follow_realtime(&mut self, now: Kinematics, force_age: u32, k: u64) {
         let Some(dk) = self.desired.k() else {
-            return Ok(());
+            return;
         };
         let (lead, tracking) = (&mut self.lead, &mut self.tracking);
         let mut feed = |x: Kinematics| {
@@ -105,27 +121,25 @@ impl Actuator {
                     });
                 }
             }
-            Some(_) => return Ok(()), // nothing new
+            Some(_) => return, // nothing new
             None => {}
         }
         self.c = feed(now);
         self.fed = Some((dk, now));
         self.delay
-            .record(io.k().saturating_sub(dk), u64::from(d.force_age));
-        Ok(())
+            .record(k.saturating_sub(dk), u64::from(force_age));
     }
 }
 
 impl Node for Actuator {
     fn step<I: Io + ?Sized>(&mut self, stage: Stage, io: &mut I) -> Result<(), Fault> {
         if stage == self.command {
-            self.follow(io)?;
-            let run = *io.run();
+            let c = self.follow(io)?;
+            let run = io.run();
             if run.mode == Mode::Realtime && run.params.lead_loop_delay && io.k().is_multiple_of(64)
             {
                 self.lead.set_target(self.delay.lead_steps());
             }
-            let c = self.c;
             return io.publish(&self.out, ActuatorCommand { x: c.x, v: c.v });
         }
         // The measurement that follows this command, each new one once.

@@ -39,7 +39,14 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
         response: ports.input(command, topics::RESPONSE, Response::default(), 0)?,
         measured: dampers
             .iter()
-            .map(|i| ports.input(command, &topics::measurement(*i), PlantMeasurement::default(), 0))
+            .map(|i| {
+                ports.input(
+                    command,
+                    &topics::measurement(*i),
+                    PlantMeasurement::default(),
+                    0,
+                )
+            })
             .collect::<Result<_>>()?,
         out: dampers
             .iter()

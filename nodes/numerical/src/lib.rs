@@ -34,7 +34,14 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
         // At rest until the first samples come.
         ground: ports.input(respond, topics::GROUND, GroundSample::default(), 0)?,
         measured: (1..=n)
-            .map(|i| ports.input(respond, &topics::measurement(i), PlantMeasurement::default(), 0))
+            .map(|i| {
+                ports.input(
+                    respond,
+                    &topics::measurement(i),
+                    PlantMeasurement::default(),
+                    0,
+                )
+            })
             .collect::<Result<_>>()?,
         response_out: ports.output(respond, topics::RESPONSE)?,
         structure,

@@ -10,14 +10,13 @@
 use anyhow::Result;
 use rths_app::bad_input;
 use rths_graph::{
-    Backend, BackendConfig, DynNode, End, Fault, Input, Io, Kind, Node, Output, Ports, Setup,
-    Stage,
+    Backend, BackendConfig, DynNode, End, Fault, Input, Io, Kind, Node, Output, Ports, Setup, Stage,
 };
 use rths_messages::{ActuatorCommand, DamperCommand, PlantMeasurement, keys::topics};
 use rths_models::{
     assembly,
     damper::Kinematics,
-    plant::{Interlocked, PlantBackend, SimPlant, Trial},
+    plant::{Interlocked, PlantBackend, PlantFault, SimPlant, Trial},
 };
 
 pub static KIND: Kind = Kind {
@@ -68,7 +67,12 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
         // damper computes it from this step's measurement.
         voltage: if sub.has_damper() {
             let v0 = assembly::initial_voltage(setup.model);
-            Some(ports.input(step, &topics::damper_command(i), DamperCommand { v: v0, fc: 0.0 }, 1)?)
+            Some(ports.input(
+                step,
+                &topics::damper_command(i),
+                DamperCommand { v: v0, fc: 0.0 },
+                1,
+            )?)
         } else {
             None
         },
@@ -91,9 +95,62 @@ struct Unopened {
     config: BackendConfig,
 }
 
+/// The specimen behind the interlocks: the simulated one by a direct call
+/// (the in-process simulation's hot loop), any other backend as an object.
+enum Specimen {
+    Sim(Box<SimPlant>),
+    Other(Box<dyn PlantBackend>),
+}
+
+impl PlantBackend for Specimen {
+    #[inline]
+    fn set_trial(&mut self, trial: Trial) -> Result<(), PlantFault> {
+        match self {
+            Specimen::Sim(s) => s.set_trial(trial),
+            Specimen::Other(b) => b.set_trial(trial),
+        }
+    }
+
+    #[inline]
+    fn daq_response(&mut self) -> Result<rths_models::plant::PlantMeasurement, PlantFault> {
+        match self {
+            Specimen::Sim(s) => s.daq_response(),
+            Specimen::Other(b) => b.daq_response(),
+        }
+    }
+
+    fn begin_safe_state(&mut self) {
+        match self {
+            Specimen::Sim(s) => s.begin_safe_state(),
+            Specimen::Other(b) => b.begin_safe_state(),
+        }
+    }
+
+    fn safe_state(&mut self) -> Result<(), PlantFault> {
+        match self {
+            Specimen::Sim(s) => s.safe_state(),
+            Specimen::Other(b) => b.safe_state(),
+        }
+    }
+
+    fn describe(&self) -> String {
+        match self {
+            Specimen::Sim(s) => s.describe(),
+            Specimen::Other(b) => b.describe(),
+        }
+    }
+
+    fn counts(&self) -> Vec<(&'static str, u64)> {
+        match self {
+            Specimen::Sim(s) => s.counts(),
+            Specimen::Other(b) => b.counts(),
+        }
+    }
+}
+
 pub struct Plant {
     /// The plant behind its backend, once [`Node::prepare`] opened it.
-    plant: Option<Interlocked<Box<dyn PlantBackend>>>,
+    plant: Option<Interlocked<Specimen>>,
     unopened: Option<Box<Unopened>>,
     command: Input<ActuatorCommand>,
     voltage: Option<Input<DamperCommand>>,
@@ -106,22 +163,26 @@ impl Node for Plant {
     /// Opens the backend: the simulated plant, or the lab's target.
     fn prepare(&mut self) -> Result<()> {
         if let Some(u) = self.unopened.take() {
-            let b = (u.backend.open)(&u.config, u.sim.backend().clone())?;
-            self.plant = Some(u.sim.with_backend(b));
+            let specimen = if std::ptr::eq(u.backend, &SIM) {
+                Specimen::Sim(Box::new(u.sim.backend().clone()))
+            } else {
+                Specimen::Other((u.backend.open)(&u.config, u.sim.backend().clone())?)
+            };
+            self.plant = Some(u.sim.with_backend(specimen));
         }
         Ok(())
     }
 
     #[inline]
     fn step<I: Io + ?Sized>(&mut self, _: Stage, io: &mut I) -> Result<(), Fault> {
-        let cmd = *io.read(&mut self.command)?;
+        let cmd = io.read(&mut self.command)?;
+        let c = Kinematics { x: cmd.x, v: cmd.v };
         let v = match self.voltage.as_mut() {
             Some(input) => io.read(input)?.v,
             None => 0.0,
         };
-        let c = Kinematics { x: cmd.x, v: cmd.v };
         let k = io.k();
-        let t = io.t();
+        let rate = io.run().rate_hz;
         let plant = self
             .plant
             .as_mut()
@@ -131,7 +192,10 @@ impl Node for Plant {
                 actuator: c,
                 damper_command: v,
             })
-            .map_err(|e| Fault::new(format!("plant at step {k} (t = {t:.4} s): {e}")))?;
+            .map_err(|e| {
+                let t = k as f64 / rate;
+                Fault::new(format!("plant at step {k} (t = {t:.4} s): {e}"))
+            })?;
         self.held = c;
         io.publish(&self.out, PlantMeasurement { fd: m.fd, xm: m.xm })
     }

@@ -17,7 +17,8 @@ use rths_app::load;
 use rths_nodes::sim::Simulation;
 
 fn model(name: &str) -> load::Model {
-    let p: PathBuf = Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/models/{name}"));
+    let p: PathBuf =
+        Path::new(env!("CARGO_MANIFEST_DIR")).join(format!("../../configs/models/{name}"));
     load::model(&p).expect("model")
 }
 
@@ -32,7 +33,10 @@ fn bench(c: &mut Criterion) {
     for (name, m) in &cases {
         g.bench_function(*name, |b| {
             b.iter_batched(
-                || Simulation::from_model(&m.file, &m.structure, accel.clone()).expect("simulation"),
+                || {
+                    Simulation::from_model(&m.file, &m.structure, accel.clone())
+                        .expect("simulation")
+                },
                 |mut sim| {
                     sim.run(|s| {
                         black_box(s);

@@ -25,12 +25,7 @@ use rths_messages::{
     keys::topics,
     row::{device, fill},
 };
-use rths_models::{
-    assembly,
-    config::ModelFile,
-    sample::Sample,
-    structure::Structure,
-};
+use rths_models::{assembly, config::ModelFile, sample::Sample, structure::Structure};
 
 /// The node list a model's run needs: the ground motion, the numerical
 /// substructure, the damper controller when a substructure holds a damper,
@@ -81,7 +76,13 @@ impl Simulation {
     /// `accel` (one sample per step at the model's rate, [m/s²]; 0 after
     /// its end).
     pub fn from_model(model: &ModelFile, structure: &Structure, accel: Vec<f64>) -> Result<Self> {
-        Self::from_specs(&crate::registry(), &model_specs(model), model, structure, accel)
+        Self::from_specs(
+            &crate::registry(),
+            &model_specs(model),
+            model,
+            structure,
+            accel,
+        )
     }
 
     /// The graph of `specs`, in-process: a launch file's nodes
@@ -134,7 +135,11 @@ impl Simulation {
         }
         let exec = InProcess::with_nodes(graph, RunInfo::in_process(steps, rate), Builtin::of);
         let response = exec.slot::<Response>(topics::RESPONSE).ok_or_else(|| {
-            bad_input(format!("{}: the graph has no {}", model.name, topics::RESPONSE))
+            bad_input(format!(
+                "{}: the graph has no {}",
+                model.name,
+                topics::RESPONSE
+            ))
         })?;
         let n = model.substructures().len();
         let devices = (1..=n)

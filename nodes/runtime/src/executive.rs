@@ -297,7 +297,11 @@ mod tests {
                     };
                     let live = LoopNode::bare(ctx, Box::new(probe), 2);
                     let (live, outcome) = seat.run(live, start).unwrap();
-                    (outcome, live.ctx.counters().steps, std::time::Instant::now())
+                    (
+                        outcome,
+                        live.ctx.counters().steps,
+                        std::time::Instant::now(),
+                    )
                 })
             })
             .collect();

@@ -243,12 +243,7 @@ impl RemoteInput {
             }
         }
         let expected = k >= lag;
-        if expected
-            && self
-                .current
-                .as_ref()
-                .is_none_or(|(nk, _)| nk + max_age < k)
-        {
+        if expected && self.current.as_ref().is_none_or(|(nk, _)| nk + max_age < k) {
             lock(&self.shared).counters.stale += 1;
         }
     }
@@ -261,8 +256,7 @@ mod tests {
     use rths_app::Launch;
     use rths_graph::{Direction, Stage};
     use rths_messages::{
-        Envelope, GroundSample, Header, Payload, PlantMeasurement, RunParams, encode,
-        keys::topics,
+        Envelope, GroundSample, Header, Payload, PlantMeasurement, RunParams, encode, keys::topics,
     };
 
     use super::*;

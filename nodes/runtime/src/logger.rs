@@ -66,8 +66,7 @@ pub(crate) fn record(ctx: &mut NodeContext) -> Result<()> {
     std::fs::create_dir_all(&dir)
         .map_err(|e| bad_input(format!("out_dir {}: {e}", dir.display())))?;
     let path = runlog::path(&dir, &ctx.run);
-    let file =
-        File::create(&path).with_context(|| format!("creating {}", path.display()))?;
+    let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
     let mut rec = RunLogWriter::new(
         BufWriter::new(file),
         concat!("rths-logger ", env!("CARGO_PKG_VERSION")),

@@ -197,12 +197,12 @@ pub fn run_process(names: &[String], args: &NodeArgs, registry: &Registry) -> i3
             let name = entry.name.clone();
             let instance = instances.remove(&name);
             let logger = entry.kind() == LOGGER;
-            let t = std::thread::Builder::new().name(name.clone()).spawn(move || {
-                match instance {
+            let t = std::thread::Builder::new()
+                .name(name.clone())
+                .spawn(move || match instance {
                     Some(instance) if !logger => run_loop_node(instance, &process),
                     _ => run_logger(&name, &process),
-                }
-            });
+                });
             (entry.name.clone(), t)
         })
         .collect();

@@ -160,7 +160,10 @@ impl RunLog {
             return Err(self.truncated(source));
         }
         let resp = self.topic(topics::RESPONSE).ok_or_else(|| {
-            format_err(source, format!("no {} channel in the log", topics::RESPONSE))
+            format_err(
+                source,
+                format!("no {} channel in the log", topics::RESPONSE),
+            )
         })?;
         let by_k = |c: &Channel| -> BTreeMap<u64, usize> {
             c.messages
@@ -212,8 +215,8 @@ impl RunLog {
                 let Some(&mi) = mk.get(&k) else {
                     continue 'steps;
                 };
-                let meas: PlantMeasurement = payload(&m.messages[mi])
-                    .ok_or_else(|| bad(k, &topics::measurement(i + 1)))?;
+                let meas: PlantMeasurement =
+                    payload(&m.messages[mi]).ok_or_else(|| bad(k, &topics::measurement(i + 1)))?;
                 let cmd = match c {
                     Some((c, ck)) => {
                         let Some(&ci) = ck.get(&k) else {
@@ -227,7 +230,10 @@ impl RunLog {
                 };
                 parts.push((meas, cmd));
             }
-            let t = r.get("t").and_then(|v| v.as_f64()).ok_or_else(|| bad(k, "t"))?;
+            let t = r
+                .get("t")
+                .and_then(|v| v.as_f64())
+                .ok_or_else(|| bad(k, "t"))?;
             row::fill(&mut sample, t, &response, parts.len(), |i| {
                 parts
                     .get(i)
@@ -350,7 +356,9 @@ mod tests {
     #[test]
     fn a_log_of_another_format_version_or_no_mcap_is_refused() {
         for v in [1, FORMAT_VERSION + 1] {
-            let e = read(&log_of(Some(v)), "other.mcap").unwrap_err().to_string();
+            let e = read(&log_of(Some(v)), "other.mcap")
+                .unwrap_err()
+                .to_string();
             assert_eq!(
                 e,
                 format!(

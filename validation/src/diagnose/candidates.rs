@@ -372,7 +372,11 @@ pub(super) const SEARCHES: &[Search] = &[
     },
     Search {
         kind: Kind::StoryRestoringForce,
-        tasks: |s| vec![Box::new(move || super::restoring::fit_restoring_force(s.ev))],
+        tasks: |s| {
+            vec![Box::new(move || {
+                super::restoring::fit_restoring_force(s.ev)
+            })]
+        },
     },
     Search {
         kind: Kind::StoryStiffness,
