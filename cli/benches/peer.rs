@@ -1,10 +1,13 @@
 //! The linear 3-DOF run against a peer tool, side by side:
 //! `cargo bench -p rths-cli --bench peer`.
 //!
-//! - rths: `Simulation::run` of `configs/models/uncontrolled.toml` (the MCK
-//!   frame, Eq. 3.41, no damper) on El Centro at 50 %, 5 kHz, every sample
-//!   kept in a buffer as `rths simulate` keeps it; and the same model on the
-//!   baseline shear building (Eq. 3.39).
+//! - rths, the library: `Simulation::run` of
+//!   `configs/models/uncontrolled.toml` (the MCK frame, Eq. 3.41, no
+//!   damper) on El Centro at 50 %, 5 kHz, every sample kept in a buffer;
+//!   and the same model on the baseline shear building (Eq. 3.39).
+//! - rths, end to end: the `rths simulate` command of that model file, as
+//!   a user runs it (its own timing of the run, every row through its
+//!   statistics; and the wall time of the whole process).
 //! - openseespy (from PyPI, optional): Newmark average acceleration on that
 //!   shear building under the same ground motion (`peer_opensees.py`),
 //!   without recorders and with Node recorders of displacement, velocity
@@ -32,6 +35,8 @@ use rths_nodes::sim::Simulation;
 
 const RATE_HZ: f64 = 5000.0;
 const ROUNDS: usize = 3;
+/// `rths simulate` runs per round; the median is the round's.
+const COMMANDS: usize = 5;
 /// Record runs per rths round; its median is the round's.
 const REPEATS: usize = 21;
 
@@ -69,6 +74,44 @@ fn rths(model: &ModelFile, structure: &Structure, ag: &[f64]) -> (f64, Vec<Sampl
     }
     times.sort_by(f64::total_cmp);
     (times[REPEATS / 2], kept)
+}
+
+/// `rths simulate --model configs/models/uncontrolled.toml` (the release
+/// binary the bench profile builds), the median of [`COMMANDS`] runs: the
+/// ns a step it reports for its run and the wall time of the whole process
+/// [ms].
+fn rths_simulate() -> (f64, f64) {
+    let model = configs().join("models/uncontrolled.toml");
+    let mut per_step = Vec::with_capacity(COMMANDS);
+    let mut wall = Vec::with_capacity(COMMANDS);
+    for _ in 0..COMMANDS {
+        let t = Instant::now();
+        let o = Command::new(env!("CARGO_BIN_EXE_rths"))
+            .args(["simulate", "--model"])
+            .arg(&model)
+            .output()
+            .expect("rths simulate");
+        wall.push(t.elapsed().as_secs_f64() * 1e3);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        // "…, 155901 steps at 5000 Hz = 31.18 s simulated in 8.1 ms (…)"
+        let text = String::from_utf8_lossy(&o.stdout);
+        let num_before = |s: &str, tail: &str| -> f64 {
+            let head = s.split(tail).next().unwrap_or("");
+            head.rsplit(' ')
+                .next()
+                .unwrap_or("")
+                .parse()
+                .unwrap_or(f64::NAN)
+        };
+        let steps = num_before(&text, " steps at ");
+        let ms = num_before(&text, " ms (");
+        per_step.push(ms * 1e6 / steps);
+    }
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    (median(per_step), median(wall))
 }
 
 /// The peer's round: (ns/step without recorders, with them, peak
@@ -125,21 +168,24 @@ fn main() {
     for round in 0..ROUNDS {
         let (t_mck, _) = rths(&model, &mck, &ag);
         let (t_shear, samples) = rths(&model, &shear, &ag);
+        let (t_command, wall_ms) = rths_simulate();
         for s in &samples {
             for (p, x) in rths_peak.iter_mut().zip(s.x) {
                 *p = f64::max(*p, x.abs());
             }
         }
         print!(
-            "round {round}: rths {t_mck:.1} ns/step (uncontrolled.toml, MCK), {t_shear:.1} ns/step (shear building)"
+            "round {round}: rths {t_mck:.1} ns/step (uncontrolled.toml, MCK), {t_shear:.1} ns/step (shear building); `rths simulate` {t_command:.1} ns/step ({wall_ms:.0} ms for the whole command)"
         );
         match opensees(&ag_file, &dir) {
             Ok((bare, recorded, peak)) => {
                 println!(
                     "; openseespy Newmark {bare:.0} ns/step bare, {recorded:.0} with recorders: \
-                     rths is {:.0}× / {:.0}× as fast",
+                     rths is {:.0}× / {:.0}× as fast, `rths simulate` {:.0}× / {:.0}×",
                     bare / t_mck,
-                    recorded / t_mck
+                    recorded / t_mck,
+                    bare / t_command,
+                    recorded / t_command
                 );
                 peer_peak = Some(peak);
             }

@@ -1,4 +1,4 @@
-"""The peer of `cargo bench -p rths-models --bench peer`: openseespy's Newmark
+"""The peer of `cargo bench -p rths-cli --bench peer`: openseespy's Newmark
 (average acceleration) on the seed's baseline shear building (Eq. 3.39)
 under the same ground motion, timed in the same run as rths.
 

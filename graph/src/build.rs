@@ -261,3 +261,162 @@ fn loop_order(nodes: &[Instance]) -> Result<Vec<(usize, Stage)>> {
     }
     Ok(order)
 }
+
+#[cfg(test)]
+mod tests {
+    use rths_messages::GroundSample;
+
+    use super::*;
+    use crate::{
+        DynNode, Fault, Io, Kind, Node, Stage,
+        ports::{Input, Output},
+    };
+
+    /// A node of one stage: reads `reads` (topic, lag), publishes `writes`.
+    struct Probe {
+        inputs: Vec<Input<GroundSample>>,
+        outputs: Vec<Output<GroundSample>>,
+    }
+
+    impl Node for Probe {
+        fn step<I: Io + ?Sized>(&mut self, _: Stage, io: &mut I) -> Result<(), Fault> {
+            let mut sum = 0.0;
+            for i in &mut self.inputs {
+                sum += io.read(i)?.ag;
+            }
+            for o in &self.outputs {
+                io.publish(o, GroundSample { ag: sum + 1.0 })?;
+            }
+            Ok(())
+        }
+    }
+
+    /// The probe kind: its spec's name says what it reads and writes,
+    /// `r:a:0,w:b` reads `a` at lag 0 and writes `b`.
+    fn build(setup: &Setup, ports: &mut Ports) -> anyhow::Result<Box<dyn DynNode>> {
+        let s = ports.stage("only");
+        let (mut inputs, mut outputs) = (Vec::new(), Vec::new());
+        for part in setup.node.kind.split(',').skip(1) {
+            let f: Vec<&str> = part.split(':').collect();
+            match f.as_slice() {
+                ["r", t, lag] => {
+                    inputs.push(ports.input(s, t, GroundSample::default(), lag.parse()?)?)
+                }
+                ["w", t] => outputs.push(ports.output(s, t)?),
+                _ => anyhow::bail!("bad probe {part}"),
+            }
+        }
+        Ok(Box::new(Probe { inputs, outputs }))
+    }
+
+    static PROBE: Kind = Kind {
+        name: "probe",
+        about: "a test kind",
+        per_substructure: false,
+        build,
+    };
+
+    /// Builds the graph of nodes `(name, ports)`, ports as `r:topic:lag`
+    /// and `w:topic` joined by commas.
+    fn graph(nodes: &[(&str, &str)]) -> Result<Graph> {
+        let model = rths_models::config::ModelFile::from_toml(
+            include_str!("../../configs/models/uncontrolled.toml"),
+            "uncontrolled.toml",
+        )
+        .unwrap();
+        let structure = rths_models::structure::Structure::mck_eq_3_41();
+        let record = || Ok(vec![0.0; 10]);
+        let specs: Vec<NodeSpec> = nodes
+            .iter()
+            .enumerate()
+            .map(|(i, (name, ports))| NodeSpec {
+                name: name.to_string(),
+                kind: format!("probe,{ports}"),
+                field: format!("nodes[{i}]"),
+                ..NodeSpec::default()
+            })
+            .collect();
+        // The kinds' names are their specs': one registry entry per spec.
+        let kinds: Vec<&'static Kind> = specs
+            .iter()
+            .map(|s| {
+                &*Box::leak(Box::new(Kind {
+                    name: Box::leak(s.kind.clone().into_boxed_str()),
+                    ..PROBE
+                }))
+            })
+            .collect();
+        Graph::build(
+            &Registry::new(&kinds, &[]),
+            &specs,
+            &Context {
+                model: &model,
+                structure: &structure,
+                source: "test",
+                mode: Mode::Lockstep,
+                max_age_steps: 2,
+                record: &record,
+            },
+        )
+    }
+
+    fn order(g: &Graph) -> Vec<&str> {
+        g.order
+            .iter()
+            .map(|(i, _)| g.nodes[*i].spec.name.as_str())
+            .collect()
+    }
+
+    /// The order follows the data: a lag-0 reader after its publisher, a
+    /// lag-1 reader before it, whatever the list's order.
+    #[test]
+    fn the_loop_order_follows_the_declarations() {
+        let g = graph(&[
+            ("sink", "r:b:0"),
+            ("relay", "r:a:0,r:c:1,w:b"),
+            ("source", "w:a"),
+            ("late", "r:b:0,w:c"),
+        ])
+        .unwrap();
+        let o = order(&g);
+        let at = |n: &str| o.iter().position(|x| *x == n).unwrap();
+        assert!(at("source") < at("relay"), "{o:?}");
+        assert!(
+            at("relay") < at("sink") && at("relay") < at("late"),
+            "{o:?}"
+        );
+        assert_eq!(o.len(), 4);
+        assert_eq!(g.publishers()["b"], "relay");
+    }
+
+    /// Wiring mistakes are bad input naming the node and the topic.
+    #[test]
+    fn wiring_mistakes_name_the_node_and_the_topic() {
+        let err = |nodes: &[(&str, &str)]| {
+            let e = graph(nodes).err().expect("an error");
+            assert_eq!(rths_app::error::exit_code(&e), 2, "{e:#}");
+            format!("{e:#}")
+        };
+        let e = err(&[("sink", "r:nowhere:0")]);
+        assert!(
+            e.contains("node sink") && e.contains("reads nowhere, which no node"),
+            "{e}"
+        );
+        let e = err(&[("one", "w:a"), ("two", "w:a")]);
+        assert!(
+            e.contains("two publishes a, which node one publishes too"),
+            "{e}"
+        );
+        let e = err(&[("x", "r:b:0,w:a"), ("y", "r:a:0,w:b")]);
+        assert!(
+            e.contains("form a loop within one step") && e.contains("x.only"),
+            "{e}"
+        );
+        let e = err(&[("same", "w:a"), ("same", "w:b")]);
+        assert!(e.contains("a second node named \"same\""), "{e}");
+        let e = err(&[("bad name/x", "w:a")]);
+        assert!(e.contains("nodes[0].name"), "{e}");
+        // A lag breaks the loop.
+        assert!(graph(&[("x", "r:b:1,w:a"), ("y", "r:a:0,w:b")]).is_ok());
+    }
+}
