@@ -159,32 +159,43 @@ impl Spencer {
         )
     }
 
-    /// ẏ from Eq. 4.1a solved for ẏ: (c0 + c1) ẏ = αz + k0(x − y) + c0 ẋ.
+    /// What the derivative needs of the filtered voltage u at one RK4
+    /// stage: α(u), c0(u) and 1/(c0 + c1)(u), Eq. 4.2a–c.
     #[inline]
-    fn y_dot(&self, s: &SpencerState, k: Kinematics) -> f64 {
-        let (alpha, c0, c1) = self.coefficients(s.u);
-        (alpha * s.z + self.params.k0 * (k.x - s.y) + c0 * k.v) / (c0 + c1)
+    fn at_voltage(&self, u: f64) -> Coefficients {
+        let (alpha, c0, c1) = self.coefficients(u);
+        Coefficients {
+            alpha,
+            c0,
+            inv_c: 1.0 / (c0 + c1),
+        }
     }
 
-    /// Time derivative of the state, Eq. 4.1a, 4.1b, 4.2d.
+    /// ẏ and ż at kinematics `k`, Eq. 4.1a solved for ẏ ((c0 + c1) ẏ = αz
+    /// + k0(x − y) + c0 ẋ) and 4.1b, with the stage's voltage coefficients
+    /// `c`.
     #[inline]
-    fn derivative(&self, s: &SpencerState, k: Kinematics, v_cmd: f64) -> SpencerState {
+    fn derivative(&self, y: f64, z: f64, k: Kinematics, c: &Coefficients) -> (f64, f64) {
         let p = &self.params;
-        let yd = self.y_dot(s, k);
+        let yd = (c.alpha * z + p.k0 * (k.x - y) + c.c0 * k.v) * c.inv_c;
         let rel = k.v - yd;
-        let z = s.z;
         let zd = if p.n == 2.0 {
             -p.gamma * rel.abs() * z * z.abs() - p.beta * rel * z * z + p.a * rel
         } else {
             let za = z.abs();
             -p.gamma * rel.abs() * z * za.powf(p.n - 1.0) - p.beta * rel * za.powf(p.n) + p.a * rel
         };
-        SpencerState {
-            y: yd,
-            z: zd,
-            u: -p.eta * (s.u - v_cmd),
-        }
+        (yd, zd)
     }
+}
+
+/// The voltage's part of one RK4 stage ([`Spencer::at_voltage`]).
+#[derive(Debug, Clone, Copy)]
+struct Coefficients {
+    alpha: f64,
+    c0: f64,
+    /// 1/(c0 + c1) [m/(N·s)].
+    inv_c: f64,
 }
 
 impl Damper for Spencer {
@@ -193,35 +204,44 @@ impl Damper for Spencer {
     fn force(&self, k: Kinematics) -> f64 {
         let p = &self.params;
         let s = &self.state;
-        let (alpha, c0, _) = self.coefficients(s.u);
-        let yd = self.y_dot(s, k);
-        alpha * s.z + c0 * (k.v - yd) + p.k0 * (k.x - s.y) + p.k1 * (k.x - p.x0)
+        let c = self.at_voltage(s.u);
+        let yd = (c.alpha * s.z + p.k0 * (k.x - s.y) + c.c0 * k.v) * c.inv_c;
+        c.alpha * s.z + c.c0 * (k.v - yd) + p.k0 * (k.x - s.y) + p.k1 * (k.x - p.x0)
     }
 
+    /// Classical RK4 over `substeps` sub-steps. The filtered voltage's
+    /// equation (Eq. 4.2d) is linear and needs nothing of y and z: its four
+    /// stages, and the coefficients each gives, come first, so that the
+    /// y–z stages, which follow one another, wait on no division.
     fn advance(&mut self, from: Kinematics, to: Kinematics, command_v: f64, dt: f64) {
         let h = dt / self.substeps as f64;
         let lerp = |t: f64| Kinematics {
             x: from.x + (to.x - from.x) * t,
             v: from.v + (to.v - from.v) * t,
         };
-        let add = |s: &SpencerState, d: &SpencerState, f: f64| SpencerState {
-            y: s.y + f * d.y,
-            z: s.z + f * d.z,
-            u: s.u + f * d.u,
-        };
+        let eta = self.params.eta;
+        let du = |u: f64| -eta * (u - command_v);
         let n = self.substeps as f64;
         let mut s = self.state;
         for i in 0..self.substeps {
             let t0 = i as f64 / n;
             let (k0, kh, k1) = (lerp(t0), lerp(t0 + 0.5 / n), lerp(t0 + 1.0 / n));
-            let d1 = self.derivative(&s, k0, command_v);
-            let d2 = self.derivative(&add(&s, &d1, h / 2.0), kh, command_v);
-            let d3 = self.derivative(&add(&s, &d2, h / 2.0), kh, command_v);
-            let d4 = self.derivative(&add(&s, &d3, h), k1, command_v);
+            let u1 = du(s.u);
+            let u2 = du(s.u + h / 2.0 * u1);
+            let u3 = du(s.u + h / 2.0 * u2);
+            let u4 = du(s.u + h * u3);
+            let c1 = self.at_voltage(s.u);
+            let c2 = self.at_voltage(s.u + h / 2.0 * u1);
+            let c3 = self.at_voltage(s.u + h / 2.0 * u2);
+            let c4 = self.at_voltage(s.u + h * u3);
+            let (y1, z1) = self.derivative(s.y, s.z, k0, &c1);
+            let (y2, z2) = self.derivative(s.y + h / 2.0 * y1, s.z + h / 2.0 * z1, kh, &c2);
+            let (y3, z3) = self.derivative(s.y + h / 2.0 * y2, s.z + h / 2.0 * z2, kh, &c3);
+            let (y4, z4) = self.derivative(s.y + h * y3, s.z + h * z3, k1, &c4);
             s = SpencerState {
-                y: s.y + h / 6.0 * (d1.y + 2.0 * d2.y + 2.0 * d3.y + d4.y),
-                z: s.z + h / 6.0 * (d1.z + 2.0 * d2.z + 2.0 * d3.z + d4.z),
-                u: s.u + h / 6.0 * (d1.u + 2.0 * d2.u + 2.0 * d3.u + d4.u),
+                y: s.y + h / 6.0 * (y1 + 2.0 * y2 + 2.0 * y3 + y4),
+                z: s.z + h / 6.0 * (z1 + 2.0 * z2 + 2.0 * z3 + z4),
+                u: s.u + h / 6.0 * (u1 + 2.0 * u2 + 2.0 * u3 + u4),
             };
         }
         self.state = s;
