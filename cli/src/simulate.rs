@@ -263,7 +263,7 @@ pub fn run(args: &Args) -> Result<()> {
     let mut values = Vec::with_capacity(columns.len());
     for k in 0..steps {
         let s = match sim.step() {
-            Ok(s) => *s,
+            Ok(s) => s,
             Err(e) => {
                 tripped = Some(format!("{e} at t = {:.4} s", k as f64 / rate));
                 break;
@@ -278,7 +278,7 @@ pub fn run(args: &Args) -> Result<()> {
         }
         stepped += 1;
         if !sensors.is_empty() {
-            samples.push(s);
+            samples.push(*s);
         } else {
             stats.add(&values);
             if let Some((w, _)) = sink.as_mut()

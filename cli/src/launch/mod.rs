@@ -162,8 +162,16 @@ fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<Pa
     if let Some(d) = args.duration {
         v.insert("duration_s".into(), d.into());
     }
-    let path = out.join(format!("{run}.launch.toml"));
-    std::fs::write(&path, toml::to_string(&v)?)
+    // Each site its own file: sites sharing one out folder (on one host)
+    // never read another's half-written one.
+    let name = match &args.site {
+        Some(site) if l.file.sites.len() > 1 => format!("{run}.{site}.launch.toml"),
+        _ => format!("{run}.launch.toml"),
+    };
+    let path = out.join(name);
+    let partial = path.with_extension("toml.partial");
+    std::fs::write(&partial, toml::to_string(&v)?)
+        .and_then(|()| std::fs::rename(&partial, &path))
         .with_context(|| format!("writing {}", path.display()))?;
     Ok(path)
 }
