@@ -41,9 +41,13 @@ pub struct Context<'a> {
     pub structure: &'a Structure,
     /// The model file, for messages.
     pub source: &'a str,
+    /// The launch file's mode (how a backend answers: stepped or
+    /// free-running), known before the start.
     pub mode: Mode,
+    /// Realtime: the input age beyond which a sample is stale [steps].
     pub max_age_steps: u64,
-    /// The run's ground acceleration, loaded on demand.
+    /// The run's ground acceleration at the run's rate [m/s²], loaded on
+    /// demand (only the ground-motion player needs it).
     pub record: &'a dyn Fn() -> Result<Vec<f64>>,
 }
 
@@ -91,13 +95,8 @@ impl Graph {
             }
             let setup = Setup {
                 node: spec,
-                model: cx.model,
-                structure: cx.structure,
-                source: cx.source,
-                mode: cx.mode,
-                max_age_steps: cx.max_age_steps,
-                record: cx.record,
                 backends: registry.backends(),
+                context: cx,
             };
             let mut ports = Ports::new(&spec.name, &spec.remap, &mut topics);
             let node = (kind.build)(&setup, &mut ports)

@@ -9,12 +9,11 @@ use anyhow::Result;
 use rths_app::{Launch, bad_input};
 use rths_messages::Mode;
 use rths_models::{
-    config::{ModelFile, Substructure},
+    config::Substructure,
     plant::{PlantBackend, SimPlant},
-    structure::Structure,
 };
 
-use crate::{node::DynNode, ports::Ports};
+use crate::{build::Context, node::DynNode, ports::Ports};
 
 /// The kind of the run's recorder, which the runtime provides: it records
 /// whatever the graph publishes and is no part of the graph.
@@ -62,22 +61,20 @@ impl std::fmt::Debug for Kind {
     }
 }
 
-/// What a node kind builds its node from.
+/// What a node kind builds its node from: its spec, the registry's
+/// backends, and what every node of the graph is built with (the model,
+/// the mode, the record: [`Context`], which it derefs to).
 pub struct Setup<'a> {
     pub node: &'a NodeSpec,
-    pub model: &'a ModelFile,
-    pub structure: &'a Structure,
-    /// The model file, for messages.
-    pub source: &'a str,
-    /// The launch file's mode (how a backend answers: stepped or
-    /// free-running), known before the start.
-    pub mode: Mode,
-    /// Realtime: the input age beyond which a sample is stale [steps].
-    pub max_age_steps: u64,
-    /// The run's ground acceleration at the run's rate [m/s²], loaded on
-    /// demand (only the ground-motion player needs it).
-    pub record: &'a dyn Fn() -> Result<Vec<f64>>,
     pub backends: &'a [&'static Backend],
+    pub(crate) context: &'a Context<'a>,
+}
+
+impl<'a> std::ops::Deref for Setup<'a> {
+    type Target = Context<'a>;
+    fn deref(&self) -> &Context<'a> {
+        self.context
+    }
 }
 
 impl<'a> Setup<'a> {
@@ -85,7 +82,7 @@ impl<'a> Setup<'a> {
     /// have.
     pub fn substructure(&self) -> Result<Substructure<'a>> {
         let i = self.node.substructure.unwrap_or(1);
-        let all = self.model.substructures();
+        let all = self.context.model.substructures();
         let n = all.len();
         all.into_iter().nth(i.wrapping_sub(1)).ok_or_else(|| {
             bad_input(format!(

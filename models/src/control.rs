@@ -346,19 +346,21 @@ mod tests {
         }
     }
 
+    /// The decay rate of the slowest-decaying mode of the system matrix `a`.
+    fn slowest(a: &DMatrix<f64>) -> f64 {
+        a.clone()
+            .complex_eigenvalues()
+            .iter()
+            .map(|l| -l.re)
+            .fold(f64::INFINITY, f64::min)
+    }
+
     #[test]
     fn regulator_adds_damping_to_first_mode() {
         // The optimal force should damp the structure: the closed loop's
         // slowest-decaying mode decays faster than the open loop's.
         let s = Structure::mck_eq_3_41();
         let d = LqgDesign::new(&s, &LqgWeights::default()).unwrap();
-        let slowest = |a: &DMatrix<f64>| {
-            a.clone()
-                .complex_eigenvalues()
-                .iter()
-                .map(|l| -l.re)
-                .fold(f64::INFINITY, f64::min)
-        };
         let open = slowest(&s.state_space().unwrap().a);
         assert!(slowest(&d.regulator_closed_loop) > 2.0 * open);
     }
@@ -405,13 +407,6 @@ mod tests {
         assert!(linalg::is_hurwitz(&two.estimator_closed_loop));
         assert_eq!((two.k.nrows(), two.k.ncols()), (2, 6));
         assert_eq!(two.estimator.inputs(), 3 + 2 + 2);
-        let slowest = |a: &DMatrix<f64>| {
-            a.clone()
-                .complex_eigenvalues()
-                .iter()
-                .map(|l| -l.re)
-                .fold(f64::INFINITY, f64::min)
-        };
         assert!(slowest(&two.regulator_closed_loop) > slowest(&one.regulator_closed_loop));
         assert!(LqgDesign::for_dampers(&s, &w, &[4]).is_err(), "no story 4");
     }

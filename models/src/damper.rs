@@ -171,9 +171,8 @@ impl Spencer {
         }
     }
 
-    /// ẏ and ż at kinematics `k`, Eq. 4.1a solved for ẏ ((c0 + c1) ẏ = αz
-    /// + k0(x − y) + c0 ẋ) and 4.1b, with the stage's voltage coefficients
-    /// `c`.
+    /// ẏ and ż at kinematics `k` with the stage's voltage coefficients `c`:
+    /// Eq. 4.1a solved for ẏ, (c0 + c1) ẏ = αz + k0(x − y) + c0 ẋ, and 4.1b.
     #[inline]
     fn derivative(&self, y: f64, z: f64, k: Kinematics, c: &Coefficients) -> (f64, f64) {
         let p = &self.params;

@@ -187,6 +187,19 @@ pub fn deployment_variant(wan: &str, lab: &str, model: &str, edits: &[(&str, &st
     t
 }
 
+/// Where a deployment's parts are: its compose project and folder, its
+/// networks' first three octets, its compose file, its launch file (in
+/// `<dir>/test`) and the services that mount that folder.
+struct Layout {
+    project: String,
+    dir: PathBuf,
+    wan: String,
+    lab: String,
+    file: &'static str,
+    launch: &'static str,
+    services: &'static [&'static str],
+}
+
 /// The compose deployment of one test: project `rths-it-<pid>-<tag>`, its
 /// own subnets, out folder and certificates, and the test's launch file
 /// mounted at `/test`. Dropping it takes everything down.
@@ -247,36 +260,76 @@ impl Deployment {
             &[format!("{wan}.10"), format!("{wan}.20")],
             None,
         );
-        let mount = format!("      - {}:/test:ro\n", test.display());
+        Self::assemble(
+            Layout {
+                project,
+                dir,
+                wan,
+                lab,
+                file: "docker/compose.yaml",
+                launch: "deployment.toml",
+                services: &["numerical", "physical", "target"],
+            },
+            mode,
+            duration_s,
+            tag,
+            &[],
+        )
+    }
+
+    /// The deployment of `layout` (its launch file already in
+    /// `<dir>/test`): the override mounting that folder at `/test` in each
+    /// service, the environment the compose file reads (with `extra`), and
+    /// whatever an earlier, killed run of this process left taken down.
+    fn assemble(
+        layout: Layout,
+        mode: &str,
+        duration_s: f64,
+        tag: u8,
+        extra: &[(&str, String)],
+    ) -> Self {
+        let Layout {
+            project,
+            dir,
+            wan,
+            lab,
+            file,
+            launch,
+            services,
+        } = layout;
+        let mount = format!("      - {}:/test:ro\n", dir.join("test").display());
+        let services: String = services
+            .iter()
+            .map(|s| format!("  {s}:\n    volumes:\n{mount}"))
+            .collect();
         std::fs::write(
             dir.join("override.yaml"),
-            format!(
-                "version: \"2.4\"\nservices:\n  numerical:\n    volumes:\n{mount}  \
-                 physical:\n    volumes:\n{mount}  target:\n    volumes:\n{mount}"
-            ),
+            format!("version: \"2.4\"\nservices:\n{services}"),
         )
         .expect("override");
-        let run = format!("dk{pid}-{tag}");
-        let env = [
+        let run = format!("dk{}-{tag}", std::process::id());
+        let mut env: Vec<(String, String)> = [
             ("RTHS_IMAGE", image()),
             ("RTHS_RUN", run.clone()),
             ("RTHS_MODE", mode.to_string()),
             ("RTHS_DURATION", format!("{duration_s}")),
-            ("RTHS_LAUNCH", "/test/deployment.toml".into()),
+            ("RTHS_LAUNCH", format!("/test/{launch}")),
             ("RTHS_OUT", dir.join("out").display().to_string()),
             ("RTHS_CERTS", dir.join("certs").display().to_string()),
             ("RTHS_WAN", wan.clone()),
             ("RTHS_LAB", lab.clone()),
         ]
-        .map(|(k, v)| (k.to_string(), v));
+        .map(|(k, v)| (k.to_string(), v))
+        .to_vec();
+        env.extend(extra.iter().map(|(k, v)| (k.to_string(), v.clone())));
         let d = Deployment {
             project,
             dir,
             wan,
             lab,
             run,
-            file: root().join("docker/compose.yaml"),
-            env: env.to_vec(),
+            file: root().join(file),
+            env,
             extra: Default::default(),
         };
         // Whatever an earlier, killed run of this process id left behind.
@@ -316,42 +369,21 @@ impl Deployment {
                  actuator-lab2+plant-lab2 launcher-numerical launcher-lab1 launcher-lab2",
             ),
         );
-        let mount = format!("      - {}:/test:ro\n", test.display());
-        let services: String = ["numerical", "lab1", "lab2", "target1", "target2"]
-            .iter()
-            .map(|s| format!("  {s}:\n    volumes:\n{mount}"))
-            .collect();
-        std::fs::write(
-            dir.join("override.yaml"),
-            format!("version: \"2.4\"\nservices:\n{services}"),
+        Self::assemble(
+            Layout {
+                project,
+                dir,
+                wan,
+                lab,
+                file: "docker/three-site.yaml",
+                launch: "three-site.toml",
+                services: &["numerical", "lab1", "lab2", "target1", "target2"],
+            },
+            mode,
+            duration_s,
+            tag,
+            &[("RTHS_LAB2", lab2)],
         )
-        .expect("override");
-        let run = format!("dk{pid}-{tag}");
-        let env = [
-            ("RTHS_IMAGE", image()),
-            ("RTHS_RUN", run.clone()),
-            ("RTHS_MODE", mode.to_string()),
-            ("RTHS_DURATION", format!("{duration_s}")),
-            ("RTHS_LAUNCH", "/test/three-site.toml".into()),
-            ("RTHS_OUT", dir.join("out").display().to_string()),
-            ("RTHS_CERTS", dir.join("certs").display().to_string()),
-            ("RTHS_WAN", wan.clone()),
-            ("RTHS_LAB", lab.clone()),
-            ("RTHS_LAB2", lab2),
-        ]
-        .map(|(k, v)| (k.to_string(), v));
-        let d = Deployment {
-            project,
-            dir,
-            wan,
-            lab,
-            run,
-            file: root().join("docker/three-site.yaml"),
-            env: env.to_vec(),
-            extra: Default::default(),
-        };
-        d.down();
-        d
     }
 
     /// `docker-compose -p <project> -f <compose file> -f override …`.
