@@ -311,6 +311,29 @@ pub enum DamperModel {
     Viscous(Viscous),
 }
 
+impl DamperModel {
+    /// The force's parts at `k` that enter it linearly, summing to
+    /// [`Damper::force`]: the Spencer model's hysteretic αz, viscous
+    /// c0(ẋ − ẏ) and stiffness k0(x − y) + k1(x − x0) (Eq. 4.1c); the viscous
+    /// model's one.
+    pub fn force_parts(&self, k: Kinematics) -> [f64; 3] {
+        match self {
+            DamperModel::Spencer(d) => {
+                let p = &d.params;
+                let s = &d.state;
+                let c = d.at_voltage(s.u);
+                let yd = (c.alpha * s.z + p.k0 * (k.x - s.y) + c.c0 * k.v) * c.inv_c;
+                [
+                    c.alpha * s.z,
+                    c.c0 * (k.v - yd),
+                    p.k0 * (k.x - s.y) + p.k1 * (k.x - p.x0),
+                ]
+            }
+            DamperModel::Viscous(d) => [d.force(k), 0.0, 0.0],
+        }
+    }
+}
+
 impl Damper for DamperModel {
     #[inline]
     fn force(&self, k: Kinematics) -> f64 {

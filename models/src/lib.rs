@@ -23,6 +23,7 @@ pub mod actuator;
 pub mod assembly;
 pub mod config;
 pub mod control;
+pub mod coupling;
 pub mod damper;
 pub mod effects;
 pub mod error;
