@@ -156,9 +156,9 @@ impl Rls {
         for (t, g) in self.theta.iter_mut().zip(&gain) {
             *t = (*t + g * err).clamp(lo, hi);
         }
-        for i in 0..PARTS {
-            for j in 0..PARTS {
-                self.p[i][j] = (self.p[i][j] - gain[i] * pphi[j]) / self.forgetting;
+        for (row, g) in self.p.iter_mut().zip(&gain) {
+            for (p, q) in row.iter_mut().zip(&pphi) {
+                *p = (*p - g * q) / self.forgetting;
             }
         }
         self.updates += 1;
