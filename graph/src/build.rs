@@ -211,7 +211,7 @@ fn loop_order(nodes: &[Instance]) -> Result<Vec<(usize, Stage)>> {
             };
             let to = (i, p.stage);
             match p.role {
-                Role::Data { lag: 0 } => {
+                Role::Data { lag: 0 } | Role::Stream => {
                     if from == to {
                         return Err(bad_input(format!(
                             "{}: node {} reads its own {} in the stage that publishes it (lag 0)",
@@ -312,6 +312,7 @@ mod tests {
         name: "probe",
         about: "a test kind",
         per_substructure: false,
+        section: None,
         build,
     };
 

@@ -33,6 +33,9 @@ pub struct NodeSpec {
     /// The backend's table of this node's entry (its [`Backend::section`]),
     /// or the launch file's shared one.
     pub backend_section: Option<toml::Value>,
+    /// The kind's own table ([`Kind::section`]) of this node's entry, or
+    /// the launch file's shared one.
+    pub options: Option<toml::Value>,
     /// Topics the node uses under other names: its default topic → the
     /// topic it reads or publishes instead.
     pub remap: BTreeMap<String, String>,
@@ -49,6 +52,10 @@ pub struct Kind {
     /// One node per physical substructure (`substructure = i` in the
     /// launch file; the first when absent), rather than one per graph.
     pub per_substructure: bool,
+    /// The table of options it takes (`coupling` for the WAN coupling's
+    /// kinds): the node entry's `[nodes.<section>]`, else the launch file's
+    /// top-level one ([`NodeSpec::options`]); `None`: it takes none.
+    pub section: Option<&'static str>,
     /// Builds the node of `setup.node`, declaring its ports on `ports`.
     /// Bad configuration is an error naming the file and field; nothing
     /// outside the process is touched ([`crate::Node::prepare`] does that).
@@ -200,7 +207,12 @@ impl Registry {
     /// file's); a table no backend of the node takes is an error naming it.
     pub fn specs(&self, launch: &Launch) -> Result<Vec<NodeSpec>> {
         let file = launch.path.display();
-        let sections: Vec<&str> = self.backends.iter().filter_map(|b| b.section).collect();
+        let sections: Vec<&str> = self
+            .backends
+            .iter()
+            .filter_map(|b| b.section)
+            .chain(self.kinds.iter().filter_map(|k| k.section))
+            .collect();
         if let Some(k) = launch
             .file
             .tables
@@ -208,9 +220,15 @@ impl Registry {
             .find(|k| !sections.contains(&k.as_str()))
         {
             return Err(bad_input(format!(
-                "{file}: [{k}]: unknown table; the backends' tables are {sections:?}"
+                "{file}: [{k}]: unknown table; the backends' and node kinds' tables are {sections:?}"
             )));
         }
+        let shared = |n: &rths_app::launch::NodeEntry, s: &str| {
+            n.tables
+                .get(s)
+                .or_else(|| launch.file.tables.get(s))
+                .cloned()
+        };
         let mut specs = Vec::new();
         for (i, n) in launch.file.nodes.iter().enumerate() {
             let field = format!("{file}: nodes[{i}]");
@@ -222,27 +240,33 @@ impl Registry {
                     .and_then(|x| x.section),
                 None => None,
             };
-            if let Some(k) = n.tables.keys().find(|k| Some(k.as_str()) != section) {
+            let own = self.kind(n.kind()).and_then(|k| k.section);
+            if let Some(k) = n
+                .tables
+                .keys()
+                .find(|k| Some(k.as_str()) != section && Some(k.as_str()) != own)
+            {
+                let takes: Vec<String> = section
+                    .iter()
+                    .chain(&own)
+                    .map(|s| format!("[nodes.{s}]"))
+                    .collect();
                 return Err(bad_input(format!(
                     "{field}.{k}: unknown key; {}",
-                    match section {
-                        Some(s) => format!("this node's backend takes [nodes.{s}]"),
-                        None => "this node takes no table".to_string(),
+                    if takes.is_empty() {
+                        "this node takes no table".to_string()
+                    } else {
+                        format!("this node takes {}", takes.join(" and "))
                     }
                 )));
             }
-            let backend_section = section.and_then(|s| {
-                n.tables
-                    .get(s)
-                    .or_else(|| launch.file.tables.get(s))
-                    .cloned()
-            });
             specs.push(NodeSpec {
                 name: n.name.clone(),
                 kind: n.kind().to_string(),
                 substructure: n.substructure,
                 backend: n.backend.clone(),
-                backend_section,
+                backend_section: section.and_then(|s| shared(n, s)),
+                options: own.and_then(|s| shared(n, s)),
                 remap: n.remap.clone(),
                 field,
             });

@@ -34,6 +34,13 @@ pub enum Role {
     /// command the plant applies is the previous step's). Realtime reads
     /// the newest instead.
     Data { lag: u64 },
+    /// Every sample, in the order they came (a stream across a long link,
+    /// where several can arrive between two steps and each one counts):
+    /// each read gives the next one not yet read, and the last one again
+    /// when none is left, so a node reads until the sample repeats (its
+    /// payload says which step it is). Lockstep and in-process read as
+    /// [`Role::Data`] with lag 0: one sample a step.
+    Stream,
     /// Flow control only: in lockstep, step k waits for the sample of step
     /// k − `ground_window` (the run's), so that a source never runs more
     /// than that far ahead of its consumers; never waited for in realtime,
@@ -233,6 +240,17 @@ impl<'g> Ports<'g> {
         self.input_with(stage, topic, initial, Role::Data { lag })
     }
 
+    /// A stream input of `stage` on `topic` ([`Role::Stream`]), reading
+    /// `initial` until its first sample.
+    pub fn stream<T: Payload>(
+        &mut self,
+        stage: Stage,
+        topic: &str,
+        initial: T,
+    ) -> anyhow::Result<Input<T>> {
+        self.input_with(stage, topic, initial, Role::Stream)
+    }
+
     /// A flow-control input of `stage` on `topic` ([`Role::Flow`]).
     pub fn flow<T: Payload>(&mut self, stage: Stage, topic: &str) -> anyhow::Result<Input<T>> {
         self.input_with(stage, topic, T::default(), Role::Flow)
@@ -248,6 +266,7 @@ impl<'g> Ports<'g> {
         let (port, slot) = self.declare::<T>(stage, topic, Direction::Input, role)?;
         let (from, lag) = match role {
             Role::Data { lag } => (lag, lag),
+            Role::Stream => (0, 0),
             Role::Flow => (u64::MAX, 0),
         };
         Ok(Input {

@@ -34,6 +34,49 @@ pub mod topics {
         format!("damper/command/{i}")
     }
 
+    /// Across a long link, substructure `i`'s desired motion, from
+    /// `wan-numerical` to `wan-physical`.
+    pub fn uplink(i: usize) -> String {
+        format!("wan/uplink/{i}")
+    }
+
+    /// Across a long link, substructure `i`'s damper command, from
+    /// `wan-numerical` to `wan-physical`.
+    pub fn uplink_command(i: usize) -> String {
+        format!("wan/uplink-command/{i}")
+    }
+
+    /// Across a long link, substructure `i`'s measurements, from
+    /// `wan-physical` to `wan-numerical`.
+    pub fn downlink(i: usize) -> String {
+        format!("wan/downlink/{i}")
+    }
+
+    /// At the physical site, the desired motion `wan-physical` plays out
+    /// to the actuator (remapped from [`desired`]).
+    pub fn played(i: usize) -> String {
+        format!("wan/desired/{i}")
+    }
+
+    /// At the physical site, the damper command `wan-physical` plays out
+    /// to the plant (remapped from [`damper_command`]).
+    pub fn played_command(i: usize) -> String {
+        format!("wan/command/{i}")
+    }
+
+    /// At the physical site, the plant's measurement (remapped from
+    /// [`measurement`], which `wan-numerical` publishes at the numerical
+    /// site: the force the structure steps on).
+    pub fn measured(i: usize) -> String {
+        format!("wan/measured/{i}")
+    }
+
+    /// The numerical site's coupling of substructure `i`: its model's
+    /// weights, its correction, the energy it added.
+    pub fn coupling(i: usize) -> String {
+        format!("wan/coupling/{i}")
+    }
+
     /// The substructure a per-substructure topic `base/i` belongs to.
     pub fn substructure_of(topic: &str, base: &str) -> Option<usize> {
         topic

@@ -34,7 +34,7 @@ pub const MAGIC: [u8; 2] = *b"RT";
 /// nodes' [`RunParams`]; 5: a status carries the plant backend's counts;
 /// 6: a response carries any number of floors, [`Floors`]; 7: topics of
 /// several physical substructures, a response carries each one's force).
-pub const WIRE_VERSION: u16 = 7;
+pub const WIRE_VERSION: u16 = 8;
 /// Largest sample accepted from the wire [bytes]: a status message with its
 /// detail text is the largest legitimate one, far below this.
 pub const MAX_SAMPLE_BYTES: usize = 64 * 1024;
@@ -100,6 +100,54 @@ pub struct PlantMeasurement {
 pub struct DamperCommand {
     pub v: f64,
     pub fc: f64,
+}
+
+/// The desired motion of a numerical step across a long link
+/// (`wan-numerical` → `wan-physical`): the displacement [m] and velocity
+/// [m/s] of numerical step `step`. `n` numbers the link's samples from 1
+/// (0: none yet), so a reader takes each once and sees a gap.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct WanMotion {
+    pub n: u64,
+    pub step: u64,
+    pub x: f64,
+    pub v: f64,
+}
+
+/// The damper command [V] of numerical step `step` across a long link
+/// (`wan-numerical` → `wan-physical`), numbered as [`WanMotion`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct WanCommand {
+    pub n: u64,
+    pub step: u64,
+    pub v: f64,
+}
+
+/// The physical site's answer across a long link (`wan-physical` →
+/// `wan-numerical`): the measured force [N] and displacement [m] at its
+/// step `step`, which played the motion of numerical step `answers`.
+/// Numbered as [`WanMotion`].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct WanMeasurement {
+    pub n: u64,
+    pub step: u64,
+    pub answers: u64,
+    pub fd: f64,
+    pub xm: f64,
+}
+
+/// The numerical site's coupling at one step (`wan-numerical` → the log):
+/// the weights of the specimen model's force parts (the RLS's, 1 as the
+/// model is), the correction it adds [N], the energy the coupling added
+/// and the work the specimen's force exchanged, Σ|F v| dt, so far [J],
+/// and the round trip of the newest measurement [steps].
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct CouplingState {
+    pub theta: [f64; 3],
+    pub correction: f64,
+    pub added_j: f64,
+    pub exchanged_j: f64,
+    pub round_trip_steps: u64,
 }
 
 /// Floor responses at step k (`numerical` → `damper`, logger): relative
@@ -221,6 +269,10 @@ pub enum Body {
     Measurement(PlantMeasurement),
     DamperCommand(DamperCommand),
     Response(Response),
+    WanMotion(WanMotion),
+    WanCommand(WanCommand),
+    WanMeasurement(WanMeasurement),
+    CouplingState(CouplingState),
     Status(Status),
     Control(Control),
 }
@@ -296,6 +348,10 @@ payloads! {
     PlantMeasurement => Measurement,
     DamperCommand => DamperCommand,
     Response => Response,
+    WanMotion => WanMotion,
+    WanCommand => WanCommand,
+    WanMeasurement => WanMeasurement,
+    CouplingState => CouplingState,
 }
 
 /// A sample: header and body.

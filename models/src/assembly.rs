@@ -4,14 +4,19 @@
 //! place applied. Every node kind builds its part here, so the graph and
 //! the in-process simulation step the same objects.
 
+use std::collections::BTreeMap;
+
+use serde::{Serialize, de::DeserializeOwned};
+
 use crate::{
-    Result, actuator,
+    Error, Result, actuator,
     config::{ControllerSection, ModelFile, Substructure},
     control::{ClippedOptimal, DamperController, LqgDesign, Passive},
+    coupling::SpecimenModel,
     damper::{DamperModel, Spencer, Viscous},
     effects::{self, Effect},
     numerical::NumericalSubstructure,
-    plant::{CsiPlant, Interlocked, SimPlant},
+    plant::{CsiPlant, Interlocked, LinearSpecimen, SimPlant},
     structure::Structure,
     tracking::{Design, Tracking, TrackingSpec},
 };
@@ -105,16 +110,56 @@ pub fn tracking(model: &ModelFile, sub: &Substructure) -> Result<Tracking> {
 /// actuator moving its damper (the plant effects on the first one), or the
 /// `csi` plant with the linear specimen.
 pub fn plant(model: &ModelFile, sub: &Substructure) -> Result<Interlocked<SimPlant>> {
-    let dt = 1.0 / model.run.rate_hz;
+    let plant = sim_plant(model, sub, &BTreeMap::new(), "")?;
+    Interlocked::new(plant, sub.limits, 1.0 / model.run.rate_hz)
+}
+
+/// The specimen's damper (`None` for the `csi` plant's linear specimen)
+/// and the linear specimen, each parameter named in `factors` multiplied.
+fn specimens(
+    model: &ModelFile,
+    sub: &Substructure,
+    factors: &BTreeMap<String, f64>,
+    field: &str,
+) -> Result<(Option<DamperModel>, Option<LinearSpecimen>)> {
     let first = sub.index == 1;
-    let csi = if first { model.csi_plant()? } else { None };
+    if let Some((_, s)) = if first { model.csi_plant()? } else { None } {
+        return Ok((None, Some(scaled(&s, factors, field, "linear specimen")?)));
+    }
     let u0 = if sub.has_damper() {
         initial_voltage(model)
     } else {
         0.0
     };
     let effects: &[Effect] = if first { &model.effects } else { &[] };
-    let damper = damper_of(sub, effects, u0)?;
+    let damper = match damper_of(sub, effects, u0)? {
+        Some(DamperModel::Spencer(d)) => Some(DamperModel::Spencer(Spencer::new(
+            scaled(&d.params, factors, field, "Spencer damper")?,
+            sub.damper.substeps,
+            u0,
+        )?)),
+        Some(DamperModel::Viscous(v)) => Some(DamperModel::Viscous(Viscous {
+            params: scaled(&v.params, factors, field, "viscous damper")?,
+            u: u0,
+        })),
+        None => None,
+    };
+    Ok((damper, None))
+}
+
+/// The simulated plant of `sub`, its specimen's parameters scaled by
+/// `factors` ([`specimens`]).
+fn sim_plant(
+    model: &ModelFile,
+    sub: &Substructure,
+    factors: &BTreeMap<String, f64>,
+    field: &str,
+) -> Result<SimPlant> {
+    let dt = 1.0 / model.run.rate_hz;
+    let first = sub.index == 1;
+    let csi = if first { model.csi_plant()? } else { None };
+    let (damper, specimen) = specimens(model, sub, factors, field)?;
+    let effects: &[Effect] = if first { &model.effects } else { &[] };
     let mut name = match (&csi, sub.actuator) {
         (Some(_), _) | (None, None) => "none",
         (None, Some(a)) => a.model.as_str(),
@@ -137,14 +182,84 @@ pub fn plant(model: &ModelFile, sub: &Substructure) -> Result<Interlocked<SimPla
     if let (Some(tf), Some(a)) = (actuator.as_mut(), sub.actuator) {
         *tf = tf.perturbed(a.perturbation, a.perturbation_seed)?;
     }
-    let mut plant = match &csi {
-        Some((p, s)) => SimPlant::csi(CsiPlant::new(p, s, dt)?, sub.sensors, dt)?,
-        None => SimPlant::new(actuator.as_ref(), damper, sub.sensors, dt)?,
+    let mut plant = match (&csi, specimen) {
+        (Some((p, _)), Some(s)) => SimPlant::csi(CsiPlant::new(p, &s, dt)?, sub.sensors, dt)?,
+        _ => SimPlant::new(actuator.as_ref(), damper, sub.sensors, dt)?,
     };
     if let Some((delay, gain)) = lag {
         plant = plant.with_actuator_lag(delay, gain)?;
     }
-    Interlocked::new(plant, sub.limits, dt)
+    Ok(plant)
+}
+
+/// The model of substructure `sub` that the numerical site predicts the
+/// specimen's force with across a long link: a twin of the physical
+/// site, its tracking compensator and simulated plant without sensor
+/// noise, with the specimen's force split into the parts that enter it
+/// linearly (its damper with the model file's damper effects, or the
+/// `csi` plant's linear specimen); each specimen parameter named in
+/// `factors` multiplied by its factor (a deliberately wrong model, to
+/// check that the coupling learns it). `field` names `factors` in
+/// messages.
+pub fn specimen_model(
+    model: &ModelFile,
+    sub: &Substructure,
+    factors: &BTreeMap<String, f64>,
+    field: &str,
+) -> Result<SpecimenModel> {
+    let dt = 1.0 / model.run.rate_hz;
+    let parts = match specimens(model, sub, factors, field)? {
+        (_, Some(s)) => SpecimenModel::linear(s, dt),
+        (Some(d), None) => SpecimenModel::damper(d, dt),
+        (None, None) => {
+            return Err(Error::invalid(
+                sub.field("damper.model"),
+                "\"none\": this substructure has no specimen whose force the coupling could predict",
+            ));
+        }
+    };
+    let quiet = Substructure {
+        sensors: None,
+        ..*sub
+    };
+    Ok(SpecimenModel::twin(
+        tracking(model, sub)?,
+        sim_plant(model, &quiet, factors, field)?,
+        parts,
+        dt,
+    ))
+}
+
+/// `params` with each parameter named in `factors` multiplied by its
+/// factor; a name it does not have is an error naming `field`.
+fn scaled<T: Serialize + DeserializeOwned>(
+    params: &T,
+    factors: &BTreeMap<String, f64>,
+    field: &str,
+    what: &str,
+) -> Result<T> {
+    let bad = |m: String| Error::invalid(field, m);
+    let mut table = match toml::Value::try_from(params) {
+        Ok(toml::Value::Table(t)) => t,
+        _ => return Err(bad(format!("the {what}'s parameters are no table"))),
+    };
+    for (name, factor) in factors {
+        if !(factor.is_finite() && *factor > 0.0) {
+            return Err(bad(format!("{name}: a positive factor, got {factor}")));
+        }
+        match table.get_mut(name) {
+            Some(toml::Value::Float(x)) => *x *= factor,
+            _ => {
+                let names: Vec<&str> = table.keys().map(String::as_str).collect();
+                return Err(bad(format!(
+                    "{name}: the {what} has no such parameter; it has {names:?}"
+                )));
+            }
+        }
+    }
+    toml::Value::Table(table)
+        .try_into()
+        .map_err(|e| bad(format!("the {what}'s parameters after scaling: {e}")))
 }
 
 /// The damper of the model's first substructure, with its damper effects

@@ -20,7 +20,8 @@ use std::collections::{BTreeMap, VecDeque};
 use crate::{
     Error, Result,
     damper::{Damper, DamperModel, Kinematics},
-    plant::LinearSpecimen,
+    plant::{LinearSpecimen, SimPlant, Trial},
+    tracking::Tracking,
 };
 
 /// The parts of a specimen force that enter linearly (at most three).
@@ -43,6 +44,25 @@ pub enum SpecimenModel {
         last_v: Option<f64>,
         dt: f64,
     },
+    /// A twin of the physical site: its tracking compensator and its
+    /// simulated plant, driven by the desired motion; the force's parts
+    /// are those of `parts` (the specimen) at the twin's measured motion
+    /// (its velocity differenced), where the specimen is: the actuator's
+    /// lag and the control–structure interaction are in the prediction.
+    Twin(Box<Twin>),
+    /// No model: a predictor on it steps on the newest measured force,
+    /// a round trip old (the naive coupling).
+    None,
+}
+
+/// The parts of [`SpecimenModel::Twin`].
+#[derive(Debug, Clone)]
+pub struct Twin {
+    tracking: Tracking,
+    plant: SimPlant,
+    parts: SpecimenModel,
+    last_x: Option<f64>,
+    dt: f64,
 }
 
 impl SpecimenModel {
@@ -60,6 +80,18 @@ impl SpecimenModel {
             last_v: None,
             dt,
         }
+    }
+
+    /// A twin of the physical site ([`SpecimenModel::Twin`]); `parts` a
+    /// damper or linear specimen model.
+    pub fn twin(tracking: Tracking, plant: SimPlant, parts: SpecimenModel, dt: f64) -> Self {
+        SpecimenModel::Twin(Box::new(Twin {
+            tracking,
+            plant,
+            parts,
+            last_x: None,
+            dt,
+        }))
     }
 
     /// Advances to the motion `k` under the command `command_v` (held over
@@ -89,6 +121,19 @@ impl SpecimenModel {
                     specimen.mass * a,
                 ]
             }
+            SpecimenModel::Twin(t) => {
+                let actuator = t.tracking.command(k);
+                let m = t.plant.measure(Trial {
+                    actuator,
+                    damper_command: command_v,
+                });
+                // As the actuator node feeds the physical site's back.
+                t.tracking.observe(m.xm);
+                let v = t.last_x.map_or(0.0, |x| (m.xm - x) / t.dt);
+                t.last_x = Some(m.xm);
+                t.parts.step(Kinematics { x: m.xm, v }, command_v)
+            }
+            SpecimenModel::None => [0.0; PARTS],
         }
     }
 }
@@ -96,12 +141,17 @@ impl SpecimenModel {
 /// Recursive least squares with forgetting on the weights θ of a force's
 /// parts: F ≈ θᵀφ, θ from 1 (the model as given). The weights stay within
 /// [`Rls::BOUNDS`] of the model's: a fit gone astray (a silent specimen, a
-/// saturated sensor) cannot scale the model without limit.
+/// saturated sensor) cannot scale the model without limit. The covariance
+/// never grows past its initial trace: forgetting with little excitation
+/// (the motion's quiet tail) would otherwise wind it up until one noisy
+/// measurement throws the weights to their bounds.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Rls {
     pub theta: [f64; PARTS],
     p: [[f64; PARTS]; PARTS],
     forgetting: f64,
+    /// The initial covariance's trace, which it is held under.
+    max_trace: f64,
     /// Updates so far.
     pub updates: u64,
 }
@@ -133,6 +183,7 @@ impl Rls {
             theta: [1.0; PARTS],
             p,
             forgetting,
+            max_trace: PARTS as f64 / confidence,
             updates: 0,
         })
     }
@@ -161,8 +212,25 @@ impl Rls {
                 *p = (*p - g * q) / self.forgetting;
             }
         }
+        let trace: f64 = (0..PARTS).map(|i| self.p[i][i]).sum();
+        if trace > self.max_trace {
+            let s = self.max_trace / trace;
+            self.p.iter_mut().flatten().for_each(|p| *p *= s);
+        }
         self.updates += 1;
     }
+}
+
+/// What the predictor stepped on at one step, kept until its measurement
+/// comes back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Predicted {
+    pub step: u64,
+    phi: [f64; PARTS],
+    /// The force stepped on [N].
+    pub force: f64,
+    /// The motion's velocity [m/s] (for the energy the error put in).
+    pub v: f64,
 }
 
 /// The force the numerical site steps on (the modified Smith predictor):
@@ -177,7 +245,7 @@ pub struct SmithPredictor {
     pub rls: Option<Rls>,
     /// φ(j) and the force stepped on at step j, for the last
     /// [`Self::HISTORY`] steps.
-    history: VecDeque<(u64, [f64; PARTS], f64)>,
+    history: VecDeque<Predicted>,
     /// The model's error, low-passed [N].
     pub correction: f64,
     /// The low-pass's weight of a new error per measurement (1: none).
@@ -230,27 +298,32 @@ impl SmithPredictor {
         if self.history.len() == Self::HISTORY {
             self.history.pop_front();
         }
-        self.history.push_back((n, phi, f));
+        self.history.push_back(Predicted {
+            step: n,
+            phi,
+            force: f,
+            v: k.v,
+        });
         f
     }
 
     /// The measured force `f` [N] of step `j` (the step whose motion the
     /// physical site applied), received at step `n`: updates the weights and
-    /// the correction. Returns the force stepped on at step j, for the
+    /// the correction. Returns what was stepped on at step j, for the
     /// energy monitor; `None` for a step no longer (or not yet) in the
     /// history, or one older than the newest answered.
-    pub fn measured(&mut self, j: u64, f: f64, n: u64) -> Option<f64> {
+    pub fn measured(&mut self, j: u64, f: f64, n: u64) -> Option<Predicted> {
         if self.answered.is_some_and(|a| j <= a) {
             return None;
         }
-        let first = self.history.front()?.0;
+        let first = self.history.front()?.step;
         let i = usize::try_from(j.checked_sub(first)?).ok()?;
-        let (step, phi, used) = *self.history.get(i)?;
-        debug_assert_eq!(step, j);
+        let used = *self.history.get(i)?;
+        debug_assert_eq!(used.step, j);
         if let Some(r) = &mut self.rls {
-            r.update(&phi, f);
+            r.update(&used.phi, f);
         }
-        let err = f - self.model_force(&phi);
+        let err = f - self.model_force(&used.phi);
         self.correction += self.smoothing * (err - self.correction);
         self.answered = Some(j);
         self.round_trip_steps = n.saturating_sub(j);
@@ -285,8 +358,8 @@ pub struct PlayoutCounts {
 /// steps, every `stride` steps, come in with the link's delay and jitter;
 /// at step p it plays the motion of step p − D, interpolated between the
 /// samples around it, with D fixed once: the largest one-way delay seen in
-/// the first `settle` samples plus `margin` steps (and one stride, so the
-/// sample after the played step is there). So the jitter becomes a
+/// the first `settle` samples plus `margin` steps (and one stride less a
+/// step, so the sample after a played step between two is there). So the jitter becomes a
 /// constant, known delay. A sample later than its turn is counted late; a
 /// step without the sample after it holds the one before (counted), and
 /// before the first sample the buffer plays nothing: the specimen at rest.
@@ -324,12 +397,10 @@ impl Playout {
         }
     }
 
-    /// A fixed delay of `delay` steps from the start (lockstep: 0).
-    pub fn fixed(stride: u64, delay: u64) -> Self {
-        Self {
-            delay: Some(delay),
-            ..Self::new(stride, 1, 0)
-        }
+    /// Fixes the delay at `delay` steps (a second stream on the same link
+    /// plays at the first one's delay).
+    pub fn set_delay(&mut self, delay: u64) {
+        self.delay = Some(delay);
     }
 
     /// The sample of step `k` arrived at step `now`.
@@ -341,7 +412,7 @@ impl Playout {
                 self.delays.push(d);
                 if self.delays.len() >= self.settle {
                     let max = self.delays.iter().copied().max().unwrap_or(0);
-                    self.delay = Some(max + self.margin + self.stride);
+                    self.delay = Some(max + self.margin + self.stride - 1);
                 }
             }
             Some(delay) => {
@@ -401,14 +472,16 @@ impl Playout {
 /// measured force is what the specimen resists with, the predicted one what
 /// the structure was given; their difference times the specimen's velocity
 /// is power the coupling puts in (a positive difference: too little
-/// resistance). The run stops when it exceeds `ratio` × the energy the
-/// specimen dissipated plus `floor_j`.
+/// resistance). The run stops when it exceeds `ratio` × the work the
+/// specimen's force exchanged with the structure, Σ|F v| dt (what a damper
+/// dissipates; four times a spring's peak stored energy each cycle), plus
+/// `floor_j`.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct EnergyMonitor {
     /// Energy the coupling added [J].
     pub added_j: f64,
-    /// Energy the measured specimen dissipated [J].
-    pub dissipated_j: f64,
+    /// The work the measured specimen's force exchanged, Σ|F v| dt [J].
+    pub exchanged_j: f64,
     pub ratio: f64,
     pub floor_j: f64,
 }
@@ -417,7 +490,7 @@ impl EnergyMonitor {
     pub fn new(ratio: f64, floor_j: f64) -> Self {
         Self {
             added_j: 0.0,
-            dissipated_j: 0.0,
+            exchanged_j: 0.0,
             ratio,
             floor_j,
         }
@@ -427,12 +500,12 @@ impl EnergyMonitor {
     /// stepped on `used` [N] at velocity `v` [m/s], over `dt` [s].
     pub fn add(&mut self, measured: f64, used: f64, v: f64, dt: f64) {
         self.added_j += (measured - used) * v * dt;
-        self.dissipated_j += measured * v * dt;
+        self.exchanged_j += (measured * v * dt).abs();
     }
 
     /// The bound the added energy is held under [J].
     pub fn bound_j(&self) -> f64 {
-        self.ratio * self.dissipated_j.max(0.0) + self.floor_j
+        self.ratio * self.exchanged_j + self.floor_j
     }
 
     /// Whether the added energy is past the bound.
@@ -587,7 +660,7 @@ mod tests {
             }
         }
         // The largest delay of the first 200 samples, the margin and a
-        // stride.
+        // stride less a step.
         let seen = arrivals
             .iter()
             .map(|(at, k)| (*k, at - k))
@@ -597,7 +670,7 @@ mod tests {
             .unwrap();
         assert!(seen >= 840, "the settle saw {seen}");
         let d = b.delay.unwrap();
-        assert_eq!(d, seen + 10 + stride);
+        assert_eq!(d, seen + 10 + stride - 1);
         // Played at the constant delay: x of step now − D, exactly, up to
         // the last step sent (then the last sample, held).
         for (now, m) in played.iter().filter(|(now, _)| now - d <= 1999 * stride) {
@@ -624,8 +697,8 @@ mod tests {
             late.add(forces[n], forces[n - 750], v, DT);
         }
         assert_eq!(same.added_j, 0.0);
-        assert!(same.dissipated_j > 1.0 && !same.tripped());
-        assert!(late.added_j > same.dissipated_j, "{late:?}");
+        assert!(same.exchanged_j > 1.0 && !same.tripped());
+        assert!(late.added_j > same.exchanged_j, "{late:?}");
         assert!(late.tripped());
     }
 }

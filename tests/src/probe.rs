@@ -25,6 +25,7 @@ pub static SCALE: Kind = Kind {
     name: "ground-scale",
     about: "the ground acceleration halved (a test kind)",
     per_substructure: false,
+    section: None,
     build,
 };
 

@@ -62,7 +62,7 @@ pub struct CsiUncertainty {
 
 /// A linear specimen at one DOF of the reference structure (`[specimen]`
 /// with `kind = "linear"`): the physical substructure of the benchmark.
-#[derive(Debug, Clone, Copy, PartialEq, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct LinearSpecimen {
     /// The DOF it takes from the reference structure, 1-based.

@@ -20,6 +20,7 @@ pub static KIND: Kind = Kind {
     name: "actuator",
     about: "tracking compensation of one substructure's actuator command",
     per_substructure: true,
+    section: None,
     build,
 };
 

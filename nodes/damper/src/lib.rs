@@ -17,6 +17,7 @@ pub static KIND: Kind = Kind {
     name: "damper",
     about: "semi-active damper control (Eq. 4.4) of every MR damper",
     per_substructure: false,
+    section: None,
     build,
 };
 

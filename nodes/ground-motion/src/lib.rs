@@ -12,6 +12,7 @@ pub static KIND: Kind = Kind {
     name: "ground-motion",
     about: "plays the scaled ground acceleration record",
     per_substructure: false,
+    section: None,
     build,
 };
 

@@ -16,6 +16,7 @@ pub static KIND: Kind = Kind {
     name: "numerical",
     about: "the structure model (numerical substructure)",
     per_substructure: false,
+    section: None,
     build,
 };
 

@@ -23,6 +23,7 @@ pub static KIND: Kind = Kind {
     name: "plant",
     about: "one physical substructure behind its backend (sim, or a lab's target)",
     per_substructure: true,
+    section: None,
     build,
 };
 

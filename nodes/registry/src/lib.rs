@@ -13,13 +13,13 @@ pub mod sim;
 use rths_graph::{DynNode, End, Fault, Local, LocalNode, Registry, Stage};
 
 /// Registers the built-in node kinds, one line each: `Variant =>
-/// crate::KIND as crate::NodeType`. Each goes into [`registry`], and the
+/// crate::KIND as crate::NodeType` (the kind's static, and its node's type). Each goes into [`registry`], and the
 /// in-process executive steps its nodes by a direct call ([`Builtin`]), so
 /// the compiler inlines the steps of a whole loop into one.
 macro_rules! kinds {
-    ($($variant:ident => $krate:ident::KIND as $ty:ident),* $(,)?) => {
+    ($($variant:ident => $krate:ident::$kind:ident as $ty:ident),* $(,)?) => {
         /// Every built-in node kind.
-        pub const KINDS: &[&rths_graph::Kind] = &[$(&$krate::KIND),*];
+        pub const KINDS: &[&rths_graph::Kind] = &[$(&$krate::$kind),*];
 
         /// A node of the in-process executive: a built-in kind's, stepped
         /// by a direct call, or any other as a [`DynNode`].
@@ -68,6 +68,8 @@ kinds! {
     Actuator => rths_node_actuator::KIND as Actuator,
     Plant => rths_node_plant::KIND as Plant,
     Damper => rths_node_damper::KIND as Damper,
+    WanNumerical => rths_node_wan::NUMERICAL as WanNumerical,
+    WanPhysical => rths_node_wan::PHYSICAL as WanPhysical,
 }
 
 /// Every node kind and plant backend of this build.

@@ -58,6 +58,64 @@ pub fn model_specs(model: &ModelFile) -> Vec<NodeSpec> {
     specs
 }
 
+/// The node list of a model's run with each physical substructure across
+/// a long link ([`rths_node_wan`]): [`model_specs`], each actuator and
+/// plant behind a `wan-physical` and the structure's force from a
+/// `wan-numerical`, with the `coupling` options; with `one_way_ms`, a
+/// `wan-delay` of that many milliseconds each way between them (register
+/// [`rths_node_wan::DELAY`] with the registry), else none.
+pub fn wan_specs(
+    model: &ModelFile,
+    coupling: Option<toml::Value>,
+    one_way_ms: Option<f64>,
+) -> Vec<NodeSpec> {
+    use rths_node_wan::delayed;
+    let mut specs = model_specs(model);
+    let remap = |pairs: &[(String, String)]| pairs.iter().cloned().collect();
+    for s in model.substructures() {
+        let i = s.index;
+        let measured = (topics::measurement(i), topics::measured(i));
+        for spec in specs.iter_mut().filter(|n| n.substructure == Some(i)) {
+            spec.remap = match spec.kind.as_str() {
+                "actuator" => remap(&[(topics::desired(i), topics::played(i)), measured.clone()]),
+                "plant" => remap(&[
+                    (topics::damper_command(i), topics::played_command(i)),
+                    measured.clone(),
+                ]),
+                _ => continue,
+            };
+        }
+        let node = |kind: &str, remap, options: Option<toml::Value>| NodeSpec {
+            name: format!("{kind}-{i}"),
+            field: format!("node {kind}-{i}"),
+            kind: kind.to_string(),
+            substructure: Some(i),
+            options,
+            remap,
+            ..NodeSpec::default()
+        };
+        let delayed_pair = |t: String| (t.clone(), delayed(&t));
+        let (up, down) = match one_way_ms {
+            Some(_) => (
+                remap(&[
+                    delayed_pair(topics::uplink(i)),
+                    delayed_pair(topics::uplink_command(i)),
+                ]),
+                remap(&[delayed_pair(topics::downlink(i))]),
+            ),
+            None => Default::default(),
+        };
+        specs.push(node("wan-numerical", down, coupling.clone()));
+        specs.push(node("wan-physical", up, coupling.clone()));
+        if let Some(ms) = one_way_ms {
+            let mut t = toml::Table::new();
+            t.insert("one_way_ms".into(), ms.into());
+            specs.push(node("wan-delay", Default::default(), Some(t.into())));
+        }
+    }
+    specs
+}
+
 /// A graph run in-process, one measurement-table row a step.
 pub struct Simulation {
     exec: InProcess<Builtin>,
