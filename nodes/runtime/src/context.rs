@@ -69,10 +69,11 @@ pub struct Membership {
     pub failed: Arc<OnceLock<(String, i32)>>,
 }
 
-/// A node stopped before the run because another node of its process
-/// failed; it exits with that node's code and leaves the report to it.
+/// A node stopped (before the run, or in realtime at the tick) because
+/// another node of its process failed; it exits with that node's code and
+/// leaves the report to it.
 #[derive(Debug, thiserror::Error)]
-#[error("not started: node {node} of this process failed (exit {code})")]
+#[error("stopped: node {node} of this process failed (exit {code})")]
 pub struct SiblingFailed {
     pub node: String,
     pub code: i32,

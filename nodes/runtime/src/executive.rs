@@ -29,7 +29,7 @@ use anyhow::Result;
 use rths_app::{Launch, fault};
 use rths_graph::Stage;
 
-use crate::{Pacer, Start, live::LoopNode, priority};
+use crate::{Pacer, Start, context::SiblingFailed, live::LoopNode, priority};
 
 /// A loop node handed to the executive, and where it goes back.
 pub(crate) struct Member {
@@ -110,10 +110,11 @@ pub fn executive(names: Vec<String>, order: Vec<(String, Stage)>) -> (Seats, imp
 
 /// Waits until each of the `expected` loop nodes has arrived or gone, then
 /// runs the arrived ones' stages, tick after tick, in `order`. Each goes
-/// back with its outcome as soon as its steps end: a node whose step fails
-/// or panics leaves the schedule at once, so that it reports its fault (and
-/// the plant reaches its safe state) while the others go on until the
-/// run's supervisor aborts them.
+/// back with its outcome as soon as its steps end. A node whose step fails
+/// or panics stops the whole loop at that tick, as one fault stops a lab's
+/// real-time target: every other node goes back at once too, so the plant
+/// reaches its safe state without waiting for the run's supervisor, which
+/// may be a cut link away.
 fn run(rx: &mpsc::Receiver<Arrival>, expected: usize, order: &[(String, Stage)], launch: &Launch) {
     let mut members: Vec<(String, Member)> = Vec::new();
     for _ in 0..expected {
@@ -153,7 +154,20 @@ fn run(rx: &mpsc::Receiver<Arrival>, expected: usize, order: &[(String, Stage)],
             if let Some(outcome) = ended
                 && let Some(m) = live[i].take()
             {
+                let failed = outcome.is_err().then(|| m.live.ctx.name.clone());
                 let _ = m.back.send((m.live, outcome));
+                if let Some(node) = failed {
+                    for slot in &mut live {
+                        if let Some(m) = slot.take() {
+                            let stop = SiblingFailed {
+                                node: node.clone(),
+                                code: 3,
+                            };
+                            let _ = m.back.send((m.live, Err(stop.into())));
+                        }
+                    }
+                    return;
+                }
             }
         }
         // A member with no stage in the order (none) would never end.
@@ -346,11 +360,10 @@ mod tests {
         }
     }
 
-    /// A node that fails leaves the schedule with its fault, at once, one
-    /// that panics with a fault naming the step, one that never comes holds
-    /// nobody up, and the others run every step.
+    /// A node that fails stops the loop with its fault, at once, and every
+    /// other node with it; one that never comes holds nobody up.
     #[test]
-    fn a_failed_or_panicked_node_leaves_and_the_others_go_on() {
+    fn a_failed_node_stops_the_loop_and_every_node_ends_with_it() {
         let order = [
             ("ground-motion", 0),
             ("ground-motion", 1),
@@ -361,31 +374,50 @@ mod tests {
             ("actuator", 0),
             ("actuator", 1),
         ];
+        let count = |trace: &[(u64, String, usize)], n: &str| {
+            trace.iter().filter(|(_, m, s)| m == n && *s == 0).count()
+        };
+        let fault = |o: &Ended| format!("{:#}", o.0.as_ref().unwrap_err());
+        // The numerical node fails at step 5: the ground motion (before it
+        // in the order) has run step 5, the damper (after it) has not.
         let (trace, outcomes) = run_probes(
             &[
                 ("ground-motion", None, None),
                 ("numerical", Some(5), None),
-                ("damper", None, Some(7)),
+                ("damper", None, None),
             ],
             &["actuator"],
             &order,
             50,
         );
-        let count = |n: &str| trace.iter().filter(|(_, m, s)| m == n && *s == 0).count();
-        assert_eq!(
-            (count("ground-motion"), count("numerical"), count("damper")),
-            (50, 5, 7)
+        let counts = ["ground-motion", "numerical", "damper"].map(|n| count(&trace, n));
+        assert_eq!(counts, [6, 5, 5]);
+        assert_eq!(fault(&outcomes[1]), "probe numerical fails");
+        for i in [0, 2] {
+            assert!(
+                fault(&outcomes[i]).contains("node numerical of this process failed"),
+                "{}",
+                fault(&outcomes[i])
+            );
+        }
+        // A panic is the node's fault, naming the step; the others stop too.
+        let (trace, outcomes) = run_probes(
+            &[
+                ("ground-motion", None, None),
+                ("numerical", None, None),
+                ("damper", None, Some(7)),
+            ],
+            &[],
+            &order,
+            50,
         );
-        assert!(outcomes[0].0.is_ok() && outcomes[0].1 == 50);
-        let fault = |i: usize| format!("{:#}", outcomes[i].0.as_ref().unwrap_err());
-        assert_eq!(fault(1), "probe numerical fails");
+        let counts = ["ground-motion", "numerical", "damper"].map(|n| count(&trace, n));
+        assert_eq!(counts, [8, 8, 7]);
         assert!(
-            fault(2).contains("node damper: panicked at step 7: probe damper panics"),
+            fault(&outcomes[2]).contains("node damper: panicked at step 7: probe damper panics"),
             "{}",
-            fault(2)
+            fault(&outcomes[2])
         );
-        assert_eq!((outcomes[1].1, outcomes[2].1), (5, 7));
-        // Each stopped node came back when it stopped, to report at once.
-        assert!(outcomes[1].2 < outcomes[2].2 && outcomes[2].2 < outcomes[0].2);
+        assert!(outcomes[0].0.is_err() && outcomes[1].0.is_err());
     }
 }

@@ -1,12 +1,14 @@
 //! A node's input on one topic over Zenoh, read once per step with the same
 //! call in both modes ([`RemoteInput::read`]): lockstep waits for the
-//! step's sample, realtime takes the newest. What it returns is never made
-//! up: none until the first sample (the node reads its initial value, the
-//! system at rest), and when samples stop or come late the last one, held,
-//! and counted.
+//! step's sample, realtime takes the newest (a stream: the next in the
+//! order they came). What it returns is never made up: none until the
+//! first sample (the node reads its initial value, the system at rest), and
+//! when samples stop or come late the last one, held, and counted. An
+//! input silent for `input_timeout_s` stops the node in either mode, so a
+//! cut link takes the physical site to its safe state by itself.
 
 use std::{
-    collections::BTreeMap,
+    collections::{BTreeMap, VecDeque},
     thread,
     time::{Duration, Instant},
 };
@@ -53,6 +55,11 @@ pub(crate) struct RemoteInput {
     /// Lockstep: samples of later steps that arrived before the one awaited
     /// (Zenoh can reorder while a peer's direct link replaces a brokered path).
     early: BTreeMap<u64, Body>,
+    /// Realtime stream: the samples come and not yet read, oldest first.
+    queue: VecDeque<(u64, Body)>,
+    /// Realtime: when the last sample came (or the first read, before one
+    /// came), for the silence watchdog.
+    heard: Option<Instant>,
 }
 
 impl RemoteInput {
@@ -78,15 +85,19 @@ impl RemoteInput {
             next_seq: 0,
             current: None,
             early: BTreeMap::new(),
+            queue: VecDeque::new(),
+            heard: None,
         })
     }
 
     /// The input at step `k` as `role` reads it: lockstep, the sample of
     /// step k − lag, waiting for it up to `input_timeout_s` (a flow input:
-    /// k − `ground_window`); realtime, the newest sample, counting it stale
-    /// when it is more than `max_age_steps` old (a flow input is not read).
-    /// A sample of another run, another wire version or another payload
-    /// type is rejected and counted in both modes.
+    /// k − `ground_window`; a stream: k); realtime, the newest sample,
+    /// counting it stale when it is more than `max_age_steps` old (a
+    /// stream: the next one not yet read; a flow input is not read), and a
+    /// fault once no sample has come for `input_timeout_s`. A sample of
+    /// another run, another wire version or another payload type is
+    /// rejected and counted in both modes.
     pub(crate) fn read(
         &mut self,
         ctx: &NodeContext,
@@ -96,6 +107,7 @@ impl RemoteInput {
     ) -> Result<Option<(u64, &Body)>> {
         let wanted = match role {
             Role::Data { lag } => k.checked_sub(lag),
+            Role::Stream => Some(k),
             Role::Flow => k.checked_sub(start.params.ground_window.max(1)),
         };
         match (start.mode, role) {
@@ -107,9 +119,45 @@ impl RemoteInput {
             }
             (Mode::Realtime, Role::Data { lag }) => {
                 self.newest(k, start.params.max_age_steps, lag);
+                self.watch(ctx)?;
+                Ok(self.held())
+            }
+            (Mode::Realtime, Role::Stream) => {
+                self.next_in_order();
+                self.watch(ctx)?;
                 Ok(self.held())
             }
             (Mode::Realtime, Role::Flow) => Ok(None),
+        }
+    }
+
+    /// Realtime: a fault once no sample has come for `input_timeout_s`
+    /// (counted from the first read while none has come), naming the topic
+    /// and its publisher. No coordinator is needed to notice: across a cut
+    /// link the site's own nodes stop, and the plant with them.
+    fn watch(&mut self, ctx: &NodeContext) -> Result<()> {
+        let heard = *self.heard.get_or_insert_with(Instant::now);
+        let timeout = ctx.launch.file.input_timeout_s;
+        let silent = heard.elapsed().as_secs_f64();
+        if silent > timeout {
+            return Err(fault(format!(
+                "node {}: no {} sample for {silent:.2} s (input_timeout_s {timeout:.2}): publisher {} silent",
+                ctx.name, self.topic, self.publisher
+            )));
+        }
+        Ok(())
+    }
+
+    /// Realtime stream: queues what came, then makes the oldest sample not
+    /// yet read current (the last one stays when none is left).
+    fn next_in_order(&mut self) {
+        while let Ok(Some(s)) = self.sub.try_recv() {
+            if let Some(sample) = self.accept(&s) {
+                self.queue.push_back(sample);
+            }
+        }
+        if let Some(next) = self.queue.pop_front() {
+            self.current = Some(next);
         }
     }
 
@@ -130,6 +178,7 @@ impl RemoteInput {
         };
         let header = env.header;
         sh.counters.received += 1;
+        self.heard = Some(Instant::now());
         if header.seq > self.next_seq {
             sh.counters.missing += header.seq - self.next_seq;
         }
@@ -268,7 +317,8 @@ mod tests {
     #[test]
     fn a_lost_or_late_sample_is_held_and_counted_never_zero() {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
-        let launch = Launch::load(&root.join("all-simulated-by-site.toml")).unwrap();
+        let mut launch = Launch::load(&root.join("all-simulated-by-site.toml")).unwrap();
+        launch.file.input_timeout_s = 0.3;
         let session = session::open(&[], &[], None).unwrap();
         let member = Membership {
             session: session.clone(),
@@ -352,5 +402,36 @@ mod tests {
         send(10, 12, ag(13.0));
         assert_eq!(read(&mut ground, &lockstep, 12), Some((12, 13.0)));
         assert_eq!(ctx.counters().rejected, 2);
+
+        // A stream gives every sample in the order it came, one a read,
+        // then holds the last.
+        let stream = |ground: &mut RemoteInput, k: u64| {
+            ground
+                .read(&ctx, &realtime, k, Role::Stream)
+                .unwrap()
+                .map(|(k, b)| (k, GroundSample::from_body(b).unwrap().ag))
+        };
+        for (seq, k) in [(11, 13), (12, 14), (13, 15)] {
+            send(seq, k, ag(k as f64 + 1.0));
+        }
+        let read3: Vec<_> = (0..4).map(|i| stream(&mut ground, 20 + i)).collect();
+        assert_eq!(
+            read3,
+            [
+                Some((13, 14.0)),
+                Some((14, 15.0)),
+                Some((15, 16.0)),
+                Some((15, 16.0))
+            ]
+        );
+        // Silent past input_timeout_s: a fault naming the topic and publisher.
+        thread::sleep(Duration::from_millis(350));
+        let err = ground.read(&ctx, &realtime, 30, data).unwrap_err();
+        let msg = format!("{err:#}");
+        assert!(
+            msg.contains("no ground/accel sample for 0.3")
+                && msg.contains("publisher ground-motion silent"),
+            "{msg}"
+        );
     }
 }

@@ -85,6 +85,10 @@ pub fn to_json(env: &Envelope) -> Message {
         Body::Response(b) => serde_json::to_value(b),
         Body::Status(b) => serde_json::to_value(b),
         Body::Control(b) => serde_json::to_value(b),
+        Body::WanMotion(b) => serde_json::to_value(b),
+        Body::WanCommand(b) => serde_json::to_value(b),
+        Body::WanMeasurement(b) => serde_json::to_value(b),
+        Body::CouplingState(b) => serde_json::to_value(b),
     };
     if let Ok(serde_json::Value::Object(o)) = body {
         m.extend(o);
