@@ -16,6 +16,7 @@ use std::{
     time::{Duration, Instant},
 };
 
+use rths_messages::Mode;
 use rths_node_runtime::session::{self, NODE_ZENOH_RUNTIME};
 use rths_tests::*;
 use zenoh::Wait;
@@ -33,7 +34,7 @@ fn zenoh_floor(round_trips: usize, receive: Receive) -> (f64, f64) {
         .env("ZENOH_RUNTIME", NODE_ZENOH_RUNTIME)
         .spawn()
         .expect("pong");
-    let s = session::open(&[ea], &[eb], None).expect("session");
+    let s = session::open(&[ea], &[eb], None, Mode::Lockstep).expect("session");
     let ping = std::sync::Arc::new(
         s.declare_publisher("bench/ping")
             .express(true)
@@ -97,7 +98,13 @@ enum Receive {
 /// The child of [`zenoh_floor`]: echoes every ping until an empty one.
 fn pong(args: &str) {
     let a: Vec<&str> = args.split(' ').collect();
-    let s = session::open(&[a[0].to_string()], &[a[1].to_string()], None).expect("session");
+    let s = session::open(
+        &[a[0].to_string()],
+        &[a[1].to_string()],
+        None,
+        Mode::Lockstep,
+    )
+    .expect("session");
     let p = s
         .declare_publisher("bench/pong")
         .express(true)

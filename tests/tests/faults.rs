@@ -178,10 +178,12 @@ fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
 /// A realtime rate this host cannot hold (50 kHz, one process per site at
 /// SCHED_FIFO when permitted): the nodes fall behind their ticks, and the
 /// first to end a step more than `max_lag_s` (0.1 s here) after its
-/// deadline stops the run, exit 3, naming the overrun. (A loop that far
-/// behind also runs the damper force late, a delay that destabilises it
-/// within about half a second, when the velocity interlock would trip
-/// first; the shorter lag limit stops it before.) Without the limit the loop
+/// deadline stops the run, exit 3, naming the overrun, or the velocity
+/// interlock does first: a loop that far behind runs the damper force
+/// late, and in realtime a link's queue that the overloaded site cannot
+/// drain drops samples rather than wait (the actuator then tracks a held
+/// desired motion), either of which destabilises the loop within about
+/// half a second. Both are the physical side's safe stop. Without the limit the loop
 /// would catch up step after step at its priority, starve its process's
 /// heartbeats and end on "node … is silent", its log cut short. Here the
 /// plant reaches its safe state, every node reports its end (a loop behind
@@ -206,7 +208,8 @@ fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
     let s = summary(&dir.join("out"));
     let outcome = s.outcome.as_str();
     assert!(
-        outcome.starts_with("aborted") && outcome.contains("overrun"),
+        outcome.starts_with("aborted")
+            && (outcome.contains("overrun") || outcome.contains("limits.velocity_m_s")),
         "{outcome}"
     );
     assert!(s.log_complete);

@@ -638,6 +638,7 @@ fn foreign_samples_on_a_topic_are_rejected_counted_and_harmless() {
         &[format!("tcp/127.0.0.1:{}", free_port())],
         &endpoints,
         None,
+        rths_messages::Mode::Lockstep,
     )
     .unwrap();
     let key = keys::topic("garbage", &keys::topics::measurement(1));

@@ -12,7 +12,7 @@ use anyhow::{Result, anyhow};
 use indicatif::{ProgressBar, ProgressStyle};
 use rths_app::fault;
 use rths_messages::{Body, Control, Envelope, Header, NodeState, Status, decode, encode, keys};
-use rths_node_runtime::{session, wall_ns};
+use rths_node_runtime::{context::SiblingFailed, session, wall_ns};
 use zenoh::{
     Wait,
     handlers::FifoChannelHandler,
@@ -35,6 +35,8 @@ pub(super) struct Coordinator {
     /// Each node's newest status; a final one (Done, Failed) is kept.
     pub(super) statuses: BTreeMap<String, Status>,
     last_seen: BTreeMap<String, Instant>,
+    /// When the first failed node that another one stopped was seen.
+    stopped_since: Option<Instant>,
 }
 
 impl Coordinator {
@@ -47,11 +49,13 @@ impl Coordinator {
         let identity = session::identity(eff, &format!("launcher-{}", plan.site), &plan.graph);
         let (tx, rx) = mpsc::channel();
         let run_id = plan.run.clone();
+        let mode = plan.mode();
         thread::spawn(move || {
             let _ = tx.send(session::open(
                 &[me],
                 &others,
                 identity.as_ref().map(|i| (i, run_id.as_str())),
+                mode,
             ));
         });
         let t_open = Instant::now();
@@ -76,7 +80,7 @@ impl Coordinator {
             .map_err(|e| anyhow!("{e}"))?;
         let control = session
             .declare_publisher(keys::control(&plan.run))
-            .congestion_control(zenoh::qos::CongestionControl::Block)
+            .congestion_control(session::congestion(plan.mode()))
             .wait()
             .map_err(|e| anyhow!("{e}"))?;
         Ok(Self {
@@ -87,6 +91,7 @@ impl Coordinator {
             seq: 0,
             statuses: BTreeMap::new(),
             last_seen: BTreeMap::new(),
+            stopped_since: None,
         })
     }
 
@@ -174,6 +179,25 @@ impl Coordinator {
         });
     }
 
+    /// The failed node whose fault stopped the run. A node that a failed
+    /// node of its process stopped names that one, whose report follows it
+    /// by a moment (its safe state comes first); it stands for the cause
+    /// only if that report is half a second late.
+    fn fault_cause(&mut self) -> Option<(&String, &Status)> {
+        let failed = || {
+            self.statuses
+                .iter()
+                .filter(|(_, s)| s.state == NodeState::Failed)
+        };
+        let stopped = |s: &Status| SiblingFailed::cause_in(&s.detail).is_some();
+        if failed().any(|(_, s)| !stopped(s)) {
+            return failed().find(|(_, s)| !stopped(s));
+        }
+        let first = failed().next()?;
+        let since = *self.stopped_since.get_or_insert_with(Instant::now);
+        (since.elapsed() > Duration::from_millis(500)).then_some(first)
+    }
+
     /// Follows the run to its end, showing its progress (on a terminal);
     /// returns the fault that stopped it, if one did. A node whose
     /// heartbeat (every 200 ms) stops for half the input watchdog is named
@@ -192,11 +216,7 @@ impl Coordinator {
         let mut last_progress = (Instant::now(), 0u64);
         let fault = loop {
             self.drain();
-            if let Some((n, st)) = self
-                .statuses
-                .iter()
-                .find(|(_, s)| s.state == NodeState::Failed)
-            {
+            if let Some((n, st)) = self.fault_cause() {
                 break Some(format!("node {n} failed: {}", st.detail));
             }
             if let Some((n, st)) = children.failed() {

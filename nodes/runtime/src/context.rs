@@ -79,6 +79,17 @@ pub struct SiblingFailed {
     pub code: i32,
 }
 
+impl SiblingFailed {
+    /// The node whose failure a status's `detail` says stopped this one,
+    /// if it says so: a supervisor reports that node's own fault instead.
+    pub fn cause_in(detail: &str) -> Option<&str> {
+        detail
+            .strip_prefix("stopped: node ")?
+            .split_once(" of this process failed")
+            .map(|(node, _)| node)
+    }
+}
+
 /// A node's connection to the run.
 pub struct NodeContext {
     pub name: String,
@@ -132,8 +143,8 @@ impl NodeContext {
         let session = process.session.clone();
         let status = session
             .declare_publisher(keys::status(run, name))
-            .congestion_control(CongestionControl::Block)
-            .priority(Priority::DataHigh)
+            .congestion_control(crate::session::congestion(launch.file.mode.into()))
+            .priority(Priority::RealTime)
             .wait()
             .map_err(|e| anyhow!("declaring the status publisher: {e}"))?;
         let control = session
@@ -176,7 +187,7 @@ impl NodeContext {
             .session
             .declare_publisher(keys::status(&self.run, &self.name))
             .congestion_control(CongestionControl::Drop)
-            .priority(Priority::DataHigh)
+            .priority(Priority::RealTime)
             .wait()
             .map_err(|e| anyhow!("declaring the heartbeat publisher: {e}"))?;
         let (stop, shared, state) = (

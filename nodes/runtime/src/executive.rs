@@ -280,7 +280,7 @@ mod tests {
             thread::spawn(move || exec(&launch))
         };
         let member = Membership {
-            session: session::open(&[], &[], None).unwrap(),
+            session: session::open(&[], &[], None, rths_messages::Mode::Lockstep).unwrap(),
             failed: Default::default(),
         };
         drop(absent.iter().map(|n| seats.seat(n)).collect::<Vec<_>>());

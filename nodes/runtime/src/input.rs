@@ -319,7 +319,7 @@ mod tests {
         let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../launch");
         let mut launch = Launch::load(&root.join("all-simulated-by-site.toml")).unwrap();
         launch.file.input_timeout_s = 0.3;
-        let session = session::open(&[], &[], None).unwrap();
+        let session = session::open(&[], &[], None, Mode::Realtime).unwrap();
         let member = Membership {
             session: session.clone(),
             failed: Default::default(),

@@ -24,7 +24,8 @@ pub const LOG_BATCH_PERIOD_NS: u64 = 20_000_000;
 
 /// The output of one declared port: every sample goes to its consumers at
 /// once (express, realtime priority) and to the logger in batches
-/// ([`rths_messages::batch`]) of up to 8 KiB or [`LOG_BATCH_PERIOD_NS`].
+/// ([`rths_messages::batch`]) of up to 8 KiB or [`LOG_BATCH_PERIOD_NS`],
+/// both with the mode's congestion control ([`crate::session::congestion`]).
 pub(crate) struct RemoteOutput {
     publisher: Publisher<'static>,
     log: Publisher<'static>,
@@ -45,11 +46,12 @@ impl RemoteOutput {
         topic: &str,
         shared: SharedRef,
         start: Arc<OnceLock<Start>>,
+        congestion: CongestionControl,
     ) -> Result<Self> {
         let declare = |key: String, express: bool| {
             session
                 .declare_publisher(key)
-                .congestion_control(CongestionControl::Block)
+                .congestion_control(congestion)
                 .priority(if express {
                     Priority::RealTime
                 } else {

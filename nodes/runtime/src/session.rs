@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::{Result, anyhow};
 use rths_graph::Graph;
-use rths_messages::keys;
-use zenoh::{Config, Session, Wait};
+use rths_messages::{Mode, keys};
+use zenoh::{Config, Session, Wait, qos::CongestionControl};
 
 use rths_app::{
     Launch, bad_input,
@@ -136,13 +136,39 @@ impl Identity {
     }
 }
 
+/// How long a realtime sample waits for room in a link's queue before it is
+/// dropped [µs]: a tenth of a 5 kHz tick.
+const REALTIME_WAIT_BEFORE_DROP_US: u64 = 20;
+
+/// What a publisher does when a peer's link cannot take a sample: lockstep
+/// waits (no sample may be lost, and a vanished peer stops the run
+/// anyway); realtime drops it and goes on, so that a cut link or a stalled
+/// host never holds up a site's loop, and its own plant reaches its safe
+/// state on time ([`crate::input`]'s watchdog). The logger counts what a
+/// drop cost as sequence gaps.
+pub fn congestion(mode: Mode) -> CongestionControl {
+    match mode {
+        Mode::Lockstep => CongestionControl::Block,
+        Mode::Realtime => CongestionControl::Drop,
+    }
+}
+
 /// Peer-mode configuration: listen on `listen`, connect to every endpoint of
 /// `connect` (retrying until each answers), multicast scouting off so that
 /// parallel runs on one network never discover each other.
+///
+/// Lockstep uses Zenoh's low-latency transport: a put writes to the socket
+/// from the calling thread instead of waking a batching task (samples are
+/// < 1 kB); it has no queue, so no congestion control either. Realtime
+/// uses the queued transport, whose congestion control drops a sample
+/// after [`REALTIME_WAIT_BEFORE_DROP_US`]: with the low-latency one, a put
+/// to a peer behind a cut link blocks in the socket's write once its
+/// buffer is full, until the link's lease expires.
 pub fn config(
     listen: &[String],
     connect: &[String],
     secure: Option<(&Identity, &str)>,
+    mode: Mode,
 ) -> Result<Config> {
     let mut c = Config::default();
     let json = |v: &[String]| serde_json_array(v);
@@ -162,11 +188,27 @@ pub fn config(
         "{period_init_ms: 50, period_max_ms: 500, period_increase_factor: 2}",
     )?;
     set(&mut c, "scouting/multicast/enabled", "false")?;
-    // Low-latency transport: a put writes to the socket from the calling
-    // thread instead of waking a batching task (samples are < 1 kB). It
-    // cannot carry QoS priorities, so those are off.
-    set(&mut c, "transport/unicast/lowlatency", "true")?;
-    set(&mut c, "transport/unicast/qos/enabled", "false")?;
+    match mode {
+        Mode::Lockstep => {
+            // The low-latency transport carries no QoS priorities.
+            set(&mut c, "transport/unicast/lowlatency", "true")?;
+            set(&mut c, "transport/unicast/qos/enabled", "false")?;
+        }
+        Mode::Realtime => {
+            set(&mut c, "transport/unicast/lowlatency", "false")?;
+            set(&mut c, "transport/unicast/qos/enabled", "true")?;
+            set(
+                &mut c,
+                "transport/link/tx/queue/congestion_control/drop/wait_before_drop",
+                &REALTIME_WAIT_BEFORE_DROP_US.to_string(),
+            )?;
+            // The samples' and the log batches' queues as deep as Zenoh
+            // allows (16 batches of 64 KiB), for bursts on a slow link.
+            for q in ["real_time", "data_high", "data_low"] {
+                set(&mut c, &format!("transport/link/tx/queue/size/{q}"), "16")?;
+            }
+        }
+    }
     set(&mut c, "scouting/gossip/enabled", "false")?;
     if let Some((id, run)) = secure {
         set(&mut c, "transport/link/tls", &id.tls()?)?;
@@ -183,13 +225,15 @@ fn serde_json_array(v: &[String]) -> String {
 }
 
 /// Opens a peer session (blocks until all `connect` endpoints answer);
-/// `secure`: this process's identity and the run id, for TLS and the ACL.
+/// `secure`: this process's identity and the run id, for TLS and the ACL;
+/// `mode`: the run's, for how its links treat congestion ([`config`]).
 pub fn open(
     listen: &[String],
     connect: &[String],
     secure: Option<(&Identity, &str)>,
+    mode: Mode,
 ) -> Result<Session> {
-    zenoh::open(config(listen, connect, secure)?)
+    zenoh::open(config(listen, connect, secure, mode)?)
         .wait()
         .map_err(|e| anyhow!("zenoh open (listen {listen:?}): {e}"))
 }
@@ -205,6 +249,7 @@ pub fn open_for(launch: &Launch, node: &NodeEntry, run: &str, graph: &Graph) -> 
         std::slice::from_ref(&node.listen),
         &connect,
         identity.as_ref().map(|i| (i, run)),
+        launch.file.mode.into(),
     )
 }
 

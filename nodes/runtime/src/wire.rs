@@ -53,6 +53,7 @@ impl Wire {
                         &p.topic,
                         ctx.shared.clone(),
                         ctx.start.clone(),
+                        crate::session::congestion(ctx.launch.file.mode.into()),
                     )?),
                 })
             })

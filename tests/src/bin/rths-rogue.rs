@@ -29,7 +29,8 @@ fn main() {
         a[2].parse::<f64>().unwrap_or(5.0),
     );
     let listen = connect.split('/').next().unwrap_or("tcp").to_string() + "/127.0.0.1:0";
-    let mut c = session::config(&[listen], &[connect], None).expect("config");
+    let mut c = session::config(&[listen], &[connect], None, rths_messages::Mode::Lockstep)
+        .expect("config");
     if let Some(ca) = a.get(3) {
         let mut tls = format!("{{root_ca_certificate: {ca:?}");
         if let (Some(cert), Some(key)) = (a.get(4), a.get(5)) {
