@@ -359,8 +359,11 @@ pub struct PlayoutCounts {
 /// at step p it plays the motion of step p − D, interpolated between the
 /// samples around it, with D fixed once: the largest one-way delay seen in
 /// the first `settle` samples plus `margin` steps (and one stride less a
-/// step, so the sample after a played step between two is there). So the jitter becomes a
-/// constant, known delay. A sample later than its turn is counted late; a
+/// step, so the sample after a played step between two is there), or the
+/// step at which the settling ended if that is later, so that the first
+/// step played is step 0: the specimen starts from rest, never with a
+/// jump to a motion already under way. So the jitter becomes a constant,
+/// known delay. A sample later than its turn is counted late; a
 /// step without the sample after it holds the one before (counted), and
 /// before the first sample the buffer plays nothing: the specimen at rest.
 #[derive(Debug, Clone)]
@@ -412,7 +415,7 @@ impl Playout {
                 self.delays.push(d);
                 if self.delays.len() >= self.settle {
                     let max = self.delays.iter().copied().max().unwrap_or(0);
-                    self.delay = Some(max + self.margin + self.stride - 1);
+                    self.delay = Some((max + self.margin + self.stride - 1).max(now));
                 }
             }
             Some(delay) => {
@@ -638,13 +641,13 @@ mod tests {
             command_v: 0.0,
         };
         // One-way delay 750 ± 100 steps, a pseudo-random jitter; the sample
-        // of step 5000 is lost, the one of step 6000 comes 400 steps late.
+        // of step 5000 is lost, the one of step 6000 comes 2000 steps late.
         let mut arrivals: Vec<(u64, u64)> = (0..2000u64)
             .map(|i| i * stride)
             .filter(|k| *k != 5000)
             .map(|k| {
                 let jitter = (k * 2654435761) % 201;
-                let extra = if k == 6000 { 400 } else { 0 };
+                let extra = if k == 6000 { 2000 } else { 0 };
                 (k + 650 + jitter + extra, k)
             })
             .collect();
@@ -660,17 +663,15 @@ mod tests {
             }
         }
         // The largest delay of the first 200 samples, the margin and a
-        // stride less a step.
-        let seen = arrivals
-            .iter()
-            .map(|(at, k)| (*k, at - k))
-            .filter(|(k, _)| *k < 200 * stride)
-            .map(|(_, d)| d)
-            .max()
-            .unwrap();
+        // stride less a step, but no less than the step the 200th came at.
+        let seen = arrivals[..200].iter().map(|(at, k)| at - k).max().unwrap();
         assert!(seen >= 840, "the settle saw {seen}");
+        let fixed_at = arrivals[199].0;
         let d = b.delay.unwrap();
-        assert_eq!(d, seen + 10 + stride - 1);
+        assert_eq!(d, (seen + 10 + stride - 1).max(fixed_at));
+        assert!(d > seen + 10 + stride - 1, "here the settling ends later");
+        // Played from step 0 on: the motion starts from rest.
+        assert_eq!(played.first().map(|(now, m)| (*now, m.x)), Some((d, 0.0)));
         // Played at the constant delay: x of step now − D, exactly, up to
         // the last step sent (then the last sample, held).
         for (now, m) in played.iter().filter(|(now, _)| now - d <= 1999 * stride) {

@@ -108,9 +108,10 @@ pub struct FloorCriteriaPct {
 }
 
 impl RunSummary {
-    /// The summary file of run `run` in `out_dir`.
-    pub fn path(out_dir: &Path, run: &str) -> PathBuf {
-        out_dir.join(format!("{run}.summary.json"))
+    /// The summary file `stem` ([`crate::runlog::stem`]: a run's, or one
+    /// site's logger's) in `out_dir`.
+    pub fn path(out_dir: &Path, stem: &str) -> PathBuf {
+        out_dir.join(format!("{stem}.summary.json"))
     }
 
     /// Reads a summary; the error names the file.

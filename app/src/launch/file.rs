@@ -77,10 +77,44 @@ pub struct LaunchFile {
     pub nodes: Vec<NodeEntry>,
     /// Mutual TLS and access control for multi-site runs (absent: plain links).
     pub security: Option<Security>,
+    /// The emulated link between the sites when every site runs on this
+    /// host (`rths launch` without `--site`): `rths relay` in front of the
+    /// site with `via`. Absent: the sites connect directly.
+    pub link: Option<Link>,
     /// Every other key: the tables of plant backends (their sections,
     /// which the registry's backends name and check).
     #[serde(flatten)]
     pub tables: BTreeMap<String, toml::Value>,
+}
+
+/// `[link]`: the impairments of `rths relay` ([`LaunchFile::link`]), each
+/// way. The mean round trip is 2 · `delay_ms` + `jitter_ms`.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Link {
+    /// One-way delay added to every chunk [ms].
+    #[serde(default)]
+    pub delay_ms: f64,
+    /// Uniform extra one-way delay in [0, jitter_ms] [ms].
+    #[serde(default)]
+    pub jitter_ms: f64,
+    /// Fraction of chunks lost each way (TCP: retransmitted after `rto_ms`).
+    #[serde(default)]
+    pub loss: f64,
+    /// The extra delay of a lost chunk [ms].
+    #[serde(default = "default_rto_ms")]
+    pub rto_ms: f64,
+    /// Seed of the impairments' random draws.
+    #[serde(default = "default_seed")]
+    pub seed: u64,
+}
+
+fn default_rto_ms() -> f64 {
+    200.0
+}
+
+fn default_seed() -> u64 {
+    1
 }
 
 /// `[security]`: every link is `tls/` with mutual authentication against one

@@ -111,6 +111,29 @@ impl Launch {
                 ));
             }
         }
+        if let Some(link) = &f.link {
+            if !f.sites.values().any(|s| s.via.is_some()) {
+                return Err(
+                    "link: the emulated link runs in front of a site with `via`; no site has one"
+                        .to_string(),
+                );
+            }
+            for (key, v) in [
+                ("delay_ms", link.delay_ms),
+                ("jitter_ms", link.jitter_ms),
+                ("rto_ms", link.rto_ms),
+            ] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(format!("link.{key}: must be ≥ 0 [ms], got {v}"));
+                }
+            }
+            if !(link.loss.is_finite() && (0.0..1.0).contains(&link.loss)) {
+                return Err(format!(
+                    "link.loss: a fraction in [0, 1), got {}",
+                    link.loss
+                ));
+            }
+        }
         if let Some([a, b]) = f.shake_table_window_s
             && !(a.is_finite() && b.is_finite() && a >= 0.0 && b > a)
         {

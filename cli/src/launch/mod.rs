@@ -5,11 +5,14 @@
 //! virtual shake table of the same case when the launch file names one.
 //!
 //! - [`children`]: the site's node processes;
+//! - [`every_site`]: every site of a multi-site file on this host, behind
+//!   the emulated link of its `[link]`;
 //! - [`coordinator`]: the launcher's statuses, start, abort and supervision;
 //! - [`summary`]: the run summary and what the run printed.
 
 mod children;
 mod coordinator;
+mod every_site;
 mod summary;
 
 use std::{
@@ -54,6 +57,10 @@ pub struct Args {
     /// Override the run length [s].
     #[arg(long)]
     duration: Option<f64>,
+    /// Every site on this host (no --site) behind the file's `[link]`: the
+    /// mean round trip of the emulated link [ms], keeping its jitter.
+    #[arg(long)]
+    rtt_ms: Option<f64>,
 }
 
 /// A run's mode on the command line (`rths launch --mode`, `rths target --mode`).
@@ -97,17 +104,20 @@ impl Plan {
         self.launch.file.mode.into()
     }
 
-    fn log_path(&self) -> PathBuf {
-        rths_recording::runlog::path(&self.out, &self.run)
-    }
-
-    /// Whether this site runs the logger (and so writes the summary).
-    fn logs_here(&self) -> bool {
+    /// The name of this site's log and summary files, if it runs a logger
+    /// ([`rths_recording::runlog::stem`]).
+    fn log_stem(&self) -> Option<String> {
         self.launch
             .file
             .nodes
             .iter()
-            .any(|n| n.kind() == LOGGER && n.site == self.site)
+            .find(|n| n.kind() == LOGGER && n.site == self.site)
+            .map(|n| rths_recording::runlog::stem(&self.run, &n.name))
+    }
+
+    fn log_path(&self) -> Option<PathBuf> {
+        let stem = self.log_stem()?;
+        Some(rths_recording::runlog::path(&self.out, &stem))
     }
 
     /// Every node of the run, by name.
@@ -133,6 +143,31 @@ impl Plan {
             window_s: f.shake_table_window_s.map(|[a, b]| (a, b)),
         })
     }
+}
+
+/// The run's id: `--run`, required with `--site` (every site must use the
+/// same), or a new one.
+fn run_id(args: &Args, launch: &Launch) -> Result<String> {
+    let run = match (&args.run, &args.site) {
+        (Some(r), _) => r.clone(),
+        (None, Some(_)) => {
+            return Err(bad_input(
+                "--run ID is required with --site (the same id on every site)",
+            ));
+        }
+        (None, None) => format!(
+            "{}-{}-{}",
+            launch.file.name,
+            wall_ns() / 1_000_000_000,
+            std::process::id()
+        ),
+    };
+    if !keys::valid_run_id(&run) {
+        return Err(bad_input(format!(
+            "--run {run:?}: use letters, digits, '-', '_', '.'"
+        )));
+    }
+    Ok(run)
 }
 
 /// Writes the launch file as run: overrides applied, paths absolute.
@@ -188,32 +223,9 @@ fn plan(args: &Args) -> Result<Plan> {
             )));
         }
         Some(s) => s.clone(),
-        None if launch.file.sites.len() == 1 => launch.coordinator_site().to_string(),
-        None => {
-            return Err(bad_input(
-                "this launch file has several sites: pass --site NAME on each host",
-            ));
-        }
+        None => launch.coordinator_site().to_string(),
     };
-    let run = match (&args.run, &args.site) {
-        (Some(r), _) => r.clone(),
-        (None, Some(_)) => {
-            return Err(bad_input(
-                "--run ID is required with --site (the same id on every site)",
-            ));
-        }
-        (None, None) => format!(
-            "{}-{}-{}",
-            launch.file.name,
-            wall_ns() / 1_000_000_000,
-            std::process::id()
-        ),
-    };
-    if !keys::valid_run_id(&run) {
-        return Err(bad_input(format!(
-            "--run {run:?}: use letters, digits, '-', '_', '.'"
-        )));
-    }
+    let run = run_id(args, &launch)?;
     let model = load::model(&launch.model_path())?;
     if let Some(e) = model
         .file
@@ -309,6 +321,17 @@ fn close_within(coord: Coordinator, limit: Duration) {
 }
 
 pub fn run(args: &Args) -> Result<()> {
+    if args.site.is_none() {
+        let launch = Launch::load(&args.launch).map_err(bad_input)?;
+        if launch.file.sites.len() > 1 {
+            return every_site::run(args, &launch);
+        }
+    }
+    if args.rtt_ms.is_some() {
+        return Err(bad_input(
+            "--rtt-ms sets the emulated link of a launch of every site (no --site) of a file with [link]",
+        ));
+    }
     let plan = plan(args)?;
     warn_fifo_loops(&plan);
     check_identities(&plan)?;
@@ -347,7 +370,7 @@ pub fn run(args: &Args) -> Result<()> {
     // get 3 s to reach their safe state before they are killed. Either way
     // a logger still writing its backlog (an overloaded run queues samples
     // faster than it writes them) gets the time to finish the file.
-    let log = plan.logs_here().then(|| plan.log_path());
+    let log = plan.log_path();
     children.wait_all(
         Duration::from_secs(if fault_reason.is_some() { 3 } else { 10 }),
         log.as_deref(),

@@ -5,7 +5,7 @@
 
 use std::{collections::BTreeMap, fmt::Write as _, path::PathBuf, time::Duration};
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use rths_app::{bad_input, error::describe, load};
 use rths_host::steal;
 use rths_messages::{Mode, Status, keys};
@@ -37,7 +37,9 @@ pub(super) struct Outcome<'a> {
 /// Writes `<run>.summary.json` (and, when the launch file names a shake
 /// table, `<run>.report/index.html`) and returns the text to print.
 pub(super) fn write(plan: &Plan, outcome: &Outcome) -> Result<String> {
-    let mcap = plan.log_path();
+    let (Some(stem), Some(mcap)) = (plan.log_stem(), plan.log_path()) else {
+        bail!("site {} runs no logger: no summary to write", plan.site);
+    };
     let bytes = std::fs::read(&mcap).with_context(|| format!("reading {}", mcap.display()))?;
     let logged = crate::log::read(&bytes, &mcap.display().to_string())?;
     let (steps, rate, mode) = (plan.steps, plan.rate_hz(), plan.mode());
@@ -144,7 +146,7 @@ pub(super) fn write(plan: &Plan, outcome: &Outcome) -> Result<String> {
             }
         }
     }
-    let path = RunSummary::path(&plan.out, &plan.run);
+    let path = RunSummary::path(&plan.out, &stem);
     std::fs::write(&path, summary.to_json())
         .with_context(|| format!("writing {}", path.display()))?;
     let _ = writeln!(text, "summary: {}", path.display());
@@ -271,6 +273,28 @@ fn in_process(plan: &Plan, logged: &Table, text: &mut String) -> Result<BTreeMap
             text,
             "  (realtime is not expected to be equal: the loop's delay shifts every channel, and a switched command such as v_cmd differs by its peak wherever a switch moves)"
         );
+        // By the seed's criteria, as against a shake table: the in-process
+        // run of the graph is the local RTHS, and a long link's coupling
+        // stands or falls by how far from it the run ends.
+        let post = PostProcessing {
+            window: None,
+            cutoff: 50.0,
+            order: 5,
+            no_filter: false,
+        };
+        let names = ("in-process run (local RTHS)", "this run");
+        match compare::compare(&want, logged, names, &post, 1.0) {
+            Ok(c) => {
+                let _ = writeln!(
+                    text,
+                    "RTHS run vs the in-process run of the same graph (Table 6.1 criteria, in %):"
+                );
+                text.push_str(&c.table(names));
+            }
+            Err(e) => {
+                let _ = writeln!(text, "  no criteria against it: {}", describe(&e));
+            }
+        }
     }
     comparison.insert("max_relative".into(), worst);
     Ok(comparison)

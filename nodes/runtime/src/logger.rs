@@ -1,7 +1,9 @@
 //! The logger: records every topic of the run (from its publishers' log
 //! batches), the statuses and the run control in one run log
 //! ([`rths_recording::runlog`]), `<out_dir>/<run>.mcap`, flushed every
-//! second so a crash loses at most the last second. It is the runtime's own
+//! second so a crash loses at most the last second. With a logger per site
+//! each records its own site's nodes, in `<run>.<logger>.mcap` (the one
+//! named `logger`: `<run>.mcap`). It is the runtime's own
 //! node (kind `logger`), no part of the graph: it records whatever the
 //! graph's nodes publish.
 
@@ -14,7 +16,7 @@ use std::{
 };
 
 use anyhow::{Context, Result, anyhow};
-use rths_app::bad_input;
+use rths_app::{bad_input, launch::LOGGER};
 use rths_messages::{Body, Control, Envelope, NodeState, batch, decode, keys};
 use rths_recording::runlog::{self, FLUSH_PERIOD, RunLogWriter};
 use zenoh::Wait;
@@ -28,18 +30,27 @@ use crate::NodeContext;
 fn accept(
     log: &mut RunLogWriter<BufWriter<File>>,
     ctx: &NodeContext,
+    scope: &Scope,
     key: &str,
     bytes: &[u8],
     recv_ns: u64,
 ) -> Result<Option<Envelope>> {
     let ours = |bytes: &[u8]| decode(bytes).ok().filter(|e| e.header.run == ctx.run);
+    // Another site's sample or status is that site's logger's to write.
+    let in_scope = |env: &Envelope| match &env.body {
+        Body::Status(st) => scope.covers(&st.node),
+        Body::Control(_) => true,
+        _ => scope.covers(&env.header.publisher),
+    };
     let Some(topic) = keys::logged_topic(key, &ctx.run) else {
         let Some(env) = ours(bytes) else {
             ctx.count_rejected();
             return Ok(None);
         };
         ctx.count_received();
-        log.write(key, &env, recv_ns)?;
+        if in_scope(&env) {
+            log.write(key, &env, recv_ns)?;
+        }
         return Ok(Some(env));
     };
     let Ok(parts) = batch::split(bytes) else {
@@ -51,12 +62,44 @@ fn accept(
         match ours(part) {
             Some(env) => {
                 ctx.count_received();
-                log.write(&channel, &env, env.header.wall_ns)?;
+                if in_scope(&env) {
+                    log.write(&channel, &env, env.header.wall_ns)?;
+                }
             }
             None => ctx.count_rejected(),
         }
     }
     Ok(None)
+}
+
+/// Which nodes a logger records: every node of the run when it is the
+/// run's only logger; with one logger per site, its own site's, so that
+/// each site keeps a complete log of its side however the link between
+/// them fares.
+struct Scope {
+    /// `None`: every node.
+    nodes: Option<BTreeSet<String>>,
+}
+
+impl Scope {
+    fn of(launch: &rths_app::Launch, logger: &str) -> Self {
+        let nodes = &launch.file.nodes;
+        let loggers = nodes.iter().filter(|n| n.kind() == LOGGER).count();
+        let site = launch.node(logger).map(|n| n.site.clone());
+        Self {
+            nodes: (loggers > 1).then(|| {
+                nodes
+                    .iter()
+                    .filter(|n| Some(&n.site) == site.as_ref())
+                    .map(|n| n.name.clone())
+                    .collect()
+            }),
+        }
+    }
+
+    fn covers(&self, node: &str) -> bool {
+        self.nodes.as_ref().is_none_or(|n| n.contains(node))
+    }
 }
 
 /// Subscribes to the run, waits for its start and records until every
@@ -65,7 +108,7 @@ pub(crate) fn record(ctx: &mut NodeContext) -> Result<()> {
     let dir = ctx.launch.out_dir();
     std::fs::create_dir_all(&dir)
         .map_err(|e| bad_input(format!("out_dir {}: {e}", dir.display())))?;
-    let path = runlog::path(&dir, &ctx.run);
+    let path = runlog::path(&dir, &runlog::stem(&ctx.run, &ctx.name));
     let file = File::create(&path).with_context(|| format!("creating {}", path.display()))?;
     let mut rec = RunLogWriter::new(
         BufWriter::new(file),
@@ -100,11 +143,12 @@ pub(crate) fn record(ctx: &mut NodeContext) -> Result<()> {
     drop(tx);
     ctx.wait_start()?;
     let launch = ctx.launch.clone();
+    let scope = Scope::of(&launch, &ctx.name);
     let others: BTreeSet<&str> = launch
         .file
         .nodes
         .iter()
-        .filter(|n| n.is_loop())
+        .filter(|n| n.is_loop() && scope.covers(&n.name))
         .map(|n| n.name.as_str())
         .collect();
     let mut finished: BTreeSet<String> = BTreeSet::new();
@@ -113,7 +157,7 @@ pub(crate) fn record(ctx: &mut NodeContext) -> Result<()> {
     loop {
         match rx.recv_timeout(Duration::from_millis(50)) {
             Ok((key, bytes, recv_ns)) => {
-                if let Some(env) = accept(&mut rec, ctx, &key, &bytes, recv_ns)? {
+                if let Some(env) = accept(&mut rec, ctx, &scope, &key, &bytes, recv_ns)? {
                     if let Body::Status(st) = &env.body
                         && matches!(st.state, NodeState::Done | NodeState::Failed)
                     {
@@ -138,7 +182,7 @@ pub(crate) fn record(ctx: &mut NodeContext) -> Result<()> {
         }
         if stop_at.is_some_and(|t| Instant::now() >= t) {
             while let Ok((key, bytes, recv_ns)) = rx.try_recv() {
-                accept(&mut rec, ctx, &key, &bytes, recv_ns)?;
+                accept(&mut rec, ctx, &scope, &key, &bytes, recv_ns)?;
             }
             break;
         }

@@ -63,7 +63,7 @@ impl Default for Options {
             rls_memory_s: 10.0,
             rls_confidence_n2: 1e4,
             correction_hz: 2.0,
-            settle_s: 0.25,
+            settle_s: 0.1,
             margin_ms: 150.0,
             energy_ratio: 0.25,
             energy_floor_j: 1.0,

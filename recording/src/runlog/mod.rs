@@ -62,9 +62,20 @@ pub const PROFILE_PREFIX: &str = "rths-run-log-v";
 /// How often the writer's completed data reaches the disk at most.
 pub const FLUSH_PERIOD: Duration = Duration::from_secs(1);
 
-/// The run log of run `run` in `out_dir`.
-pub fn path(out_dir: &Path, run: &str) -> PathBuf {
-    out_dir.join(format!("{run}.mcap"))
+/// The run log `stem` ([`stem`]) in `out_dir`.
+pub fn path(out_dir: &Path, stem: &str) -> PathBuf {
+    out_dir.join(format!("{stem}.mcap"))
+}
+
+/// The name of the files (log, summary) of logger node `logger` of run
+/// `run`: `<run>` for the node named `logger` (a run's one logger, or the
+/// coordinating site's), `<run>.<logger>` for another (one per site).
+pub fn stem(run: &str, logger: &str) -> String {
+    if logger == "logger" {
+        run.to_string()
+    } else {
+        format!("{run}.{logger}")
+    }
 }
 
 /// The JSON object logged for a sample: header fields, then body fields.
