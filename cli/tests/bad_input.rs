@@ -735,9 +735,23 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["logger: error", "out_dir", "nan.csv/out"],
         ),
         case(
-            "launch: two sites without --site",
-            &["launch", "launch/two-site.toml"],
-            &["--site"],
+            "launch: --rtt-ms for one site",
+            &[
+                "launch",
+                "launch/wan.toml",
+                "--site",
+                "numerical",
+                "--run",
+                "r",
+                "--rtt-ms",
+                "250",
+            ],
+            &["--rtt-ms", "no --site"],
+        ),
+        case(
+            "launch: --rtt-ms below the link's jitter",
+            &["launch", "launch/wan.toml", "--rtt-ms", "10"],
+            &["--rtt-ms 10", "jitter_ms (40 ms)"],
         ),
         case(
             "launch: --site without --run",

@@ -19,13 +19,14 @@ use super::{Args, CliMode, run_id};
 
 /// Runs every site of `launch` on this host and waits for all of them.
 pub(super) fn run(args: &Args, launch: &Launch) -> Result<()> {
+    let delay = delay_ms(args, launch)?;
     let exe = std::env::current_exe().context("locating the rths executable")?;
     let run = run_id(args, launch)?;
     let out = args.out.clone().unwrap_or_else(|| launch.out_dir());
     std::fs::create_dir_all(&out)
         .map_err(|e| bad_input(format!("out dir {}: {e}", out.display())))?;
     let mut relay = match &launch.file.link {
-        Some(_) => Some(start_relay(&exe, args, launch, &out, &run)?),
+        Some(_) => Some(start_relay(&exe, args, launch, delay, &out, &run)?),
         None => None,
     };
     let mut sites = Vec::new();
@@ -60,7 +61,7 @@ pub(super) fn run(args: &Args, launch: &Launch) -> Result<()> {
             .cloned()
             .collect::<Vec<_>>()
             .join(", "),
-        relay_note(args, launch)
+        relay_note(launch, delay)
     );
     let mut worst = (0, String::new());
     for (site, mut child) in sites {
@@ -109,28 +110,34 @@ fn delay_ms(args: &Args, launch: &Launch) -> Result<f64> {
     }
 }
 
-fn relay_note(args: &Args, launch: &Launch) -> String {
-    match (&launch.file.link, delay_ms(args, launch)) {
-        (Some(l), Ok(d)) => format!(
-            ", over an emulated link: {d} ms + [0, {}] ms each way (mean round trip {:.0} ms), loss {}",
+fn relay_note(launch: &Launch, delay: f64) -> String {
+    match &launch.file.link {
+        Some(l) => format!(
+            ", over an emulated link: {delay} ms + [0, {}] ms each way (mean round trip {:.0} ms), loss {}",
             l.jitter_ms,
-            2.0 * d + l.jitter_ms,
+            2.0 * delay + l.jitter_ms,
             l.loss
         ),
-        _ => String::new(),
+        None => String::new(),
     }
 }
 
 /// Starts `rths relay` for the site with `via`, its output in
 /// `<out>/<run>.relay.log`, and gives it a moment to listen.
-fn start_relay(exe: &Path, args: &Args, launch: &Launch, out: &Path, run: &str) -> Result<Child> {
+fn start_relay(
+    exe: &Path,
+    args: &Args,
+    launch: &Launch,
+    delay: f64,
+    out: &Path,
+    run: &str,
+) -> Result<Child> {
     let (Some(link), Some((site, _))) = (
         &launch.file.link,
         launch.file.sites.iter().find(|(_, s)| s.via.is_some()),
     ) else {
         return Err(bad_input("link: no site has `via`"));
     };
-    let delay = delay_ms(args, launch)?;
     let log_path = out.join(format!("{run}.relay.log"));
     let log =
         File::create(&log_path).with_context(|| format!("creating {}", log_path.display()))?;
