@@ -357,18 +357,21 @@ pub struct PlayoutCounts {
 /// The physical site's playout buffer: samples of the numerical site's
 /// steps, every `stride` steps, come in with the link's delay and jitter;
 /// at step p it plays the motion of step p − D, interpolated between the
-/// samples around it, with D fixed once: the largest one-way delay seen in
+/// samples around it (a cubic through their positions and velocities), with D fixed once: the largest one-way delay seen in
 /// the first `settle` samples plus `margin` steps (and one stride less a
 /// step, so the sample after a played step between two is there), or the
 /// step at which the settling ended if that is later, so that the first
 /// step played is step 0: the specimen starts from rest, never with a
 /// jump to a motion already under way. So the jitter becomes a constant,
 /// known delay. A sample later than its turn is counted late; a
-/// step without the sample after it holds the one before (counted), and
+/// step without the sample after it coasts to rest from the one before
+/// (counted held), and
 /// before the first sample the buffer plays nothing: the specimen at rest.
 #[derive(Debug, Clone)]
 pub struct Playout {
     stride: u64,
+    /// The step [s].
+    dt: f64,
     settle: usize,
     margin: u64,
     delays: Vec<u64>,
@@ -385,9 +388,12 @@ pub struct Playout {
 }
 
 impl Playout {
-    pub fn new(stride: u64, settle: usize, margin: u64) -> Self {
+    /// Samples every `stride` steps of `dt` [s]; D from the first
+    /// `settle` samples plus `margin` steps.
+    pub fn new(stride: u64, settle: usize, margin: u64, dt: f64) -> Self {
         Self {
             stride: stride.max(1),
+            dt,
             settle: settle.max(1),
             margin,
             delays: Vec::new(),
@@ -448,17 +454,17 @@ impl Playout {
                     self.counts.missing += (b - a) / self.stride - 1;
                     self.gap_counted = b;
                 }
-                let f = (target - a) as f64 / (b - a) as f64;
-                Motion {
-                    x: ma.x + f * (mb.x - ma.x),
-                    v: ma.v + f * (mb.v - ma.v),
-                    command_v: ma.command_v,
-                }
+                hermite(
+                    &ma,
+                    &mb,
+                    (target - a) as f64 / (b - a) as f64,
+                    (b - a) as f64 * self.dt,
+                )
             }
             (Some((_, m)), Some(_)) => m,
-            (Some((_, m)), None) => {
+            (Some((a, m)), None) => {
                 self.counts.held += 1;
-                m
+                coast(&m, (target - a) as f64 * self.dt)
             }
             (None, _) => return None,
         };
@@ -468,6 +474,44 @@ impl Playout {
         }
         self.last_played = Some(target);
         Some(out)
+    }
+}
+
+/// How fast a motion whose samples stopped coming comes to rest [s].
+const COAST_S: f64 = 0.02;
+
+/// The motion `t` [s] after the last sample `m` while no later one has
+/// come: its velocity decays to rest with [`COAST_S`], position and
+/// velocity continuous. Holding the position instead would stop the
+/// specimen within a step, a velocity step that the tracking compensator's
+/// extrapolation turns into a swing past the velocity interlock.
+fn coast(m: &Motion, t: f64) -> Motion {
+    let decay = (-t / COAST_S).exp();
+    Motion {
+        x: m.x + m.v * COAST_S * (1.0 - decay),
+        v: m.v * decay,
+        command_v: m.command_v,
+    }
+}
+
+/// The motion a fraction `s` of the way from `a` to `b`, `h` [s] apart:
+/// the cubic through both positions with both velocities, so the motion
+/// played across a lost sample keeps a continuous velocity. A straight line
+/// would kink it, and a tracking compensator that extrapolates over the
+/// actuator's delay (a cubic 16 ms ahead) turns a kink into a swing of
+/// millimetres.
+fn hermite(a: &Motion, b: &Motion, s: f64, h: f64) -> Motion {
+    let (s2, s3) = (s * s, s * s * s);
+    Motion {
+        x: (2.0 * s3 - 3.0 * s2 + 1.0) * a.x
+            + (s3 - 2.0 * s2 + s) * h * a.v
+            + (-2.0 * s3 + 3.0 * s2) * b.x
+            + (s3 - s2) * h * b.v,
+        v: (6.0 * s2 - 6.0 * s) / h * a.x
+            + (3.0 * s2 - 4.0 * s + 1.0) * a.v
+            + (6.0 * s - 6.0 * s2) / h * b.x
+            + (3.0 * s2 - 2.0 * s) * b.v,
+        command_v: a.command_v,
     }
 }
 
@@ -634,7 +678,7 @@ mod tests {
     #[test]
     fn the_playout_buffer_turns_jitter_into_a_constant_delay() {
         let stride = 5;
-        let mut b = Playout::new(stride, 200, 10);
+        let mut b = Playout::new(stride, 200, 10, 1.0);
         let sent = |k: u64| Motion {
             x: k as f64,
             v: 1.0,
@@ -654,7 +698,7 @@ mod tests {
         arrivals.sort();
         let mut played = Vec::new();
         let mut next = arrivals.iter().peekable();
-        for now in 0..11_000u64 {
+        for now in 0..13_000u64 {
             while let Some((_, k)) = next.next_if(|(at, _)| *at <= now) {
                 b.push(*k, sent(*k), now);
             }
@@ -673,11 +717,22 @@ mod tests {
         // Played from step 0 on: the motion starts from rest.
         assert_eq!(played.first().map(|(now, m)| (*now, m.x)), Some((d, 0.0)));
         // Played at the constant delay: x of step now − D, exactly, up to
-        // the last step sent (then the last sample, held).
-        for (now, m) in played.iter().filter(|(now, _)| now - d <= 1999 * stride) {
-            assert_eq!(m.x, (now - d) as f64, "at {now}");
+        // the last step sent, the velocity never zero; then the motion
+        // coasts to rest from the last sample, never jumping back.
+        let last = 1999 * stride;
+        let (sent_part, after): (Vec<_>, Vec<_>) =
+            played.iter().partition(|(now, _)| now - d <= last);
+        for (now, m) in &sent_part {
+            assert!((m.x - (now - d) as f64).abs() < 1e-9, "at {now}: {}", m.x);
+            assert!((m.v - 1.0).abs() < 1e-9, "at {now}: v {}", m.v);
         }
-        assert!(played.iter().all(|(_, m)| m.v == 1.0), "never zero");
+        for w in after.windows(2) {
+            assert!(w[0].1.x <= w[1].1.x && w[1].1.x <= last as f64 + COAST_S * 1.0);
+        }
+        assert!(
+            after.last().is_some_and(|(_, m)| m.v.abs() < 1e-9),
+            "at rest"
+        );
         // Step 5000's (lost) and 6000's (late) were missing at their turn.
         assert_eq!(b.counts.missing, 2);
         assert_eq!(b.counts.late, 1);

@@ -725,3 +725,154 @@ fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
         worst_misses * 1e2
     );
 }
+
+/// `launch/wan.toml` between the namespaces: the numerical site at
+/// 10.77.0.1, the physical site at 10.77.0.2, through `rths relay` on the
+/// physical side's loopback (`relay`) or straight over the veth; the test
+/// starts the relay itself, so the file's `[link]` goes.
+fn wan_variant(dir: &Path, relay: bool) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("launch/wan.toml")).expect("wan launch file");
+    let mut out = String::new();
+    let mut in_link = false;
+    for line in text.lines() {
+        if line.starts_with('[') {
+            in_link = line.trim() == "[link]";
+        }
+        if in_link {
+            continue;
+        }
+        let line = line
+            .replace("127.0.0.1", "10.77.0.1")
+            .replace("127.0.0.3", "10.77.0.2");
+        let line = match line.starts_with("via = ") {
+            true if relay => "via = \"127.0.0.1\"".to_string(),
+            true => continue,
+            false => line,
+        };
+        out.push_str(&line);
+        out.push('\n');
+    }
+    let model = root().join("configs/models/rths-sa.toml");
+    let out = out.replace(
+        "model = \"../configs/models/rths-sa.toml\"",
+        &format!("model = {:?}", model.display().to_string()),
+    );
+    assert!(out.contains("10.77.0.2:47711") && !out.lines().any(|l| l == "[link]"));
+    let p = dir.join("wan.toml");
+    std::fs::write(&p, out).expect("write wan variant");
+    p
+}
+
+/// The newest publisher wall clock [ns] among the logged samples of the
+/// topic ending in `suffix`, and whether its steps run 0, 1, 2, … unbroken.
+fn last_wall_ns(out: &Path, suffix: &str) -> (u64, bool) {
+    let m = logged(&mcap_file(out), suffix);
+    let last = m.iter().filter_map(|m| m["wall_ns"].as_u64()).max();
+    (
+        last.expect("samples logged"),
+        contiguous_from_zero(&steps(&m)),
+    )
+}
+
+/// The WAN coupling between two namespaces through a relay holding each
+/// way 55–95 ms (150 ms mean round trip, as `launch/wan.toml`'s link), in
+/// realtime: both sites complete, each logs its own side, and the floors
+/// follow the in-process run (the local RTHS) within a few % of their peak.
+#[test]
+fn wan_coupling_between_namespaces_across_150_ms_follows_the_local_rths() {
+    let _host = realtime_alone();
+    let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let hosts = Hosts::new(5);
+    let dir = tmp("wan-relay");
+    let launch = wan_variant(&dir, true);
+    let relay = Relay::start(
+        &hosts,
+        &launch,
+        &["--delay-ms", "55", "--jitter-ms", "40", "--seed", "3"],
+    );
+    let (on, op) = run_sites(&hosts, &launch, &dir, &["--duration", "6"]);
+    let text = relay.stop();
+    println!("{}", String::from_utf8_lossy(&op.stdout));
+    assert_sites_ok(&on, &op);
+    let (forwarded, _, _, _) = Relay::counts(&text);
+    assert!(
+        forwarded > 10_000,
+        "the sites' samples crossed the relay: {text}"
+    );
+    let s = summary(&dir.join("numerical"));
+    assert_eq!((s.mode, s.steps), (Mode::Realtime, 30_001));
+    for x in ["x1", "x2", "x3"] {
+        let rel = s.vs_in_process[x];
+        println!("{x}: max |difference| / peak {rel:.2e}");
+        assert!(rel < 0.05, "{x}: {rel} of its peak off the local RTHS");
+    }
+    // The round trip the numerical site measured: 150 ms ± the jitter and
+    // the playout's margin, at 5 kHz.
+    let rt = s.nodes["wan-numerical-1"].backend["round_trip_steps"];
+    assert!((750..4_000).contains(&rt), "round trip {rt} steps");
+    // Each site's log is its own side's, complete.
+    let p = summary(&dir.join("physical"));
+    assert!(p.log_complete && s.log_complete);
+    assert!(p.topics.keys().any(|k| k.ends_with("actuator/command/1")));
+    assert!(!s.topics.keys().any(|k| k.ends_with("actuator/command/1")));
+}
+
+/// A partition in realtime: at 4 s into the run the veth link goes down
+/// (silently: no FIN, no RST). Each site stops by itself on its input
+/// watchdog (input_timeout_s = 1 s), without waiting for the other: the
+/// physical site's loop ends, the plant at its safe state, within the
+/// timeout + 50 ms of the cut, the numerical site within its timeout too;
+/// both exit 3 and each keeps its log complete up to the end.
+#[test]
+fn a_cut_link_leaves_each_site_safe_within_its_input_timeout() {
+    let _host = realtime_alone();
+    let _one = SERIAL.lock().unwrap_or_else(|p| p.into_inner());
+    let hosts = Hosts::new(6);
+    let dir = tmp("wan-cut");
+    let launch = wan_variant(&dir, false);
+    let physical = site(&hosts.b, &launch, "physical", &dir.join("physical"), &[]);
+    let numerical = site(&hosts.a, &launch, "numerical", &dir.join("numerical"), &[]);
+    // Cut once the run is under way: the numerical site's log grows.
+    let started = std::time::Instant::now();
+    let log = dir.join("numerical/twosite.mcap");
+    while std::fs::metadata(&log).map_or(0, |m| m.len()) < 2_000_000 {
+        assert!(started.elapsed().as_secs() < 60, "the run never got going");
+        std::thread::sleep(std::time::Duration::from_millis(20));
+    }
+    let dev = format!("vp{}", hosts.b.trim_start_matches("rths-phy-"));
+    ip(&["-n", &hosts.b, "link", "set", &dev, "down"]);
+    let cut_ns = rths_node_runtime::wall_ns();
+    let on = numerical.wait_with_output().unwrap();
+    let op = physical.wait_with_output().unwrap();
+    for (name, o) in [("numerical", &on), ("physical", &op)] {
+        println!("{name}: {}", String::from_utf8_lossy(&o.stderr));
+        assert_eq!(o.status.code(), Some(3), "{name} site");
+    }
+    let limit_ns = 1_050_000_000;
+    let (phys_end, phys_whole) = last_wall_ns(&dir.join("physical"), "actuator/command/1");
+    let (num_end, num_whole) = last_wall_ns(&dir.join("numerical"), "numerical/response");
+    let after = |end: u64| end as f64 * 1e-9 - cut_ns as f64 * 1e-9;
+    println!(
+        "after the cut: the physical loop stopped at +{:.3} s, the numerical at +{:.3} s",
+        after(phys_end),
+        after(num_end)
+    );
+    assert!(phys_end > cut_ns && phys_end - cut_ns <= limit_ns);
+    assert!(num_end > cut_ns && num_end - cut_ns <= limit_ns);
+    assert!(phys_whole && num_whole, "a log with a gap");
+    let p = summary(&dir.join("physical"));
+    assert!(p.log_complete, "the physical site's log");
+    let plant = &p.nodes["plant"].detail;
+    assert!(plant.contains("safe state"), "plant: {plant}");
+    // Named: the site's launcher misses the other site's heartbeats, or a
+    // node its input.
+    assert!(
+        ["cut off", "wan/uplink", "silent"]
+            .iter()
+            .any(|w| p.outcome.contains(w)),
+        "{}",
+        p.outcome
+    );
+    let s = summary(&dir.join("numerical"));
+    assert!(s.log_complete, "the numerical site's log");
+}

@@ -5,12 +5,8 @@
 use std::sync::{Arc, OnceLock};
 
 use anyhow::{Result, anyhow};
-use rths_messages::{Body, Envelope, Header, batch::Batch, encode_into, keys};
-use zenoh::{
-    Session, Wait,
-    pubsub::Publisher,
-    qos::{CongestionControl, Priority},
-};
+use rths_messages::{Body, Envelope, Header, Mode, batch::Batch, encode_into, keys};
+use zenoh::{Session, Wait, pubsub::Publisher, qos::Priority};
 
 use crate::{
     Start,
@@ -23,9 +19,14 @@ use crate::{
 pub const LOG_BATCH_PERIOD_NS: u64 = 20_000_000;
 
 /// The output of one declared port: every sample goes to its consumers at
-/// once (express, realtime priority) and to the logger in batches
+/// once (realtime priority) and to the logger in batches
 /// ([`rths_messages::batch`]) of up to 8 KiB or [`LOG_BATCH_PERIOD_NS`],
 /// both with the mode's congestion control ([`crate::session::congestion`]).
+/// A sample is express (never batched) in lockstep; in realtime Zenoh may
+/// batch it, which it does only while a link is backed up: a queue holds
+/// 16 batches, which is 16 express samples but thousands of batched ones,
+/// so a link that stalls for a moment (a retransmission across a long
+/// link) delays the samples instead of dropping them.
 pub(crate) struct RemoteOutput {
     publisher: Publisher<'static>,
     log: Publisher<'static>,
@@ -46,18 +47,18 @@ impl RemoteOutput {
         topic: &str,
         shared: SharedRef,
         start: Arc<OnceLock<Start>>,
-        congestion: CongestionControl,
+        mode: Mode,
     ) -> Result<Self> {
-        let declare = |key: String, express: bool| {
+        let declare = |key: String, data: bool| {
             session
                 .declare_publisher(key)
-                .congestion_control(congestion)
-                .priority(if express {
+                .congestion_control(crate::session::congestion(mode))
+                .priority(if data {
                     Priority::RealTime
                 } else {
                     Priority::DataLow
                 })
-                .express(express)
+                .express(data && mode == Mode::Lockstep)
                 .wait()
                 .map_err(|e| anyhow!("declaring publisher {topic}: {e}"))
         };

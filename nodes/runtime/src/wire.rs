@@ -53,7 +53,7 @@ impl Wire {
                         &p.topic,
                         ctx.shared.clone(),
                         ctx.start.clone(),
-                        crate::session::congestion(ctx.launch.file.mode.into()),
+                        ctx.launch.file.mode.into(),
                     )?),
                 })
             })

@@ -32,11 +32,12 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
     let rate = setup.model.run.rate_hz;
     // Lockstep has no jitter: the first sample's delay is the link's.
     let playout = match setup.mode {
-        Mode::Lockstep => Playout::new(1, 1, 0),
+        Mode::Lockstep => Playout::new(1, 1, 0, 1.0 / rate),
         Mode::Realtime => Playout::new(
             1,
             ((o.settle_s * rate).ceil() as usize).max(1),
             (o.margin_ms * 1e-3 * rate).ceil() as u64,
+            1.0 / rate,
         ),
     };
     let play = ports.stage("play");
@@ -48,7 +49,7 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
             stage,
             input: ports.stream(stage, &topics::uplink_command(i), WanCommand::default())?,
             out: ports.output(stage, &topics::played_command(i))?,
-            playout: Playout::new(1, usize::MAX, 0),
+            playout: Playout::new(1, usize::MAX, 0, 1.0 / rate),
             last: 0,
             missing: 0,
         })
