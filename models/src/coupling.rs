@@ -572,18 +572,7 @@ mod tests {
     /// scaled by `scale`: its force `scale` times the damper's.
     fn spencer(scale: f64) -> DamperModel {
         let mut p = SpencerParams::hit_table_4_1();
-        for c in [
-            &mut p.alpha_a,
-            &mut p.alpha_b,
-            &mut p.c0a,
-            &mut p.c0b,
-            &mut p.c1a,
-            &mut p.c1b,
-            &mut p.k0,
-            &mut p.k1,
-        ] {
-            *c *= scale;
-        }
+        p.scale_force(scale);
         DamperModel::Spencer(Spencer::new(p, DEFAULT_SUBSTEPS, 0.0).unwrap())
     }
 

@@ -72,6 +72,24 @@ impl SpencerParams {
         }
     }
 
+    /// Scales every force coefficient (α, c0, c1, k0, k1, Eq. 4.1–4.2) by
+    /// `s`: the force of the same motion and command, `s` times over (the
+    /// evolutionary shape γ, β, A, n, η is unchanged).
+    pub fn scale_force(&mut self, s: f64) {
+        for c in [
+            &mut self.alpha_a,
+            &mut self.alpha_b,
+            &mut self.c0a,
+            &mut self.c0b,
+            &mut self.c1a,
+            &mut self.c1b,
+            &mut self.k0,
+            &mut self.k1,
+        ] {
+            *c *= s;
+        }
+    }
+
     /// Rejects non-finite or non-physical values, naming the parameter.
     pub fn validate(&self, prefix: &str) -> Result<()> {
         let fields = [

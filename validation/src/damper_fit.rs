@@ -207,18 +207,7 @@ pub fn fit_spencer(
             if !(s.is_finite() && s > 0.0) {
                 continue;
             }
-            for v in [
-                &mut p.alpha_a,
-                &mut p.alpha_b,
-                &mut p.c0a,
-                &mut p.c0b,
-                &mut p.c1a,
-                &mut p.c1b,
-                &mut p.k0,
-                &mut p.k1,
-            ] {
-                *v *= s;
-            }
+            p.scale_force(s);
             let err: f64 = (fm[settle..].iter().zip(&f[settle..]))
                 .map(|(m, y)| (s * y - m).powi(2))
                 .sum();
