@@ -7,11 +7,10 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use anyhow::Result;
 use rths_app::bad_input;
-use rths_messages::{Mode, keys};
-use rths_models::{config::ModelFile, structure::Structure};
+use rths_messages::keys;
 
 use crate::{
-    kind::{LOGGER, NodeSpec, Registry, Setup},
+    kind::{Context, LOGGER, NodeSpec, Registry, Setup},
     node::DynNode,
     ports::{Direction, PortDecl, Ports, Role, Stage, Topics},
 };
@@ -33,22 +32,6 @@ impl Instance {
             .filter(|p| p.direction == Direction::Output)
             .map(|p| p.topic.as_str())
     }
-}
-
-/// What every node of a graph is built with besides its spec.
-pub struct Context<'a> {
-    pub model: &'a ModelFile,
-    pub structure: &'a Structure,
-    /// The model file, for messages.
-    pub source: &'a str,
-    /// The launch file's mode (how a backend answers: stepped or
-    /// free-running), known before the start.
-    pub mode: Mode,
-    /// Realtime: the input age beyond which a sample is stale [steps].
-    pub max_age_steps: u64,
-    /// The run's ground acceleration at the run's rate [m/s²], loaded on
-    /// demand (only the ground-motion player needs it).
-    pub record: &'a dyn Fn() -> Result<Vec<f64>>,
 }
 
 /// The graph: its nodes (the logger aside) and the loop's order, every
@@ -263,7 +246,7 @@ fn loop_order(nodes: &[Instance]) -> Result<Vec<(usize, Stage)>> {
 
 #[cfg(test)]
 mod tests {
-    use rths_messages::GroundSample;
+    use rths_messages::{GroundSample, Mode};
 
     use super::*;
     use crate::{

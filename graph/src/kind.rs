@@ -9,11 +9,12 @@ use anyhow::Result;
 use rths_app::{Launch, bad_input};
 use rths_messages::Mode;
 use rths_models::{
-    config::Substructure,
+    config::{ModelFile, Substructure},
     plant::{PlantBackend, SimPlant},
+    structure::Structure,
 };
 
-use crate::{build::Context, node::DynNode, ports::Ports};
+use crate::{node::DynNode, ports::Ports};
 
 /// The kind of the run's recorder, which the runtime provides: it records
 /// whatever the graph publishes and is no part of the graph.
@@ -66,6 +67,22 @@ impl std::fmt::Debug for Kind {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.debug_struct("Kind").field("name", &self.name).finish()
     }
+}
+
+/// What every node of a graph is built with besides its spec.
+pub struct Context<'a> {
+    pub model: &'a ModelFile,
+    pub structure: &'a Structure,
+    /// The model file, for messages.
+    pub source: &'a str,
+    /// The launch file's mode (how a backend answers: stepped or
+    /// free-running), known before the start.
+    pub mode: Mode,
+    /// Realtime: the input age beyond which a sample is stale [steps].
+    pub max_age_steps: u64,
+    /// The run's ground acceleration at the run's rate [m/s²], loaded on
+    /// demand (only the ground-motion player needs it).
+    pub record: &'a dyn Fn() -> Result<Vec<f64>>,
 }
 
 /// What a node kind builds its node from: its spec, the registry's

@@ -29,8 +29,8 @@ mod local;
 mod node;
 mod ports;
 
-pub use build::{Context, Graph, Instance};
-pub use kind::{Backend, BackendConfig, Kind, LOGGER, NodeSpec, Registry, Setup};
+pub use build::{Graph, Instance};
+pub use kind::{Backend, BackendConfig, Context, Kind, LOGGER, NodeSpec, Registry, Setup};
 pub use local::{InProcess, LocalNode};
 pub use node::{DynNode, End, Fault, Io, Local, Node, RemoteIo, RunInfo};
 pub use ports::{Direction, Input, Output, PortDecl, Ports, Role, Stage, Topics};
