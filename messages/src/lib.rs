@@ -481,6 +481,31 @@ mod tests {
                 ag: 0.0,
                 fd: Floors::zeros(1),
             }),
+            check(WanMotion {
+                n: 1,
+                step: 2,
+                x: 3.0,
+                v: 4.0,
+            }),
+            check(WanCommand {
+                n: 1,
+                step: 2,
+                v: 1.5,
+            }),
+            check(WanMeasurement {
+                n: 1,
+                step: 9,
+                answers: 2,
+                fd: 5.0,
+                xm: 6.0,
+            }),
+            check(CouplingState {
+                theta: [1.0, 0.9, 1.1],
+                correction: 2.0,
+                added_j: 0.1,
+                exchanged_j: 3.0,
+                round_trip_steps: 750,
+            }),
         ];
         assert_eq!(names, PAYLOADS);
         let wrong = PlantMeasurement::from_body(&Body::Ground(GroundSample { ag: 1.0 }));

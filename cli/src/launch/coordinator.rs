@@ -180,22 +180,37 @@ impl Coordinator {
     }
 
     /// The failed node whose fault stopped the run. A node that a failed
-    /// node of its process stopped names that one, whose report follows it
-    /// by a moment (its safe state comes first); it stands for the cause
-    /// only if that report is half a second late.
+    /// node of its process stopped names that one, whose report follows
+    /// once its safe state is reached (a plant returning a frozen target's
+    /// actuator to zero takes seconds): while that node still runs (its
+    /// heartbeats, which the silence watchdog follows, say so) the
+    /// launcher waits for its report; the stopped node stands for the
+    /// cause only when the named one is not running, after 3 s.
     fn fault_cause(&mut self) -> Option<(&String, &Status)> {
         let failed = || {
             self.statuses
                 .iter()
                 .filter(|(_, s)| s.state == NodeState::Failed)
         };
-        let stopped = |s: &Status| SiblingFailed::cause_in(&s.detail).is_some();
-        if failed().any(|(_, s)| !stopped(s)) {
-            return failed().find(|(_, s)| !stopped(s));
+        let cause = |s: &Status| SiblingFailed::cause_in(&s.detail).map(str::to_string);
+        if let Some(own) = failed().find(|(_, s)| cause(s).is_none()) {
+            return Some(own);
         }
-        let first = failed().next()?;
+        let (_, first) = failed().next()?;
+        let named = cause(first).unwrap_or_default();
+        let running = self
+            .statuses
+            .get(&named)
+            .is_some_and(|s| !matches!(s.state, NodeState::Done | NodeState::Failed));
+        if running {
+            return None;
+        }
         let since = *self.stopped_since.get_or_insert_with(Instant::now);
-        (since.elapsed() > Duration::from_millis(500)).then_some(first)
+        if since.elapsed() > Duration::from_secs(3) {
+            failed().next()
+        } else {
+            None
+        }
     }
 
     /// Follows the run to its end, showing its progress (on a terminal);
