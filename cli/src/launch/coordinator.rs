@@ -78,9 +78,11 @@ impl Coordinator {
             .with(zenoh::handlers::FifoChannel::new(4096))
             .wait()
             .map_err(|e| anyhow!("{e}"))?;
+        // The start and the abort must arrive; the launcher is no part of
+        // a loop, and every site stops by itself if the abort cannot.
         let control = session
             .declare_publisher(keys::control(&plan.run))
-            .congestion_control(session::congestion(plan.mode()))
+            .congestion_control(zenoh::qos::CongestionControl::Block)
             .wait()
             .map_err(|e| anyhow!("{e}"))?;
         Ok(Self {
@@ -258,7 +260,13 @@ impl Coordinator {
             if let Some((n, _)) = quiet.iter().find(|(_, d)| *d > heartbeat_limit) {
                 break Some(silence(plan, &quiet, n, heartbeat_limit));
             }
-            let steps: u64 = self.statuses.values().map(|s| s.counters.steps).sum();
+            // Progress: steps taken, and samples taken in (a logger still
+            // writing out its backlog after the last step is making some).
+            let steps: u64 = self
+                .statuses
+                .values()
+                .map(|s| s.counters.steps + s.counters.received)
+                .sum();
             if steps != last_progress.1 {
                 last_progress = (Instant::now(), steps);
             } else if last_progress.0.elapsed() > silent_limit {

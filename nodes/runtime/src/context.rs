@@ -143,7 +143,11 @@ impl NodeContext {
         let session = process.session.clone();
         let status = session
             .declare_publisher(keys::status(run, name))
-            .congestion_control(crate::session::congestion(launch.file.mode.into()))
+            // The final report: sent once the loop has ended and the
+            // plant is safe, so waiting for a congested link holds up
+            // nothing, and a launcher that missed it would call the run
+            // stalled.
+            .congestion_control(CongestionControl::Block)
             .priority(Priority::RealTime)
             .wait()
             .map_err(|e| anyhow!("declaring the status publisher: {e}"))?;
