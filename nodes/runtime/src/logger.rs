@@ -8,7 +8,7 @@
 //! graph's nodes publish.
 
 use std::{
-    collections::BTreeSet,
+    collections::{BTreeMap, BTreeSet},
     fs::File,
     io::BufWriter,
     sync::mpsc,
@@ -104,7 +104,7 @@ impl Scope {
 
 /// Subscribes to the run, waits for its start and records until every
 /// loop node has reported its end (or the run was aborted).
-pub(crate) fn record(ctx: &mut NodeContext) -> Result<()> {
+pub(crate) fn record(ctx: &mut NodeContext, publishers: &BTreeMap<String, String>) -> Result<()> {
     let dir = ctx.launch.out_dir();
     std::fs::create_dir_all(&dir)
         .map_err(|e| bad_input(format!("out_dir {}: {e}", dir.display())))?;
@@ -120,11 +120,19 @@ pub(crate) fn record(ctx: &mut NodeContext) -> Result<()> {
     // a second delivery of every sample.
     let (tx, rx) = mpsc::channel::<(String, Vec<u8>, u64)>();
     let mut subscribers = Vec::new();
-    for key in [
-        keys::all_log(&ctx.run),
-        keys::all_status(&ctx.run),
-        keys::control(&ctx.run),
-    ] {
+    // A site's logger subscribes to its own site's topics only, so no log
+    // batch crosses the link between the sites.
+    let scope = Scope::of(&ctx.launch, &ctx.name);
+    let logs = match &scope.nodes {
+        None => vec![keys::all_log(&ctx.run)],
+        Some(_) => publishers
+            .iter()
+            .filter(|(_, node)| scope.covers(node))
+            .map(|(topic, _)| keys::log(&ctx.run, topic))
+            .collect(),
+    };
+    let others = [keys::all_status(&ctx.run), keys::control(&ctx.run)];
+    for key in logs.into_iter().chain(others) {
         let tx = tx.clone();
         subscribers.push(
             ctx.session()
@@ -143,7 +151,6 @@ pub(crate) fn record(ctx: &mut NodeContext) -> Result<()> {
     drop(tx);
     ctx.wait_start()?;
     let launch = ctx.launch.clone();
-    let scope = Scope::of(&launch, &ctx.name);
     let others: BTreeSet<&str> = launch
         .file
         .nodes

@@ -345,7 +345,7 @@ fn run_logger(name: &str, process: &Process) -> i32 {
         Ok(c) => c,
         Err(e) => return report(name, process, &e),
     };
-    let outcome = logger::record(&mut ctx);
+    let outcome = logger::record(&mut ctx, &process.publishers);
     let code = match &outcome {
         Ok(()) => 0,
         Err(e) => report(name, process, e),
