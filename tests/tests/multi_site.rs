@@ -12,7 +12,7 @@ use std::{
 };
 
 use rths_app::load;
-use rths_messages::Mode;
+use rths_messages::{Mode, NodeState};
 use rths_nodes::sim::Simulation;
 use rths_recording::{summary::RunSummary, table::Table};
 use rths_tests::*;
@@ -282,5 +282,37 @@ fn three_sites_in_realtime_at_1_khz_complete_every_step() {
             lat.iter().any(|l| l.topic == topic && l.count > 9000),
             "{topic}: {lat:?}"
         );
+    }
+}
+
+/// `rths launch <file>` of a file with several sites and no `--site` runs
+/// every site on this host, each its own launcher under one run id: the
+/// same run, equal to the in-process one.
+#[test]
+fn every_site_of_a_file_runs_on_one_host_from_one_command() {
+    let _host = beside_others();
+    let _serial = serial();
+    let dir = tmp("three-site-one-command");
+    let launch = three_site(&dir, &two_dampers(), &[("duration_s", "1.0")]);
+    let o = Command::new(rths_bin())
+        .args(["launch", &launch.display().to_string()])
+        .current_dir(root())
+        .output()
+        .expect("rths launch");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(0), "{err}");
+    assert!(
+        err.contains("sites lab1, lab2, numerical on this host"),
+        "{err}"
+    );
+    let s: RunSummary = summary(&dir.join("out"));
+    assert_eq!(s.steps, 5_001);
+    assert_eq!(
+        s.vs_in_process["max_relative"], 0.0,
+        "{:?}",
+        s.vs_in_process
+    );
+    for (n, st) in &s.nodes {
+        assert_eq!(st.state, NodeState::Done, "{n}: {}", st.detail);
     }
 }
