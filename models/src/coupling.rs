@@ -357,16 +357,16 @@ pub struct PlayoutCounts {
 /// The physical site's playout buffer: samples of the numerical site's
 /// steps, every `stride` steps, come in with the link's delay and jitter;
 /// at step p it plays the motion of step p − D, interpolated between the
-/// samples around it (a cubic through their positions and velocities), with D fixed once: the largest one-way delay seen in
-/// the first `settle` samples plus `margin` steps (and one stride less a
-/// step, so the sample after a played step between two is there), or the
-/// step at which the settling ended if that is later, so that the first
-/// step played is step 0: the specimen starts from rest, never with a
-/// jump to a motion already under way. So the jitter becomes a constant,
-/// known delay. A sample later than its turn is counted late; a
-/// step without the sample after it coasts to rest from the one before
-/// (counted held), and
-/// before the first sample the buffer plays nothing: the specimen at rest.
+/// samples around it (a cubic through their positions and velocities),
+/// with D fixed once: the largest one-way delay seen in the first `settle`
+/// samples plus `margin` steps (and one stride less a step, so the sample
+/// after a played step between two is there), or the step at which the
+/// settling ended if that is later, so that the first step played is step
+/// 0: the specimen starts from rest, never with a jump to a motion already
+/// under way. So the jitter becomes a constant, known delay. A sample
+/// later than its turn is counted late; a step without the sample after it
+/// coasts to rest from the one before (counted held), and before the first
+/// sample the buffer plays nothing: the specimen at rest.
 #[derive(Debug, Clone)]
 pub struct Playout {
     stride: u64,

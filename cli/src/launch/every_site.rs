@@ -13,9 +13,9 @@ use std::{
 };
 
 use anyhow::{Context, Result, anyhow};
-use rths_app::{Launch, bad_input, fault};
+use rths_app::{Launch, bad_input, fault, launch::Link};
 
-use super::{Args, CliMode, run_id};
+use super::{Args, run_id};
 
 /// Runs every site of `launch` on this host and waits for all of them.
 pub(super) fn run(args: &Args, launch: &Launch) -> Result<()> {
@@ -26,11 +26,12 @@ pub(super) fn run(args: &Args, launch: &Launch) -> Result<()> {
     std::fs::create_dir_all(&out)
         .map_err(|e| bad_input(format!("out dir {}: {e}", out.display())))?;
     let mut relay = match &launch.file.link {
-        Some(_) => Some(start_relay(&exe, args, launch, delay, &out, &run)?),
+        Some(link) => Some(start_relay(&exe, args, launch, link, delay, &out, &run)?),
         None => None,
     };
+    let names: Vec<&str> = launch.file.sites.keys().map(String::as_str).collect();
     let mut sites = Vec::new();
-    for site in launch.file.sites.keys() {
+    for site in &names {
         let mut c = Command::new(&exe);
         c.arg("launch")
             .arg(&args.launch)
@@ -38,32 +39,20 @@ pub(super) fn run(args: &Args, launch: &Launch) -> Result<()> {
             .arg("--out")
             .arg(&out);
         if let Some(m) = args.mode {
-            c.args([
-                "--mode",
-                match m {
-                    CliMode::Lockstep => "lockstep",
-                    CliMode::Realtime => "realtime",
-                },
-            ]);
+            c.args(["--mode", m.name()]);
         }
         if let Some(d) = args.duration {
             c.args(["--duration", &d.to_string()]);
         }
         let child = c.spawn().with_context(|| format!("starting site {site}"))?;
-        sites.push((site.clone(), child));
+        sites.push((*site, child));
     }
     eprintln!(
         "rths launch: run {run}: sites {} on this host{}",
-        launch
-            .file
-            .sites
-            .keys()
-            .cloned()
-            .collect::<Vec<_>>()
-            .join(", "),
+        names.join(", "),
         relay_note(launch, delay)
     );
-    let mut worst = (0, String::new());
+    let mut worst = (0, "");
     for (site, mut child) in sites {
         let code = child.wait().map(|s| s.code().unwrap_or(3)).unwrap_or(3);
         if rank(code) > rank(worst.0) {
@@ -128,14 +117,13 @@ fn start_relay(
     exe: &Path,
     args: &Args,
     launch: &Launch,
+    link: &Link,
     delay: f64,
     out: &Path,
     run: &str,
 ) -> Result<Child> {
-    let (Some(link), Some((site, _))) = (
-        &launch.file.link,
-        launch.file.sites.iter().find(|(_, s)| s.via.is_some()),
-    ) else {
+    // The file's validation requires a site with `via` beside `[link]`.
+    let Some((site, _)) = launch.file.sites.iter().find(|(_, s)| s.via.is_some()) else {
         return Err(bad_input("link: no site has `via`"));
     };
     let log_path = out.join(format!("{run}.relay.log"));

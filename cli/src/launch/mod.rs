@@ -70,6 +70,16 @@ pub(crate) enum CliMode {
     Realtime,
 }
 
+impl CliMode {
+    /// Its name in a launch file and on the command line.
+    fn name(self) -> &'static str {
+        match self {
+            CliMode::Lockstep => "lockstep",
+            CliMode::Realtime => "realtime",
+        }
+    }
+}
+
 /// A site's run, decided before any process starts.
 pub(super) struct Plan {
     /// The launch file as run ([`effective_launch`]).
@@ -185,14 +195,7 @@ fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<Pa
         t.insert("certs".into(), abs(l.relative(&sec.certs)).into());
     }
     if let Some(m) = args.mode {
-        v.insert(
-            "mode".into(),
-            match m {
-                CliMode::Lockstep => "lockstep",
-                CliMode::Realtime => "realtime",
-            }
-            .into(),
-        );
+        v.insert("mode".into(), m.name().into());
     }
     if let Some(d) = args.duration {
         v.insert("duration_s".into(), d.into());

@@ -37,9 +37,10 @@ pub(super) struct Outcome<'a> {
 /// Writes `<run>.summary.json` (and, when the launch file names a shake
 /// table, `<run>.report/index.html`) and returns the text to print.
 pub(super) fn write(plan: &Plan, outcome: &Outcome) -> Result<String> {
-    let (Some(stem), Some(mcap)) = (plan.log_stem(), plan.log_path()) else {
+    let Some(stem) = plan.log_stem() else {
         bail!("site {} runs no logger: no summary to write", plan.site);
     };
+    let mcap = rths_recording::runlog::path(&plan.out, &stem);
     let bytes = std::fs::read(&mcap).with_context(|| format!("reading {}", mcap.display()))?;
     let logged = crate::log::read(&bytes, &mcap.display().to_string())?;
     let (steps, rate, mode) = (plan.steps, plan.rate_hz(), plan.mode());

@@ -36,19 +36,16 @@ fn accept(
     recv_ns: u64,
 ) -> Result<Option<Envelope>> {
     let ours = |bytes: &[u8]| decode(bytes).ok().filter(|e| e.header.run == ctx.run);
-    // Another site's sample or status is that site's logger's to write.
-    let in_scope = |env: &Envelope| match &env.body {
-        Body::Status(st) => scope.covers(&st.node),
-        Body::Control(_) => true,
-        _ => scope.covers(&env.header.publisher),
-    };
     let Some(topic) = keys::logged_topic(key, &ctx.run) else {
         let Some(env) = ours(bytes) else {
             ctx.count_rejected();
             return Ok(None);
         };
         ctx.count_received();
-        if in_scope(&env) {
+        // Another site's status is that site's logger's to write (its
+        // batches never come: the subscriptions are the site's own).
+        let foreign = matches!(&env.body, Body::Status(st) if !scope.covers(&st.node));
+        if !foreign {
             log.write(key, &env, recv_ns)?;
         }
         return Ok(Some(env));
@@ -62,9 +59,7 @@ fn accept(
         match ours(part) {
             Some(env) => {
                 ctx.count_received();
-                if in_scope(&env) {
-                    log.write(&channel, &env, env.header.wall_ns)?;
-                }
+                log.write(&channel, &env, env.header.wall_ns)?;
             }
             None => ctx.count_rejected(),
         }
