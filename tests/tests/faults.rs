@@ -178,8 +178,8 @@ fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
 /// A realtime rate this host cannot hold (50 kHz, one process per site at
 /// SCHED_FIFO when permitted): the nodes fall behind their ticks, and the
 /// first to end a step more than `max_lag_s` (0.1 s here) after its
-/// deadline stops the run, exit 3, naming the overrun, or the velocity
-/// interlock does first: a loop that far behind runs the damper force
+/// deadline stops the run, exit 3, naming the overrun, or an interlock of
+/// `[limits]` (velocity or stroke) does first: a loop that far behind runs the damper force
 /// late, and in realtime a link's queue that the overloaded site cannot
 /// drain drops samples rather than wait (the actuator then tracks a held
 /// desired motion), either of which destabilises the loop within about
@@ -209,7 +209,9 @@ fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
     let outcome = s.outcome.as_str();
     assert!(
         outcome.starts_with("aborted")
-            && (outcome.contains("overrun") || outcome.contains("limits.velocity_m_s")),
+            && (outcome.contains("overrun")
+                || outcome.contains("limits.velocity_m_s")
+                || outcome.contains("limits.stroke_m")),
         "{outcome}"
     );
     assert!(s.log_complete);
