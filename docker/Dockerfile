@@ -1,12 +1,11 @@
 # The rths image: the statically linked binary, the configs and launch files
 # and nothing else (no base image, no shell). docker/build assembles the
-# context and builds it as rths:<version>.
+# root file system as rootfs.tar (one layer, keeping the binary's file
+# capability) and builds it as rths:<version>. The containers run as an
+# unprivileged user: this default, or the compose files' RTHS_UID:RTHS_GID.
 FROM scratch
-COPY tmp /tmp
-COPY rths /rths/bin/rths
-COPY configs /rths/configs
-COPY launch /rths/launch
-COPY docker /rths/docker
+ADD rootfs.tar /
 WORKDIR /rths
+USER 65532:65532
 ENTRYPOINT ["/rths/bin/rths"]
 CMD ["--help"]

@@ -18,8 +18,23 @@
 #   RTHS_IMAGE     the image (default rths:0.1.0, what docker/build tags)
 version: "2.4"
 
-x-site: &site
+# Every container runs as the invoking user (docker/build writes docker/.env)
+# and may run its loops SCHED_FIFO (realtime_priority): CAP_SYS_NICE, which
+# the image's binary takes up though unprivileged (its file capability), and
+# the kernel's realtime budget where it groups it (cgroup v1 with
+# cpu.rt_runtime_us: RTHS_CPU_RT_RUNTIME per container, e.g. 300ms, out of dockerd's
+# --cpu-rt-runtime). RTHS_RTPRIO sets an rtprio limit instead of the
+# capability, where the engine may raise it. docs/deployment.md explains.
+x-run: &run
   image: ${RTHS_IMAGE:-rths:0.1.0}
+  user: "${RTHS_UID:-65532}:${RTHS_GID:-65532}"
+  cap_add: [SYS_NICE]
+  cpu_rt_runtime: ${RTHS_CPU_RT_RUNTIME:-0us}
+  ulimits:
+    rtprio: ${RTHS_RTPRIO:-0}
+
+x-site: &site
+  <<: *run
   volumes:
     - ${RTHS_OUT:-../out/docker}:/out
     - ${RTHS_CERTS:-./certs}:/certs:ro
@@ -48,7 +63,7 @@ services:
   # The lab's real-time target (the emulator): it needs no certificate, it
   # speaks UDP datagrams to the plant only.
   target:
-    image: ${RTHS_IMAGE:-rths:0.1.0}
+    <<: *run
     volumes:
       - ${RTHS_OUT:-../out/docker}:/out
     command: ["target", "${RTHS_LAUNCH:-/rths/docker/deployment.toml}", "--mode", "${RTHS_MODE:-lockstep}",

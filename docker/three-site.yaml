@@ -14,8 +14,23 @@
 #   RTHS_WAN, RTHS_LAB, RTHS_LAB2  the networks' first three octets, with a launch file to match
 version: "2.4"
 
-x-site: &site
+# Every container runs as the invoking user (docker/build writes docker/.env)
+# and may run its loops SCHED_FIFO (realtime_priority): CAP_SYS_NICE, which
+# the image's binary takes up though unprivileged (its file capability), and
+# the kernel's realtime budget where it groups it (cgroup v1 with
+# cpu.rt_runtime_us: RTHS_CPU_RT_RUNTIME per container, e.g. 300ms, out of dockerd's
+# --cpu-rt-runtime). RTHS_RTPRIO sets an rtprio limit instead of the
+# capability, where the engine may raise it. docs/deployment.md explains.
+x-run: &run
   image: ${RTHS_IMAGE:-rths:0.1.0}
+  user: "${RTHS_UID:-65532}:${RTHS_GID:-65532}"
+  cap_add: [SYS_NICE]
+  cpu_rt_runtime: ${RTHS_CPU_RT_RUNTIME:-0us}
+  ulimits:
+    rtprio: ${RTHS_RTPRIO:-0}
+
+x-site: &site
+  <<: *run
   volumes:
     - ${RTHS_OUT:-../out/docker-three-site}:/out
     - ${RTHS_CERTS:-./certs-three-site}:/certs:ro
@@ -54,7 +69,7 @@ services:
 
   # Each lab's real-time target (the emulator), reachable from its lab only.
   target1:
-    image: ${RTHS_IMAGE:-rths:0.1.0}
+    <<: *run
     volumes:
       - ${RTHS_OUT:-../out/docker-three-site}:/out
     command: ["target", "${RTHS_LAUNCH:-/rths/docker/three-site.toml}", "--node", "plant-lab1",
@@ -64,7 +79,7 @@ services:
         ipv4_address: ${RTHS_LAB:-10.79.0}.31
 
   target2:
-    image: ${RTHS_IMAGE:-rths:0.1.0}
+    <<: *run
     volumes:
       - ${RTHS_OUT:-../out/docker-three-site}:/out
     command: ["target", "${RTHS_LAUNCH:-/rths/docker/three-site.toml}", "--node", "plant-lab2",

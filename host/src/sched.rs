@@ -32,19 +32,38 @@ pub fn online_cpus() -> String {
 }
 
 /// Puts the calling thread (and the threads it starts from now on) in
-/// SCHED_FIFO at priority `prio` (1–99).
+/// SCHED_FIFO at priority `prio` (1–99). Refused for want of the privilege,
+/// it raises CAP_SYS_NICE into the thread's effective set when the
+/// permitted set holds it, and tries once more: the image's binary carries
+/// the file capability `cap_sys_nice+p`, which gives an unprivileged user
+/// the capability only where the container was granted it (`cap_add`), and
+/// without the effective bit the binary starts everywhere else too.
 pub fn set_fifo(prio: u8) -> std::io::Result<()> {
     let param = libc::sched_param {
         sched_priority: i32::from(prio),
     };
-    // SAFETY: sched_setscheduler reads the parameter struct we pass and
-    // nothing else; pid 0 is the calling thread.
-    let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
-    if rc == 0 {
-        Ok(())
-    } else {
-        Err(std::io::Error::last_os_error())
+    let set = || {
+        // SAFETY: sched_setscheduler reads the parameter struct we pass and
+        // nothing else; pid 0 is the calling thread.
+        let rc = unsafe { libc::sched_setscheduler(0, libc::SCHED_FIFO, &param) };
+        if rc == 0 {
+            Ok(())
+        } else {
+            Err(std::io::Error::last_os_error())
+        }
+    };
+    match set() {
+        Err(e) if e.raw_os_error() == Some(libc::EPERM) && raise_nice() => set(),
+        r => r,
     }
+}
+
+/// Raises CAP_SYS_NICE from the calling thread's permitted set into its
+/// effective set (threads it starts later inherit it); whether it did.
+fn raise_nice() -> bool {
+    use caps::{CapSet, Capability};
+    caps::has_cap(None, CapSet::Permitted, Capability::CAP_SYS_NICE).unwrap_or(false)
+        && caps::raise(None, CapSet::Effective, Capability::CAP_SYS_NICE).is_ok()
 }
 
 /// Whether the calling thread runs SCHED_FIFO.

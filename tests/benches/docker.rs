@@ -21,6 +21,7 @@ fn on_the_host(seconds: f64, round: u32) -> RunSummary {
     make_certs(&certs, &["127.0.0.10".into(), "127.0.0.20".into()], None);
     let configs = root().join("configs");
     let file = deployment_variant(
+        "docker/deployment.toml",
         "127.0.0",
         "127.0.1",
         "/rths/configs/models/rths-sa.toml",

@@ -152,6 +152,67 @@ fn rogue_image_from(bin: &Path) -> Result<(), String> {
     Ok(())
 }
 
+/// The uid and gid that docker/build wrote to docker/.env, which the
+/// compose files run the containers as.
+pub fn run_as() -> (u32, u32) {
+    let env = std::fs::read_to_string(root().join("docker/.env"))
+        .expect("docker/.env (docker/build writes it)");
+    let id = |key: &str| -> u32 {
+        env.lines()
+            .find_map(|l| l.strip_prefix(key)?.strip_prefix('='))
+            .and_then(|v| v.trim().parse().ok())
+            .unwrap_or_else(|| panic!("docker/.env has no {key}: {env}"))
+    };
+    (id("RTHS_UID"), id("RTHS_GID"))
+}
+
+/// Whether this kernel budgets realtime threads per cgroup (cgroup v1 with
+/// `cpu.rt_runtime_us`, as here): then a container's SCHED_FIFO needs a
+/// budget of its own (RTHS_CPU_RT_RUNTIME) out of Docker's parent cgroup's,
+/// which this gives 950 ms/s if it has less, as `dockerd
+/// --cpu-rt-runtime=950000` would.
+pub fn realtime_budget() -> bool {
+    let parent = Path::new("/sys/fs/cgroup/cpu/docker/cpu.rt_runtime_us");
+    if !Path::new("/sys/fs/cgroup/cpu/cpu.rt_runtime_us").exists() {
+        return false;
+    }
+    let have: u64 = std::fs::read_to_string(parent)
+        .ok()
+        .and_then(|t| t.trim().parse().ok())
+        .unwrap_or(0);
+    if have < 950_000 {
+        std::fs::write(parent, "950000")
+            .unwrap_or_else(|e| panic!("{}: {e} (needs root)", parent.display()));
+    }
+    true
+}
+
+/// The process `pid` and its descendants (host pids).
+pub fn process_tree(pid: u32) -> Vec<u32> {
+    let mut all = vec![pid];
+    let mut i = 0;
+    while i < all.len() {
+        let p = all[i];
+        let tasks = std::fs::read_dir(format!("/proc/{p}/task")).into_iter().flatten();
+        for t in tasks.filter_map(Result::ok) {
+            let children = std::fs::read_to_string(t.path().join("children")).unwrap_or_default();
+            all.extend(children.split_whitespace().filter_map(|c| c.parse::<u32>().ok()));
+        }
+        i += 1;
+    }
+    all
+}
+
+/// A thread's scheduling as the kernel reports it: (policy, realtime
+/// priority), fields 41 and 40 of `/proc/<pid>/task/<tid>/stat`.
+pub fn scheduling(pid: u32, tid: &str) -> Option<(u32, u32)> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/stat")).ok()?;
+    // Fields after the command name, which may hold spaces, in parentheses.
+    let rest: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    // rest[0] is field 3 (state).
+    Some((rest.get(38)?.parse().ok()?, rest.get(37)?.parse().ok()?))
+}
+
 /// The certificates `docker/make-certs` makes, in `dir`, for the sites at
 /// `ips` (and, with `names`, for those processes instead of the shipped
 /// deployment's).
@@ -167,12 +228,19 @@ pub fn make_certs(dir: &Path, ips: &[String], names: Option<&str>) {
     assert!(o.status.success(), "docker/make-certs: {}", text(&o));
 }
 
-/// `docker/deployment.toml` with the networks' first three octets `wan`
-/// and `lab`, the model `model` (a path in the containers) and `(from, to)`
+/// The two-site deployment `file` (`docker/deployment.toml`,
+/// `docker/wan.toml`) with the networks' first three octets `wan` and
+/// `lab`, the model `model` (a path in the containers) and `(from, to)`
 /// edits, as the image's paths need from a file outside `/rths/docker`.
-pub fn deployment_variant(wan: &str, lab: &str, model: &str, edits: &[(&str, &str)]) -> String {
-    let mut t = std::fs::read_to_string(root().join("docker/deployment.toml"))
-        .expect("docker/deployment.toml")
+pub fn deployment_variant(
+    file: &str,
+    wan: &str,
+    lab: &str,
+    model: &str,
+    edits: &[(&str, &str)],
+) -> String {
+    let mut t = std::fs::read_to_string(root().join(file))
+        .unwrap_or_else(|e| panic!("{file}: {e}"))
         .replace("10.78.0.", &format!("{wan}."))
         .replace("10.79.0.", &format!("{lab}."))
         .replace(
@@ -181,7 +249,7 @@ pub fn deployment_variant(wan: &str, lab: &str, model: &str, edits: &[(&str, &st
         )
         .replace("\"../configs/", "\"/rths/configs/");
     for (from, to) in edits {
-        assert!(t.contains(from), "deployment.toml has no {from:?}");
+        assert!(t.contains(from), "{file} has no {from:?}");
         t = t.replace(from, to);
     }
     t
@@ -210,6 +278,8 @@ pub struct Deployment {
     pub wan: String,
     pub lab: String,
     pub run: String,
+    /// The uid and gid the containers run as (docker/.env).
+    pub user: (u32, u32),
     /// The compose file (docker/compose.yaml or docker/three-site.yaml).
     file: PathBuf,
     env: Vec<(String, String)>,
@@ -224,6 +294,43 @@ impl Deployment {
     /// and `model` (`None`: the shipped RTHS model; else the model file's
     /// text with `rate_hz = 5000.0` replaced by `rate_hz`).
     pub fn new(
+        tag: u8,
+        name: &str,
+        mode: &str,
+        duration_s: f64,
+        rate_hz: Option<f64>,
+        edits: &[(&str, &str)],
+    ) -> Self {
+        let file = "docker/deployment.toml";
+        Self::two_site(file, None, tag, name, mode, duration_s, rate_hz, edits)
+    }
+
+    /// `docker/wan.toml` (the WAN coupling, realtime) on the same three
+    /// containers, at `rate_hz`, as [`Deployment::new`] makes the shipped one.
+    pub fn wan(tag: u8, name: &str, duration_s: f64, rate_hz: f64) -> Self {
+        let names = "ground-motion+numerical+damper+wan-numerical-1+logger \
+                     wan-physical-1+actuator+plant+logger-physical \
+                     launcher-numerical launcher-physical";
+        let file = "docker/wan.toml";
+        Self::two_site(
+            file,
+            Some(names),
+            tag,
+            name,
+            "realtime",
+            duration_s,
+            Some(rate_hz),
+            &[],
+        )
+    }
+
+    /// The two-site deployment of `file` on `docker/compose.yaml`, with
+    /// certificates for its processes `cert_names` (`None`: the shipped
+    /// deployment's).
+    #[allow(clippy::too_many_arguments)]
+    fn two_site(
+        file: &str,
+        cert_names: Option<&str>,
         tag: u8,
         name: &str,
         mode: &str,
@@ -252,13 +359,13 @@ impl Deployment {
         };
         std::fs::write(
             test.join("deployment.toml"),
-            deployment_variant(&wan, &lab, &model, edits),
+            deployment_variant(file, &wan, &lab, &model, edits),
         )
         .expect("launch variant");
         make_certs(
             &dir.join("certs"),
             &[format!("{wan}.10"), format!("{wan}.20")],
-            None,
+            cert_names,
         );
         Self::assemble(
             Layout {
@@ -308,6 +415,12 @@ impl Deployment {
         )
         .expect("override");
         let run = format!("dk{}-{tag}", std::process::id());
+        // The containers run as the user docker/build chose; what they write
+        // goes where that user may write.
+        let user = run_as();
+        let out = dir.join("out");
+        std::os::unix::fs::chown(&out, Some(user.0), Some(user.1))
+            .unwrap_or_else(|e| panic!("chown {}: {e}", out.display()));
         let mut env: Vec<(String, String)> = [
             ("RTHS_IMAGE", image()),
             ("RTHS_RUN", run.clone()),
@@ -328,6 +441,7 @@ impl Deployment {
             wan,
             lab,
             run,
+            user,
             file: root().join(file),
             env,
             extra: Default::default(),
@@ -384,6 +498,43 @@ impl Deployment {
             tag,
             &[("RTHS_LAB2", lab2)],
         )
+    }
+
+    /// The deployment with `key=value` added to the environment the
+    /// compose file reads.
+    pub fn with_env(mut self, key: &str, value: &str) -> Self {
+        self.env.push((key.to_string(), value.to_string()));
+        self
+    }
+
+    /// The host's process id of `service`'s container's first process.
+    pub fn host_pid(&self, service: &str) -> u32 {
+        let pid = self.inspect(&self.container(service), "{{.State.Pid}}");
+        pid.parse()
+            .unwrap_or_else(|_| panic!("{service}: no process ({pid:?})"))
+    }
+
+    /// Takes `service`'s interface on the network `name` down inside its
+    /// container, as a pulled cable: its address stays, so what its own
+    /// processes say to each other still arrives, and nothing crosses.
+    pub fn cut(&self, service: &str, name: &str, address: &str) {
+        let pid = self.host_pid(service).to_string();
+        let ns = |args: &[&str]| {
+            let o = run(
+                "nsenter",
+                &[&["-t", &pid, "-n", "ip"], args].concat(),
+                "util-linux's nsenter and iproute2",
+            );
+            assert!(o.status.success(), "nsenter {args:?}: {}", text(&o));
+            String::from_utf8_lossy(&o.stdout).to_string()
+        };
+        let addrs = ns(&["-o", "-4", "addr", "show"]);
+        let dev = addrs
+            .lines()
+            .find(|l| l.contains(&format!(" {address}/")))
+            .and_then(|l| l.split_whitespace().nth(1))
+            .unwrap_or_else(|| panic!("{service} has no {address} on {name}: {addrs}"));
+        ns(&["link", "set", "dev", dev, "down"]);
     }
 
     /// `docker-compose -p <project> -f <compose file> -f override …`.

@@ -318,6 +318,17 @@ pub fn contiguous_from_zero(ks: &[u64]) -> bool {
     ks.iter().enumerate().all(|(i, k)| *k == i as u64)
 }
 
+/// The newest publisher wall clock [ns] among the logged samples of the
+/// topic ending in `suffix`, and whether its steps run 0, 1, 2, … unbroken.
+pub fn last_wall_ns(out: &Path, suffix: &str) -> (u64, bool) {
+    let m = logged(&mcap_file(out), suffix);
+    let last = m.iter().filter_map(|m| m["wall_ns"].as_u64()).max();
+    (
+        last.expect("samples logged"),
+        contiguous_from_zero(&steps(&m)),
+    )
+}
+
 /// Two hosts for a test: network namespaces `a` (10.77.0.1) and `b`
 /// (10.77.0.2) joined by a veth pair, removed on drop.
 pub struct Hosts {

@@ -4,7 +4,10 @@
 //! target on a "lab" network. Lockstep equals the in-process run; a killed
 //! or partitioned physical site aborts the run cleanly and names it; the
 //! target's own watchdog returns the actuator to zero when the physical
-//! site dies; a stranger on the wan gets nothing and changes nothing.
+//! site dies; a stranger on the wan gets nothing and changes nothing. The
+//! WAN coupling (docker/wan.toml) in realtime: a cut of the wan leaves each
+//! site safe within its input timeout. The containers run as the invoking
+//! user, own what they write, and get SCHED_FIFO for realtime_priority.
 //!
 //! Each test has its own compose project, subnets and folders (tag below)
 //! and takes everything down when it ends, failed or not. They need a
@@ -406,4 +409,127 @@ fn three_sites_in_containers_in_lockstep_equal_the_in_process_run() {
         "three sites in containers: {} steps in {:.2} s ({:.0} steps/s), max |difference| / peak {rel:e}",
         s.steps, s.elapsed_s, s.steps_per_s
     );
+}
+
+/// docker/wan.toml in realtime at 1 kHz against the free-running target: the
+/// physical site's wan interface goes down at about 4 s (a pulled cable).
+/// Each site stops by itself within its input timeout (1 s) + 50 ms of the
+/// cut, exit 3: the physical site's plant in its safe state, which reached
+/// the target over the lab network (its last command disables it), the
+/// numerical site's loop stopped; each log complete and unbroken up to
+/// there.
+#[test]
+fn a_cut_wan_leaves_each_container_site_safe_within_its_input_timeout() {
+    let _one = serial();
+    let d = Deployment::wan(7, "wan-cut", 10.0, 1000.0);
+    d.up_detached();
+    d.wait_started(Duration::from_secs(60));
+    std::thread::sleep(Duration::from_millis(4000));
+    d.cut("physical", "wan", &format!("{}.20", d.wan));
+    let cut_ns = rths_node_runtime::wall_ns();
+    for service in ["numerical", "physical"] {
+        let code = d.wait_exit(service, Duration::from_secs(30));
+        println!("{service}: {}", d.logs(service));
+        assert_eq!(code, Some(3), "{service}");
+    }
+    assert_eq!(d.wait_exit("target", Duration::from_secs(30)), Some(0));
+    let physical = d.out().join("physical");
+    let (phys_end, phys_whole) = last_wall_ns(&physical, "actuator/command/1");
+    let (num_end, num_whole) = last_wall_ns(&d.out(), "numerical/response");
+    let after = |end: u64| (end as f64 - cut_ns as f64) * 1e-9;
+    println!(
+        "after the cut: the physical loop stopped at +{:.3} s, the numerical at +{:.3} s",
+        after(phys_end),
+        after(num_end)
+    );
+    for (site, end) in [("physical", phys_end), ("numerical", num_end)] {
+        assert!(
+            (0.0..=1.05).contains(&after(end)),
+            "{site}: +{:.3} s",
+            after(end)
+        );
+    }
+    assert!(phys_whole && num_whole, "a log with a gap");
+    let p = summary(&physical);
+    assert!(p.log_complete, "the physical site's log");
+    assert!(p.outcome.starts_with("aborted"), "{}", p.outcome);
+    let plant = &p.nodes["plant"].detail;
+    assert!(plant.contains("safe state"), "plant: {plant}");
+    let s = summary(&d.out());
+    assert!(s.log_complete, "the numerical site's log");
+    assert!(s.outcome.starts_with("aborted"), "{}", s.outcome);
+    // The plant's safe state reached the target: its last command disables.
+    let record = std::fs::read_to_string(d.out().join("target.csv")).expect("target record");
+    let last = record
+        .lines()
+        .filter(|l| l.split(',').nth(1) == Some("command"))
+        .last()
+        .expect("commands");
+    assert_eq!(last.split(',').nth(8), Some("0"), "last command: {last}");
+}
+
+/// Realtime at 1 kHz with `realtime_priority = 50`: every process of both
+/// sites runs as the user docker/build chose (never root), each site's
+/// loop thread is SCHED_FIFO at 50 as the kernel sees it from the host,
+/// nothing says it was refused, and every file in out/ is that user's.
+#[test]
+fn the_containers_run_as_the_invoking_user_and_their_loops_get_sched_fifo() {
+    let _one = serial();
+    let edit = ("spin_us = 50", "spin_us = 50\nrealtime_priority = 50");
+    let mut d = Deployment::new(8, "rtprio", "realtime", 4.0, Some(1000.0), &[edit]);
+    if realtime_budget() {
+        d = d.with_env("RTHS_CPU_RT_RUNTIME", "300ms");
+    }
+    let (uid, gid) = d.user;
+    assert_ne!(uid, 0, "docker/build chose root");
+    d.up_detached();
+    d.wait_started(Duration::from_secs(60));
+    let mut fifo: std::collections::BTreeMap<&str, u32> = Default::default();
+    let t = Instant::now();
+    while fifo.len() < 2 && t.elapsed() < Duration::from_secs(3) {
+        for service in ["numerical", "physical"] {
+            for pid in process_tree(d.host_pid(service)) {
+                let status = std::fs::read_to_string(format!("/proc/{pid}/status"));
+                let Ok(status) = status else { continue };
+                let owner = status.lines().find(|l| l.starts_with("Uid:"));
+                assert_eq!(
+                    owner.and_then(|l| l.split_whitespace().nth(1)),
+                    Some(uid.to_string().as_str()),
+                    "{service}: process {pid}"
+                );
+                let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten();
+                for task in tasks.filter_map(Result::ok) {
+                    let tid = task.file_name().to_string_lossy().to_string();
+                    if let Some((1, prio)) = scheduling(pid, &tid) {
+                        let top = fifo.entry(service).or_default();
+                        *top = (*top).max(prio);
+                    }
+                }
+            }
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    assert_all_exit_zero(&d, 60);
+    println!("SCHED_FIFO priorities seen: {fifo:?}; every process uid {uid}");
+    for service in ["numerical", "physical"] {
+        assert_eq!(fifo.get(service), Some(&50), "{service}: {fifo:?}");
+        let logs = d.logs(service);
+        assert!(!logs.contains("SCHED_FIFO refused"), "{logs}");
+        let user = d.inspect(&d.container(service), "{{.Config.User}}");
+        assert_eq!(user, format!("{uid}:{gid}"));
+    }
+    let s = summary(&d.out());
+    assert_eq!(s.outcome, "completed", "{s:?}");
+    let mut files = vec![d.out()];
+    let mut n = 0;
+    while let Some(p) = files.pop() {
+        use std::os::unix::fs::MetadataExt;
+        let m = std::fs::metadata(&p).expect("metadata");
+        assert_eq!((m.uid(), m.gid()), (uid, gid), "{}", p.display());
+        if m.is_dir() {
+            files.extend(std::fs::read_dir(&p).expect("dir").filter_map(|e| Some(e.ok()?.path())));
+        }
+        n += 1;
+    }
+    println!("{n} files and folders in out/, all {uid}:{gid}");
 }

@@ -763,17 +763,6 @@ fn wan_variant(dir: &Path, relay: bool) -> PathBuf {
     p
 }
 
-/// The newest publisher wall clock [ns] among the logged samples of the
-/// topic ending in `suffix`, and whether its steps run 0, 1, 2, … unbroken.
-fn last_wall_ns(out: &Path, suffix: &str) -> (u64, bool) {
-    let m = logged(&mcap_file(out), suffix);
-    let last = m.iter().filter_map(|m| m["wall_ns"].as_u64()).max();
-    (
-        last.expect("samples logged"),
-        contiguous_from_zero(&steps(&m)),
-    )
-}
-
 /// The WAN coupling between two namespaces through a relay holding each
 /// way 55–95 ms (150 ms mean round trip, as `launch/wan.toml`'s link), in
 /// realtime: both sites complete, each logs its own side, and the floors
