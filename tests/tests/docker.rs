@@ -412,7 +412,7 @@ fn three_sites_in_containers_in_lockstep_equal_the_in_process_run() {
 }
 
 /// docker/wan.toml in realtime at 1 kHz against the free-running target: the
-/// physical site's wan interface goes down at about 4 s (a pulled cable).
+/// physical site's wan interface goes down at about 5 s (a pulled cable).
 /// Each site stops by itself within its input timeout (1 s) + 50 ms of the
 /// cut, exit 3: the physical site's plant in its safe state, which reached
 /// the target over the lab network (its last command disables it), the
@@ -424,7 +424,8 @@ fn a_cut_wan_leaves_each_container_site_safe_within_its_input_timeout() {
     let d = Deployment::wan(7, "wan-cut", 10.0, 1000.0);
     d.up_detached();
     d.wait_started(Duration::from_secs(60));
-    std::thread::sleep(Duration::from_millis(4000));
+    // The run starts 0.5 s after the launcher says so: cut at about 5 s.
+    std::thread::sleep(Duration::from_millis(4500));
     d.cut("physical", "wan", &format!("{}.20", d.wan));
     let cut_ns = rths_node_runtime::wall_ns();
     for service in ["numerical", "physical"] {
