@@ -255,6 +255,13 @@ pub fn deployment_variant(
     t
 }
 
+/// A two-site launch file of `docker/` and its processes' certificate
+/// names (`None`: docker/make-certs' default, the shipped deployment's).
+struct Source {
+    file: &'static str,
+    cert_names: Option<&'static str>,
+}
+
 /// Where a deployment's parts are: its compose project and folder, its
 /// networks' first three octets, its compose file, its launch file (in
 /// `<dir>/test`) and the services that mount that folder.
@@ -301,36 +308,30 @@ impl Deployment {
         rate_hz: Option<f64>,
         edits: &[(&str, &str)],
     ) -> Self {
-        let file = "docker/deployment.toml";
-        Self::two_site(file, None, tag, name, mode, duration_s, rate_hz, edits)
+        let shipped = Source {
+            file: "docker/deployment.toml",
+            cert_names: None,
+        };
+        Self::two_site(shipped, tag, name, mode, duration_s, rate_hz, edits)
     }
 
     /// `docker/wan.toml` (the WAN coupling, realtime) on the same three
     /// containers, at `rate_hz`, as [`Deployment::new`] makes the shipped one.
     pub fn wan(tag: u8, name: &str, duration_s: f64, rate_hz: f64) -> Self {
-        let names = "ground-motion+numerical+damper+wan-numerical-1+logger \
-                     wan-physical-1+actuator+plant+logger-physical \
-                     launcher-numerical launcher-physical";
-        let file = "docker/wan.toml";
-        Self::two_site(
-            file,
-            Some(names),
-            tag,
-            name,
-            "realtime",
-            duration_s,
-            Some(rate_hz),
-            &[],
-        )
+        let wan = Source {
+            file: "docker/wan.toml",
+            cert_names: Some(
+                "ground-motion+numerical+damper+wan-numerical-1+logger \
+                 wan-physical-1+actuator+plant+logger-physical \
+                 launcher-numerical launcher-physical",
+            ),
+        };
+        Self::two_site(wan, tag, name, "realtime", duration_s, Some(rate_hz), &[])
     }
 
-    /// The two-site deployment of `file` on `docker/compose.yaml`, with
-    /// certificates for its processes `cert_names` (`None`: the shipped
-    /// deployment's).
-    #[allow(clippy::too_many_arguments)]
+    /// The two-site deployment of `source` on `docker/compose.yaml`.
     fn two_site(
-        file: &str,
-        cert_names: Option<&str>,
+        source: Source,
         tag: u8,
         name: &str,
         mode: &str,
@@ -338,6 +339,7 @@ impl Deployment {
         rate_hz: Option<f64>,
         edits: &[(&str, &str)],
     ) -> Self {
+        let Source { file, cert_names } = source;
         let pid = std::process::id();
         let project = format!("rths-it-{pid}-{tag}");
         let dir = tmp(&format!("docker-{name}"));
