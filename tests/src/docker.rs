@@ -193,10 +193,16 @@ pub fn process_tree(pid: u32) -> Vec<u32> {
     let mut i = 0;
     while i < all.len() {
         let p = all[i];
-        let tasks = std::fs::read_dir(format!("/proc/{p}/task")).into_iter().flatten();
+        let tasks = std::fs::read_dir(format!("/proc/{p}/task"))
+            .into_iter()
+            .flatten();
         for t in tasks.filter_map(Result::ok) {
             let children = std::fs::read_to_string(t.path().join("children")).unwrap_or_default();
-            all.extend(children.split_whitespace().filter_map(|c| c.parse::<u32>().ok()));
+            all.extend(
+                children
+                    .split_whitespace()
+                    .filter_map(|c| c.parse::<u32>().ok()),
+            );
         }
         i += 1;
     }

@@ -463,8 +463,7 @@ fn a_cut_wan_leaves_each_container_site_safe_within_its_input_timeout() {
     let record = std::fs::read_to_string(d.out().join("target.csv")).expect("target record");
     let last = record
         .lines()
-        .filter(|l| l.split(',').nth(1) == Some("command"))
-        .last()
+        .rfind(|l| l.split(',').nth(1) == Some("command"))
         .expect("commands");
     assert_eq!(last.split(',').nth(8), Some("0"), "last command: {last}");
 }
@@ -498,7 +497,9 @@ fn the_containers_run_as_the_invoking_user_and_their_loops_get_sched_fifo() {
                     Some(uid.to_string().as_str()),
                     "{service}: process {pid}"
                 );
-                let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).into_iter().flatten();
+                let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
+                    .into_iter()
+                    .flatten();
                 for task in tasks.filter_map(Result::ok) {
                     let tid = task.file_name().to_string_lossy().to_string();
                     if let Some((1, prio)) = scheduling(pid, &tid) {
@@ -528,7 +529,11 @@ fn the_containers_run_as_the_invoking_user_and_their_loops_get_sched_fifo() {
         let m = std::fs::metadata(&p).expect("metadata");
         assert_eq!((m.uid(), m.gid()), (uid, gid), "{}", p.display());
         if m.is_dir() {
-            files.extend(std::fs::read_dir(&p).expect("dir").filter_map(|e| Some(e.ok()?.path())));
+            files.extend(
+                std::fs::read_dir(&p)
+                    .expect("dir")
+                    .filter_map(|e| Some(e.ok()?.path())),
+            );
         }
         n += 1;
     }
