@@ -181,6 +181,12 @@ pub fn realtime_budget() -> bool {
         .and_then(|t| t.trim().parse().ok())
         .unwrap_or(0);
     if have < 950_000 {
+        // Docker makes its parent cgroup with its first container; made
+        // here first, it is the one Docker then uses.
+        if let Some(dir) = parent.parent() {
+            std::fs::create_dir_all(dir)
+                .unwrap_or_else(|e| panic!("{}: {e} (needs root)", dir.display()));
+        }
         std::fs::write(parent, "950000")
             .unwrap_or_else(|e| panic!("{}: {e} (needs root)", parent.display()));
     }
