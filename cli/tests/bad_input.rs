@@ -315,6 +315,62 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["pert.toml", "actuator.perturbation", "[0, 1)"],
         ),
         case(
+            "model: transfer-function without den",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "tf-noden", "rths-sa", |t| {
+                    t.replace(
+                        "model = \"purdue-avg-eq-6.2c\"",
+                        "model = \"transfer-function\"\nnum = [1.0]",
+                    )
+                }),
+            ],
+            &["tf-noden.toml", "actuator.num", "needs num and den"],
+        ),
+        case(
+            "model: unstable transfer function",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "tf-unstable", "rths-sa", |t| {
+                    t.replace(
+                        "model = \"purdue-avg-eq-6.2c\"",
+                        "model = \"transfer-function\"\nnum = [1.0]\nden = [1.0, -2.0, 100.0]",
+                    )
+                }),
+            ],
+            &["tf-unstable.toml", "actuator.den", "unstable"],
+        ),
+        case(
+            "model: actuator delay out of range",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "tf-delay", "rths-sa", |t| {
+                    t.replace(
+                        "model = \"purdue-avg-eq-6.2c\"",
+                        "model = \"purdue-avg-eq-6.2c\"\ndelay_s = -0.01",
+                    )
+                }),
+            ],
+            &["tf-delay.toml", "actuator.delay_s", "[0, 1] s"],
+        ),
+        case(
+            "model: num beside a named actuator",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "tf-named", "rths-sa", |t| {
+                    t.replace(
+                        "model = \"purdue-avg-eq-6.2c\"",
+                        "model = \"purdue-avg-eq-6.2c\"\nnum = [1.0]",
+                    )
+                }),
+            ],
+            &["tf-named.toml", "actuator.num", "transfer-function"],
+        ),
+        case(
             "model: negative interlock limit",
             &[
                 "simulate",

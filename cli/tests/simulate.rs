@@ -243,3 +243,80 @@ fn a_five_story_structure_runs_reads_back_and_compares_on_five_floors() {
     assert_eq!(j1.len(), 5, "{out}");
     assert!(j1.iter().all(|v| *v > 5.0), "J1 per floor {j1:?}");
 }
+
+/// `configs/models/rths-sa.toml` in `dir` as `name`, its structure path
+/// made absolute and its `[actuator]` table replaced by `actuator`.
+fn with_actuator(name: &str, actuator: &str) -> PathBuf {
+    let text = std::fs::read_to_string(root().join("configs/models/rths-sa.toml")).unwrap();
+    let structures = root().join("configs/structures");
+    let named = "[actuator]\nmodel = \"purdue-avg-eq-6.2c\"";
+    let start = text.find(named).expect("rths-sa.toml's actuator");
+    let end = start + text[start..].find("\n\n").expect("end of [actuator]");
+    let text = format!("{}{actuator}{}", &text[..start], &text[end..])
+        .replace("\"../structures/", &format!("\"{}/", structures.display()));
+    let path = tmp(name);
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+/// RMS of xd − x1 (the damper follows floor 1) over RMS of x1.
+fn tracking_error(t: &Table) -> f64 {
+    let (x1, xd) = (t.column("x1").unwrap(), t.column("xd").unwrap());
+    let rms = |v: &mut dyn Iterator<Item = f64>| {
+        let (s, n) = v.fold((0.0, 0usize), |(s, n), e| (s + e * e, n + 1));
+        (s / n as f64).sqrt()
+    };
+    rms(&mut x1.iter().zip(xd).map(|(a, b)| b - a)) / rms(&mut x1.iter().copied())
+}
+
+/// A lab's own actuator as `model = "transfer-function"` with the
+/// coefficients of Eq. 6.2c runs exactly as the named model; a transport
+/// delay of 4 ms after it (beyond the 16 ms the polynomial compensator
+/// leads by) lets the damper lag its floor: the tracking error grows.
+#[test]
+fn an_actuator_given_as_a_transfer_function_runs_as_the_named_one() {
+    let tf = rths_models::actuator::TransferFunction::purdue_avg_eq_6_2c();
+    let inline = |delay_s: f64| {
+        format!(
+            "[actuator]\nmodel = \"transfer-function\"\nnum = {:?}\nden = {:?}\ndelay_s = {delay_s:?}",
+            tf.num, tf.den
+        )
+    };
+    let run = |model: &Path, out: &str| {
+        let out = tmp(out);
+        let o = rths(&[
+            "simulate",
+            "--model",
+            model.to_str().unwrap(),
+            "--duration",
+            "6",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        read_csv(&std::fs::read_to_string(&out).unwrap(), "run").unwrap()
+    };
+    let named = run(
+        &with_actuator(
+            "tf-named.toml",
+            "[actuator]\nmodel = \"purdue-avg-eq-6.2c\"",
+        ),
+        "tf-named.csv",
+    );
+    let own = run(&with_actuator("tf-own.toml", &inline(0.0)), "tf-own.csv");
+    assert_eq!(own.names, named.names);
+    for c in &named.names {
+        assert_eq!(own.column(c), named.column(c), "{c}");
+    }
+    let late = run(
+        &with_actuator("tf-late.toml", &inline(0.004)),
+        "tf-late.csv",
+    );
+    let (e0, e4) = (tracking_error(&named), tracking_error(&late));
+    println!(
+        "tracking error: {:.2} % without the delay, {:.2} % with 4 ms",
+        100.0 * e0,
+        100.0 * e4
+    );
+    assert!(e4 > 2.0 * e0 && e4 > 0.01, "{e0} → {e4}");
+}

@@ -160,11 +160,13 @@ fn sim_plant(
     let csi = if first { model.csi_plant()? } else { None };
     let (damper, specimen) = specimens(model, sub, factors, field)?;
     let effects: &[Effect] = if first { &model.effects } else { &[] };
-    let mut name = match (&csi, sub.actuator) {
-        (Some(_), _) | (None, None) => "none",
-        (None, Some(a)) => a.model.as_str(),
+    let (mut actuator, own_delay_s) = match (&csi, sub.actuator) {
+        (Some(_), _) | (None, None) => (None, 0.0),
+        (None, Some(a)) => (a.transfer_function(&sub.field("actuator"))?, a.delay_s),
     };
-    let mut lag = None;
+    // The rig's own transport delay, and an actuator-dynamics effect's on
+    // top (its transfer function, when it names one, replaces the model's).
+    let mut lag = (own_delay_s > 0.0).then_some((own_delay_s, 1.0));
     for e in effects {
         if let Effect::ActuatorDynamics {
             delay_s,
@@ -173,12 +175,11 @@ fn sim_plant(
         } = e
         {
             if let Some(tf) = transfer_function {
-                name = tf.as_str();
+                actuator = actuator::by_name(tf)?;
             }
-            lag = Some((*delay_s, *gain));
+            lag = Some((own_delay_s + *delay_s, *gain));
         }
     }
-    let mut actuator = actuator::by_name(name)?;
     if let (Some(tf), Some(a)) = (actuator.as_mut(), sub.actuator) {
         *tf = tf.perturbed(a.perturbation, a.perturbation_seed)?;
     }

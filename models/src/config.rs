@@ -131,7 +131,7 @@ impl Substructure<'_> {
     /// (the first substructure's is [`ModelFile::design_plant`]).
     pub fn actuator_model(&self) -> Result<Option<crate::actuator::TransferFunction>> {
         match self.actuator {
-            Some(a) => crate::actuator::by_name(&a.model),
+            Some(a) => a.transfer_function(&self.field("actuator")),
             None => Ok(None),
         }
     }
@@ -148,8 +148,19 @@ pub enum SpecimenSection {
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ActuatorSection {
-    /// `none`, `hit-eq-6.1`, `purdue-off-eq-6.2a`, `purdue-on-eq-6.2b`, `purdue-avg-eq-6.2c`.
+    /// `none`, `hit-eq-6.1`, `purdue-off-eq-6.2a`, `purdue-on-eq-6.2b`,
+    /// `purdue-avg-eq-6.2c`, `csi`, or `transfer-function` (a lab's own
+    /// actuator: `num` and `den`).
     pub model: String,
+    /// `model = "transfer-function"`: G(s) = num(s)/den(s), command →
+    /// measured displacement, coefficients highest power of s first.
+    pub num: Option<Vec<f64>>,
+    pub den: Option<Vec<f64>>,
+    /// A transport delay [s] after the transfer function (a rig's
+    /// communication and valve delay); default 0. Compensators are
+    /// designed on the rational part only.
+    #[serde(default)]
+    pub delay_s: f64,
     /// Plant uncertainty: every coefficient scaled by 1 + p·u, u uniform in
     /// [−1, 1] (seeded), e.g. 0.2 for ±20 %, so a tracking controller designed
     /// on the nominal model is tested on a different one.
@@ -164,6 +175,68 @@ pub struct ActuatorSection {
     /// Draw the `csi` plant and the specimen's stiffness from
     /// `uncertainty` with this seed; absent: the nominal plant.
     pub draw_seed: Option<u64>,
+}
+
+impl ActuatorSection {
+    /// The actuator's transfer function: the named model's, or the inline
+    /// `num`/`den` of `model = "transfer-function"`; `None` for `none`.
+    /// `field` is the section's name in messages (`actuator`,
+    /// `substructures[2].actuator`).
+    pub fn transfer_function(
+        &self,
+        field: &str,
+    ) -> Result<Option<crate::actuator::TransferFunction>> {
+        let f = |k: &str| format!("{field}.{k}");
+        if !(self.delay_s.is_finite() && (0.0..=1.0).contains(&self.delay_s)) {
+            return Err(Error::invalid(
+                f("delay_s"),
+                format!("a transport delay in [0, 1] s, got {}", self.delay_s),
+            ));
+        }
+        if self.model != "transfer-function" {
+            if self.num.is_some() || self.den.is_some() {
+                return Err(Error::invalid(
+                    f("num"),
+                    format!(
+                        "num and den belong to model = \"transfer-function\", not {:?}",
+                        self.model
+                    ),
+                ));
+            }
+            if self.model == "csi" {
+                return Ok(None);
+            }
+            let tf = crate::actuator::by_name(&self.model).map_err(|e| {
+                Error::invalid(
+                    f("model"),
+                    format!("{e}; or \"csi\", or \"transfer-function\" with num and den"),
+                )
+            })?;
+            if tf.is_none() && self.delay_s > 0.0 {
+                return Err(Error::invalid(
+                    f("delay_s"),
+                    "a delay needs an actuator model, not \"none\"",
+                ));
+            }
+            return Ok(tf);
+        }
+        let (Some(num), Some(den)) = (&self.num, &self.den) else {
+            return Err(Error::invalid(
+                f("num"),
+                "model = \"transfer-function\" needs num and den (coefficients, highest power of s first)",
+            ));
+        };
+        let tf = crate::actuator::TransferFunction::new(num.clone(), den.clone())
+            .map_err(|e| Error::invalid(f("den"), e.to_string()))?;
+        // An actuator that diverges on its own is no rig a run can drive.
+        if !crate::linalg::is_hurwitz(&tf.state_space()?.a) {
+            return Err(Error::invalid(
+                f("den"),
+                format!("{:?} has a root with Re ≥ 0: an unstable actuator", tf.den),
+            ));
+        }
+        Ok(Some(tf))
+    }
 }
 
 #[derive(Debug, Clone, Deserialize)]
@@ -364,8 +437,7 @@ impl ModelFile {
                             "the csi actuator drives the first substructure's linear specimen only",
                         ));
                     }
-                    let tf = crate::actuator::by_name(&a.model)
-                        .map_err(|e| Error::invalid(sub.field("actuator.model"), e.to_string()))?;
+                    let tf = a.transfer_function(&sub.field("actuator"))?;
                     if let Some(tf) = &tf {
                         tf.perturbed(a.perturbation, a.perturbation_seed)?;
                     }
@@ -535,7 +607,7 @@ impl ModelFile {
             return p.transfer_function(&s).map(Some);
         }
         match &self.actuator {
-            Some(a) => crate::actuator::by_name(&a.model),
+            Some(a) => a.transfer_function("actuator"),
             None => Ok(None),
         }
     }
@@ -558,7 +630,7 @@ impl ModelFile {
                             ),
                         ));
                     }
-                    if let Some(tf) = crate::actuator::by_name(&a.model)? {
+                    if let Some(tf) = a.transfer_function("actuator")? {
                         tf.perturbed(a.perturbation, a.perturbation_seed)?;
                     }
                 }
