@@ -59,11 +59,11 @@ pub fn set_fifo(prio: u8) -> std::io::Result<()> {
 }
 
 /// Raises CAP_SYS_NICE from the calling thread's permitted set into its
-/// effective set (threads it starts later inherit it); whether it did.
+/// effective set (threads it starts later inherit it); whether it did. The
+/// kernel refuses it when the permitted set lacks it.
 fn raise_nice() -> bool {
     use caps::{CapSet, Capability};
-    caps::has_cap(None, CapSet::Permitted, Capability::CAP_SYS_NICE).unwrap_or(false)
-        && caps::raise(None, CapSet::Effective, Capability::CAP_SYS_NICE).is_ok()
+    caps::raise(None, CapSet::Effective, Capability::CAP_SYS_NICE).is_ok()
 }
 
 /// Whether the calling thread runs SCHED_FIFO.

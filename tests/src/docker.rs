@@ -215,14 +215,31 @@ pub fn process_tree(pid: u32) -> Vec<u32> {
     all
 }
 
-/// A thread's scheduling as the kernel reports it: (policy, realtime
-/// priority), fields 41 and 40 of `/proc/<pid>/task/<tid>/stat`.
-pub fn scheduling(pid: u32, tid: &str) -> Option<(u32, u32)> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/task/{tid}/stat")).ok()?;
-    // Fields after the command name, which may hold spaces, in parentheses.
-    let rest: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
-    // rest[0] is field 3 (state).
-    Some((rest.get(38)?.parse().ok()?, rest.get(37)?.parse().ok()?))
+/// The highest SCHED_FIFO priority among the threads of process `pid`, as
+/// the kernel reports them (policy and realtime priority: fields 41 and 40
+/// of `/proc/<pid>/task/<tid>/stat`); `None` if none runs SCHED_FIFO.
+pub fn fifo_priority(pid: u32) -> Option<u32> {
+    let tasks = std::fs::read_dir(format!("/proc/{pid}/task")).ok()?;
+    tasks
+        .filter_map(Result::ok)
+        .filter_map(|t| {
+            let stat = std::fs::read_to_string(t.path().join("stat")).ok()?;
+            // Fields after the command name, which may hold spaces, in
+            // parentheses; the first is field 3 (state).
+            let rest: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+            let (policy, prio): (u32, u32) =
+                (rest.get(38)?.parse().ok()?, rest.get(37)?.parse().ok()?);
+            (policy == 1).then_some(prio)
+        })
+        .max()
+}
+
+/// The real uid of process `pid` (`Uid:` of `/proc/<pid>/status`); `None`
+/// once it has exited.
+pub fn process_uid(pid: u32) -> Option<u32> {
+    let status = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    let line = status.lines().find(|l| l.starts_with("Uid:"))?;
+    line.split_whitespace().nth(1)?.parse().ok()
 }
 
 /// The certificates `docker/make-certs` makes, in `dir`, for the sites at

@@ -489,23 +489,13 @@ fn the_containers_run_as_the_invoking_user_and_their_loops_get_sched_fifo() {
     while fifo.len() < 2 && t.elapsed() < Duration::from_secs(3) {
         for service in ["numerical", "physical"] {
             for pid in process_tree(d.host_pid(service)) {
-                let status = std::fs::read_to_string(format!("/proc/{pid}/status"));
-                let Ok(status) = status else { continue };
-                let owner = status.lines().find(|l| l.starts_with("Uid:"));
-                assert_eq!(
-                    owner.and_then(|l| l.split_whitespace().nth(1)),
-                    Some(uid.to_string().as_str()),
-                    "{service}: process {pid}"
-                );
-                let tasks = std::fs::read_dir(format!("/proc/{pid}/task"))
-                    .into_iter()
-                    .flatten();
-                for task in tasks.filter_map(Result::ok) {
-                    let tid = task.file_name().to_string_lossy().to_string();
-                    if let Some((1, prio)) = scheduling(pid, &tid) {
-                        let top = fifo.entry(service).or_default();
-                        *top = (*top).max(prio);
-                    }
+                // A process that has exited in between has no uid to check.
+                if let Some(owner) = process_uid(pid) {
+                    assert_eq!(owner, uid, "{service}: process {pid}");
+                }
+                if let Some(prio) = fifo_priority(pid) {
+                    let top = fifo.entry(service).or_default();
+                    *top = (*top).max(prio);
                 }
             }
         }

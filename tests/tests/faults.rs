@@ -179,16 +179,17 @@ fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
 /// SCHED_FIFO when permitted): the nodes fall behind their ticks, and the
 /// first to end a step more than `max_lag_s` (0.1 s here) after its
 /// deadline stops the run, exit 3, naming the overrun, or an interlock of
-/// `[limits]` (velocity or stroke) does first: a loop that far behind runs the damper force
-/// late, and in realtime a link's queue that the overloaded site cannot
-/// drain drops samples rather than wait (the actuator then tracks a held
-/// desired motion), either of which destabilises the loop within about
-/// half a second. Both are the physical side's safe stop. Without the limit the loop
-/// would catch up step after step at its priority, starve its process's
-/// heartbeats and end on "node … is silent", its log cut short. Here the
-/// plant reaches its safe state, every node reports its end (a loop behind
-/// its ticks rests 1 ms in 20 so its process's Zenoh threads read the
-/// abort) and the logger finishes the MCAP.
+/// `[limits]` (velocity or stroke) does first: a loop that far behind runs
+/// the damper force late, and in realtime a link's queue that the
+/// overloaded site cannot drain drops samples rather than wait (the
+/// actuator then tracks a held desired motion), either of which
+/// destabilises the loop within about half a second. Both are the physical
+/// side's safe stop. Without the limit the loop would catch up step after
+/// step at its priority, starve its process's heartbeats and end on "node
+/// … is silent", its log cut short. Here the plant reaches its safe state,
+/// every node reports its end (a loop behind its ticks rests 1 ms in 20 so
+/// its process's Zenoh threads read the abort) and the logger finishes the
+/// MCAP.
 #[test]
 fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
     let _host = realtime_alone();
