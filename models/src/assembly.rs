@@ -97,11 +97,12 @@ pub fn tracking(model: &ModelFile, sub: &Substructure) -> Result<Tracking> {
         _ => sub.actuator_model()?,
     };
     Tracking::new(
-        sub.tracking.unwrap_or(&TrackingSpec::None),
+        sub.tracking.unwrap_or(&TrackingSpec::NONE),
         &Design {
             dt: 1.0 / model.run.rate_hz,
             plant: plant.as_ref(),
             daq: sub.daq,
+            limits: sub.limits.as_ref(),
         },
     )
 }

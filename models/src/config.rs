@@ -458,6 +458,7 @@ impl ModelFile {
                         dt: 1.0 / self.run.rate_hz,
                         plant: plant.as_ref(),
                         daq: sub.daq,
+                        limits: sub.limits.as_ref(),
                     },
                 )
                 .map_err(|e| Error::invalid(sub.field("tracking"), e.to_string()))?;
@@ -549,6 +550,7 @@ impl ModelFile {
                     dt: 1.0 / r.rate_hz,
                     plant: plant.as_ref(),
                     daq: self.daq,
+                    limits: self.limits.as_ref(),
                 },
             )?;
         }

@@ -119,7 +119,15 @@ impl Rls {
         }
         let k = pphi / denom;
         let err = u - (phi.transpose() * self.theta)[0];
-        self.theta += k * err;
+        let theta = self.theta + k * err;
+        // D(s) of an actuator has positive coefficients (a necessary
+        // condition of its stability): an update that would make one
+        // negative is noise fitted in a direction the data do not excite,
+        // and is not taken.
+        if theta.iter().any(|c| *c < 0.0) {
+            return;
+        }
+        self.theta = theta;
         self.p = (self.p - k * pphi.transpose()) / self.lambda;
     }
 }
@@ -157,13 +165,16 @@ impl InverseTracking {
     /// Designed on `model`; `adapt` turns on the online re-identification
     /// with forgetting factor `forgetting` (e.g. 0.9999 at 5 kHz: ~2 s memory).
     pub fn new(model: &TransferFunction, adapt: bool, forgetting: f64, dt: f64) -> Result<Self> {
-        let den = &model.den;
-        if den.len() != TERMS || model.num.len() != 1 {
+        if !(2..=TERMS).contains(&model.den.len()) || model.num.len() != 1 {
             return Err(Error::invalid(
                 "tracking.model",
-                "the inverse needs a 4th-order all-pole actuator model b0/(s⁴ + …)",
+                "the inverse needs an all-pole actuator model b0/(sⁿ + …) of order 1 to 4",
             ));
         }
+        // A lower order is the same operator with its higher derivatives'
+        // coefficients zero.
+        let mut den = vec![0.0; TERMS - model.den.len()];
+        den.extend_from_slice(&model.den);
         if !(forgetting > 0.99 && forgetting <= 1.0) {
             return Err(Error::invalid(
                 "tracking.forgetting",
@@ -293,15 +304,16 @@ impl InverseTracking {
         self.held_u = self.last_u;
     }
 
-    /// The actuator model the compensator currently inverts: b0 and D(s).
+    /// The actuator model the compensator currently inverts, 1/D(s) with
+    /// D's coefficients as identified (not made monic: a model designed on
+    /// a lower order has its highest ones at or near zero).
     pub fn identified(&self) -> TransferFunction {
-        let c: Vec<f64> = (0..TERMS)
-            .map(|j| self.rls.theta[j] / self.scale[j])
-            .collect();
-        let b0 = 1.0 / c[TERMS - 1];
         TransferFunction {
-            num: vec![b0],
-            den: (0..TERMS).rev().map(|j| c[j] * b0).collect(),
+            num: vec![1.0],
+            den: (0..TERMS)
+                .rev()
+                .map(|j| self.rls.theta[j] / self.scale[j])
+                .collect(),
         }
     }
 }

@@ -29,6 +29,7 @@ pub mod effects;
 pub mod error;
 pub mod floors;
 pub mod ground_motion;
+pub mod guard;
 pub mod inverse;
 pub mod linalg;
 pub mod numerical;

@@ -33,7 +33,8 @@ type V1 = SVector<f64, 1>;
 /// The design, SI units; `None` takes the default.
 #[derive(Debug, Clone, Copy, Default)]
 pub struct RiacDesign {
-    /// Bandwidth of Q [Hz]; default: the model's own ω₀/2π = b₀^¼/2π.
+    /// Bandwidth of Q [Hz]; default: the model's own ω₀/2π = b₀^(1/n)/2π
+    /// for an n-th order model.
     pub feedback_hz: Option<f64>,
     /// Bandwidth of the Kalman filter [Hz]; default 3 × `feedback_hz`.
     pub estimator_hz: Option<f64>,
@@ -75,7 +76,10 @@ pub struct Riac {
 impl Riac {
     pub fn new(model: &TransferFunction, design: RiacDesign, dt: f64) -> Result<Self> {
         let ff = InverseTracking::new(model, false, 1.0, dt)?;
-        let omega0 = model.num[0].abs().powf(0.25);
+        // ω₀ = b₀^(1/n) for an n-th order all-pole model (n ≤ 4, the
+        // inverse checked it).
+        let order = model.den.len() - 1;
+        let omega0 = model.num[0].abs().powf(1.0 / order as f64);
         let feedback_hz = design
             .feedback_hz
             .unwrap_or(omega0 / (2.0 * std::f64::consts::PI));
@@ -119,7 +123,7 @@ impl Riac {
         let gain = p * c / (p[(0, 0)] + r);
         Ok(Self {
             ff,
-            nominal: model.state_space()?.discretize(dt)?,
+            nominal: model.state_space()?.padded(4)?.discretize(dt)?,
             x_nominal: SVector::zeros(),
             feedback,
             x_feedback: SVector::zeros(),

@@ -48,6 +48,29 @@ impl StateSpace {
         self.c.nrows()
     }
 
+    /// The same system with `n` states: the extra ones decoupled, neither
+    /// driven nor seen, decaying at 1/s (so a fixed-size loop of `n` states
+    /// runs a lower-order model unchanged). Fails above `n` states.
+    pub fn padded(&self, n: usize) -> Result<Self> {
+        let m = self.states();
+        if m > n {
+            return Err(Error::invalid(
+                "state space",
+                format!("{m} states, more than the {n} this loop holds"),
+            ));
+        }
+        let mut a = DMatrix::zeros(n, n);
+        a.view_mut((0, 0), (m, m)).copy_from(&self.a);
+        for i in m..n {
+            a[(i, i)] = -1.0;
+        }
+        let mut b = DMatrix::zeros(n, self.inputs());
+        b.view_mut((0, 0), (m, self.inputs())).copy_from(&self.b);
+        let mut c = DMatrix::zeros(self.outputs(), n);
+        c.view_mut((0, 0), (self.outputs(), m)).copy_from(&self.c);
+        Self::new(a, b, c, self.d.clone())
+    }
+
     /// G(jω) = C (jωI − A)⁻¹ B + D at `f_hz`, every output × input entry.
     pub fn frequency_response(&self, f_hz: f64) -> Result<DMatrix<Complex<f64>>> {
         let n = self.states();

@@ -7,8 +7,10 @@ use crate::{
     Error, Result,
     actuator::TransferFunction,
     damper::Kinematics,
+    guard::{Guard, GuardSpec, OnTrip, Slew, Trip},
     inverse::InverseTracking,
     pi_lead::{Daq, FirstOrder, Pi, PiLead, convert},
+    plant::Limits,
     riac::{Riac, RiacDesign},
 };
 
@@ -16,12 +18,16 @@ fn default_forgetting() -> f64 {
     0.9999
 }
 
-/// Tracking compensators, as a model file names them (`[tracking]`).
+/// Tracking compensators, as a model file names them (`[tracking]`); each
+/// kind takes a `[tracking.guard]` ([`GuardSpec`]).
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(tag = "kind", rename_all = "kebab-case", deny_unknown_fields)]
 pub enum TrackingSpec {
     /// Command = desired.
-    None,
+    None {
+        #[serde(default)]
+        guard: GuardSpec,
+    },
     /// Polynomial extrapolation (Horiuchi et al. 1999): fit a polynomial of
     /// `order` through the last order+1 desired samples spaced `spacing_steps`
     /// apart and command its value `delay_s` ahead.
@@ -29,6 +35,8 @@ pub enum TrackingSpec {
         order: usize,
         delay_s: f64,
         spacing_steps: usize,
+        #[serde(default)]
+        guard: GuardSpec,
     },
     /// Model-based feed-forward: the inverse of the actuator model `model`
     /// (an `[actuator]` model name, or `plant` for the model file's own
@@ -49,6 +57,8 @@ pub enum TrackingSpec {
         /// (for a displacement that arrives quantized).
         #[serde(default)]
         from_velocity: bool,
+        #[serde(default)]
+        guard: GuardSpec,
     },
     /// The RIAC class ([`crate::riac`]): the fixed inverse of `model` plus
     /// disturbance-observer feedback through a Kalman estimator on the
@@ -58,6 +68,8 @@ pub enum TrackingSpec {
         feedback_hz: Option<f64>,
         estimator_hz: Option<f64>,
         lvdt_std: Option<f64>,
+        #[serde(default)]
+        guard: GuardSpec,
     },
     /// PI feedback on the error between the reference, through an optional
     /// first-order phase lead (`lead_num` = [b₁, b₀], `lead_den` = [a₁, a₀]),
@@ -69,10 +81,28 @@ pub enum TrackingSpec {
         ki: f64,
         lead_num: Option<[f64; 2]>,
         lead_den: Option<[f64; 2]>,
+        #[serde(default)]
+        guard: GuardSpec,
     },
 }
 
 impl TrackingSpec {
+    /// Pass-through with the default guard.
+    pub const NONE: TrackingSpec = TrackingSpec::None {
+        guard: GuardSpec::DEFAULT,
+    };
+
+    /// Its divergence guard.
+    pub fn guard(&self) -> &GuardSpec {
+        match self {
+            TrackingSpec::None { guard }
+            | TrackingSpec::Polynomial { guard, .. }
+            | TrackingSpec::Inverse { guard, .. }
+            | TrackingSpec::Riac { guard, .. }
+            | TrackingSpec::PiLead { guard, .. } => guard,
+        }
+    }
+
     /// Whether the compensator needs the plant's measured displacement.
     pub fn needs_measurement(&self) -> bool {
         match self {
@@ -91,6 +121,17 @@ impl TrackingSpec {
 pub struct Tracking {
     law: Law,
     daq: Option<Daq>,
+    guard: Guard,
+    /// `on_trip = "fallback"`: the delay polynomial, stepped alongside so
+    /// that it has its history when it takes over.
+    fallback: Option<Box<Polynomial>>,
+    /// After a fallback: the move from the last command to the fallback's.
+    slew: Option<Slew>,
+    /// The speed of that move [m/s]: half the velocity limit.
+    slew_speed: f64,
+    /// The last command sent.
+    last: Kinematics,
+    dt: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -103,12 +144,14 @@ enum Law {
 }
 
 /// What a compensator is designed with besides its spec: the loop's step,
-/// the model file's own nominal plant (x/u) and its DAQ.
+/// the model file's own nominal plant (x/u), its DAQ and the interlock
+/// limits its guard trips below.
 #[derive(Debug, Clone, Copy)]
 pub struct Design<'a> {
     pub dt: f64,
     pub plant: Option<&'a TransferFunction>,
     pub daq: Option<Daq>,
+    pub limits: Option<&'a Limits>,
 }
 
 impl Design<'_> {
@@ -118,6 +161,7 @@ impl Design<'_> {
             dt,
             plant: None,
             daq: None,
+            limits: None,
         }
     }
 }
@@ -155,12 +199,14 @@ fn design_model(model: &str, plant: Option<&TransferFunction>) -> Result<Transfe
 }
 
 impl Tracking {
-    /// Command = desired, no converters.
+    /// Command = desired, no converters, no guard.
     pub fn none() -> Self {
-        Self {
-            law: Law::None,
-            daq: None,
-        }
+        let off = GuardSpec {
+            on_trip: OnTrip::Off,
+            ..GuardSpec::DEFAULT
+        };
+        Self::new(&TrackingSpec::None { guard: off }, &Design::at(1.0))
+            .expect("the pass-through with its guard off is valid")
     }
 
     pub fn new(spec: &TrackingSpec, design: &Design) -> Result<Self> {
@@ -169,11 +215,12 @@ impl Tracking {
             d.validate()?;
         }
         let law = match spec {
-            TrackingSpec::None => Law::None,
+            TrackingSpec::None { .. } => Law::None,
             TrackingSpec::Polynomial {
                 order,
                 delay_s,
                 spacing_steps,
+                ..
             } => Law::Polynomial(Polynomial::new(*order, *delay_s, *spacing_steps, dt)?),
             TrackingSpec::Inverse {
                 model,
@@ -182,6 +229,7 @@ impl Tracking {
                 kp,
                 ki,
                 from_velocity,
+                ..
             } => {
                 let mut inverse = InverseTracking::new(
                     &design_model(model, design.plant)?,
@@ -202,6 +250,7 @@ impl Tracking {
                 ki,
                 lead_num,
                 lead_den,
+                ..
             } => {
                 let lead = match (lead_num, lead_den) {
                     (Some(n), Some(d)) => Some(FirstOrder::tustin(*n, *d, dt)?),
@@ -224,6 +273,7 @@ impl Tracking {
                 feedback_hz,
                 estimator_hz,
                 lvdt_std,
+                ..
             } => Law::Riac(Box::new(Riac::new(
                 &design_model(model, design.plant)?,
                 RiacDesign {
@@ -234,10 +284,28 @@ impl Tracking {
                 dt,
             )?)),
         };
+        let guard = Guard::new(*spec.guard(), design.limits, dt)?;
+        let fallback = if guard.spec().on_trip == OnTrip::Fallback {
+            Some(Box::new(fallback(spec, design)?))
+        } else {
+            None
+        };
         Ok(Self {
             law,
             daq: design.daq,
+            guard,
+            fallback,
+            slew: None,
+            slew_speed: design.limits.map_or(0.1, |l| 0.5 * l.velocity_m_s),
+            last: Kinematics::default(),
+            dt,
         })
+    }
+
+    /// The guard's trip, once it tripped: with `on_trip = "abort"` the
+    /// caller stops the run (the command holds meanwhile).
+    pub fn trip(&self) -> Option<&Trip> {
+        self.guard.trip()
     }
 
     /// What the adaptive inverse has learned: the identified actuator's delay
@@ -283,9 +351,43 @@ impl Tracking {
         }
     }
 
-    /// The command for this step's desired kinematics.
+    /// The command for this step's desired kinematics, checked by the
+    /// guard: after an abort trip it holds the last command; after a
+    /// fallback it slews to the fallback's.
     #[inline]
     pub fn command(&mut self, desired: Kinematics) -> Kinematics {
+        let fallback = self.fallback.as_mut().map(|p| p.command(desired));
+        if let Some(slew) = self.slew.as_mut() {
+            self.last = slew.toward(fallback.unwrap_or(desired));
+            return self.last;
+        }
+        if self.guard.trip().is_some() {
+            return self.last;
+        }
+        let c = self.converted(desired);
+        if let Some(t) = self.guard.check(desired, c) {
+            if t.action == OnTrip::Fallback {
+                self.slew = Some(Slew::new(self.last.x, self.slew_speed, self.dt));
+                self.law = Law::None;
+                return self.command_after_trip(fallback.unwrap_or(desired));
+            }
+            return self.last;
+        }
+        self.last = c;
+        c
+    }
+
+    /// The trip step's command after a fallback: the slew's first.
+    fn command_after_trip(&mut self, to: Kinematics) -> Kinematics {
+        if let Some(slew) = self.slew.as_mut() {
+            self.last = slew.toward(to);
+        }
+        self.last
+    }
+
+    /// The law's command behind the converters.
+    #[inline]
+    fn converted(&mut self, desired: Kinematics) -> Kinematics {
         let Some(daq) = self.daq else {
             return self.law.command(desired);
         };
@@ -318,6 +420,29 @@ impl Law {
         };
         Kinematics { x, v }
     }
+}
+
+/// The guard's fallback: the delay polynomial (order 3, 2 ms spacing) over
+/// the design model's delay at 2.9 Hz, a feed-forward of the desired
+/// motion that cannot diverge; without a design model, the compensator's
+/// own polynomial or none (delay 0).
+fn fallback(spec: &TrackingSpec, design: &Design) -> Result<Polynomial> {
+    let model = match spec {
+        TrackingSpec::Inverse { model, .. } | TrackingSpec::Riac { model, .. } => {
+            Some(design_model(model, design.plant)?)
+        }
+        TrackingSpec::Polynomial {
+            order,
+            delay_s,
+            spacing_steps,
+            ..
+        } => return Polynomial::new(*order, *delay_s, *spacing_steps, design.dt),
+        _ => design.plant.cloned(),
+    };
+    let f = 2.9;
+    let delay = model.map_or(0.0, |m| -m.eval(f).arg() / (2.0 * std::f64::consts::PI * f));
+    let spacing = ((0.002 / design.dt).round() as usize).max(1);
+    Polynomial::new(3, delay.clamp(0.0, 0.1), spacing, design.dt)
 }
 
 /// Lagrange extrapolation from equally spaced past samples.

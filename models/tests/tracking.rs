@@ -81,6 +81,7 @@ fn inverse(model: &str, adapt: bool) -> TrackingSpec {
         kp: 0.0,
         ki: 0.0,
         from_velocity: false,
+        guard: Default::default(),
     }
 }
 
@@ -91,7 +92,7 @@ fn inverse_tracks_band_limited_noise_on_the_nominal_models() {
         ("purdue-off-eq-6.2a", TransferFunction::purdue_off_eq_6_2a()),
         ("purdue-on-eq-6.2b", TransferFunction::purdue_on_eq_6_2b()),
     ] {
-        let (none, delay_none) = track(&tf, &TrackingSpec::None);
+        let (none, delay_none) = track(&tf, &TrackingSpec::NONE);
         let (err, delay) = track(&tf, &inverse(name, false));
         eprintln!(
             "{name}: none {:.2} % ({:.2} ms) → inverse {:.3} % ({:.3} ms)",
@@ -159,6 +160,7 @@ fn riac(model: &str) -> TrackingSpec {
         feedback_hz: None,
         estimator_hz: None,
         lvdt_std: None,
+        guard: Default::default(),
     }
 }
 

@@ -115,13 +115,16 @@ impl SimPlant {
         let actuator = match actuator {
             None => None,
             Some(tf) => {
-                let ss = tf.state_space()?;
-                if ss.states() != 4 {
+                if !(2..=5).contains(&tf.den.len()) {
                     return Err(Error::invalid(
                         "actuator.model",
-                        "the plant takes 4th-order actuator models (Eq. 6.1, 6.2)",
+                        format!(
+                            "the plant takes actuator models of order 1 to 4 (Eq. 6.1, 6.2 are 4th), got order {}",
+                            tf.den.len() - 1
+                        ),
                     ));
                 }
+                let ss = tf.state_space()?.padded(4)?;
                 let c = DMatrix::from_rows(&[
                     ss.c.row(0).into_owned(),
                     (&ss.c * &ss.a).row(0).into_owned(),

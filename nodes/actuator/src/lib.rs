@@ -13,6 +13,7 @@ use rths_messages::{ActuatorCommand, Desired, Mode, PlantMeasurement, keys::topi
 use rths_models::{
     assembly,
     damper::Kinematics,
+    guard::OnTrip,
     tracking::{Lead, LoopDelay, Tracking},
 };
 
@@ -136,6 +137,11 @@ impl Node for Actuator {
     fn step<I: Io + ?Sized>(&mut self, stage: Stage, io: &mut I) -> Result<(), Fault> {
         if stage == self.command {
             let c = self.follow(io)?;
+            if let Some(t) = self.tracking.trip()
+                && t.action == OnTrip::Abort
+            {
+                return Err(Fault::new(t.to_string()));
+            }
             let run = io.run();
             if run.mode == Mode::Realtime && run.params.lead_loop_delay && io.k().is_multiple_of(64)
             {
@@ -160,6 +166,11 @@ impl Node for Actuator {
     /// lead.
     fn finish(&mut self, end: &End) -> Option<String> {
         let mut detail: Vec<String> = self.tracking.learned().into_iter().collect();
+        if let Some(t) = self.tracking.trip()
+            && t.action == OnTrip::Fallback
+        {
+            detail.push(format!("{t} at {:.3} s", t.step as f64 / end.run.rate_hz));
+        }
         let run = end.run;
         if run.mode == Mode::Realtime {
             let (a, b) = self.delay.medians();
