@@ -294,6 +294,17 @@ pub fn run(args: &Args) -> Result<()> {
     }
     let elapsed = started.elapsed();
     bar.finish_and_clear();
+    // The nodes' closing words: what a compensator learnt, a guard's
+    // fallback.
+    let outcome = match &tripped {
+        Some(reason) => Err(rths_graph::Fault::new(reason.clone())),
+        None => Ok(()),
+    };
+    let closing: Vec<String> = sim
+        .finish(&outcome)
+        .into_iter()
+        .filter_map(|(name, detail)| Some(format!("{name}: {}", detail?)))
+        .collect();
     if !sensors.is_empty() {
         rths_models::effects::apply_sensors(&sensors, 1.0 / rate, &mut samples)
             .map_err(|e| bad_input(format!("{}: {e}", model.path.display())))?;
@@ -370,6 +381,9 @@ pub fn run(args: &Args) -> Result<()> {
         text,
         "peak |ag| {gp:.3} m/s²; damper force peak {fp:.1} N, rms {fr:.1} N"
     );
+    for line in &closing {
+        let _ = writeln!(text, "{line}");
+    }
     if let Some(out) = &args.out {
         let _ = writeln!(text, "wrote {}", out.display());
     }

@@ -1,23 +1,29 @@
 //! The divergence guard around every tracking compensator: a compensator
 //! designed on one actuator and run on another (slower, delayed) can drive
-//! the command away from the desired motion in a growing oscillation. The
-//! guard watches the command it sends and acts before `[limits]` would:
-//! it aborts the run (the plant goes to its safe state, exit 3) or hands
-//! the actuator to a feed-forward compensator that cannot diverge, slewing
-//! the command to it at a bounded rate. Either way it names itself.
+//! the actuator away from the desired motion in a growing oscillation. The
+//! guard watches what it commands and what the plant then measures, and
+//! acts before `[limits]` would: it aborts the run (the plant goes to its
+//! safe state, exit 3) or hands the actuator to a feed-forward compensator
+//! that cannot diverge, slewing the command to it at a bounded rate.
+//! Either way it names itself.
 //!
 //! It trips on the first of:
-//! - **departure**: |command − desired displacement| above `departure` ×
-//!   the desired's largest |value| so far plus a floor (not in velocity: a
-//!   feedback compensator's command rate carries the LVDT's noise);
-//! - **limits**: a commanded |displacement| or |velocity| above
-//!   `limit_fraction` of `limits.stroke_m` / `limits.velocity_m_s`;
-//! - **growing oscillation**: the departure's peak over the last four
-//!   windows of `window_s`, relative to the desired's, rising in each of three
-//!   windows in a row and by more than `growth`³ in all, to above the floor
-//!   and half the departure bound: a compensator that works keeps that ratio
-//!   steady while the motion grows and decays; one that runs away raises
-//!   it exponentially.
+//! - **limits**: a commanded |displacement| or |velocity| beyond
+//!   `limit_fraction` of `limits.stroke_m` / `limits.velocity_m_s`, seen
+//!   before the interlock sees it (the last good command is held);
+//! - **departure**: the measured displacement further from the desired
+//!   than `departure` × the desired's largest |value| so far plus a floor;
+//! - **growing oscillation**: the tracking error's peak over the last four
+//!   windows of `window_s`, relative to the desired's, rising in each of
+//!   three windows in a row and by more than `growth`³ in all: a
+//!   compensator that works keeps that ratio steady while the motion grows
+//!   and decays; one that runs away raises it exponentially.
+//!
+//! The last two need the measurement: they guard the compensators that
+//! learn from it or feed it back (adaptive inverse, inverse with PI, RIAC,
+//! PI-lead), the ones that can run away. A feed-forward compensator (the
+//! polynomial, the fixed inverse) is a filter of the desired motion: its
+//! command is checked against the limits.
 
 use serde::Deserialize;
 
@@ -44,7 +50,8 @@ pub enum OnTrip {
 #[serde(deny_unknown_fields, default)]
 pub struct GuardSpec {
     pub on_trip: OnTrip,
-    /// Departure bound, relative to the desired's largest |value| so far.
+    /// Departure bound of the tracking error, relative to the desired's
+    /// largest |value| so far.
     pub departure: f64,
     /// Displacement floor of the departure bound [m].
     pub floor_m: f64,
@@ -68,12 +75,11 @@ impl Default for GuardSpec {
 }
 
 impl GuardSpec {
-    /// A correct inverse of a rig as slow as 8 Hz at ζ = 1 commands up to
-    /// ~2.5× the desired motion at the seed frame's first modes; the
-    /// departure bound is 4×, above that.
+    /// A tracking error as large as the motion itself (plus 1 mm) is no
+    /// compensation: even the uncompensated actuator does better.
     pub const DEFAULT: GuardSpec = GuardSpec {
         on_trip: OnTrip::Abort,
-        departure: 4.0,
+        departure: 1.0,
         floor_m: 1e-3,
         limit_fraction: 1.0,
         growth: 1.15,
@@ -106,7 +112,7 @@ impl GuardSpec {
 /// Why the guard tripped, when, and what it did.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Trip {
-    /// The compensator's command at the trip (from 1).
+    /// The measurement at the trip (from 1; 0: the first command).
     pub step: u64,
     pub reason: String,
     pub action: OnTrip,
@@ -139,9 +145,12 @@ pub struct Guard {
     stroke: f64,
     velocity: f64,
     window: u64,
+    /// Measurements checked.
     step: u64,
+    /// The last command's desired displacement and the largest so far [m].
+    desired: f64,
     peak_x: f64,
-    /// This window's peaks of the departure and of the desired.
+    /// This window's peaks of the tracking error and of the desired.
     win_e: f64,
     win_d: f64,
     /// The last SPAN windows' peaks, oldest first.
@@ -161,6 +170,7 @@ impl Guard {
             velocity: at(limits.map(|l| l.velocity_m_s)),
             window: ((spec.window_s / dt).round() as u64).max(1),
             step: 0,
+            desired: 0.0,
             peak_x: 0.0,
             win_e: 0.0,
             win_d: 0.0,
@@ -179,27 +189,19 @@ impl Guard {
         self.trip.as_ref()
     }
 
-    /// Checks this step's `command` for the `desired` motion; the first
-    /// failed check trips the guard (once) and is returned.
+    /// Checks this step's `command` for the `desired` motion against the
+    /// limits; the first failed check trips the guard (once) and is
+    /// returned.
     #[inline]
-    pub fn check(&mut self, desired: Kinematics, command: Kinematics) -> Option<&Trip> {
+    pub fn command(&mut self, desired: Kinematics, command: Kinematics) -> Option<&Trip> {
         if self.spec.on_trip == OnTrip::Off || self.trip.is_some() {
             return None;
         }
-        self.step += 1;
+        self.desired = desired.x;
         self.peak_x = self.peak_x.max(desired.x.abs());
-        let ex = (command.x - desired.x).abs();
         let s = &self.spec;
         let reason = if !(command.x.is_finite() && command.v.is_finite()) {
             Some("the command is not finite".to_string())
-        } else if ex > s.departure * self.peak_x + s.floor_m {
-            Some(format!(
-                "the command departs from the desired displacement by {:.2} mm, over {} × its peak {:.2} mm + {:.2} mm",
-                1e3 * ex,
-                s.departure,
-                1e3 * self.peak_x,
-                1e3 * s.floor_m
-            ))
         } else if command.x.abs() > self.stroke {
             Some(format!(
                 "commanded displacement {:.2} mm, beyond {} × limits.stroke_m",
@@ -212,9 +214,39 @@ impl Guard {
                 command.v, s.limit_fraction
             ))
         } else {
-            self.oscillation(ex, desired.x)
+            None
         };
-        let reason = reason?;
+        self.tripped(reason?)
+    }
+
+    /// Checks the measured displacement `x` that followed the last command
+    /// against that command's desired motion: the tracking error's
+    /// departure and its growth.
+    #[inline]
+    pub fn measured(&mut self, x: f64) -> Option<&Trip> {
+        if self.spec.on_trip == OnTrip::Off || self.trip.is_some() {
+            return None;
+        }
+        self.step += 1;
+        let e = (x - self.desired).abs();
+        let s = &self.spec;
+        let reason = if !x.is_finite() {
+            Some("the measured displacement is not finite".to_string())
+        } else if e > s.departure * self.peak_x + s.floor_m {
+            Some(format!(
+                "the measured displacement departs from the desired by {:.2} mm, over {} × its peak {:.2} mm + {:.2} mm",
+                1e3 * e,
+                s.departure,
+                1e3 * self.peak_x,
+                1e3 * s.floor_m
+            ))
+        } else {
+            self.oscillation(e, self.desired)
+        };
+        self.tripped(reason?)
+    }
+
+    fn tripped(&mut self, reason: String) -> Option<&Trip> {
         self.trip = Some(Trip {
             step: self.step,
             reason,
@@ -223,8 +255,8 @@ impl Guard {
         self.trip.as_ref()
     }
 
-    /// The growing-oscillation check on the departure, at the end of each
-    /// window.
+    /// The growing-oscillation check on the tracking error, at the end of
+    /// each window.
     fn oscillation(&mut self, departure: f64, desired: f64) -> Option<String> {
         self.win_e = self.win_e.max(departure);
         self.win_d = self.win_d.max(desired.abs());
@@ -241,15 +273,15 @@ impl Guard {
         let ratio = e / d.max(f64::MIN_POSITIVE);
         let [a, b, c] = self.ratios;
         self.ratios = [b, c, ratio];
-        // Rising in each window and by growth³ over three, to above the
-        // floor and half the departure bound: a correct inverse of a rig
-        // at 8 Hz, ζ = 1, departs by up to ~1.6× the desired motion as the
-        // record's frequency content moves up, which is no runaway.
+        // Rising in each window and by growth³ over three, to above a
+        // quarter of the floor and of the desired: a compensator that
+        // leaves a steady error (the delay polynomial on a rig slower than
+        // its design, 40 %) is no runaway.
         let rising = a < b && b < c && c < ratio;
-        let large = e > self.spec.floor_m && ratio > 0.5 * self.spec.departure;
+        let large = e > 0.25 * self.spec.floor_m && ratio > 0.25;
         (rising && large && ratio > self.spec.growth.powi(3) * a).then(|| {
             format!(
-                "a growing oscillation: the departure's peak rose in each of 3 windows of {} s, by {:.1}× in all, to {:.2} mm ({:.1} × the desired's)",
+                "a growing oscillation: the tracking error's peak rose in each of 3 windows of {} s, by {:.1}× in all, to {:.2} mm ({:.2} × the desired's)",
                 self.spec.window_s,
                 ratio / a,
                 1e3 * e,
@@ -320,51 +352,46 @@ mod tests {
     }
 
     #[test]
-    fn a_lead_of_the_desired_motion_never_trips_a_runaway_does() {
+    fn a_steady_tracking_error_never_trips_a_growing_one_does() {
         let dt = 2e-4;
-        let limits = Limits {
-            stroke_m: 0.075,
-            velocity_m_s: 0.5,
-            force: 5000.0,
-            return_speed_m_s: 0.005,
-        };
-        // A command that leads a 3 Hz, 5 mm sine by 40 ms with 2.5× its
-        // amplitude: a correct inverse of a slow rig. Never trips.
-        let mut g = Guard::new(GuardSpec::default(), Some(&limits), dt).unwrap();
+        // A response that lags a 3 Hz, 5 mm sine by 40 ms at 0.6× its
+        // amplitude (the uncompensated lag of a slow rig): never trips.
+        let mut g = Guard::new(GuardSpec::default(), None, dt).unwrap();
         for k in 0..50_000 {
             let d = sine(k, dt, 0.005, 3.0);
-            let c = sine(k + 200, dt, 0.0125, 3.0);
-            assert!(g.check(d, c).is_none(), "{:?}", g.trip());
+            assert!(g.command(d, d).is_none());
+            let x = sine(k.saturating_sub(200), dt, 0.003, 3.0).x;
+            assert!(g.measured(x).is_none(), "{:?}", g.trip());
         }
-        // On a 2 mm sine, a command that leads it by 15 ms at 1.1× (a
-        // compensator on a rig like its design) plus, from 2 s, a 7 Hz
-        // oscillation growing 1.3× a window from 10 µm (a slow rig's runaway, as RIAC's on one
-        // several times slower than its design): the guard names the
-        // growth at a fraction of the velocity limit.
-        let mut g = Guard::new(GuardSpec::default(), Some(&limits), dt).unwrap();
+        // On a 2 mm sine, a response that lags it by 15 ms at 0.9× plus,
+        // from 2 s, a 7 Hz oscillation growing 1.3× a window from 10 µm (a
+        // slow rig's runaway, as RIAC's on one several times slower than
+        // its design): the guard names the growth once it dominates the
+        // steady error, at a quarter of the velocity limit's amplitude.
+        let mut g = Guard::new(GuardSpec::default(), None, dt).unwrap();
         let mut tripped = None;
         for k in 0..50_000u64 {
             let d = sine(k, dt, 0.002, 3.0);
-            let mut c = sine(k + 75, dt, 0.0022, 3.0);
+            g.command(d, d);
             let t = k as f64 * dt;
+            let mut x = sine(k.saturating_sub(75), dt, 0.0018, 3.0).x;
+            let o = 1e-5 * 1.3f64.powf((t - 2.0).max(0.0) / 0.1);
             if t > 2.0 {
-                let o = sine(k, dt, 1e-5 * 1.3f64.powf((t - 2.0) / 0.1), 7.0);
-                c.x += o.x;
-                c.v += o.v;
+                x += sine(k, dt, o, 7.0).x;
             }
-            if let Some(t) = g.check(d, c) {
-                tripped = Some((t.clone(), c.v));
+            if let Some(t) = g.measured(x) {
+                tripped = Some((t.clone(), o));
                 break;
             }
         }
-        let (t, v) = tripped.expect("trips");
+        let (t, amplitude) = tripped.expect("trips");
         assert!(t.reason.contains("growing oscillation"), "{t}");
-        assert!(v.abs() < 0.25, "{t}: at {v} m/s");
+        assert!(amplitude < 3e-3, "{t}: at {amplitude} m");
         assert_eq!(t.action, OnTrip::Abort);
     }
 
     #[test]
-    fn the_guard_trips_before_the_limits_and_names_the_bound() {
+    fn the_guard_trips_at_the_limits_and_on_a_departure_and_names_the_bound() {
         let dt = 1e-3;
         let limits = Limits {
             stroke_m: 0.075,
@@ -372,18 +399,21 @@ mod tests {
             force: 5000.0,
             return_speed_m_s: 0.005,
         };
-        let spec = GuardSpec {
-            departure: 100.0,
-            ..GuardSpec::default()
-        };
-        let mut g = Guard::new(spec, Some(&limits), dt).unwrap();
+        let mut g = Guard::new(GuardSpec::default(), Some(&limits), dt).unwrap();
         let d = Kinematics { x: 0.0, v: 0.3 };
-        assert!(g.check(d, Kinematics { x: 0.0, v: 0.5 }).is_none());
-        let t = g.check(d, Kinematics { x: 0.0, v: 0.51 }).unwrap();
+        assert!(g.command(d, Kinematics { x: 0.0, v: 0.5 }).is_none());
+        let t = g.command(d, Kinematics { x: 0.0, v: 0.51 }).unwrap();
         assert!(t.to_string().contains("limits.velocity_m_s"), "{t}");
         // Once tripped, it stays tripped and reports once.
-        assert!(g.check(d, Kinematics { x: 0.0, v: 9.0 }).is_none());
-        assert_eq!(g.trip().unwrap().step, 2);
+        assert!(g.command(d, Kinematics { x: 0.0, v: 9.0 }).is_none());
+        assert!(g.measured(1.0).is_none());
+        // The measured departure, on a fresh guard.
+        let mut g = Guard::new(GuardSpec::default(), Some(&limits), dt).unwrap();
+        let d = Kinematics { x: 0.004, v: 0.0 };
+        g.command(d, d);
+        assert!(g.measured(0.0).is_none());
+        let t = g.measured(-0.0011).unwrap();
+        assert!(t.reason.contains("departs"), "{t}");
         let bad = GuardSpec {
             growth: 0.9,
             ..GuardSpec::default()

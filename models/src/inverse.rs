@@ -218,6 +218,17 @@ impl InverseTracking {
         })
     }
 
+    /// Leads by the design model's transport delay `delay_s`: the
+    /// derivatives are taken that much further ahead of the newest desired
+    /// sample (the inverse of G·e^{−sτ} is D(s)/b₀·e^{sτ}).
+    pub fn with_lead(mut self, delay_s: f64) -> Result<Self> {
+        if delay_s != 0.0 {
+            let degree = 7.min(self.window - 2);
+            self.ahead = derivative_weights(self.window, degree, 0.5 + delay_s / self.dt, self.dt)?;
+        }
+        Ok(self)
+    }
+
     /// Adds PI feedback on the tracking error.
     pub fn with_feedback(mut self, pi: Pi) -> Self {
         self.feedback = Some(pi);

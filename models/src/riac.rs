@@ -40,6 +40,9 @@ pub struct RiacDesign {
     pub estimator_hz: Option<f64>,
     /// LVDT noise std [m]; default 2 µm.
     pub lvdt_std: Option<f64>,
+    /// The design model's transport delay [s]: the feed-forward leads by
+    /// it and the nominal copy lags by it (whole steps).
+    pub delay_s: f64,
 }
 
 /// Polynomial product, coefficients highest power first.
@@ -57,8 +60,10 @@ fn poly_mul(p: &[f64], q: &[f64]) -> Vec<f64> {
 #[derive(Debug, Clone)]
 pub struct Riac {
     ff: InverseTracking,
-    /// P₀ (4 states, checked by the inverse), driven by the total command.
+    /// P₀ (up to 4 states, checked by the inverse), driven by the total
+    /// command as it was `lag` steps ago (the design model's delay).
     nominal: Discrete<4, 1, 1>,
+    lag: std::collections::VecDeque<f64>,
     x_nominal: SVector<f64, 4>,
     /// P₀⁻¹Q (5 states, biproper), driven by d̂.
     feedback: Discrete<5, 1, 1>,
@@ -75,7 +80,8 @@ pub struct Riac {
 
 impl Riac {
     pub fn new(model: &TransferFunction, design: RiacDesign, dt: f64) -> Result<Self> {
-        let ff = InverseTracking::new(model, false, 1.0, dt)?;
+        let ff = InverseTracking::new(model, false, 1.0, dt)?.with_lead(design.delay_s)?;
+        let lag = (design.delay_s / dt).round() as usize;
         // ω₀ = b₀^(1/n) for an n-th order all-pole model (n ≤ 4, the
         // inverse checked it).
         let order = model.den.len() - 1;
@@ -125,6 +131,7 @@ impl Riac {
             ff,
             nominal: model.state_space()?.padded(4)?.discretize(dt)?,
             x_nominal: SVector::zeros(),
+            lag: std::collections::VecDeque::from(vec![0.0; lag]),
             feedback,
             x_feedback: SVector::zeros(),
             gain,
@@ -147,7 +154,8 @@ impl Riac {
 
     /// The LVDT at the start of the step whose command was just computed.
     pub fn observe(&mut self, measured: f64) {
-        let u = V1::new(self.u);
+        self.lag.push_back(self.u);
+        let u = V1::new(self.lag.pop_front().unwrap_or(self.u));
         let e = measured - self.nominal.output(&self.x_nominal, &u)[0];
         let post = self.d_hat + self.gain * (e - self.d_hat[0]);
         let d_post = V1::new(post[0]);

@@ -45,6 +45,13 @@ pub enum TrackingSpec {
     /// `kp`, `ki` add PI feedback on the tracking error (default none).
     Inverse {
         model: String,
+        /// With `model = "transfer-function"`: the design model's
+        /// coefficients (highest power of s first, all-pole, order 1–4)
+        /// and its transport delay [s], which the inverse leads by.
+        num: Option<Vec<f64>>,
+        den: Option<Vec<f64>>,
+        #[serde(default)]
+        delay_s: f64,
         #[serde(default)]
         adapt: bool,
         #[serde(default = "default_forgetting")]
@@ -65,6 +72,13 @@ pub enum TrackingSpec {
     /// measured displacement. Bandwidths default from the model.
     Riac {
         model: String,
+        /// With `model = "transfer-function"`: the design model's
+        /// coefficients (highest power of s first, all-pole, order 1–4)
+        /// and its transport delay [s], which the inverse leads by.
+        num: Option<Vec<f64>>,
+        den: Option<Vec<f64>>,
+        #[serde(default)]
+        delay_s: f64,
         feedback_hz: Option<f64>,
         estimator_hz: Option<f64>,
         lvdt_std: Option<f64>,
@@ -167,12 +181,35 @@ impl Design<'_> {
 }
 
 /// The model a model-based compensator inverts: an `[actuator]` model by
-/// name, or `plant`, the model file's own nominal plant. The inverse takes
-/// b₀/(s⁴ + …): a 5th-order plant (the benchmark's) is truncated after s⁴,
-/// whose dropped coefficient (m_e/gain·a₁β₀ there) changes its inverse by
-/// under 1 % below 20 Hz, while a 5th derivative of a measured-force-driven
-/// displacement would be mostly noise.
-fn design_model(model: &str, plant: Option<&TransferFunction>) -> Result<TransferFunction> {
+/// name, `plant`, the model file's own nominal plant, or
+/// `transfer-function` with `num`/`den` (an identified model: `rths
+/// identify actuator --out` writes one, a model file names its path). The
+/// inverse takes b₀/(sⁿ + …), n ≤ 4: a 5th-order plant (the benchmark's)
+/// is truncated after s⁴, whose dropped coefficient (m_e/gain·a₁β₀ there)
+/// changes its inverse by under 1 % below 20 Hz, while a 5th derivative
+/// of a measured-force-driven displacement would be mostly noise.
+fn design_model(
+    model: &str,
+    num: Option<&Vec<f64>>,
+    den: Option<&Vec<f64>>,
+    plant: Option<&TransferFunction>,
+) -> Result<TransferFunction> {
+    if model == "transfer-function" {
+        let (Some(num), Some(den)) = (num, den) else {
+            return Err(Error::invalid(
+                "tracking.num",
+                "model = \"transfer-function\" needs num and den (coefficients, highest power of s first)",
+            ));
+        };
+        return TransferFunction::new(num.clone(), den.clone())
+            .map_err(|e| Error::invalid("tracking.den", e.to_string()));
+    }
+    if num.is_some() || den.is_some() {
+        return Err(Error::invalid(
+            "tracking.num",
+            format!("num and den belong to model = \"transfer-function\", not {model:?}"),
+        ));
+    }
     if model == "plant" {
         let tf = plant.ok_or_else(|| {
             Error::invalid(
@@ -196,6 +233,18 @@ fn design_model(model: &str, plant: Option<&TransferFunction>) -> Result<Transfe
             "a model-based compensator needs an actuator model, not \"none\"",
         )
     })
+}
+
+/// A design model's transport delay [s]: the compensator leads by it.
+fn design_delay(delay_s: f64) -> Result<f64> {
+    if delay_s.is_finite() && (0.0..=0.05).contains(&delay_s) {
+        Ok(delay_s)
+    } else {
+        Err(Error::invalid(
+            "tracking.delay_s",
+            format!("a design model's transport delay in [0, 0.05] s, got {delay_s}"),
+        ))
+    }
 }
 
 impl Tracking {
@@ -224,6 +273,9 @@ impl Tracking {
             } => Law::Polynomial(Polynomial::new(*order, *delay_s, *spacing_steps, dt)?),
             TrackingSpec::Inverse {
                 model,
+                num,
+                den,
+                delay_s,
                 adapt,
                 forgetting,
                 kp,
@@ -232,11 +284,12 @@ impl Tracking {
                 ..
             } => {
                 let mut inverse = InverseTracking::new(
-                    &design_model(model, design.plant)?,
+                    &design_model(model, num.as_ref(), den.as_ref(), design.plant)?,
                     *adapt,
                     *forgetting,
                     dt,
-                )?;
+                )?
+                .with_lead(design_delay(*delay_s)?)?;
                 if *kp != 0.0 || *ki != 0.0 {
                     inverse = inverse.with_feedback(Pi::new(*kp, *ki, dt)?);
                 }
@@ -270,16 +323,20 @@ impl Tracking {
             }
             TrackingSpec::Riac {
                 model,
+                num,
+                den,
+                delay_s,
                 feedback_hz,
                 estimator_hz,
                 lvdt_std,
                 ..
             } => Law::Riac(Box::new(Riac::new(
-                &design_model(model, design.plant)?,
+                &design_model(model, num.as_ref(), den.as_ref(), design.plant)?,
                 RiacDesign {
                     feedback_hz: *feedback_hz,
                     estimator_hz: *estimator_hz,
                     lvdt_std: *lvdt_std,
+                    delay_s: design_delay(*delay_s)?,
                 },
                 dt,
             )?)),
@@ -342,6 +399,7 @@ impl Tracking {
     /// others ignore it).
     #[inline]
     pub fn observe(&mut self, measured_x: f64) {
+        self.guard.measured(measured_x);
         let x = convert(self.daq.as_ref(), measured_x);
         match &mut self.law {
             Law::Inverse(t) => t.observe(x),
@@ -357,32 +415,26 @@ impl Tracking {
     #[inline]
     pub fn command(&mut self, desired: Kinematics) -> Kinematics {
         let fallback = self.fallback.as_mut().map(|p| p.command(desired));
+        if self.slew.is_none()
+            && let Some(t) = self.guard.trip()
+        {
+            if t.action != OnTrip::Fallback {
+                return self.last;
+            }
+            self.slew = Some(Slew::new(self.last.x, self.slew_speed, self.dt));
+            self.law = Law::None;
+        }
         if let Some(slew) = self.slew.as_mut() {
             self.last = slew.toward(fallback.unwrap_or(desired));
             return self.last;
         }
-        if self.guard.trip().is_some() {
-            return self.last;
-        }
         let c = self.converted(desired);
-        if let Some(t) = self.guard.check(desired, c) {
-            if t.action == OnTrip::Fallback {
-                self.slew = Some(Slew::new(self.last.x, self.slew_speed, self.dt));
-                self.law = Law::None;
-                return self.command_after_trip(fallback.unwrap_or(desired));
-            }
+        if self.guard.command(desired, c).is_some() {
+            // Not sent: the last command holds, and the next step acts.
             return self.last;
         }
         self.last = c;
         c
-    }
-
-    /// The trip step's command after a fallback: the slew's first.
-    fn command_after_trip(&mut self, to: Kinematics) -> Kinematics {
-        if let Some(slew) = self.slew.as_mut() {
-            self.last = slew.toward(to);
-        }
-        self.last
     }
 
     /// The law's command behind the converters.
@@ -423,24 +475,43 @@ impl Law {
 }
 
 /// The guard's fallback: the delay polynomial (order 3, 2 ms spacing) over
-/// the design model's delay at 2.9 Hz, a feed-forward of the desired
+/// the design model's delay at 2.9 Hz (its transport delay included), a feed-forward of the desired
 /// motion that cannot diverge; without a design model, the compensator's
 /// own polynomial or none (delay 0).
 fn fallback(spec: &TrackingSpec, design: &Design) -> Result<Polynomial> {
-    let model = match spec {
-        TrackingSpec::Inverse { model, .. } | TrackingSpec::Riac { model, .. } => {
-            Some(design_model(model, design.plant)?)
+    let (model, lag) = match spec {
+        TrackingSpec::Inverse {
+            model,
+            num,
+            den,
+            delay_s,
+            ..
         }
+        | TrackingSpec::Riac {
+            model,
+            num,
+            den,
+            delay_s,
+            ..
+        } => (
+            Some(design_model(
+                model,
+                num.as_ref(),
+                den.as_ref(),
+                design.plant,
+            )?),
+            *delay_s,
+        ),
         TrackingSpec::Polynomial {
             order,
             delay_s,
             spacing_steps,
             ..
         } => return Polynomial::new(*order, *delay_s, *spacing_steps, design.dt),
-        _ => design.plant.cloned(),
+        _ => (design.plant.cloned(), 0.0),
     };
     let f = 2.9;
-    let delay = model.map_or(0.0, |m| -m.eval(f).arg() / (2.0 * std::f64::consts::PI * f));
+    let delay = lag + model.map_or(0.0, |m| -m.eval(f).arg() / (2.0 * std::f64::consts::PI * f));
     let spacing = ((0.002 / design.dt).round() as usize).max(1);
     Polynomial::new(3, delay.clamp(0.0, 0.1), spacing, design.dt)
 }

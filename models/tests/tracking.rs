@@ -76,6 +76,9 @@ fn track_with(
 fn inverse(model: &str, adapt: bool) -> TrackingSpec {
     TrackingSpec::Inverse {
         model: model.into(),
+        num: None,
+        den: None,
+        delay_s: 0.0,
         adapt,
         forgetting: 0.9999,
         kp: 0.0,
@@ -157,6 +160,9 @@ fn adaptive_inverse_tolerates_lvdt_noise() {
 fn riac(model: &str) -> TrackingSpec {
     TrackingSpec::Riac {
         model: model.into(),
+        num: None,
+        den: None,
+        delay_s: 0.0,
         feedback_hz: None,
         estimator_hz: None,
         lvdt_std: None,
