@@ -26,13 +26,90 @@ pub struct Model {
 
 pub fn model(path: &Path) -> Result<Model> {
     let source = path.display().to_string();
-    let file = ModelFile::from_toml(&read(path)?, &source).map_err(bad_input)?;
+    let text = with_identified_models(path, read(path)?)?;
+    let file = ModelFile::from_toml(&text, &source).map_err(bad_input)?;
     let structure = structure(&relative_to(path, &file.structure.file))?;
     Ok(Model {
         path: path.to_path_buf(),
         file,
         structure,
     })
+}
+
+/// The model file's text with each `[actuator] model` and `[tracking]
+/// model` (also under `[[substructures]]`) that names a file (`*.toml`,
+/// relative to the model file) replaced by that file's `[actuator]`
+/// transfer function: `model = "transfer-function"`, `num`, `den`,
+/// `delay_s` (the file `rths identify actuator --out` writes).
+fn with_identified_models(path: &Path, text: String) -> Result<String> {
+    // A file that does not parse is reported by the model loader, with
+    // its position.
+    let Ok(mut doc) = text.parse::<toml::Table>() else {
+        return Ok(text);
+    };
+    let mut changed = false;
+    let mut resolve = |table: Option<&mut toml::Value>, field: String| -> Result<()> {
+        let Some(table) = table.and_then(toml::Value::as_table_mut) else {
+            return Ok(());
+        };
+        let Some(file) = table
+            .get("model")
+            .and_then(toml::Value::as_str)
+            .filter(|m| m.ends_with(".toml"))
+            .map(str::to_string)
+        else {
+            return Ok(());
+        };
+        let named = relative_to(path, &file);
+        let at = |m: String| bad_input(format!("{}: {field}.model = {file:?}: {m}", path.display()));
+        let other = std::fs::read_to_string(&named)
+            .map_err(|e| at(format!("cannot read {}: {e}", named.display())))?;
+        let other: toml::Table = other
+            .parse()
+            .map_err(|e| at(format!("{}: {e}", named.display())))?;
+        let identified = other.get("actuator").and_then(toml::Value::as_table).ok_or_else(|| {
+            at(format!(
+                "{} has no [actuator] table (the file `rths identify actuator --out` writes)",
+                named.display()
+            ))
+        })?;
+        if identified.get("model").and_then(toml::Value::as_str) != Some("transfer-function") {
+            return Err(at(format!(
+                "{}: its [actuator] must be model = \"transfer-function\" with num, den and delay_s",
+                named.display()
+            )));
+        }
+        for key in ["num", "den", "delay_s"] {
+            if table.contains_key(key) {
+                return Err(at(format!(
+                    "{field}.{key} is given beside it: the file holds the model"
+                )));
+            }
+            if let Some(v) = identified.get(key) {
+                table.insert(key.to_string(), v.clone());
+            }
+        }
+        table.insert("model".to_string(), "transfer-function".into());
+        changed = true;
+        Ok(())
+    };
+    for section in ["actuator", "tracking"] {
+        resolve(doc.get_mut(section), section.to_string())?;
+    }
+    if let Some(subs) = doc.get_mut("substructures").and_then(toml::Value::as_array_mut) {
+        for (i, sub) in subs.iter_mut().enumerate() {
+            for section in ["actuator", "tracking"] {
+                resolve(
+                    sub.get_mut(section),
+                    format!("substructures[{i}].{section}"),
+                )?;
+            }
+        }
+    }
+    if !changed {
+        return Ok(text);
+    }
+    toml::to_string(&doc).map_err(|e| bad_input(format!("{}: {e}", path.display())))
 }
 
 /// A structure file (`configs/structures/*.toml`).

@@ -36,6 +36,13 @@ pub enum Command {
         hold_rate: Option<f64>,
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Write the actuator as a model file's `[actuator]`: the
+        /// continuous all-pole model b₀/(sᵐ + …) (m = 1–4) with its
+        /// transport delay, fitted over 1 Hz–`--band`, with the discrete
+        /// model, its rate, hold and provenance. `[actuator] model` and
+        /// `[tracking] model` take its path.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// The whole Spencer damper model (Eq. 4.1–4.2) from damper-only data
     /// (t, xd, fd, v_cmd or i_cmd), linear in the command, with the force
@@ -77,6 +84,7 @@ pub fn run(cmd: &Command) -> Result<()> {
             band,
             hold_rate,
             json,
+            out,
         } => {
             let m = measured(data)?;
             let (u, y) = (column(&m, input)?, column(&m, output)?);
@@ -122,9 +130,30 @@ pub fn run(cmd: &Command) -> Result<()> {
                 g.norm(),
                 -g.arg() / (2.0 * std::f64::consts::PI * 2.9) * 1e3
             );
+            let continuous = match out {
+                Some(_) => Some(identify::continuous(&model, [1.0, *band]).map_err(bad_input)?),
+                None => None,
+            };
+            if let Some(c) = &continuous {
+                let _ = writeln!(
+                    t,
+                    "continuous: b0/(s^{} + …) = {:?}/{:?}, delay {:.3} ms; against the discrete model over 1–{band} Hz: gain within {:.2} %, phase within {:.2}°",
+                    c.tf.den.len() - 1,
+                    c.tf.num,
+                    c.tf.den,
+                    1e3 * c.delay_s,
+                    100.0 * c.gain_error,
+                    c.phase_error_deg
+                );
+            }
+            if let (Some(p), Some(c)) = (out, &continuous) {
+                std::fs::write(p, actuator_file(data, &model, c, err))
+                    .map_err(|e| bad_input(format!("--out {}: {e}", p.display())))?;
+                let _ = writeln!(t, "wrote {}", p.display());
+            }
             print_stdout(&t);
             if let Some(p) = json {
-                let v = serde_json::json!({"model": model, "fit": points, "simulation_error": err});
+                let v = serde_json::json!({"model": model, "fit": points, "simulation_error": err, "continuous": continuous});
                 std::fs::write(p, serde_json::to_string_pretty(&v)?)
                     .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
             }
@@ -189,4 +218,52 @@ pub fn run(cmd: &Command) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// The identified actuator as a file a model file's `[actuator] model` and
+/// `[tracking] model` name: `[actuator]` as the plant and the compensators
+/// read it, `[identified]` saying where it came from.
+fn actuator_file(
+    data: &std::path::Path,
+    m: &identify::OutputError,
+    c: &identify::ContinuousFit,
+    simulation_error: f64,
+) -> String {
+    format!(
+        "# The actuator of this rig, identified by `rths identify actuator {data}`\n\
+         # (open-loop test: command → measured displacement). Name this file in a\n\
+         # model file's [actuator] model (the plant, the emulator) or [tracking]\n\
+         # model (the inverse, RIAC): its path, relative to that file.\n\
+         \n\
+         [actuator]\n\
+         model = \"transfer-function\"\n\
+         num = {num:?}         # b0, highest power of s first\n\
+         den = {den:?}\n\
+         delay_s = {delay:?}    # transport delay\n\
+         \n\
+         [identified]\n\
+         data = {data_s:?}\n\
+         rate_hz = {rate:?}         # the data's rate\n\
+         hold_hz = {hold:?}         # the rate the command was held at\n\
+         discrete_a = {a:?}    # output-error model y = q^-d B/A u at rate_hz\n\
+         discrete_b = {b:?}\n\
+         discrete_delay_steps = {d}\n\
+         simulation_error = {simulation_error:?}    # RMS(simulated − measured)/RMS(measured)\n\
+         band_hz = {band:?}\n\
+         gain_error = {ge:?}    # largest |gain ratio − 1| of [actuator] against the discrete model over band_hz\n\
+         phase_error_deg = {pe:?}\n",
+        data = data.display(),
+        data_s = data.display().to_string(),
+        num = c.tf.num,
+        den = c.tf.den,
+        delay = c.delay_s,
+        rate = m.fs_hz,
+        hold = m.hold_hz,
+        a = m.a,
+        b = m.b,
+        d = m.delay_steps,
+        band = c.band_hz,
+        ge = c.gain_error,
+        pe = c.phase_error_deg,
+    )
 }

@@ -14,16 +14,20 @@ use nalgebra::{Complex, DMatrix, DVector};
 use rths_analysis::spectral::welch;
 use serde::Serialize;
 
+use rths_models::actuator::TransferFunction;
+
 use crate::Error;
 
-/// y[k] = (b1 q⁻¹ + … + bn q⁻ⁿ)/(1 + a1 q⁻¹ + … + an q⁻ⁿ) u[k] at `fs_hz`,
-/// the command having been held at `hold_hz`.
+/// y[k] = q^−d·(b1 q⁻¹ + … + bn q⁻ⁿ)/(1 + a1 q⁻¹ + … + an q⁻ⁿ) u[k] at
+/// `fs_hz`, the command having been held at `hold_hz`; d is the transport
+/// delay in samples (`delay_steps`), searched by the fit.
 #[derive(Debug, Clone, Serialize)]
 pub struct OutputError {
     pub fs_hz: f64,
     pub hold_hz: f64,
     pub a: Vec<f64>,
     pub b: Vec<f64>,
+    pub delay_steps: usize,
 }
 
 impl OutputError {
@@ -39,7 +43,7 @@ impl OutputError {
                 .enumerate()
                 .map(|(i, a)| z1(i + 1) * *a)
                 .sum::<Complex<f64>>();
-        num / den
+        num / den * z1(self.delay_steps)
     }
 
     /// The continuous system's response the data implies: the discrete one
@@ -50,6 +54,7 @@ impl OutputError {
 
     /// Simulates the model on `u` from rest.
     pub fn simulate(&self, u: &[f64]) -> Vec<f64> {
+        let u = &delayed(u, self.delay_steps);
         let n = self.a.len();
         let mut y = vec![0.0; u.len()];
         for k in 0..u.len() {
@@ -113,8 +118,36 @@ fn arx(u: &[f64], y: &[f64], n: usize) -> Result<(Vec<f64>, Vec<f64>), Error> {
     ))
 }
 
+/// `u` delayed by `d` samples (at rest before).
+fn delayed(u: &[f64], d: usize) -> Vec<f64> {
+    let d = d.min(u.len());
+    let mut v = vec![0.0; d];
+    v.extend_from_slice(&u[..u.len() - d]);
+    v
+}
+
+/// Relative simulation error of B/A on (u, y).
+fn simulation_error(a: &[f64], b: &[f64], u: &[f64], y: &[f64]) -> f64 {
+    let m = OutputError {
+        fs_hz: 1.0,
+        hold_hz: 1.0,
+        a: a.to_vec(),
+        b: b.to_vec(),
+        delay_steps: 0,
+    };
+    let sim = m.simulate(u);
+    let e: f64 = y.iter().zip(&sim).map(|(p, q)| (p - q).powi(2)).sum();
+    let r: f64 = y.iter().map(|p| p * p).sum();
+    if e.is_finite() { (e / r.max(1e-300)).sqrt() } else { f64::INFINITY }
+}
+
+/// Transport delays the fit searches [samples beyond the model's one].
+const MAX_DELAY_STEPS: usize = 8;
+
 /// Fits an order-`n` output-error model to command `u` and measurement `y`
-/// sampled at `fs_hz`, the command held at `hold_hz` (≥ `fs_hz`).
+/// sampled at `fs_hz`, the command held at `hold_hz` (≥ `fs_hz`): the
+/// transport delay (0–8 samples) whose ARX fit simulates best, then the
+/// Steiglitz–McBride iteration at that delay.
 pub fn fit(u: &[f64], y: &[f64], fs_hz: f64, hold_hz: f64, n: usize) -> Result<OutputError, Error> {
     if !(1..=8).contains(&n) {
         return Err(Error::Data(format!("--order must be 1..=8, got {n}")));
@@ -130,6 +163,17 @@ pub fn fit(u: &[f64], y: &[f64], fs_hz: f64, hold_hz: f64, n: usize) -> Result<O
             20 * n + 100
         )));
     }
+    let mut best = (f64::INFINITY, 0);
+    for d in 0..=MAX_DELAY_STEPS {
+        let ud = delayed(u, d);
+        let (a, b) = arx(&ud, y, n)?;
+        let e = simulation_error(&a, &b, &ud, y);
+        if e < best.0 {
+            best = (e, d);
+        }
+    }
+    let delay_steps = best.1;
+    let u = &delayed(u, delay_steps);
     let (mut a, mut b) = arx(u, y, n)?;
     for _ in 0..20 {
         let (uf, yf) = (inverse_filter(&a, u), inverse_filter(&a, y));
@@ -149,6 +193,131 @@ pub fn fit(u: &[f64], y: &[f64], fs_hz: f64, hold_hz: f64, n: usize) -> Result<O
         hold_hz,
         a,
         b,
+        delay_steps,
+    })
+}
+
+/// A continuous all-pole model b₀/(sᵐ + …), m = 1–4, with a transport
+/// delay: what a model file's `[actuator]` and the inverse and RIAC take,
+/// fitted to an output-error model's continuous-equivalent response.
+#[derive(Debug, Clone, Serialize)]
+pub struct ContinuousFit {
+    pub tf: TransferFunction,
+    pub delay_s: f64,
+    /// The band of the fit [Hz].
+    pub band_hz: [f64; 2],
+    /// Largest |gain ratio − 1| and |phase error| [deg] against the
+    /// output-error model over the band.
+    pub gain_error: f64,
+    pub phase_error_deg: f64,
+}
+
+/// The largest gain and phase [deg] errors of `g` against `h`.
+fn errors(g: &[Complex<f64>], h: &[Complex<f64>]) -> (f64, f64) {
+    g.iter().zip(h).fold((0.0f64, 0.0f64), |(ge, pe), (g, h)| {
+        let r = g / h;
+        (ge.max((r.norm() - 1.0).abs()), pe.max(r.arg().to_degrees().abs()))
+    })
+}
+
+/// The order-`m` all-pole fit at delay `tau`: Σ pᵢ(jω)ⁱ = e^{−jωτ}/H(jω),
+/// each frequency weighted by |H| (a relative error), linear least squares
+/// on the real and imaginary parts; b₀ = 1/pₘ. `None` when a coefficient is
+/// not positive or the model is not stable.
+fn all_pole(w: &[f64], h: &[Complex<f64>], m: usize, tau: f64) -> Option<TransferFunction> {
+    let rows = 2 * w.len();
+    let mut a = DMatrix::zeros(rows, m + 1);
+    let mut t = DVector::zeros(rows);
+    for (k, (&w, &h)) in w.iter().zip(h).enumerate() {
+        let target = Complex::from_polar(1.0, -w * tau) / h * h.norm();
+        for i in 0..=m {
+            let si = Complex::new(0.0, w).powu(i as u32) * h.norm();
+            a[(2 * k, i)] = si.re;
+            a[(2 * k + 1, i)] = si.im;
+        }
+        t[2 * k] = target.re;
+        t[2 * k + 1] = target.im;
+    }
+    let p = a.svd(true, true).solve(&t, 1e-14).ok()?;
+    if p.iter().any(|c| !(c.is_finite() && *c > 0.0)) {
+        return None;
+    }
+    let pm = p[m];
+    let tf = TransferFunction::new(vec![1.0 / pm], (0..=m).rev().map(|i| p[i] / pm).collect()).ok()?;
+    let stable = tf
+        .state_space()
+        .is_ok_and(|ss| rths_models::linalg::is_hurwitz(&ss.a));
+    stable.then_some(tf)
+}
+
+/// Fits b₀/(sᵐ + …)·e^{−sτ} to `m`'s continuous-equivalent response over
+/// `band_hz`: each order 1–4 with its best delay (0–20 ms, to 1 µs), and
+/// the lowest order within 0.5 % and 0.5° (else the best of all).
+pub fn continuous(m: &OutputError, band_hz: [f64; 2]) -> Result<ContinuousFit, Error> {
+    let [lo, hi] = band_hz;
+    if !(lo > 0.0 && hi > lo && hi < 0.5 * m.fs_hz) {
+        return Err(Error::Data(format!(
+            "the fit band must be 0 < low < high < Nyquist ({} Hz), got {lo}–{hi} Hz",
+            0.5 * m.fs_hz
+        )));
+    }
+    let n = 200;
+    let f: Vec<f64> = (0..n)
+        .map(|k| lo * (hi / lo).powf(k as f64 / (n - 1) as f64))
+        .collect();
+    let w: Vec<f64> = f.iter().map(|f| 2.0 * std::f64::consts::PI * f).collect();
+    let h: Vec<Complex<f64>> = f.iter().map(|&f| m.continuous_response(f)).collect();
+    let response = |tf: &TransferFunction, tau: f64| -> Vec<Complex<f64>> {
+        f.iter()
+            .zip(&w)
+            .map(|(&f, &w)| tf.eval(f) * Complex::from_polar(1.0, -w * tau))
+            .collect()
+    };
+    let score = |tf: &TransferFunction, tau: f64| {
+        let (g, p) = errors(&response(tf, tau), &h);
+        g / 0.02 + p / 2.0
+    };
+    let mut per_order = Vec::new();
+    for order in 1..=4 {
+        // A coarse scan of the delay, then a fine one around its best.
+        let mut best: Option<(f64, f64, TransferFunction)> = None;
+        for (from, to, step) in [(0.0f64, 0.02f64, 1e-4f64), (-1e-4, 1e-4, 1e-6)] {
+            let centre = best.as_ref().map_or(0.0, |b| b.1);
+            let steps = ((to - from) / step).round() as usize;
+            for i in 0..=steps {
+                let tau = centre + from + i as f64 * step;
+                if tau < 0.0 {
+                    continue;
+                }
+                if let Some(tf) = all_pole(&w, &h, order, tau) {
+                    let sc = score(&tf, tau);
+                    if best.as_ref().is_none_or(|b| sc < b.0) {
+                        best = Some((sc, tau, tf));
+                    }
+                }
+            }
+        }
+        if let Some(b) = best {
+            per_order.push(b);
+        }
+    }
+    let good = per_order
+        .iter()
+        .find(|(sc, ..)| *sc <= 0.5)
+        .or_else(|| per_order.iter().min_by(|a, b| a.0.total_cmp(&b.0)))
+        .ok_or_else(|| {
+            Error::Data(
+                "no stable all-pole model of order 1–4 fits the actuator's response".to_string(),
+            )
+        })?;
+    let (_, tau, tf) = good.clone();
+    let (gain_error, phase_error_deg) = errors(&response(&tf, tau), &h);
+    Ok(ContinuousFit {
+        tf,
+        delay_s: tau,
+        band_hz,
+        gain_error,
+        phase_error_deg,
     })
 }
 
@@ -193,6 +362,48 @@ pub fn report(m: &OutputError, u: &[f64], y: &[f64], freqs: &[f64]) -> Vec<FitPo
 mod tests {
     use super::*;
     use rths_models::actuator::TransferFunction;
+
+    /// Second-order rigs unlike the seed's, with whole steps of transport
+    /// delay at 5 kHz and 1 % measurement noise: the delay is found and the
+    /// all-pole fit with its delay is within 2 % and 2° over 1–20 Hz.
+    #[test]
+    fn a_second_order_rig_with_a_delay_is_fitted_as_one() {
+        let fs = 5000.0;
+        for (i, (fn_hz, zeta, steps)) in [(8.0, 1.0, 3usize), (12.0, 0.8, 2), (20.0, 0.6, 1)]
+            .into_iter()
+            .enumerate()
+        {
+            let w = 2.0 * std::f64::consts::PI * fn_hz;
+            let tf = TransferFunction::new(vec![w * w], vec![1.0, 2.0 * zeta * w, w * w]).unwrap();
+            let (u, y) = crate::lab::actuator_test(&tf, fs, 30.0, 25.0, 2e-3, 7 + i as u64).unwrap();
+            let rms = (y.iter().map(|v| v * v).sum::<f64>() / y.len() as f64).sqrt();
+            let noise = crate::lab::actuator_test(&tf, fs, 30.0, 1000.0, 0.01 * rms, 50 + i as u64)
+                .unwrap()
+                .0;
+            let y: Vec<f64> = delayed(&y, steps)
+                .iter()
+                .zip(&noise)
+                .map(|(a, b)| a + b)
+                .collect();
+            let m = fit(&u, &y, fs, fs, 4).unwrap();
+            let c = continuous(&m, [1.0, 20.0]).unwrap();
+            let truth_delay = steps as f64 / fs;
+            for k in 1..=40 {
+                let f = 0.5 * k as f64;
+                let wf = 2.0 * std::f64::consts::PI * f;
+                let g = c.tf.eval(f) * Complex::from_polar(1.0, -wf * c.delay_s);
+                let t = tf.eval(f) * Complex::from_polar(1.0, -wf * truth_delay);
+                let gain = (g.norm() / t.norm() - 1.0).abs();
+                let phase = (g / t).arg().to_degrees().abs();
+                assert!(
+                    gain < 0.02 && phase < 2.0,
+                    "rig {fn_hz} Hz ζ {zeta} +{steps}: at {f} Hz gain {gain}, phase {phase}° (fit {:?}, {} s)",
+                    c.tf,
+                    c.delay_s
+                );
+            }
+        }
+    }
 
     #[test]
     fn recovers_the_four_actuator_models_within_2_percent_and_2_degrees() {

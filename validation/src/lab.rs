@@ -210,7 +210,7 @@ pub fn actuator_test(
     for v in cmd.iter_mut() {
         *v *= rms_m / r.max(1e-300);
     }
-    let ss = tf.state_space()?;
+    let ss = tf.state_space()?.padded(4)?;
     let d: rths_models::state_space::Discrete<4, 1, 1> = ss.discretize(1.0 / rate_hz)?;
     let mut x = nalgebra::SVector::<f64, 4>::zeros();
     let y = cmd

@@ -7,6 +7,7 @@
 
 pub mod damper_fit;
 pub mod diagnose;
+pub mod excitation;
 pub mod fit;
 pub mod identify;
 pub mod lab;
