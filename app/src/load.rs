@@ -61,18 +61,22 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
             return Ok(());
         };
         let named = relative_to(path, &file);
-        let at = |m: String| bad_input(format!("{}: {field}.model = {file:?}: {m}", path.display()));
+        let at =
+            |m: String| bad_input(format!("{}: {field}.model = {file:?}: {m}", path.display()));
         let other = std::fs::read_to_string(&named)
             .map_err(|e| at(format!("cannot read {}: {e}", named.display())))?;
         let other: toml::Table = other
             .parse()
             .map_err(|e| at(format!("{}: {e}", named.display())))?;
-        let identified = other.get("actuator").and_then(toml::Value::as_table).ok_or_else(|| {
-            at(format!(
-                "{} has no [actuator] table (the file `rths identify actuator --out` writes)",
-                named.display()
-            ))
-        })?;
+        let identified = other
+            .get("actuator")
+            .and_then(toml::Value::as_table)
+            .ok_or_else(|| {
+                at(format!(
+                    "{} has no [actuator] table (the file `rths identify actuator --out` writes)",
+                    named.display()
+                ))
+            })?;
         if identified.get("model").and_then(toml::Value::as_str) != Some("transfer-function") {
             return Err(at(format!(
                 "{}: its [actuator] must be model = \"transfer-function\" with num, den and delay_s",
@@ -96,7 +100,10 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
     for section in ["actuator", "tracking"] {
         resolve(doc.get_mut(section), section.to_string())?;
     }
-    if let Some(subs) = doc.get_mut("substructures").and_then(toml::Value::as_array_mut) {
+    if let Some(subs) = doc
+        .get_mut("substructures")
+        .and_then(toml::Value::as_array_mut)
+    {
         for (i, sub) in subs.iter_mut().enumerate() {
             for section in ["actuator", "tracking"] {
                 resolve(

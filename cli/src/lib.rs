@@ -5,6 +5,7 @@
 mod benchmark;
 mod compare;
 mod diagnose;
+mod excite;
 mod history;
 mod identify;
 mod launch;
@@ -64,6 +65,10 @@ enum Command {
     Relay(relay::Args),
     /// Emulate the lab's real-time target a plant with `backend = "udp"` faces.
     Target(target::Args),
+    /// The open-loop tests of a physical substructure through its plant's
+    /// backend (the simulated plant or a lab's target), interlocks live,
+    /// before any RTHS: the tables `identify actuator|damper` read.
+    Excite(excite::Args),
     /// Run one node of a launch file by hand (what `rths launch` starts),
     /// or the nodes of one process (those sharing a listen endpoint)
     /// together, by their names in the file.
@@ -112,6 +117,7 @@ pub fn main_with(build: Registry) {
         Command::Log(cmd) => log::run(&cmd),
         Command::Relay(args) => relay::run(&args),
         Command::Target(args) => target::run(&args),
+        Command::Excite(args) => excite::run(&args),
         Command::Node { names, args } => std::process::exit(
             rths_node_runtime::process::run_process(&names, &args, registry()),
         ),

@@ -1,13 +1,20 @@
 //! Commissioning a rig unlike the seed's: emulated actuators of 8–20 Hz,
 //! ζ 0.6–1.0, with 0–3 steps of transport delay, driving the Spencer
-//! damper. Compensators designed on Eq. 6.2c either track or are stopped
-//! by their own guard, never by `[limits]`; designed on the rig's own
-//! model they track within 3 %.
+//! damper. The seed's order (Ch. 4, 6.1): the open-loop test through the
+//! target (`rths excite` against `rths target --stepped`), identification
+//! (`identify actuator --out`), the inverse designed on the fitted model,
+//! RTHS. Compensators designed on Eq. 6.2c instead either track or are
+//! stopped by their own guard, never by `[limits]`.
 
-use std::path::{Path, PathBuf};
+use std::{
+    path::{Path, PathBuf},
+    process::{Command, Stdio},
+    time::{Duration, Instant},
+};
 
+use nalgebra::Complex;
 use rths_recording::table::read_csv;
-use rths_tests::{beside_others, root, rths, tmp};
+use rths_tests::{beside_others, free_port, launch_file_from, root, rths, rths_bin, tmp};
 
 /// The emulated rigs: (natural frequency [Hz], damping ratio, delay
 /// [steps at 5 kHz]).
@@ -56,6 +63,12 @@ fn rig(
 /// error RMS(xd − x1)/RMS(x1) of what it wrote (the partial table of a
 /// stopped run).
 fn run(model: &Path) -> (i32, String, String, f64) {
+    let (code, err, out, tracking, _) = run_table(model);
+    (code, err, out, tracking)
+}
+
+/// [`run`], and the path of the table it wrote.
+fn run_table(model: &Path) -> (i32, String, String, f64, PathBuf) {
     let out = model.with_extension("csv");
     let o = rths(&[
         "simulate",
@@ -80,7 +93,174 @@ fn run(model: &Path) -> (i32, String, String, f64) {
         String::from_utf8_lossy(&o.stderr).into_owned(),
         String::from_utf8_lossy(&o.stdout).into_owned(),
         (e / r).sqrt(),
+        table,
     )
+}
+
+/// `rths args…`, which must succeed; its stdout.
+fn ok(args: &[&str]) -> String {
+    let o = rths(args);
+    assert!(
+        o.status.success(),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// The coefficients `key = [..]` or `key = x` of the `[actuator]` table
+/// `rths identify actuator --out` wrote.
+fn coefficients(text: &str, key: &str) -> Vec<f64> {
+    let t: toml::Table = text.parse().unwrap();
+    match &t["actuator"][key] {
+        toml::Value::Array(a) => a.iter().map(|v| v.as_float().unwrap()).collect(),
+        v => vec![v.as_float().unwrap()],
+    }
+}
+
+/// H(j2πf)·e^{−j2πfτ} of num/den (highest power first).
+fn response(num: &[f64], den: &[f64], delay_s: f64, f: f64) -> Complex<f64> {
+    let s = Complex::new(0.0, 2.0 * std::f64::consts::PI * f);
+    let horner = |c: &[f64]| c.iter().fold(Complex::new(0.0, 0.0), |acc, &v| acc * s + v);
+    horner(num) / horner(den) * (-s * delay_s).exp()
+}
+
+/// The open-loop test, identification and RTHS of the seed's order on
+/// three emulated rigs: the target emulates the rig (the launch file's
+/// model, its [actuator] the rig's), `rths excite` drives it in lockstep
+/// over UDP, `identify actuator --out` fits it, and the fixed inverse
+/// designed on that file runs the RTHS.
+#[test]
+fn open_loop_test_identify_and_rths_on_the_fitted_model() {
+    let _host = beside_others();
+    let dir = tmp("commission");
+    for r in [(8.0, 1.0, 3), (12.0, 0.8, 2), (20.0, 0.6, 1)] {
+        let (f0, zeta, steps) = r;
+        let tag = format!("{f0}-{zeta}-{steps}");
+        let truth = rig(&dir, "rths-sa-inverse.toml", r, &|t| t.to_string(), "");
+        let (address, listen) = (free_port(), free_port());
+        let launch = launch_file_from(
+            "launch/lab-target.toml",
+            &dir,
+            &truth,
+            &[
+                ("address", &format!("\"127.0.0.1:{address}\"")),
+                ("listen", &format!("\"127.0.0.1:{listen}\"")),
+            ],
+        );
+        let l = launch.to_str().unwrap();
+        let record = dir.join(format!("target-{tag}.csv"));
+        let mut target = Command::new(rths_bin())
+            .args(["target", l, "--stepped", "--once", "--record"])
+            .arg(&record)
+            .stdout(Stdio::null())
+            .stderr(Stdio::null())
+            .spawn()
+            .expect("rths target");
+        std::thread::sleep(Duration::from_millis(500));
+        let data = dir.join(format!("open-loop-{tag}.csv"));
+        let excited = ok(&[
+            "excite",
+            l,
+            "--test",
+            "actuator",
+            "--duration",
+            "30",
+            "--out",
+            data.to_str().unwrap(),
+        ]);
+        assert!(excited.contains("backend: udp"), "{excited}");
+        let deadline = Instant::now() + Duration::from_secs(10);
+        while target.try_wait().unwrap().is_none() {
+            assert!(
+                Instant::now() < deadline,
+                "the target did not end with the test"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+        let fitted = dir.join(format!("actuator-{tag}.toml"));
+        println!(
+            "{}",
+            ok(&[
+                "identify",
+                "actuator",
+                data.to_str().unwrap(),
+                "--out",
+                fitted.to_str().unwrap(),
+            ])
+            .lines()
+            .rev()
+            .nth(1)
+            .unwrap_or("")
+        );
+        // The fit against the rig over 1–20 Hz.
+        let text = std::fs::read_to_string(&fitted).unwrap();
+        let (num, den) = (coefficients(&text, "num"), coefficients(&text, "den"));
+        let delay = coefficients(&text, "delay_s")[0];
+        let w = 2.0 * std::f64::consts::PI * f0;
+        let (mut gain, mut phase) = (0.0f64, 0.0f64);
+        for k in 2..=40 {
+            let f = 0.5 * k as f64;
+            let g = response(&num, &den, delay, f)
+                / response(
+                    &[w * w],
+                    &[1.0, 2.0 * zeta * w, w * w],
+                    f64::from(steps) / 5000.0,
+                    f,
+                );
+            gain = gain.max((g.norm() - 1.0).abs());
+            phase = phase.max(g.arg().to_degrees().abs());
+        }
+        // The inverse designed on the file, by its path.
+        let name = fitted.file_name().unwrap().to_str().unwrap().to_string();
+        let designed = rig(
+            &dir,
+            "rths-sa-inverse.toml",
+            r,
+            &|t| {
+                t.replace(
+                    "model = \"purdue-avg-eq-6.2c\"",
+                    &format!("model = {name:?}"),
+                )
+                .replace("adapt = true", "adapt = false")
+            },
+            "",
+        );
+        let (code, err, _, tracking, table) = run_table(&designed);
+        let shake = dir.join("shake-table.csv");
+        if !shake.exists() {
+            ok(&[
+                "simulate",
+                "--model",
+                "configs/models/shake-table-sa.toml",
+                "--duration",
+                "10",
+                "--out",
+                shake.to_str().unwrap(),
+            ]);
+        }
+        let json = dir.join(format!("compare-{tag}.json"));
+        ok(&[
+            "compare",
+            shake.to_str().unwrap(),
+            table.to_str().unwrap(),
+            "--json",
+            json.to_str().unwrap(),
+        ]);
+        let criteria: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
+        let average = criteria["error"].as_f64().unwrap();
+        println!(
+            "rig {tag}: fit within {:.2} % and {:.2}° over 1–20 Hz; RTHS tracking {:.2} %, criteria average {average:.2} % against the shake table",
+            100.0 * gain,
+            phase,
+            100.0 * tracking
+        );
+        assert!(gain < 0.02 && phase < 2.0, "rig {tag}: {gain} {phase}");
+        assert_eq!(code, 0, "rig {tag}: {err}");
+        assert!(tracking <= 0.03, "rig {tag}: tracking {tracking}");
+        assert!(average <= 2.0, "rig {tag}: criteria average {average} %");
+    }
 }
 
 #[test]

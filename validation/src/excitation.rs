@@ -68,7 +68,11 @@ pub fn sines(
     damper_v: &[f64],
     cycles: f64,
 ) -> Result<Vec<Step>, Error> {
-    check(rate_hz, 3.0, amplitudes_m.iter().copied().fold(1.0, f64::min))?;
+    check(
+        rate_hz,
+        3.0,
+        amplitudes_m.iter().copied().fold(1.0, f64::min),
+    )?;
     for &f in frequencies_hz {
         if !(f > 0.0 && f < 0.1 * rate_hz) {
             return Err(Error::Data(format!(
@@ -150,7 +154,9 @@ pub fn random_damper(
 
 fn check(rate_hz: f64, duration_s: f64, amplitude_m: f64) -> Result<(), Error> {
     if !(rate_hz.is_finite() && rate_hz > 0.0) {
-        return Err(Error::Data(format!("the rate must be positive, got {rate_hz}")));
+        return Err(Error::Data(format!(
+            "the rate must be positive, got {rate_hz}"
+        )));
     }
     if !(duration_s.is_finite() && duration_s >= 3.0) {
         return Err(Error::Data(format!(
@@ -238,7 +244,10 @@ mod tests {
         assert!((peak - 5e-3).abs() < 1e-6, "{peak}");
         let vpeak = s.iter().map(|p| p.v.abs()).fold(0.0, f64::max);
         let expected = 5e-3 * 2.0 * std::f64::consts::PI * 2.0;
-        assert!((vpeak / expected - 1.0).abs() < 1e-3, "{vpeak} vs {expected}");
+        assert!(
+            (vpeak / expected - 1.0).abs() < 1e-3,
+            "{vpeak} vs {expected}"
+        );
         assert!(s[..18_000].iter().all(|p| p.damper == 0.0));
         assert!(s[18_000..].iter().all(|p| p.damper == 1.7));
         assert!(sines(fs, &[500.0], &[5e-3], &[0.0], 5.0).is_err());
@@ -251,6 +260,9 @@ mod tests {
         assert!(levels.iter().all(|v| (0.0..=2.0).contains(v)));
         let distinct = levels.windows(2).filter(|w| w[0] != w[1]).count();
         assert!(distinct > 40, "{distinct}");
-        assert!(s.chunks(200).all(|c| c.iter().all(|p| p.damper == c[0].damper)));
+        assert!(
+            s.chunks(200)
+                .all(|c| c.iter().all(|p| p.damper == c[0].damper))
+        );
     }
 }

@@ -108,10 +108,17 @@ fn arx(u: &[f64], y: &[f64], n: usize) -> Result<(Vec<f64>, Vec<f64>), Error> {
         }
         target[r] = y[k];
     }
-    let theta = phi
-        .svd(true, true)
-        .solve(&target, 1e-12)
-        .map_err(|e| Error::Data(format!("identification: {e}")))?;
+    // The normal equations (2n unknowns): as exact as the SVD of the
+    // whole regressor for data of one scale, and O(rows) instead of
+    // O(rows·n²) in memory traffic — the delay search fits many times.
+    let ata = phi.tr_mul(&phi);
+    let atb = phi.tr_mul(&target);
+    let theta = ata
+        .clone()
+        .cholesky()
+        .map(|c| c.solve(&atb))
+        .or_else(|| ata.svd(true, true).solve(&atb, 1e-12).ok())
+        .ok_or_else(|| Error::Data("identification: a singular regression".to_string()))?;
     Ok((
         theta.rows(0, n).iter().copied().collect(),
         theta.rows(n, n).iter().copied().collect(),
@@ -138,11 +145,35 @@ fn simulation_error(a: &[f64], b: &[f64], u: &[f64], y: &[f64]) -> f64 {
     let sim = m.simulate(u);
     let e: f64 = y.iter().zip(&sim).map(|(p, q)| (p - q).powi(2)).sum();
     let r: f64 = y.iter().map(|p| p * p).sum();
-    if e.is_finite() { (e / r.max(1e-300)).sqrt() } else { f64::INFINITY }
+    if e.is_finite() {
+        (e / r.max(1e-300)).sqrt()
+    } else {
+        f64::INFINITY
+    }
 }
 
 /// Transport delays the fit searches [samples beyond the model's one].
 const MAX_DELAY_STEPS: usize = 8;
+
+/// ARX, then the Steiglitz–McBride iteration (ARX on the data prefiltered
+/// by 1/A) to the output-error fit.
+fn steiglitz_mcbride(u: &[f64], y: &[f64], n: usize) -> Result<(Vec<f64>, Vec<f64>), Error> {
+    let (mut a, mut b) = arx(u, y, n)?;
+    for _ in 0..20 {
+        let (uf, yf) = (inverse_filter(&a, u), inverse_filter(&a, y));
+        if !uf.iter().chain(&yf).all(|v| v.is_finite()) {
+            break; // an unstable intermediate A: keep the last good one
+        }
+        let (na, nb) = arx(&uf, &yf, n)?;
+        let change: f64 = na.iter().zip(&a).map(|(x, y)| (x - y).abs()).sum();
+        a = na;
+        b = nb;
+        if change < 1e-12 {
+            break;
+        }
+    }
+    Ok((a, b))
+}
 
 /// Fits an order-`n` output-error model to command `u` and measurement `y`
 /// sampled at `fs_hz`, the command held at `hold_hz` (≥ `fs_hz`): the
@@ -163,31 +194,18 @@ pub fn fit(u: &[f64], y: &[f64], fs_hz: f64, hold_hz: f64, n: usize) -> Result<O
             20 * n + 100
         )));
     }
-    let mut best = (f64::INFINITY, 0);
+    let mut best: Option<(f64, usize, Vec<f64>, Vec<f64>)> = None;
     for d in 0..=MAX_DELAY_STEPS {
         let ud = delayed(u, d);
-        let (a, b) = arx(&ud, y, n)?;
+        let (a, b) = steiglitz_mcbride(&ud, y, n)?;
         let e = simulation_error(&a, &b, &ud, y);
-        if e < best.0 {
-            best = (e, d);
+        if best.as_ref().is_none_or(|b| e < b.0) {
+            best = Some((e, d, a, b));
         }
     }
-    let delay_steps = best.1;
-    let u = &delayed(u, delay_steps);
-    let (mut a, mut b) = arx(u, y, n)?;
-    for _ in 0..20 {
-        let (uf, yf) = (inverse_filter(&a, u), inverse_filter(&a, y));
-        if !uf.iter().chain(&yf).all(|v| v.is_finite()) {
-            break; // an unstable intermediate A: keep the last good one
-        }
-        let (na, nb) = arx(&uf, &yf, n)?;
-        let change: f64 = na.iter().zip(&a).map(|(x, y)| (x - y).abs()).sum();
-        a = na;
-        b = nb;
-        if change < 1e-12 {
-            break;
-        }
-    }
+    let Some((_, delay_steps, a, b)) = best else {
+        return Err(Error::Data("identification: no delay fits".to_string()));
+    };
     Ok(OutputError {
         fs_hz,
         hold_hz,
@@ -216,7 +234,10 @@ pub struct ContinuousFit {
 fn errors(g: &[Complex<f64>], h: &[Complex<f64>]) -> (f64, f64) {
     g.iter().zip(h).fold((0.0f64, 0.0f64), |(ge, pe), (g, h)| {
         let r = g / h;
-        (ge.max((r.norm() - 1.0).abs()), pe.max(r.arg().to_degrees().abs()))
+        (
+            ge.max((r.norm() - 1.0).abs()),
+            pe.max(r.arg().to_degrees().abs()),
+        )
     })
 }
 
@@ -243,7 +264,8 @@ fn all_pole(w: &[f64], h: &[Complex<f64>], m: usize, tau: f64) -> Option<Transfe
         return None;
     }
     let pm = p[m];
-    let tf = TransferFunction::new(vec![1.0 / pm], (0..=m).rev().map(|i| p[i] / pm).collect()).ok()?;
+    let tf =
+        TransferFunction::new(vec![1.0 / pm], (0..=m).rev().map(|i| p[i] / pm).collect()).ok()?;
     let stable = tf
         .state_space()
         .is_ok_and(|ss| rths_models::linalg::is_hurwitz(&ss.a));
@@ -375,7 +397,8 @@ mod tests {
         {
             let w = 2.0 * std::f64::consts::PI * fn_hz;
             let tf = TransferFunction::new(vec![w * w], vec![1.0, 2.0 * zeta * w, w * w]).unwrap();
-            let (u, y) = crate::lab::actuator_test(&tf, fs, 30.0, 25.0, 2e-3, 7 + i as u64).unwrap();
+            let (u, y) =
+                crate::lab::actuator_test(&tf, fs, 30.0, 25.0, 2e-3, 7 + i as u64).unwrap();
             let rms = (y.iter().map(|v| v * v).sum::<f64>() / y.len() as f64).sqrt();
             let noise = crate::lab::actuator_test(&tf, fs, 30.0, 1000.0, 0.01 * rms, 50 + i as u64)
                 .unwrap()
