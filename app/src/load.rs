@@ -36,11 +36,14 @@ pub fn model(path: &Path) -> Result<Model> {
     })
 }
 
-/// The model file's text with each `[actuator] model` and `[tracking]
-/// model` (also under `[[substructures]]`) that names a file (`*.toml`,
-/// relative to the model file) replaced by that file's `[actuator]`
-/// transfer function: `model = "transfer-function"`, `num`, `den`,
-/// `delay_s` (the file `rths identify actuator --out` writes).
+/// The model file's text with each `model` that names a file (`*.toml`,
+/// relative to the model file) replaced by that file's table:
+/// - `[actuator] model` and `[tracking] model` (also under
+///   `[[substructures]]`): the file's `[actuator]` transfer function
+///   (`model = "transfer-function"`, `num`, `den`, `delay_s`), as `rths
+///   identify actuator --out` writes it;
+/// - `[damper] model`: the file's `[damper]` (its model and parameters),
+///   as `rths identify damper --out` writes it.
 fn with_identified_models(path: &Path, text: String) -> Result<String> {
     // A file that does not parse is reported by the model loader, with
     // its position.
@@ -48,7 +51,7 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
         return Ok(text);
     };
     let mut changed = false;
-    let mut resolve = |table: Option<&mut toml::Value>, field: String| -> Result<()> {
+    let mut resolve = |table: Option<&mut toml::Value>, field: String, from: &str| -> Result<()> {
         let Some(table) = table.and_then(toml::Value::as_table_mut) else {
             return Ok(());
         };
@@ -61,29 +64,32 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
             return Ok(());
         };
         let named = relative_to(path, &file);
-        let at =
-            |m: String| bad_input(format!("{}: {field}.model = {file:?}: {m}", path.display()));
+        let at = |m: String| bad_input(format!("{}: {field}.model = {file:?}: {m}", path.display()));
         let other = std::fs::read_to_string(&named)
             .map_err(|e| at(format!("cannot read {}: {e}", named.display())))?;
         let other: toml::Table = other
             .parse()
             .map_err(|e| at(format!("{}: {e}", named.display())))?;
-        let identified = other
-            .get("actuator")
-            .and_then(toml::Value::as_table)
-            .ok_or_else(|| {
-                at(format!(
-                    "{} has no [actuator] table (the file `rths identify actuator --out` writes)",
-                    named.display()
-                ))
-            })?;
-        if identified.get("model").and_then(toml::Value::as_str) != Some("transfer-function") {
-            return Err(at(format!(
-                "{}: its [actuator] must be model = \"transfer-function\" with num, den and delay_s",
+        let identified = other.get(from).and_then(toml::Value::as_table).ok_or_else(|| {
+            at(format!(
+                "{} has no [{from}] table (the file `rths identify {from} --out` writes)",
                 named.display()
-            )));
-        }
-        for key in ["num", "den", "delay_s"] {
+            ))
+        })?;
+        let model = identified.get("model").and_then(toml::Value::as_str);
+        // A compensator takes the actuator's transfer function only.
+        let keys: Vec<&str> = if field.ends_with("tracking") {
+            if model != Some("transfer-function") {
+                return Err(at(format!(
+                    "{}: its [actuator] must be model = \"transfer-function\" with num, den and delay_s",
+                    named.display()
+                )));
+            }
+            vec!["num", "den", "delay_s"]
+        } else {
+            identified.keys().map(String::as_str).filter(|k| *k != "model").collect()
+        };
+        for key in keys {
             if table.contains_key(key) {
                 return Err(at(format!(
                     "{field}.{key} is given beside it: the file holds the model"
@@ -93,22 +99,21 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
                 table.insert(key.to_string(), v.clone());
             }
         }
-        table.insert("model".to_string(), "transfer-function".into());
+        let model = model.ok_or_else(|| at(format!("{}: its [{from}] has no model", named.display())))?;
+        table.insert("model".to_string(), model.into());
         changed = true;
         Ok(())
     };
-    for section in ["actuator", "tracking"] {
-        resolve(doc.get_mut(section), section.to_string())?;
+    for (section, from) in [("actuator", "actuator"), ("tracking", "actuator"), ("damper", "damper")] {
+        resolve(doc.get_mut(section), section.to_string(), from)?;
     }
-    if let Some(subs) = doc
-        .get_mut("substructures")
-        .and_then(toml::Value::as_array_mut)
-    {
+    if let Some(subs) = doc.get_mut("substructures").and_then(toml::Value::as_array_mut) {
         for (i, sub) in subs.iter_mut().enumerate() {
-            for section in ["actuator", "tracking"] {
+            for (section, from) in [("actuator", "actuator"), ("tracking", "actuator"), ("damper", "damper")] {
                 resolve(
                     sub.get_mut(section),
                     format!("substructures[{i}].{section}"),
+                    from,
                 )?;
             }
         }

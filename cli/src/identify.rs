@@ -56,6 +56,10 @@ pub enum Command {
         eta: f64,
         #[arg(long)]
         json: Option<PathBuf>,
+        /// Write the damper as a model file's `[damper]` (Spencer, these
+        /// parameters) with its provenance; `[damper] model` takes its path.
+        #[arg(long)]
+        out: Option<PathBuf>,
     },
     /// A structure from impact-hammer or base-excitation tests: FRFs, ERA,
     /// and the CK or MCK updating of an analytical structure (seed Ch. 3).
@@ -158,7 +162,12 @@ pub fn run(cmd: &Command) -> Result<()> {
                     .map_err(|e| bad_input(format!("--json {}: {e}", p.display())))?;
             }
         }
-        Command::Damper { data, eta, json } => {
+        Command::Damper {
+            data,
+            eta,
+            json,
+            out,
+        } => {
             let m = measured(data)?;
             let (xd, fd) = (column(&m, "xd")?, column(&m, "fd")?);
             let cmd = m
@@ -209,6 +218,37 @@ pub fn run(cmd: &Command) -> Result<()> {
                 let _ = writeln!(t, "  {name:8} {v:14.6e}  {u}");
             }
             let text = toml::to_string(p)?;
+            if let Some(path) = out {
+                let levels: Vec<String> = fit
+                    .levels
+                    .iter()
+                    .map(|l| format!("{:.4} {unit}: {:.4}", l.command, l.nrmse))
+                    .collect();
+                let file = format!(
+                    "# The damper of this rig, identified by `rths identify damper {}`\n\
+                     # (Spencer model, Eq. 4.1–4.2, linear in the command). Name this file\n\
+                     # in a model file's [damper] model (its path, relative to that file).\n\
+                     \n\
+                     [damper]\n\
+                     model = \"spencer\"\n\
+                     \n\
+                     [damper.parameters]\n\
+                     {text}\n\
+                     [identified]\n\
+                     data = {:?}\n\
+                     rate_hz = {:?}\n\
+                     command = {unit:?}\n\
+                     force_nrmse = {:?}    # RMS(model − measured force)/RMS(measured)\n\
+                     levels = {levels:?}    # command: force NRMSE at each constant level\n",
+                    data.display(),
+                    data.display().to_string(),
+                    m.fs_hz,
+                    fit.nrmse,
+                );
+                std::fs::write(path, file)
+                    .map_err(|e| bad_input(format!("--out {}: {e}", path.display())))?;
+                let _ = writeln!(t, "wrote {}", path.display());
+            }
             print_stdout(&format!("{t}[damper.parameters]\n{text}"));
             if let Some(path) = json {
                 let v = serde_json::json!({"parameters": p, "force_nrmse": fit.nrmse, "levels": fit.levels});

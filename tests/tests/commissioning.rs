@@ -341,3 +341,85 @@ fn compensators_designed_on_the_rigs_own_model_track_within_3_percent() {
         }
     }
 }
+
+/// The damper's characterization through the plant's backend (the seed's
+/// sines at constant commands, Sec. 4.2), `identify damper --out`, and a
+/// model file whose `[damper] model` names that file: its RTHS runs as the
+/// one on the damper's own parameters.
+#[test]
+fn the_identified_damper_file_runs_as_the_damper_it_was_identified_on() {
+    let _host = beside_others();
+    let dir = tmp("damper-id");
+    let launch = rths_tests::launch_file(
+        &dir,
+        &root().join("configs/models/rths-sa.toml"),
+        &[],
+    );
+    let data = dir.join("damper-sine.csv");
+    ok(&[
+        "excite",
+        launch.to_str().unwrap(),
+        "--test",
+        "damper-sine",
+        "--frequencies",
+        "1,2.5",
+        "--amplitudes",
+        "0.005",
+        "--voltages",
+        "0,1",
+        "--out",
+        data.to_str().unwrap(),
+    ]);
+    let fitted = dir.join("damper.toml");
+    ok(&[
+        "identify",
+        "damper",
+        data.to_str().unwrap(),
+        "--out",
+        fitted.to_str().unwrap(),
+    ]);
+    // rths-sa with its [damper] (model and parameters) replaced by the file.
+    let text = std::fs::read_to_string(root().join("configs/models/rths-sa.toml")).unwrap();
+    let start = text.find("[damper]\n").expect("a [damper]");
+    let end = start + text[start..].find("\n[controller]").expect("[controller] after it");
+    let own = format!(
+        "{}[damper]\nmodel = \"damper.toml\"\nsubsteps = 2\n{}",
+        &text[..start],
+        &text[end..]
+    )
+    .replace(
+        "\"../structures/",
+        &format!("\"{}/", root().join("configs/structures").display()),
+    );
+    let model = dir.join("rths-sa-identified-damper.toml");
+    std::fs::write(&model, own).unwrap();
+    let (reference, candidate) = (dir.join("reference.csv"), dir.join("identified.csv"));
+    for (m, out) in [
+        (root().join("configs/models/rths-sa.toml"), &reference),
+        (model, &candidate),
+    ] {
+        ok(&[
+            "simulate",
+            "--model",
+            m.to_str().unwrap(),
+            "--duration",
+            "10",
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+    }
+    let table = |p: &Path| read_csv(&std::fs::read_to_string(p).unwrap(), "run").unwrap();
+    let (a, b) = (table(&reference), table(&candidate));
+    let nrmse = |c: &str| {
+        let (x, y) = (a.column(c).unwrap(), b.column(c).unwrap());
+        let e: f64 = x.iter().zip(y).map(|(p, q)| (p - q).powi(2)).sum();
+        (e / x.iter().map(|p| p * p).sum::<f64>()).sqrt()
+    };
+    let (force, drift) = (nrmse("fd"), nrmse("x1"));
+    println!(
+        "identified damper: force NRMSE {:.2} %, floor-1 displacement NRMSE {:.2} % against the damper's own parameters",
+        100.0 * force,
+        100.0 * drift
+    );
+    assert!(force < 0.03 && drift < 0.01, "{force} {drift}");
+}
