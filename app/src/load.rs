@@ -64,18 +64,22 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
             return Ok(());
         };
         let named = relative_to(path, &file);
-        let at = |m: String| bad_input(format!("{}: {field}.model = {file:?}: {m}", path.display()));
+        let at =
+            |m: String| bad_input(format!("{}: {field}.model = {file:?}: {m}", path.display()));
         let other = std::fs::read_to_string(&named)
             .map_err(|e| at(format!("cannot read {}: {e}", named.display())))?;
         let other: toml::Table = other
             .parse()
             .map_err(|e| at(format!("{}: {e}", named.display())))?;
-        let identified = other.get(from).and_then(toml::Value::as_table).ok_or_else(|| {
-            at(format!(
-                "{} has no [{from}] table (the file `rths identify {from} --out` writes)",
-                named.display()
-            ))
-        })?;
+        let identified = other
+            .get(from)
+            .and_then(toml::Value::as_table)
+            .ok_or_else(|| {
+                at(format!(
+                    "{} has no [{from}] table (the file `rths identify {from} --out` writes)",
+                    named.display()
+                ))
+            })?;
         let model = identified.get("model").and_then(toml::Value::as_str);
         // A compensator takes the actuator's transfer function only.
         let keys: Vec<&str> = if field.ends_with("tracking") {
@@ -87,7 +91,11 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
             }
             vec!["num", "den", "delay_s"]
         } else {
-            identified.keys().map(String::as_str).filter(|k| *k != "model").collect()
+            identified
+                .keys()
+                .map(String::as_str)
+                .filter(|k| *k != "model")
+                .collect()
         };
         for key in keys {
             if table.contains_key(key) {
@@ -99,17 +107,29 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
                 table.insert(key.to_string(), v.clone());
             }
         }
-        let model = model.ok_or_else(|| at(format!("{}: its [{from}] has no model", named.display())))?;
+        let model =
+            model.ok_or_else(|| at(format!("{}: its [{from}] has no model", named.display())))?;
         table.insert("model".to_string(), model.into());
         changed = true;
         Ok(())
     };
-    for (section, from) in [("actuator", "actuator"), ("tracking", "actuator"), ("damper", "damper")] {
+    for (section, from) in [
+        ("actuator", "actuator"),
+        ("tracking", "actuator"),
+        ("damper", "damper"),
+    ] {
         resolve(doc.get_mut(section), section.to_string(), from)?;
     }
-    if let Some(subs) = doc.get_mut("substructures").and_then(toml::Value::as_array_mut) {
+    if let Some(subs) = doc
+        .get_mut("substructures")
+        .and_then(toml::Value::as_array_mut)
+    {
         for (i, sub) in subs.iter_mut().enumerate() {
-            for (section, from) in [("actuator", "actuator"), ("tracking", "actuator"), ("damper", "damper")] {
+            for (section, from) in [
+                ("actuator", "actuator"),
+                ("tracking", "actuator"),
+                ("damper", "damper"),
+            ] {
                 resolve(
                     sub.get_mut(section),
                     format!("substructures[{i}].{section}"),

@@ -27,6 +27,12 @@ pub struct Args {
     /// Answer each command with that step's measurement (for lockstep runs).
     #[arg(long)]
     stepped: bool,
+    /// Emulate the rig of this model file (its `[actuator]`: any transfer
+    /// function with a transport delay; its `[damper]`, `[sensors]`,
+    /// `[limits]`) instead of the launch file's model, at the same rate: a
+    /// rig unlike the one the sites' compensators were designed for.
+    #[arg(long)]
+    rig: Option<PathBuf>,
     /// The run's mode: lockstep is `--stepped`, realtime free-running (as
     /// the sites' `rths launch --mode`, so one setting serves both).
     #[arg(long, value_enum, conflicts_with = "stepped")]
@@ -100,6 +106,20 @@ pub fn run(args: &Args) -> Result<()> {
     };
     let model = load::model(&launch.model_path())?;
     let rate = model.file.run.rate_hz;
+    let model = match &args.rig {
+        Some(rig) => {
+            let r = load::model(rig)?;
+            if r.file.run.rate_hz != rate {
+                return Err(bad_input(format!(
+                    "--rig {}: run.rate_hz {} differs from the launch file's model's {rate} Hz",
+                    rig.display(),
+                    r.file.run.rate_hz
+                )));
+            }
+            r
+        }
+        None => model,
+    };
     let section = backend::section(&BackendConfig {
         section: spec.backend_section.clone(),
         field: format!("{}.target", spec.field),

@@ -350,11 +350,7 @@ fn compensators_designed_on_the_rigs_own_model_track_within_3_percent() {
 fn the_identified_damper_file_runs_as_the_damper_it_was_identified_on() {
     let _host = beside_others();
     let dir = tmp("damper-id");
-    let launch = rths_tests::launch_file(
-        &dir,
-        &root().join("configs/models/rths-sa.toml"),
-        &[],
-    );
+    let launch = rths_tests::launch_file(&dir, &root().join("configs/models/rths-sa.toml"), &[]);
     let data = dir.join("damper-sine.csv");
     ok(&[
         "excite",
@@ -381,7 +377,10 @@ fn the_identified_damper_file_runs_as_the_damper_it_was_identified_on() {
     // rths-sa with its [damper] (model and parameters) replaced by the file.
     let text = std::fs::read_to_string(root().join("configs/models/rths-sa.toml")).unwrap();
     let start = text.find("[damper]\n").expect("a [damper]");
-    let end = start + text[start..].find("\n[controller]").expect("[controller] after it");
+    let end = start
+        + text[start..]
+            .find("\n[controller]")
+            .expect("[controller] after it");
     let own = format!(
         "{}[damper]\nmodel = \"damper.toml\"\nsubsteps = 2\n{}",
         &text[..start],
@@ -422,4 +421,94 @@ fn the_identified_damper_file_runs_as_the_damper_it_was_identified_on() {
         100.0 * drift
     );
     assert!(force < 0.03 && drift < 0.01, "{force} {drift}");
+}
+
+/// The pid of the `rths node actuator plant` process of run `run`.
+fn physical_process(run: &str) -> Option<u32> {
+    std::fs::read_dir("/proc").ok()?.flatten().find_map(|e| {
+        let pid: u32 = e.file_name().to_str()?.parse().ok()?;
+        let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
+        let args: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
+        let has = |s: &str| args.iter().any(|a| *a == s.as_bytes());
+        (has("node") && has("actuator") && has("plant") && has(run)).then_some(pid)
+    })
+}
+
+/// Realtime at 5 kHz for 60 s against the free-running emulator: the
+/// physical site's process stopped (SIGSTOP) for 60, 100 and 150 ms. The
+/// desired motion jumps ahead meanwhile; the actuator slews its command
+/// back at half the velocity limit instead of jumping, and the run
+/// completes without an interlock.
+#[test]
+fn stalls_of_the_physical_host_resync_instead_of_tripping_the_velocity_interlock() {
+    let _alone = rths_tests::realtime_alone();
+    let dir = tmp("stall");
+    let (address, listen) = (free_port(), free_port());
+    let launch = launch_file_from(
+        "launch/lab-target.toml",
+        &dir,
+        &root().join("configs/models/rths-sa.toml"),
+        &[
+            ("address", &format!("\"127.0.0.1:{address}\"")),
+            ("listen", &format!("\"127.0.0.1:{listen}\"")),
+            ("duration_s", "60.0"),
+        ],
+    );
+    let l = launch.to_str().unwrap();
+    let mut target = Command::new(rths_bin())
+        .args(["target", l, "--once", "--record"])
+        .arg(dir.join("target.csv"))
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("rths target");
+    std::thread::sleep(Duration::from_millis(500));
+    let run = "stall-test";
+    let graph = Command::new(rths_bin())
+        .args(["launch", l, "--mode", "realtime", "--run", run])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("rths launch");
+    let started = Instant::now();
+    let pid = loop {
+        if let Some(p) = physical_process(run) {
+            break p;
+        }
+        assert!(
+            started.elapsed() < Duration::from_secs(30),
+            "no physical process"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    let signal = |s: &str| {
+        let ok = Command::new("kill")
+            .args([s, &pid.to_string()])
+            .status()
+            .is_ok_and(|st| st.success());
+        assert!(ok, "kill {s} {pid}");
+    };
+    for (at_s, stall_ms) in [(10.0, 60), (25.0, 100), (40.0, 150)] {
+        let due = started + Duration::from_secs_f64(at_s);
+        std::thread::sleep(due.saturating_duration_since(Instant::now()));
+        signal("-STOP");
+        std::thread::sleep(Duration::from_millis(stall_ms));
+        signal("-CONT");
+    }
+    let out = graph.wait_with_output().expect("launch output");
+    let _ = target.wait();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(!stderr.contains("interlock"), "{stderr}");
+    let s = rths_tests::summary(&dir.join("out"));
+    assert_eq!(s.outcome, "completed");
+    let detail = &s.nodes["actuator"].detail;
+    println!("actuator: {detail}");
+    let resynced: u64 = detail
+        .split(" stall")
+        .next()
+        .and_then(|n| n.rsplit(' ').next())
+        .and_then(|n| n.parse().ok())
+        .unwrap_or(0);
+    assert!(resynced >= 3, "{detail}");
 }

@@ -13,7 +13,7 @@ use rths_messages::{ActuatorCommand, Desired, Mode, PlantMeasurement, keys::topi
 use rths_models::{
     assembly,
     damper::Kinematics,
-    guard::OnTrip,
+    guard::{OnTrip, Slew},
     tracking::{Lead, LoopDelay, Tracking},
 };
 
@@ -44,12 +44,21 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
     } else {
         None
     };
+    let rate = setup.model.run.rate_hz;
+    // A stall's resync moves at half the velocity limit (0.1 m/s without
+    // limits): well inside the interlock, faster than any desired motion.
+    let resync_speed = sub.limits.map_or(0.1, |l| 0.5 * l.velocity_m_s);
     Ok(Box::new(Actuator {
         command,
         out,
         desired,
         measured,
         tracking,
+        resync: None,
+        resyncs: 0,
+        resync_speed,
+        resync_after: ((RESYNC_AFTER_S * rate).ceil() as u64).max(2),
+        dt: 1.0 / rate,
         observed: None,
         fed: None,
         c: Kinematics::default(),
@@ -58,8 +67,20 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
     }))
 }
 
+/// A gap in the desired samples longer than this [s] (a stalled host, a
+/// stalled link) is resynced: the command slews from where it was to the
+/// compensator's at a bounded speed instead of jumping there.
+const RESYNC_AFTER_S: f64 = 0.005;
+
 pub struct Actuator {
     tracking: Tracking,
+    /// After a stall: the bounded-rate move back to the compensator's
+    /// command, its speed [m/s] and the gap that starts one [steps].
+    resync: Option<Slew>,
+    resyncs: u64,
+    resync_speed: f64,
+    resync_after: u64,
+    dt: f64,
     command: Stage,
     out: Output<ActuatorCommand>,
     desired: Input<Desired>,
@@ -114,6 +135,12 @@ impl Actuator {
             tracking.command(lead.output())
         };
         match self.fed {
+            Some((lk, _)) if dk > lk + self.resync_after && self.resync.is_none() => {
+                self.resync = Some(Slew::new(self.c.x, self.resync_speed, self.dt));
+            }
+            _ => {}
+        }
+        match self.fed {
             Some((lk, prev)) if dk > lk => {
                 for j in lk + 1..dk {
                     let f = (j - lk) as f64 / (dk - lk) as f64;
@@ -126,7 +153,18 @@ impl Actuator {
             Some(_) => return, // nothing new
             None => {}
         }
-        self.c = feed(now);
+        let c = feed(now);
+        self.c = match self.resync.as_mut() {
+            Some(slew) => {
+                let c = slew.toward(c);
+                if slew.done() {
+                    self.resync = None;
+                    self.resyncs += 1;
+                }
+                c
+            }
+            None => c,
+        };
         self.fed = Some((dk, now));
         self.delay
             .record(k.saturating_sub(dk), u64::from(force_age));
@@ -172,6 +210,14 @@ impl Node for Actuator {
             detail.push(format!("{t} at {:.3} s", t.step as f64 / end.run.rate_hz));
         }
         let run = end.run;
+        if self.resyncs > 0 {
+            detail.push(format!(
+                "{} stall{} of the desired motion resynced at ≤ {} m/s",
+                self.resyncs,
+                if self.resyncs == 1 { "" } else { "s" },
+                self.resync_speed
+            ));
+        }
         if run.mode == Mode::Realtime {
             let (a, b) = self.delay.medians();
             let ms = |n: u64| 1e3 * n as f64 / run.rate_hz;
