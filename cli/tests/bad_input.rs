@@ -371,6 +371,106 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["tf-named.toml", "actuator.num", "transfer-function"],
         ),
         case(
+            "model: a tracking model file that is not there",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "track-file", "rths-sa-inverse", |t| {
+                    t.replace(
+                        "model = \"purdue-avg-eq-6.2c\"   # designed",
+                        "model = \"no-such-actuator.toml\"   # designed",
+                    )
+                }),
+            ],
+            &[
+                "track-file.toml",
+                "tracking.model",
+                "no-such-actuator.toml",
+                "cannot read",
+            ],
+        ),
+        case(
+            "model: an actuator file without [actuator]",
+            &["simulate", "--model", &{
+                let m = model(&d, "act-file", "rths-sa", |t| {
+                    t.replace(
+                        "model = \"purdue-avg-eq-6.2c\"",
+                        "model = \"empty-actuator.toml\"",
+                    )
+                });
+                let dir = Path::new(&m).parent().unwrap().to_path_buf();
+                std::fs::write(
+                    dir.join("empty-actuator.toml"),
+                    "[identified]\nrate_hz = 5000.0\n",
+                )
+                .unwrap();
+                m
+            }],
+            &["act-file.toml", "actuator.model", "no [actuator] table"],
+        ),
+        case(
+            "model: tracking guard out of range",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "guard", "rths-sa-riac", |t| {
+                    t.replace("[sensors]", "[tracking.guard]\ngrowth = 0.5\n\n[sensors]")
+                }),
+            ],
+            &["guard.toml", "tracking.guard.growth"],
+        ),
+        case(
+            "model: unknown tracking guard action",
+            &[
+                "simulate",
+                "--model",
+                &model(&d, "guard-act", "rths-sa-riac", |t| {
+                    t.replace(
+                        "[sensors]",
+                        "[tracking.guard]\non_trip = \"pray\"\n\n[sensors]",
+                    )
+                }),
+            ],
+            &["guard-act.toml", "[tracking]", "pray", "abort"],
+        ),
+        case(
+            "excite: a band above Nyquist",
+            &[
+                "excite",
+                &launch(&d, "excite-band", "all-simulated", |t| t),
+                "--test",
+                "actuator",
+                "--band",
+                "4000",
+                "--out",
+                &d.join("excite-band.csv").display().to_string(),
+            ],
+            &["--band", "Nyquist"],
+        )
+        .no_output(&d.join("excite-band.csv")),
+        case(
+            "identify actuator: --out into a missing folder",
+            &[
+                "identify",
+                "actuator",
+                &{
+                    let data = d.join("open-loop.csv");
+                    let o = Command::new(env!("CARGO_BIN_EXE_rths"))
+                        .args(["excite", "launch/all-simulated.toml", "--test", "actuator"])
+                        .args(["--duration", "4", "--out"])
+                        .arg(&data)
+                        .current_dir(root())
+                        .output()
+                        .unwrap();
+                    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+                    data.display().to_string()
+                },
+                "--out",
+                &d.join("no/such/dir/actuator.toml").display().to_string(),
+            ],
+            &["--out", "actuator.toml"],
+        ),
+        case(
             "model: negative interlock limit",
             &[
                 "simulate",

@@ -113,6 +113,13 @@ fn arx(u: &[f64], y: &[f64], n: usize) -> Result<(Vec<f64>, Vec<f64>), Error> {
     // O(rows·n²) in memory traffic — the delay search fits many times.
     let ata = phi.tr_mul(&phi);
     let atb = phi.tr_mul(&target);
+    // (The SVD of a non-finite matrix does not converge.)
+    if !ata.iter().chain(atb.iter()).all(|v| v.is_finite()) {
+        return Err(Error::Data(
+            "identification: the regression overflowed (an unstable intermediate model)"
+                .to_string(),
+        ));
+    }
     let theta = ata
         .clone()
         .cholesky()
@@ -164,7 +171,9 @@ fn steiglitz_mcbride(u: &[f64], y: &[f64], n: usize) -> Result<(Vec<f64>, Vec<f6
         if !uf.iter().chain(&yf).all(|v| v.is_finite()) {
             break; // an unstable intermediate A: keep the last good one
         }
-        let (na, nb) = arx(&uf, &yf, n)?;
+        let Ok((na, nb)) = arx(&uf, &yf, n) else {
+            break; // keep the last good one
+        };
         let change: f64 = na.iter().zip(&a).map(|(x, y)| (x - y).abs()).sum();
         a = na;
         b = nb;
@@ -197,7 +206,9 @@ pub fn fit(u: &[f64], y: &[f64], fs_hz: f64, hold_hz: f64, n: usize) -> Result<O
     let mut best: Option<(f64, usize, Vec<f64>, Vec<f64>)> = None;
     for d in 0..=MAX_DELAY_STEPS {
         let ud = delayed(u, d);
-        let (a, b) = steiglitz_mcbride(&ud, y, n)?;
+        let Ok((a, b)) = steiglitz_mcbride(&ud, y, n) else {
+            continue;
+        };
         let e = simulation_error(&a, &b, &ud, y);
         if best.as_ref().is_none_or(|b| e < b.0) {
             best = Some((e, d, a, b));
@@ -289,6 +300,14 @@ pub fn continuous(m: &OutputError, band_hz: [f64; 2]) -> Result<ContinuousFit, E
         .collect();
     let w: Vec<f64> = f.iter().map(|f| 2.0 * std::f64::consts::PI * f).collect();
     let h: Vec<Complex<f64>> = f.iter().map(|&f| m.continuous_response(f)).collect();
+    if !h
+        .iter()
+        .all(|h| h.re.is_finite() && h.im.is_finite() && h.norm() > 0.0)
+    {
+        return Err(Error::Data(
+            "the discrete model's response is not finite over the band: nothing to fit".into(),
+        ));
+    }
     let response = |tf: &TransferFunction, tau: f64| -> Vec<Complex<f64>> {
         f.iter()
             .zip(&w)
