@@ -258,6 +258,35 @@ fn open_loop_test_identify_and_rths_on_the_fitted_model() {
         );
         assert!(gain < 0.02 && phase < 2.0, "rig {tag}: {gain} {phase}");
         assert_eq!(code, 0, "rig {tag}: {err}");
+        if f0 == 8.0 {
+            // The same RTHS as a lockstep graph against the emulated rig
+            // over UDP: equal to the in-process run above.
+            let launch = launch_file_from(
+                "launch/lab-target.toml",
+                &dir,
+                &designed,
+                &[
+                    ("address", &format!("\"127.0.0.1:{address}\"")),
+                    ("listen", &format!("\"127.0.0.1:{listen}\"")),
+                ],
+            );
+            let l = launch.to_str().unwrap();
+            let mut target = Command::new(rths_bin())
+                .args(["target", l, "--stepped", "--once", "--record"])
+                .arg(dir.join("target-rths.csv"))
+                .stdout(Stdio::null())
+                .stderr(Stdio::null())
+                .spawn()
+                .expect("rths target");
+            std::thread::sleep(Duration::from_millis(500));
+            ok(&["launch", l, "--duration", "10"]);
+            let _ = target.wait();
+            let s = rths_tests::summary(&dir.join("out"));
+            assert_eq!(s.outcome, "completed");
+            let difference = s.vs_in_process["max_relative"];
+            println!("rig {tag}: the lockstep RTHS over UDP vs in-process: {difference:e}");
+            assert!(difference < 1e-9, "{difference}");
+        }
         assert!(tracking <= 0.03, "rig {tag}: tracking {tracking}");
         assert!(average <= 2.0, "rig {tag}: criteria average {average} %");
     }
@@ -429,7 +458,7 @@ fn physical_process(run: &str) -> Option<u32> {
         let pid: u32 = e.file_name().to_str()?.parse().ok()?;
         let cmdline = std::fs::read(e.path().join("cmdline")).ok()?;
         let args: Vec<&[u8]> = cmdline.split(|b| *b == 0).collect();
-        let has = |s: &str| args.iter().any(|a| *a == s.as_bytes());
+        let has = |s: &str| args.contains(&s.as_bytes());
         (has("node") && has("actuator") && has("plant") && has(run)).then_some(pid)
     })
 }

@@ -204,7 +204,12 @@ pub fn fit(u: &[f64], y: &[f64], fs_hz: f64, hold_hz: f64, n: usize) -> Result<O
         )));
     }
     let mut best: Option<(f64, usize, Vec<f64>, Vec<f64>)> = None;
-    for d in 0..=MAX_DELAY_STEPS {
+    for d in 0..=MAX_DELAY_STEPS.max(64) {
+        // 0–8 samples, and on while the best is the last one tried (a rig
+        // with a longer transport delay), up to 64.
+        if d > MAX_DELAY_STEPS && best.as_ref().is_none_or(|b| b.1 + 1 != d) {
+            break;
+        }
         let ud = delayed(u, d);
         let Ok((a, b)) = steiglitz_mcbride(&ud, y, n) else {
             continue;
@@ -284,7 +289,8 @@ fn all_pole(w: &[f64], h: &[Complex<f64>], m: usize, tau: f64) -> Option<Transfe
 }
 
 /// Fits b₀/(sᵐ + …)·e^{−sτ} to `m`'s continuous-equivalent response over
-/// `band_hz`: each order 1–4 with its best delay (0–20 ms, to 1 µs), and
+/// `band_hz`: each order 1–4 with its best delay (to 20 ms beyond the
+/// discrete model's, to 1 µs), and
 /// the lowest order within 0.5 % and 0.5° (else the best of all).
 pub fn continuous(m: &OutputError, band_hz: [f64; 2]) -> Result<ContinuousFit, Error> {
     let [lo, hi] = band_hz;
@@ -322,7 +328,8 @@ pub fn continuous(m: &OutputError, band_hz: [f64; 2]) -> Result<ContinuousFit, E
     for order in 1..=4 {
         // A coarse scan of the delay, then a fine one around its best.
         let mut best: Option<(f64, f64, TransferFunction)> = None;
-        for (from, to, step) in [(0.0f64, 0.02f64, 1e-4f64), (-1e-4, 1e-4, 1e-6)] {
+        let longest = m.delay_steps as f64 / m.fs_hz + 0.02;
+        for (from, to, step) in [(0.0f64, longest, 1e-4f64), (-1e-4, 1e-4, 1e-6)] {
             let centre = best.as_ref().map_or(0.0, |b| b.1);
             let steps = ((to - from) / step).round() as usize;
             for i in 0..=steps {
@@ -405,14 +412,19 @@ mod tests {
     use rths_models::actuator::TransferFunction;
 
     /// Second-order rigs unlike the seed's, with whole steps of transport
-    /// delay at 5 kHz and 1 % measurement noise: the delay is found and the
+    /// delay at 5 kHz (up to 4 ms) and 1 % measurement noise: the delay is found and the
     /// all-pole fit with its delay is within 2 % and 2° over 1–20 Hz.
     #[test]
     fn a_second_order_rig_with_a_delay_is_fitted_as_one() {
         let fs = 5000.0;
-        for (i, (fn_hz, zeta, steps)) in [(8.0, 1.0, 3usize), (12.0, 0.8, 2), (20.0, 0.6, 1)]
-            .into_iter()
-            .enumerate()
+        for (i, (fn_hz, zeta, steps)) in [
+            (8.0, 1.0, 3usize),
+            (12.0, 0.8, 2),
+            (20.0, 0.6, 1),
+            (10.0, 0.7, 20),
+        ]
+        .into_iter()
+        .enumerate()
         {
             let w = 2.0 * std::f64::consts::PI * fn_hz;
             let tf = TransferFunction::new(vec![w * w], vec![1.0, 2.0 * zeta * w, w * w]).unwrap();
