@@ -106,12 +106,7 @@ pub fn run(args: &Args) -> Result<()> {
     let spec = plant_node(&specs, args.node.as_deref(), &file)?;
     let model = load::model(&launch.model_path())?;
     let rate = model.file.run.rate_hz;
-    let sub = model
-        .file
-        .substructures()
-        .into_iter()
-        .nth(spec.substructure.unwrap_or(1).saturating_sub(1))
-        .ok_or_else(|| bad_input(format!("{}.substructure: not in the model", spec.field)))?;
+    let sub = crate::target::substructure(&model.file, spec)?;
     let steps = signal(args, rate).map_err(|e| bad_input(format!("rths excite: {e}")))?;
     let mode = match args.mode {
         Some(CliMode::Lockstep) => Mode::Lockstep,

@@ -130,12 +130,7 @@ pub fn run(args: &Args) -> Result<()> {
     let section = &section;
     // The specimen: the substructure's actuator (and its perturbation),
     // damper and sensors, at rest; each run starts from a copy.
-    let sub = model
-        .file
-        .substructures()
-        .into_iter()
-        .nth(spec.substructure.unwrap_or(1).saturating_sub(1))
-        .ok_or_else(|| bad_input(format!("{}.substructure: not in the model", spec.field)))?;
+    let sub = substructure(&model.file, spec)?;
     let limits = sub.limits;
     let specimen = assembly::plant(&model.file, &sub)
         .map_err(|e| bad_input(format!("{}: {e}", model.path.display())))?
@@ -181,4 +176,16 @@ pub fn run(args: &Args) -> Result<()> {
         .map_err(|e| bad_input(format!("{file}: {e}")))?;
     print_stdout(&format!("{report}\n"));
     Ok(())
+}
+
+/// The physical substructure a plant node `spec` serves.
+pub(crate) fn substructure<'a>(
+    model: &'a rths_models::config::ModelFile,
+    spec: &NodeSpec,
+) -> Result<rths_models::config::Substructure<'a>> {
+    model
+        .substructures()
+        .into_iter()
+        .nth(spec.substructure.unwrap_or(1).saturating_sub(1))
+        .ok_or_else(|| bad_input(format!("{}.substructure: not in the model", spec.field)))
 }

@@ -19,11 +19,12 @@
 //!   compensator that works keeps that ratio steady while the motion grows
 //!   and decays; one that runs away raises it exponentially.
 //!
-//! The last two need the measurement: they guard the compensators that
-//! learn from it or feed it back (adaptive inverse, inverse with PI, RIAC,
-//! PI-lead), the ones that can run away. A feed-forward compensator (the
-//! polynomial, the fixed inverse) is a filter of the desired motion: its
-//! command is checked against the limits.
+//! It guards the compensators that learn from the measurement or feed it
+//! back (adaptive inverse, inverse with PI, RIAC, PI-lead), the ones that
+//! can run away. A feed-forward compensator (none, the polynomial, the
+//! fixed inverse) is a filter of the desired motion and cannot: a command
+//! of it beyond `[limits]` is the desired motion's own, and the interlock
+//! names it.
 
 use serde::Deserialize;
 

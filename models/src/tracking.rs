@@ -248,14 +248,9 @@ fn design_delay(delay_s: f64) -> Result<f64> {
 }
 
 impl Tracking {
-    /// Command = desired, no converters, no guard.
+    /// Command = desired, no converters (and so no guard).
     pub fn none() -> Self {
-        let off = GuardSpec {
-            on_trip: OnTrip::Off,
-            ..GuardSpec::DEFAULT
-        };
-        Self::new(&TrackingSpec::None { guard: off }, &Design::at(1.0))
-            .expect("the pass-through with its guard off is valid")
+        Self::new(&TrackingSpec::NONE, &Design::at(1.0)).expect("the pass-through is valid")
     }
 
     pub fn new(spec: &TrackingSpec, design: &Design) -> Result<Self> {
@@ -341,7 +336,17 @@ impl Tracking {
                 dt,
             )?)),
         };
-        let guard = Guard::new(*spec.guard(), design.limits, dt)?;
+        // A feed-forward compensator is a filter of the desired motion: it
+        // cannot run away, and a command of it beyond `[limits]` is the
+        // desired motion's own (the interlock's to name). The guard watches
+        // the ones that learn from the measurement or feed it back.
+        let learns = law.learns();
+        let mut guarded = *spec.guard();
+        guarded.validate()?;
+        if !learns {
+            guarded.on_trip = OnTrip::Off;
+        }
+        let guard = Guard::new(guarded, design.limits, dt)?;
         let fallback = if guard.spec().on_trip == OnTrip::Fallback {
             Some(Box::new(fallback(spec, design)?))
         } else {
@@ -387,11 +392,7 @@ impl Tracking {
     /// Whether [`Tracking::observe`] matters (the adaptive inverse, the
     /// feedback of the inverse, RIAC and PI).
     pub fn learns(&self) -> bool {
-        match &self.law {
-            Law::Inverse(t) => t.adapts() || t.feeds_back(),
-            Law::Riac(_) | Law::PiLead(_) => true,
-            _ => false,
-        }
+        self.law.learns()
     }
 
     /// The plant's measured displacement after this step's command (the
@@ -458,6 +459,16 @@ impl Tracking {
 }
 
 impl Law {
+    /// Whether it reads the measurement (the adaptive inverse, the
+    /// inverse's PI feedback, RIAC and PI-lead).
+    fn learns(&self) -> bool {
+        match self {
+            Law::Inverse(t) => t.adapts() || t.feeds_back(),
+            Law::Riac(_) | Law::PiLead(_) => true,
+            _ => false,
+        }
+    }
+
     #[inline]
     fn command(&mut self, desired: Kinematics) -> Kinematics {
         let (x, v) = match self {
