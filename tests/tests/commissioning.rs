@@ -8,7 +8,7 @@
 
 use std::{
     path::{Path, PathBuf},
-    process::{Command, Stdio},
+    process::{Child, Command, Stdio},
     time::{Duration, Instant},
 };
 
@@ -125,6 +125,33 @@ fn response(num: &[f64], den: &[f64], delay_s: f64, f: f64) -> Complex<f64> {
     horner(num) / horner(den) * (-s * delay_s).exp()
 }
 
+/// `launch/lab-target.toml` for `model` with fresh target ports, and
+/// `extra` overrides.
+fn lab_launch(dir: &Path, model: &Path, extra: &[(&str, &str)]) -> PathBuf {
+    let (address, listen) = (
+        format!("\"127.0.0.1:{}\"", free_port()),
+        format!("\"127.0.0.1:{}\"", free_port()),
+    );
+    let mut overrides = vec![("address", address.as_str()), ("listen", listen.as_str())];
+    overrides.extend_from_slice(extra);
+    launch_file_from("launch/lab-target.toml", dir, model, &overrides)
+}
+
+/// `rths target <launch> --once` with `args`, recording into `record`,
+/// given half a second to bind.
+fn spawn_target(launch: &str, record: &Path, args: &[&str]) -> Child {
+    let target = Command::new(rths_bin())
+        .args(["target", launch, "--once", "--record"])
+        .arg(record)
+        .args(args)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("rths target");
+    std::thread::sleep(Duration::from_millis(500));
+    target
+}
+
 /// The open-loop test, identification and RTHS of the seed's order on
 /// three emulated rigs: the target emulates the rig (the launch file's
 /// model, its [actuator] the rig's), `rths excite` drives it in lockstep
@@ -138,26 +165,10 @@ fn open_loop_test_identify_and_rths_on_the_fitted_model() {
         let (f0, zeta, steps) = r;
         let tag = format!("{f0}-{zeta}-{steps}");
         let truth = rig(&dir, "rths-sa-inverse.toml", r, &|t| t.to_string(), "");
-        let (address, listen) = (free_port(), free_port());
-        let launch = launch_file_from(
-            "launch/lab-target.toml",
-            &dir,
-            &truth,
-            &[
-                ("address", &format!("\"127.0.0.1:{address}\"")),
-                ("listen", &format!("\"127.0.0.1:{listen}\"")),
-            ],
-        );
+        let launch = lab_launch(&dir, &truth, &[]);
         let l = launch.to_str().unwrap();
         let record = dir.join(format!("target-{tag}.csv"));
-        let mut target = Command::new(rths_bin())
-            .args(["target", l, "--stepped", "--once", "--record"])
-            .arg(&record)
-            .stdout(Stdio::null())
-            .stderr(Stdio::null())
-            .spawn()
-            .expect("rths target");
-        std::thread::sleep(Duration::from_millis(500));
+        let mut target = spawn_target(l, &record, &["--stepped"]);
         let data = dir.join(format!("open-loop-{tag}.csv"));
         let excited = ok(&[
             "excite",
@@ -261,24 +272,9 @@ fn open_loop_test_identify_and_rths_on_the_fitted_model() {
         if f0 == 8.0 {
             // The same RTHS as a lockstep graph against the emulated rig
             // over UDP: equal to the in-process run above.
-            let launch = launch_file_from(
-                "launch/lab-target.toml",
-                &dir,
-                &designed,
-                &[
-                    ("address", &format!("\"127.0.0.1:{address}\"")),
-                    ("listen", &format!("\"127.0.0.1:{listen}\"")),
-                ],
-            );
+            let launch = lab_launch(&dir, &designed, &[]);
             let l = launch.to_str().unwrap();
-            let mut target = Command::new(rths_bin())
-                .args(["target", l, "--stepped", "--once", "--record"])
-                .arg(dir.join("target-rths.csv"))
-                .stdout(Stdio::null())
-                .stderr(Stdio::null())
-                .spawn()
-                .expect("rths target");
-            std::thread::sleep(Duration::from_millis(500));
+            let mut target = spawn_target(l, &dir.join("target-rths.csv"), &["--stepped"]);
             ok(&["launch", l, "--duration", "10"]);
             let _ = target.wait();
             let s = rths_tests::summary(&dir.join("out"));
@@ -472,26 +468,13 @@ fn physical_process(run: &str) -> Option<u32> {
 fn stalls_of_the_physical_host_resync_instead_of_tripping_the_velocity_interlock() {
     let _alone = rths_tests::realtime_alone();
     let dir = tmp("stall");
-    let (address, listen) = (free_port(), free_port());
-    let launch = launch_file_from(
-        "launch/lab-target.toml",
+    let launch = lab_launch(
         &dir,
         &root().join("configs/models/rths-sa.toml"),
-        &[
-            ("address", &format!("\"127.0.0.1:{address}\"")),
-            ("listen", &format!("\"127.0.0.1:{listen}\"")),
-            ("duration_s", "60.0"),
-        ],
+        &[("duration_s", "60.0")],
     );
     let l = launch.to_str().unwrap();
-    let mut target = Command::new(rths_bin())
-        .args(["target", l, "--once", "--record"])
-        .arg(dir.join("target.csv"))
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("rths target");
-    std::thread::sleep(Duration::from_millis(500));
+    let mut target = spawn_target(l, &dir.join("target.csv"), &[]);
     let run = "stall-test";
     let graph = Command::new(rths_bin())
         .args(["launch", l, "--mode", "realtime", "--run", run])
