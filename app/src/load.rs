@@ -113,11 +113,13 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
         changed = true;
         Ok(())
     };
-    for (section, from) in [
+    // Each section that may name a file, and the file's table it takes.
+    const SECTIONS: [(&str, &str); 3] = [
         ("actuator", "actuator"),
         ("tracking", "actuator"),
         ("damper", "damper"),
-    ] {
+    ];
+    for (section, from) in SECTIONS {
         resolve(doc.get_mut(section), section.to_string(), from)?;
     }
     if let Some(subs) = doc
@@ -125,11 +127,7 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
         .and_then(toml::Value::as_array_mut)
     {
         for (i, sub) in subs.iter_mut().enumerate() {
-            for (section, from) in [
-                ("actuator", "actuator"),
-                ("tracking", "actuator"),
-                ("damper", "damper"),
-            ] {
+            for (section, from) in SECTIONS {
                 resolve(
                     sub.get_mut(section),
                     format!("substructures[{i}].{section}"),

@@ -142,9 +142,8 @@ const SPAN: usize = 4;
 #[derive(Debug, Clone)]
 pub struct Guard {
     spec: GuardSpec,
-    /// Stroke and velocity at which it trips [m, m/s] (∞ without limits).
-    stroke: f64,
-    velocity: f64,
+    /// The limits scaled by `limit_fraction`, at which it trips.
+    limits: Option<Limits>,
     window: u64,
     /// Measurements checked.
     step: u64,
@@ -164,11 +163,13 @@ pub struct Guard {
 impl Guard {
     pub fn new(spec: GuardSpec, limits: Option<&Limits>, dt: f64) -> Result<Self> {
         spec.validate()?;
-        let at = |l: Option<f64>| l.map_or(f64::INFINITY, |l| spec.limit_fraction * l);
         Ok(Self {
             spec,
-            stroke: at(limits.map(|l| l.stroke_m)),
-            velocity: at(limits.map(|l| l.velocity_m_s)),
+            limits: limits.map(|l| Limits {
+                stroke_m: spec.limit_fraction * l.stroke_m,
+                velocity_m_s: spec.limit_fraction * l.velocity_m_s,
+                ..*l
+            }),
             window: ((spec.window_s / dt).round() as u64).max(1),
             step: 0,
             desired: 0.0,
@@ -200,22 +201,14 @@ impl Guard {
         }
         self.desired = desired.x;
         self.peak_x = self.peak_x.max(desired.x.abs());
-        let s = &self.spec;
         let reason = if !(command.x.is_finite() && command.v.is_finite()) {
             Some("the command is not finite".to_string())
-        } else if command.x.abs() > self.stroke {
-            Some(format!(
-                "commanded displacement {:.2} mm, beyond {} × limits.stroke_m",
-                1e3 * command.x,
-                s.limit_fraction
-            ))
-        } else if command.v.abs() > self.velocity {
-            Some(format!(
-                "commanded velocity {:.3} m/s, beyond {} × limits.velocity_m_s",
-                command.v, s.limit_fraction
-            ))
         } else {
-            None
+            let beyond = self.limits.as_ref()?.check_command(command).err()?;
+            Some(format!(
+                "{} {:.6}, beyond {} × {}",
+                beyond.quantity, beyond.value, self.spec.limit_fraction, beyond.field
+            ))
         };
         self.tripped(reason?)
     }
@@ -303,6 +296,13 @@ pub struct Slew {
 }
 
 impl Slew {
+    /// The speed of a bounded move within `limits`: half the velocity
+    /// limit, well inside the interlock and faster than any desired
+    /// motion (0.1 m/s without limits).
+    pub fn speed_within(limits: Option<&Limits>) -> f64 {
+        limits.map_or(0.1, |l| 0.5 * l.velocity_m_s)
+    }
+
     pub fn new(from: f64, speed: f64, dt: f64) -> Self {
         Self {
             at: from,

@@ -342,7 +342,6 @@ impl Tracking {
         // the ones that learn from the measurement or feed it back.
         let learns = law.learns();
         let mut guarded = *spec.guard();
-        guarded.validate()?;
         if !learns {
             guarded.on_trip = OnTrip::Off;
         }
@@ -358,7 +357,7 @@ impl Tracking {
             guard,
             fallback,
             slew: None,
-            slew_speed: design.limits.map_or(0.1, |l| 0.5 * l.velocity_m_s),
+            slew_speed: Slew::speed_within(design.limits),
             last: Kinematics::default(),
             dt,
         })

@@ -80,7 +80,7 @@ impl Limits {
     }
 
     /// The command is within the stroke and velocity limits.
-    fn check_command(&self, c: Kinematics) -> Result<(), Interlock> {
+    pub fn check_command(&self, c: Kinematics) -> Result<(), Interlock> {
         self.check(
             "commanded displacement [m]",
             "limits.stroke_m",

@@ -45,9 +45,7 @@ fn build(setup: &Setup, ports: &mut Ports) -> Result<Box<dyn DynNode>> {
         None
     };
     let rate = setup.model.run.rate_hz;
-    // A stall's resync moves at half the velocity limit (0.1 m/s without
-    // limits): well inside the interlock, faster than any desired motion.
-    let resync_speed = sub.limits.map_or(0.1, |l| 0.5 * l.velocity_m_s);
+    let resync_speed = Slew::speed_within(sub.limits.as_ref());
     Ok(Box::new(Actuator {
         command,
         out,
@@ -135,13 +133,10 @@ impl Actuator {
             tracking.command(lead.output())
         };
         match self.fed {
-            Some((lk, _)) if dk > lk + self.resync_after && self.resync.is_none() => {
-                self.resync = Some(Slew::new(self.c.x, self.resync_speed, self.dt));
-            }
-            _ => {}
-        }
-        match self.fed {
             Some((lk, prev)) if dk > lk => {
+                if dk > lk + self.resync_after && self.resync.is_none() {
+                    self.resync = Some(Slew::new(self.c.x, self.resync_speed, self.dt));
+                }
                 for j in lk + 1..dk {
                     let f = (j - lk) as f64 / (dk - lk) as f64;
                     feed(Kinematics {
