@@ -280,20 +280,6 @@ fn record_file(path: &Path, units: Option<&str>) -> Result<Record> {
     ground_motion::parse_two_column(&text, &source, unit).map_err(bad_input)
 }
 
-/// `m` for a command built on the seed's three-story frame (the diagnosis,
-/// the virtual lab): any other number of floors is an error naming it.
-pub fn three_floors(m: &Model, what: &str) -> Result<()> {
-    if m.structure.dofs() == 3 {
-        return Ok(());
-    }
-    Err(bad_input(format!(
-        "{}: {what} is built for three-story frames (the seed's); the structure {} has {} floors",
-        m.path.display(),
-        m.file.structure.file,
-        m.structure.dofs()
-    )))
-}
-
 /// The record a model file names, with its scale, at the model's rate.
 pub fn model_record(m: &Model) -> Result<Record> {
     let gm = &m.file.ground_motion;

@@ -272,7 +272,6 @@ fn report(dir: &Path, d: &Diagnosis, data: &Measured, opts: &Options, args: &Arg
 
 pub fn run(args: &Args) -> Result<()> {
     let model = load::model(&args.model)?;
-    load::three_floors(&model, "rths diagnose")?;
     let data = measured(&args.measured)?;
     for name in &args.only {
         if !rths_models::effects::NAMES.contains(&name.as_str()) {

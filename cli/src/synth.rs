@@ -242,7 +242,6 @@ pub fn run(args: &Args) -> Result<()> {
         return hammer_table(args, model_path);
     }
     let mut model = load::model(model_path)?;
-    load::three_floors(&model, "rths synth")?;
     for spec in &args.effects {
         model.file.effects.push(parse_effect(spec)?);
     }
@@ -254,6 +253,7 @@ pub fn run(args: &Args) -> Result<()> {
         rths_validation::Error::Run(m) => rths_app::fault(m),
         other => bad_input(format!("{}: {other}", model_path.display())),
     };
+    let all = lab::columns(model.structure.dofs());
     let (mut samples, columns, what): (_, Vec<&str>, String) = if args.damper_test {
         if args.levels.is_empty() || args.levels.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
             return Err(bad_input(
@@ -289,7 +289,7 @@ pub fn run(args: &Args) -> Result<()> {
         )?;
         (
             lab::run(&model.file, &model.structure, &ground, rate).map_err(wrap)?,
-            lab::COLUMNS.to_vec(),
+            all.iter().map(String::as_str).collect(),
             format!("{} scaled {}", record.name, scale.unwrap_or(1.0)),
         )
     };
@@ -301,7 +301,7 @@ pub fn run(args: &Args) -> Result<()> {
         let row = lab::row(s);
         let values: Vec<f64> = columns
             .iter()
-            .map(|c| row[lab::COLUMNS.iter().position(|x| x == c).unwrap_or(0)])
+            .map(|c| row[all.iter().position(|x| x == c).unwrap_or(0)])
             .collect();
         w.write_row(&values)?;
     }

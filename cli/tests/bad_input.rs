@@ -1103,14 +1103,14 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["pi.toml", "ki"],
         ),
         case(
-            "diagnose: a five-story model",
+            "diagnose: a model file given as the measurement",
             &[
                 "diagnose",
                 "--model",
                 "configs/models/five-story.toml",
                 "configs/models/five-story.toml",
             ],
-            &["five-story.toml", "three-story", "5 floors"],
+            &["five-story.toml", "measurement"],
         ),
         case(
             "simulate: a structure of nine DOFs",

@@ -694,10 +694,12 @@ impl ModelFile {
     }
 }
 
-/// A structure file (`configs/structures/*.toml`): M, C, K row by row with
-/// their units, and whether to symmetrize (Eq. 3.41 as printed needs it).
-/// Any number of DOFs n; the damping is either a matrix or one modal
-/// damping ratio per mode (`modal_damping`, classical damping).
+/// A structure file (`configs/structures/*.toml`): either M, C, K row by
+/// row with their units, and whether to symmetrize (Eq. 3.41 as printed
+/// needs it), or a shear frame from its drawings, one `[[stories]]` table
+/// per story ([`crate::shear_frame`]). Any number of DOFs n; the damping
+/// is either a matrix or one modal damping ratio per mode
+/// (`modal_damping`, classical damping; the only choice for drawings).
 #[derive(Debug, Clone, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StructureFile {
@@ -706,17 +708,24 @@ pub struct StructureFile {
     pub source: String,
     #[serde(default)]
     pub symmetrize: bool,
-    pub mass_unit: String,
+    #[serde(default)]
+    pub mass_unit: Option<String>,
     #[serde(default)]
     pub damping_unit: Option<String>,
-    pub stiffness_unit: String,
-    pub mass: Vec<Vec<f64>>,
+    #[serde(default)]
+    pub stiffness_unit: Option<String>,
+    #[serde(default)]
+    pub mass: Option<Vec<Vec<f64>>>,
     #[serde(default)]
     pub damping: Option<Vec<Vec<f64>>>,
     /// Modal damping ratios [-], lowest mode first, instead of `damping`.
     #[serde(default)]
     pub modal_damping: Option<Vec<f64>>,
-    pub stiffness: Vec<Vec<f64>>,
+    #[serde(default)]
+    pub stiffness: Option<Vec<Vec<f64>>>,
+    /// The frame from its drawings, story 1 first, instead of the matrices.
+    #[serde(default)]
+    pub stories: Option<Vec<crate::shear_frame::StoryPart>>,
 }
 
 fn unit_factor(field: &str, unit: &str, allowed: &[(&str, f64)]) -> Result<f64> {
@@ -778,6 +787,51 @@ impl StructureFile {
         parse(text, source)
     }
 
+    /// M and K in SI units: from the drawings, or the matrices and their
+    /// units; never both.
+    fn mass_and_stiffness(&self) -> Result<(DMatrix<f64>, DMatrix<f64>)> {
+        fn given<T: Clone>(field: &str, v: &Option<T>) -> Result<T> {
+            v.clone().ok_or_else(|| {
+                Error::invalid(
+                    field,
+                    "missing: give mass, stiffness and their units, or the frame's [[stories]]",
+                )
+            })
+        }
+        if let Some(stories) = &self.stories {
+            if let Some(field) = [
+                ("mass", self.mass.is_some()),
+                ("stiffness", self.stiffness.is_some()),
+                ("damping", self.damping.is_some()),
+            ]
+            .iter()
+            .find_map(|(f, given)| given.then_some(*f))
+            {
+                return Err(Error::invalid(
+                    field,
+                    "a structure from [[stories]] takes its matrices from them: remove this key (damping as modal_damping)",
+                ));
+            }
+            return crate::shear_frame::matrices(stories, "stories");
+        }
+        let fm = unit_factor(
+            "mass_unit",
+            &given("mass_unit", &self.mass_unit)?,
+            &[("kg", 1.0), ("t", 1e3)],
+        )?;
+        let fk = unit_factor(
+            "stiffness_unit",
+            &given("stiffness_unit", &self.stiffness_unit)?,
+            &[("N/m", 1.0), ("kN/m", 1e3), ("N/mm", 1e3), ("MN/m", 1e6)],
+        )?;
+        let (m, k) = (
+            matrix("mass", &given("mass", &self.mass)?, fm)?,
+            matrix("stiffness", &given("stiffness", &self.stiffness)?, fk)?,
+        );
+        same_size("stiffness", &k, &m)?;
+        Ok((m, k))
+    }
+
     /// M, C, K in SI units, symmetrized when the file asks, validated.
     pub fn structure(&self, source: &str) -> Result<Structure> {
         let wrap = |e: Error| Error::Parse {
@@ -785,17 +839,7 @@ impl StructureFile {
             message: e.to_string(),
         };
         let build = || -> Result<Structure> {
-            let fm = unit_factor("mass_unit", &self.mass_unit, &[("kg", 1.0), ("t", 1e3)])?;
-            let fk = unit_factor(
-                "stiffness_unit",
-                &self.stiffness_unit,
-                &[("N/m", 1.0), ("kN/m", 1e3), ("N/mm", 1e3), ("MN/m", 1e6)],
-            )?;
-            let (m, k) = (
-                matrix("mass", &self.mass, fm)?,
-                matrix("stiffness", &self.stiffness, fk)?,
-            );
-            same_size("stiffness", &k, &m)?;
+            let (m, k) = self.mass_and_stiffness()?;
             match (&self.damping, &self.modal_damping) {
                 (Some(rows), None) => {
                     let unit = self.damping_unit.as_deref().ok_or_else(|| {

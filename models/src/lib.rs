@@ -37,6 +37,7 @@ pub mod pi_lead;
 pub mod plant;
 pub mod riac;
 pub mod sample;
+pub mod shear_frame;
 pub mod state_space;
 pub mod structure;
 pub mod tracking;

@@ -16,6 +16,7 @@ fn structure(text: &str, name: &str) -> Structure {
 const BASELINE: &str = include_str!("../../configs/structures/baseline-eq-3.39.toml");
 const CK: &str = include_str!("../../configs/structures/ck-eq-3.40.toml");
 const MCK: &str = include_str!("../../configs/structures/mck-eq-3.41.toml");
+const DRAWINGS: &str = include_str!("../../configs/structures/drawings-sec-3.6.1.toml");
 
 #[test]
 fn structure_files_equal_the_seed_equations() {
@@ -35,8 +36,9 @@ fn structure_files_equal_the_seed_equations() {
 fn structure_files_have_the_seed_frequencies_and_damping() {
     // Damping given for the baseline (0.5 %) and MCK models.
     type Case = (&'static str, [f64; 3], Option<[f64; 3]>);
-    let cases: [Case; 3] = [
+    let cases: [Case; 4] = [
         (BASELINE, [2.918, 7.957, 11.672], Some([0.5, 0.5, 0.5])),
+        (DRAWINGS, [2.918, 7.957, 11.672], Some([0.5, 0.5, 0.5])),
         (CK, [2.880, 8.100, 12.350], None),
         (MCK, [2.858, 8.056, 12.292], Some([0.573, 0.212, 0.142])),
     ];
@@ -54,6 +56,21 @@ fn structure_files_have_the_seed_frequencies_and_damping() {
             }
         }
     }
+}
+
+/// The frame from its drawings (Sec. 3.6.1) is the baseline's M and K
+/// (Eq. 3.39a, c) to the printed digits.
+#[test]
+fn the_frame_from_its_drawings_is_the_baseline_model() {
+    let (s, b) = (structure(DRAWINGS, "drawings"), Structure::baseline_eq_3_39());
+    assert!((&s.m - &b.m).norm() < 1e-9);
+    assert!((&s.k - &b.k).amax() < 0.05e3, "{}", s.k);
+    let both = format!("mass_unit = \"kg\"\nmass = [[1.0]]\n{DRAWINGS}");
+    let e = StructureFile::from_toml(&both, "both.toml")
+        .and_then(|f| f.structure("both.toml"))
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("both.toml") && e.contains("mass"), "{e}");
 }
 
 #[test]

@@ -32,7 +32,7 @@ fn bench(c: &mut Criterion) {
     let mut samples = lab::run(&truth, &structure, &ag, rate).expect("synth");
     lab::add_noise(&mut samples, 0.01, 7);
     let mut channels = BTreeMap::new();
-    for (j, name) in lab::COLUMNS.iter().enumerate().skip(1) {
+    for (j, name) in lab::columns(3).iter().enumerate().skip(1) {
         channels.insert(
             name.to_string(),
             samples.iter().map(|s| lab::row(s)[j]).collect(),

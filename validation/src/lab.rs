@@ -11,19 +11,23 @@ use rths_nodes::sim::Simulation;
 
 use crate::Error;
 
-/// Measurement-table columns a simulated run fills.
-pub const COLUMNS: [&str; 11] = [
-    "t", "ag", "x1", "x2", "x3", "a1", "a2", "a3", "fd", "xd", "v_cmd",
-];
+/// Measurement-table columns a simulated run of `floors` floors fills:
+/// t, ag, x1…xn, a1…an, fd, xd, v_cmd.
+pub fn columns(floors: usize) -> Vec<String> {
+    let mut c = vec!["t".to_string(), "ag".to_string()];
+    c.extend((1..=floors).map(|i| format!("x{i}")));
+    c.extend((1..=floors).map(|i| format!("a{i}")));
+    c.extend(["fd", "xd", "v_cmd"].map(String::from));
+    c
+}
 
-/// Channels the virtual lab's sensors read (and add noise to).
-pub const NOISY: [&str; 9] = ["ag", "x1", "x2", "x3", "a1", "a2", "a3", "fd", "xd"];
-
-/// One table row in [`COLUMNS`] order.
-pub fn row(s: &Sample) -> [f64; 11] {
-    [
-        s.t, s.ag, s.x[0], s.x[1], s.x[2], s.a[0], s.a[1], s.a[2], s.fd, s.xd, s.v_cmd,
-    ]
+/// One table row in [`columns`] order.
+pub fn row(s: &Sample) -> Vec<f64> {
+    let mut r = vec![s.t, s.ag];
+    r.extend_from_slice(&s.x);
+    r.extend_from_slice(&s.a);
+    r.extend([s.fd, s.xd, s.v_cmd]);
+    r
 }
 
 /// The excitation held over each step: the mean of the linear interpolation
@@ -84,14 +88,16 @@ pub fn run(
 }
 
 /// Adds white Gaussian noise of `fraction` × each channel's RMS to the
-/// sensor channels ([`NOISY`]); the command `v_cmd` is known exactly.
+/// sensor channels (all of [`columns`] but `t` and the command `v_cmd`,
+/// which is known exactly).
 pub fn add_noise(samples: &mut [Sample], fraction: f64, seed: u64) {
     if fraction <= 0.0 || samples.is_empty() {
         return;
     }
     let mut rng = Pcg64Mcg::seed_from_u64(seed);
     let n = samples.len() as f64;
-    for name in NOISY {
+    let sensed = columns(samples[0].floors());
+    for name in sensed[1..sensed.len() - 1].iter().map(String::as_str) {
         let rms = if name == "ag" {
             (samples.iter().map(|s| s.ag * s.ag).sum::<f64>() / n).sqrt()
         } else {

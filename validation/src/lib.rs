@@ -9,6 +9,7 @@ pub mod damper_fit;
 pub mod diagnose;
 pub mod excitation;
 pub mod fit;
+pub mod frf;
 pub mod identify;
 pub mod lab;
 pub mod measured;

@@ -15,8 +15,11 @@ pub struct Measured {
     pub source: String,
 }
 
-/// Floor channels that enter the criteria (Table 3.1).
-pub const FLOOR_CHANNELS: [&str; 6] = ["x1", "x2", "x3", "a1", "a2", "a3"];
+/// Floor channels that enter the criteria (Table 3.1): the displacements
+/// of floors 1…8, then their accelerations.
+pub const FLOOR_CHANNELS: [&str; 16] = [
+    "x1", "x2", "x3", "x4", "x5", "x6", "x7", "x8", "a1", "a2", "a3", "a4", "a5", "a6", "a7", "a8",
+];
 
 impl Measured {
     /// Checks lengths and finiteness, naming the channel and row.
@@ -69,7 +72,7 @@ impl Measured {
         self.channels.get(name).map(Vec::as_slice)
     }
 
-    /// The floor channels present, in x1…a3 order.
+    /// The floor channels present, displacements first (x1, x2, …, a1, …).
     pub fn floor_channels(&self) -> Vec<&'static str> {
         FLOOR_CHANNELS
             .iter()

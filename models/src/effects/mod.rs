@@ -6,8 +6,8 @@
 //!
 //! Where they act:
 //! - structure (`story_stiffness`, `floor_mass`, `modal_damping`,
-//!   `appendage`), `friction` and `story_restoring_force`: the numerical
-//!   substructure;
+//!   `appendage`, `sensor_mass`, `base_flexibility`), `friction` and
+//!   `story_restoring_force`: the numerical substructure;
 //! - `damper_hysteresis`, `damper_voltage_lag`, `actuator_dynamics`: the
 //!   plant (physical side);
 //! - `time_offset`, `sensor_backlash`, `sensor_highpass`, `sensor_gain`,
@@ -33,7 +33,7 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::{Error, Result, damper::SpencerParams};
+use crate::{Error, Result, damper::SpencerParams, floors::MAX_FLOORS};
 
 pub mod restoring;
 mod sensors;
@@ -60,11 +60,13 @@ pub enum Kind {
     DamperHysteresis,
     DamperVoltageLag,
     ActuatorDynamics,
+    SensorMass,
+    BaseFlexibility,
 }
 
 impl Kind {
     /// Every kind, in the order the diagnosis tries them.
-    pub const ALL: [Kind; 14] = [
+    pub const ALL: [Kind; 16] = [
         Kind::TimeOffset,
         Kind::SensorBacklash,
         Kind::SensorHighpass,
@@ -74,6 +76,8 @@ impl Kind {
         Kind::ModalDamping,
         Kind::Friction,
         Kind::Appendage,
+        Kind::SensorMass,
+        Kind::BaseFlexibility,
         Kind::StoryRestoringForce,
         Kind::ExtraMode,
         Kind::DamperHysteresis,
@@ -98,6 +102,8 @@ impl Kind {
             Kind::DamperHysteresis => "damper_hysteresis",
             Kind::DamperVoltageLag => "damper_voltage_lag",
             Kind::ActuatorDynamics => "actuator_dynamics",
+            Kind::SensorMass => "sensor_mass",
+            Kind::BaseFlexibility => "base_flexibility",
         }
     }
 
@@ -107,10 +113,10 @@ impl Kind {
 }
 
 /// The effect names, in [`Kind::ALL`]'s order.
-pub const NAMES: [&str; 14] = {
-    let mut names = [""; 14];
+pub const NAMES: [&str; Kind::ALL.len()] = {
+    let mut names = [""; Kind::ALL.len()];
     let mut i = 0;
-    while i < 14 {
+    while i < Kind::ALL.len() {
         names[i] = Kind::ALL[i].name();
         i += 1;
     }
@@ -170,6 +176,19 @@ pub enum Effect {
         frequency_hz: f64,
         damping: f64,
     },
+    /// The accelerometers' own mass: `mass_kg` added to each of `floors`
+    /// (the instrumented ones), as a hammer or shaker test carries them.
+    SensorMass { floors: Vec<usize>, mass_kg: f64 },
+    /// The frame stands on a flexible base: a base mass of `mass_ratio` ×
+    /// floor 1's mass on a spring of `stiffness_ratio` × story 1's
+    /// stiffness to the ground, with damping ratio `damping` of that base
+    /// oscillator; appended below story 1 as a DOF (its motion is not
+    /// measured).
+    BaseFlexibility {
+        mass_ratio: f64,
+        stiffness_ratio: f64,
+        damping: f64,
+    },
     /// A force Σ c·φ(d, v) resisting story `story`'s drift d and drift
     /// velocity v beside the linear frame ([`restoring`]): what the
     /// diagnosis writes when it discovers a story law outside the library.
@@ -221,13 +240,15 @@ fn check(field: &str, ok: bool, expected: &str, got: impl std::fmt::Display) -> 
     }
 }
 
-fn check_index(field: &str, i: usize, what: &str) -> Result<()> {
-    check(
-        field,
-        (1..=3).contains(&i),
-        &format!("must be a {what} 1..=3"),
-        i,
-    )
+/// A floor, story or mode index of a frame of up to `n` of them.
+pub(crate) fn check_index(field: &str, i: usize, what: &str, n: usize) -> Result<()> {
+    check(field, (1..=n).contains(&i), &format!("must be a {what} 1..={n}"), i)
+}
+
+/// An index before the structure is known: up to [`MAX_FLOORS`]
+/// ([`structure::apply_structure`] checks it against the frame).
+fn check_any_index(field: &str, i: usize, what: &str) -> Result<()> {
+    check_index(field, i, what, MAX_FLOORS)
 }
 
 fn check_channel(field: &str, c: &str) -> Result<()> {
@@ -257,6 +278,8 @@ impl Effect {
             Effect::DamperHysteresis { .. } => Kind::DamperHysteresis,
             Effect::DamperVoltageLag { .. } => Kind::DamperVoltageLag,
             Effect::ActuatorDynamics { .. } => Kind::ActuatorDynamics,
+            Effect::SensorMass { .. } => Kind::SensorMass,
+            Effect::BaseFlexibility { .. } => Kind::BaseFlexibility,
         }
     }
 
@@ -299,6 +322,12 @@ impl Effect {
             Effect::DamperHysteresis { .. } => Vec::new(),
             Effect::DamperVoltageLag { eta } => vec![*eta],
             Effect::ActuatorDynamics { delay_s, gain, .. } => vec![*delay_s, *gain],
+            Effect::SensorMass { mass_kg, .. } => vec![*mass_kg],
+            Effect::BaseFlexibility {
+                mass_ratio,
+                stiffness_ratio,
+                damping,
+            } => vec![*mass_ratio, *stiffness_ratio, *damping],
         }
     }
 
@@ -315,6 +344,7 @@ impl Effect {
             | Effect::StoryStiffness { factor: a, .. }
             | Effect::FloorMass { factor: a, .. }
             | Effect::ModalDamping { ratio: a, .. }
+            | Effect::SensorMass { mass_kg: a, .. }
             | Effect::DamperVoltageLag { eta: a } => *a = at(0, *a),
             Effect::Friction {
                 force_n,
@@ -353,6 +383,15 @@ impl Effect {
                 *delay_s = at(0, *delay_s);
                 *gain = at(1, *gain);
             }
+            Effect::BaseFlexibility {
+                mass_ratio,
+                stiffness_ratio,
+                damping,
+            } => {
+                *mass_ratio = at(0, *mass_ratio);
+                *stiffness_ratio = at(1, *stiffness_ratio);
+                *damping = at(2, *damping);
+            }
             Effect::DamperHysteresis { .. } => {}
         }
         e
@@ -364,6 +403,8 @@ impl Effect {
             | Effect::FloorMass { .. }
             | Effect::ModalDamping { .. }
             | Effect::Appendage { .. }
+            | Effect::SensorMass { .. }
+            | Effect::BaseFlexibility { .. }
             | Effect::StoryRestoringForce { .. }
             | Effect::Friction { .. } => Place::Structure,
             Effect::DamperHysteresis { .. }
@@ -416,15 +457,15 @@ impl Effect {
                 finite_pos("gain", *gain)
             }
             Effect::StoryStiffness { story, factor } => {
-                check_index(&f("story"), *story, "story")?;
+                check_any_index(&f("story"), *story, "story")?;
                 finite_pos("factor", *factor)
             }
             Effect::FloorMass { floor, factor } => {
-                check_index(&f("floor"), *floor, "floor")?;
+                check_any_index(&f("floor"), *floor, "floor")?;
                 finite_pos("factor", *factor)
             }
             Effect::ModalDamping { mode, ratio } => {
-                check_index(&f("mode"), *mode, "mode")?;
+                check_any_index(&f("mode"), *mode, "mode")?;
                 check(
                     &f("ratio"),
                     ratio.is_finite() && *ratio >= 0.0 && *ratio < 1.0,
@@ -437,7 +478,7 @@ impl Effect {
                 force_n,
                 smoothing_m_s,
             } => {
-                check_index(&f("floor"), *floor, "floor")?;
+                check_any_index(&f("floor"), *floor, "floor")?;
                 check(
                     &f("force_N"),
                     force_n.is_finite() && *force_n >= 0.0,
@@ -452,7 +493,7 @@ impl Effect {
                 frequency_hz,
                 damping,
             } => {
-                check_index(&f("floor"), *floor, "floor")?;
+                check_any_index(&f("floor"), *floor, "floor")?;
                 check(
                     &f("mass_ratio"),
                     mass_ratio.is_finite() && *mass_ratio > 0.0 && *mass_ratio <= 1.0,
@@ -468,7 +509,7 @@ impl Effect {
                 )
             }
             Effect::StoryRestoringForce { story, terms } => {
-                check_index(&f("story"), *story, "story")?;
+                check_any_index(&f("story"), *story, "story")?;
                 check(
                     &f("terms"),
                     !terms.is_empty(),
@@ -493,12 +534,38 @@ impl Effect {
                     "must be a damping ratio in (0, 1)",
                     damping,
                 )?;
-                check_index(&f("floor"), *floor, "floor")?;
+                check_any_index(&f("floor"), *floor, "floor")?;
                 check(
                     &f("participation"),
                     participation.is_finite(),
                     "must be finite",
                     participation,
+                )
+            }
+            Effect::SensorMass { floors, mass_kg } => {
+                check(&f("floors"), !floors.is_empty(), "must name floors", "[]")?;
+                for (i, fl) in floors.iter().enumerate() {
+                    check_any_index(&f(&format!("floors[{i}]")), *fl, "floor")?;
+                }
+                check(
+                    &f("mass_kg"),
+                    mass_kg.is_finite() && *mass_kg >= 0.0,
+                    "must be a mass ≥ 0 kg",
+                    mass_kg,
+                )
+            }
+            Effect::BaseFlexibility {
+                mass_ratio,
+                stiffness_ratio,
+                damping,
+            } => {
+                finite_pos("mass_ratio", *mass_ratio)?;
+                finite_pos("stiffness_ratio", *stiffness_ratio)?;
+                check(
+                    &f("damping"),
+                    damping.is_finite() && *damping >= 0.0 && *damping < 1.0,
+                    "must be a damping ratio in [0, 1) (a fraction, not %)",
+                    damping,
                 )
             }
             Effect::DamperHysteresis { parameters } => parameters.validate(&f("parameters.")),

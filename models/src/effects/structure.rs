@@ -1,5 +1,6 @@
 //! The structural effects (`story_stiffness`, `floor_mass`,
-//! `modal_damping`, `appendage`) applied to M, C and K.
+//! `modal_damping`, `sensor_mass`, and the appended DOFs `appendage` and
+//! `base_flexibility`) applied to M, C and K.
 
 use nalgebra::DMatrix;
 
@@ -86,27 +87,74 @@ fn append_oscillator(s: &mut Structure, floor: usize, ratio: f64, f_hz: f64, zet
     };
 }
 
-/// How many DOFs `appendage` effects append to the frame.
+/// Appends a base DOF b under story 1: mass m_b = mass_ratio·M[0][0] on
+/// a spring k_b = stiffness_ratio·k₁ to the ground, with the dashpot
+/// 2ζ√(k_b m_b). Story 1 then spans floor 1 and the base: its spring k₁
+/// moves from the ground to b (K[0][0] keeps k₁ + k₂, K[0][b] = −k₁,
+/// K[b][b] = k₁ + k_b). The frame's own damping stays as it is.
+fn append_base(s: &mut Structure, mass_ratio: f64, stiffness_ratio: f64, zeta: f64) {
+    let n = s.dofs();
+    let b = n;
+    let k1 = story_stiffnesses(&s.k)[0];
+    let mb = mass_ratio * s.m[(0, 0)];
+    let kb = stiffness_ratio * k1;
+    let grow = |x: &DMatrix<f64>| x.clone().resize(n + 1, n + 1, 0.0);
+    let (mut m, mut c, mut k) = (grow(&s.m), grow(&s.c), grow(&s.k));
+    m[(b, b)] = mb;
+    k[(0, b)] = -k1;
+    k[(b, 0)] = -k1;
+    k[(b, b)] = k1 + kb;
+    c[(b, b)] = 2.0 * zeta * (kb * mb).sqrt();
+    let ground_mass = s.ground_mass.as_ref().map(|g| {
+        let mut g = grow(g);
+        g[(b, b)] = mb;
+        g
+    });
+    *s = Structure {
+        m,
+        c,
+        k,
+        ground_mass,
+    };
+}
+
+/// How many DOFs `appendage` and `base_flexibility` effects append to the
+/// frame.
 pub fn appendages(effects: &[Effect]) -> usize {
     effects
         .iter()
-        .filter(|e| matches!(e, Effect::Appendage { .. }))
+        .filter(|e| {
+            matches!(
+                e,
+                Effect::Appendage { .. } | Effect::BaseFlexibility { .. }
+            )
+        })
         .count()
 }
 
 /// The structure with the structural effects applied in file order, the
-/// appendages last (so that a story or floor effect reads the frame's own
-/// K and M, not the appendage's spring).
+/// appended DOFs last, the base before the appendages (so that a story or
+/// floor effect reads the frame's own K and M, not an appended spring).
 pub fn apply_structure(structure: &Structure, effects: &[Effect]) -> Result<Structure> {
     let mut s = structure.clone();
+    let n = s.dofs();
     for e in effects {
-        match *e {
-            Effect::StoryStiffness { story, factor } => {
-                check_index("story_stiffness.story", story, "story")?;
+        match e {
+            &Effect::StoryStiffness { story, factor } => {
+                check_index("story_stiffness.story", story, "story", n)?;
                 scale_story(&mut s.k, story, factor);
             }
-            Effect::FloorMass { floor, factor } => {
-                check_index("floor_mass.floor", floor, "floor")?;
+            Effect::SensorMass { floors, mass_kg } => {
+                for &floor in floors {
+                    check_index("sensor_mass.floors", floor, "floor", n)?;
+                    s.m[(floor - 1, floor - 1)] += mass_kg;
+                    if let Some(g) = s.ground_mass.as_mut() {
+                        g[(floor - 1, floor - 1)] += mass_kg;
+                    }
+                }
+            }
+            &Effect::FloorMass { floor, factor } => {
+                check_index("floor_mass.floor", floor, "floor", n)?;
                 // S M S with S = diag(…, √factor, …): symmetric, definite, and
                 // M[i][i]·factor for a lumped mass.
                 let i = floor - 1;
@@ -116,11 +164,22 @@ pub fn apply_structure(structure: &Structure, effects: &[Effect]) -> Result<Stru
                     s.m[(j, i)] *= r;
                 }
             }
-            Effect::ModalDamping { mode, ratio } => {
-                check_index("modal_damping.mode", mode, "mode")?;
+            &Effect::ModalDamping { mode, ratio } => {
+                check_index("modal_damping.mode", mode, "mode", n)?;
                 s.c = set_modal_damping(&s, mode, ratio)?;
             }
             _ => {}
+        }
+    }
+    // The base first, so that it reads story 1 off the frame's own K.
+    for e in effects {
+        if let Effect::BaseFlexibility {
+            mass_ratio,
+            stiffness_ratio,
+            damping,
+        } = *e
+        {
+            append_base(&mut s, mass_ratio, stiffness_ratio, damping);
         }
     }
     for e in effects {
@@ -131,7 +190,7 @@ pub fn apply_structure(structure: &Structure, effects: &[Effect]) -> Result<Stru
             damping,
         } = *e
         {
-            check_index("appendage.floor", floor, "floor")?;
+            check_index("appendage.floor", floor, "floor", n)?;
             append_oscillator(&mut s, floor, mass_ratio, frequency_hz, damping);
         }
     }

@@ -127,7 +127,7 @@ pub(super) fn fit_structural(ev: &Evaluator, kind: Kind) -> Option<(Effect, usiz
             },
         }
     };
-    let (_, best) = (1..=3)
+    let (_, best) = (1..=ev.structure.dofs())
         .map(|i| {
             let (lo, hi, grid) = match kind {
                 Kind::StoryStiffness => (0.6, 1.4, 41),
@@ -137,7 +137,7 @@ pub(super) fn fit_structural(ev: &Evaluator, kind: Kind) -> Option<(Effect, usiz
                     let m = ev.structure.m[(i - 1, i - 1)];
                     let a = ev
                         .meas
-                        .get(["a1", "a2", "a3"][i - 1])
+                        .get(format!("a{i}").as_str())
                         .map_or(3.0, |(_, v)| v.sqrt());
                     (0.0, 0.2 * m * a, 11)
                 }
@@ -171,11 +171,15 @@ pub(super) fn fit_structural(ev: &Evaluator, kind: Kind) -> Option<(Effect, usiz
     Some((best, 1))
 }
 
-/// A coupled oscillator on `floor`: its frequency by a scan over the band
-/// (a 5 % mass, 2 % damping), then mass ratio, frequency and damping
-/// together by Nelder–Mead on their logarithms. `modes_hz`: the nominal
-/// model's modes (the scan spans from half the first to the top of the
-/// compared band). One search per floor, so the floors share the cores.
+/// A coupled oscillator on `floor`. Its frequency is scanned over the
+/// band, from half the first mode to the top of the compared band, at a
+/// light and a heavy mass (2 % and 10 %, ζ 2 %): a light appendage tuned
+/// above the highest mode barely moves the error at a heavy mass's best
+/// frequency, so one mass alone can miss it. Mass ratio, frequency and
+/// damping are then fitted together by Nelder–Mead on their logarithms
+/// from each scan's best, and the better fit is kept. `modes_hz`: the
+/// nominal model's modes. One search per floor, so the floors share the
+/// cores.
 pub(super) fn fit_appendage(
     ev: &Evaluator,
     modes_hz: &[f64],
@@ -192,18 +196,75 @@ pub(super) fn fit_appendage(
         frequency_hz: p[1].exp(),
         damping: p[2].exp().min(0.5),
     };
-    let (lf, _) = fit::scan_then_golden(
-        |lf| ev.eval(&[make(&[0.05f64.ln(), lf, 0.02f64.ln()])]),
-        lo.ln(),
-        top.ln(),
-        24,
-        10,
+    [0.02f64, 0.10]
+        .into_iter()
+        .map(|mass| {
+            let (lf, _) = fit::scan_then_golden(
+                |lf| ev.eval(&[make(&[mass.ln(), lf, 0.02f64.ln()])]),
+                lo.ln(),
+                top.ln(),
+                48,
+                10,
+            );
+            fit::nelder_mead(
+                |p| ev.eval(&[make(p)]),
+                &[mass.ln(), lf, 0.02f64.ln()],
+                &[0.7, 0.05, 0.7],
+                90,
+            )
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(x, _)| (make(&x), 3))
+}
+
+/// The accelerometers' mass on every instrumented floor (a floor with a
+/// channel in the comparison): one mass for all, scanned up to a third of
+/// the lightest such floor's.
+pub(super) fn fit_sensor_mass(ev: &Evaluator) -> Option<(Effect, usize)> {
+    let mut floors: Vec<usize> = ev
+        .meas
+        .keys()
+        .filter_map(|c| c.get(1..)?.parse().ok())
+        .filter(|f| (1..=ev.structure.dofs()).contains(f))
+        .collect();
+    floors.sort_unstable();
+    floors.dedup();
+    let lightest = floors
+        .iter()
+        .map(|f| ev.structure.m[(f - 1, f - 1)])
+        .fold(f64::INFINITY, f64::min);
+    if floors.is_empty() || !lightest.is_finite() {
+        return None;
+    }
+    let make = |m: f64| Effect::SensorMass {
+        floors: floors.clone(),
+        mass_kg: m.max(0.0),
+    };
+    let (m, _) = fit::scan_then_golden(|m| ev.eval(&[make(m)]), 0.0, lightest / 3.0, 31, 16);
+    Some((make(m), 1))
+}
+
+/// A flexible base: its stiffness (relative to story 1's) scanned at a
+/// base as heavy as floor 1, then mass, stiffness and damping together by
+/// Nelder–Mead on their logarithms.
+pub(super) fn fit_base_flexibility(ev: &Evaluator) -> Option<(Effect, usize)> {
+    let make = |p: &[f64]| Effect::BaseFlexibility {
+        mass_ratio: p[0].exp(),
+        stiffness_ratio: p[1].exp(),
+        damping: p[2].exp().min(0.5),
+    };
+    let (lk, _) = fit::scan_then_golden(
+        |lk| ev.eval(&[make(&[0.0, lk, 0.05f64.ln()])]),
+        0.5f64.ln(),
+        1000f64.ln(),
+        30,
+        12,
     );
     let (x, _) = fit::nelder_mead(
         |p| ev.eval(&[make(p)]),
-        &[0.05f64.ln(), lf, 0.02f64.ln()],
-        &[0.7, 0.05, 0.7],
-        90,
+        &[0.0, lk, 0.05f64.ln()],
+        &[0.7, 0.3, 0.7],
+        120,
     );
     Some((make(&x), 3))
 }
@@ -212,12 +273,12 @@ pub(super) fn fit_appendage(
 pub(super) fn fit_extra_mode(ev: &Evaluator, y0: &Channels) -> Option<(Effect, usize)> {
     let fs = ev.data.fs_hz;
     let top = ev.band_fraction * fs / 2.0;
-    (1..=3)
+    (1..=ev.structure.dofs())
         .filter_map(|floor| {
-            let names: Vec<&'static str> = [["x1", "a1"], ["x2", "a2"], ["x3", "a3"]][floor - 1]
+            let names: Vec<&'static str> = crate::measured::FLOOR_CHANNELS
                 .iter()
                 .copied()
-                .filter(|c| ev.meas.contains_key(c))
+                .filter(|c| c[1..] == floor.to_string() && ev.meas.contains_key(c))
                 .collect();
             let key = *names.last()?;
             let (m, _) = &ev.meas[key];
@@ -365,10 +426,18 @@ pub(super) const SEARCHES: &[Search] = &[
         kind: Kind::Appendage,
         // One search per floor, so the floors share the cores.
         tasks: |s| {
-            (1..=3)
+            (1..=s.ev.structure.dofs())
                 .map(|floor| -> Task { Box::new(move || fit_appendage(s.ev, s.modes, floor)) })
                 .collect()
         },
+    },
+    Search {
+        kind: Kind::SensorMass,
+        tasks: |s| vec![Box::new(move || fit_sensor_mass(s.ev))],
+    },
+    Search {
+        kind: Kind::BaseFlexibility,
+        tasks: |s| vec![Box::new(move || fit_base_flexibility(s.ev))],
     },
     Search {
         kind: Kind::StoryRestoringForce,

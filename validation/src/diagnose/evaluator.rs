@@ -99,7 +99,7 @@ impl<'a> Evaluator<'a> {
     /// Criteria average (J1–J6 per floor, Table 3.1, averaged over floors) [%].
     pub(super) fn criteria_of(&self, y: &Channels) -> f64 {
         let mut floors = Vec::new();
-        for f in 1..=3 {
+        for f in 1..=rths_models::floors::MAX_FLOORS {
             let pair = |name: String| -> Option<(&[f64], &[f64])> {
                 let key = self.compared.iter().find(|c| **c == name)?;
                 Some((y.get(key)?.as_slice(), self.meas.get(key)?.0.as_slice()))

@@ -83,6 +83,23 @@ pub(super) fn describe(e: &Effect) -> String {
         Effect::ActuatorDynamics { delay_s, gain, .. } => {
             format!("{:.2} ms, gain {gain:.4}", delay_s * 1e3)
         }
+        Effect::SensorMass { floors, mass_kg } => format!(
+            "{mass_kg:.3} kg on each of floors {}",
+            floors
+                .iter()
+                .map(|f| f.to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        ),
+        Effect::BaseFlexibility {
+            mass_ratio,
+            stiffness_ratio,
+            damping,
+        } => format!(
+            "a base of {:.1} % of floor 1's mass on a spring of {stiffness_ratio:.2} × story 1's stiffness, ζ {:.2} %",
+            100.0 * mass_ratio,
+            100.0 * damping
+        ),
     }
 }
 
@@ -289,6 +306,14 @@ pub(super) fn evidence(
                 "the damper replay is off by {d:.2} % in force;"
             )),
             delay_s * 1e3
+        ),
+        Effect::SensorMass { .. } => format!(
+            "every instrumented floor weighs the same few kg more: {}; {cut}",
+            describe(e)
+        ),
+        Effect::BaseFlexibility { .. } => format!(
+            "the frame does not stand on a rigid base: {}; {cut}",
+            describe(e)
         ),
         Effect::DamperHysteresis { .. } => format!(
             "{} a Spencer (Bouc–Wen) damper fitted per command level; {cut}",

@@ -56,7 +56,8 @@ struct StorySeries {
 /// damper whose force was not recorded.
 fn story_series(ev: &Evaluator) -> Option<Vec<StorySeries>> {
     let s = effects::apply_structure(ev.structure, &ev.model.effects).ok()?;
-    if s.dofs() != 3 {
+    let n = ev.structure.dofs();
+    if s.dofs() != n {
         return None;
     }
     let prep = |c: &str| -> Option<Vec<f64>> {
@@ -65,7 +66,7 @@ fn story_series(ev: &Evaluator) -> Option<Vec<StorySeries>> {
     };
     let mut x = Vec::new();
     let mut a = Vec::new();
-    for f in 1..=3 {
+    for f in 1..=n {
         x.push(prep(&format!("x{f}"))?);
         a.push(prep(&format!("a{f}"))?);
     }

@@ -127,6 +127,24 @@ pub(super) fn tolerance(
                 ),
             )
         }
+        Effect::SensorMass { floors, mass_kg } => {
+            let m = floors
+                .iter()
+                .map(|f| ev.structure.m[(f - 1, f - 1)])
+                .fold(f64::INFINITY, f64::min);
+            Tolerance::new(
+                *mass_kg / m,
+                FACTOR_TOLERANCE,
+                format!("mass above {FACTOR_TOLERANCE} of the lightest instrumented floor's"),
+            )
+        }
+        Effect::BaseFlexibility {
+            stiffness_ratio, ..
+        } => Tolerance::new(
+            1.0 / stiffness_ratio,
+            FACTOR_TOLERANCE,
+            format!("base compliance above {FACTOR_TOLERANCE} of story 1's"),
+        ),
         Effect::Appendage { mass_ratio, .. } => Tolerance::new(
             *mass_ratio,
             FACTOR_TOLERANCE,

@@ -1,0 +1,378 @@
+//! Measured frequency response functions, as labs keep them from hammer
+//! or shaker tests (the DAQ's H1 estimates, seed Eq. 3.24–3.29): read from
+//! a table ([`table`]) or Universal File Format dataset 58 ([`uff`]),
+//! computed for a model ([`model_frf`]), reduced to modes ([`modes`]),
+//! compared ([`compare`]) and diagnosed ([`diagnose`]).
+//!
+//! Every FRF is kept in SI units: per newton of force at a floor, or per
+//! m/s² of ground acceleration (a transmissibility).
+
+pub mod compare;
+pub mod diagnose;
+pub mod modes;
+pub mod table;
+pub mod uff;
+
+use nalgebra::{Complex, DMatrix, DVector};
+use rths_models::{
+    effects::{self, Effect},
+    structure::Structure,
+};
+
+use crate::Error;
+
+pub type C64 = Complex<f64>;
+
+/// What a response channel measures.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Quantity {
+    /// Displacement relative to the ground [m]: receptance.
+    Displacement,
+    /// Velocity relative to the ground [m/s]: mobility.
+    Velocity,
+    /// Absolute acceleration [m/s²]: accelerance (inertance).
+    Acceleration,
+}
+
+impl Quantity {
+    /// The channel letter: x, v or a.
+    pub fn letter(self) -> char {
+        match self {
+            Quantity::Displacement => 'x',
+            Quantity::Velocity => 'v',
+            Quantity::Acceleration => 'a',
+        }
+    }
+
+    /// The FRF kind of this response per force.
+    pub fn kind(self) -> &'static str {
+        match self {
+            Quantity::Displacement => "receptance",
+            Quantity::Velocity => "mobility",
+            Quantity::Acceleration => "accelerance",
+        }
+    }
+
+    /// From a kind's name (`receptance`, `mobility`, `accelerance` or
+    /// `inertance`).
+    pub fn from_kind(kind: &str) -> Option<Self> {
+        match kind.trim().to_ascii_lowercase().as_str() {
+            "receptance" | "compliance" => Some(Quantity::Displacement),
+            "mobility" => Some(Quantity::Velocity),
+            "accelerance" | "inertance" => Some(Quantity::Acceleration),
+            _ => None,
+        }
+    }
+}
+
+/// What excites the structure.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Reference {
+    /// A force at floor `j` (1-based) [N].
+    Force(usize),
+    /// The ground's acceleration [m/s²].
+    Ground,
+}
+
+/// One measured FRF: response `quantity` at floor `floor` (1-based) per
+/// `reference`, on the set's lines.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Pair {
+    pub quantity: Quantity,
+    pub floor: usize,
+    pub reference: Reference,
+    pub h: Vec<C64>,
+}
+
+impl Pair {
+    /// Its name in a table's header: `a2/f1`, `a3/ag`.
+    pub fn name(&self) -> String {
+        let r = match self.reference {
+            Reference::Force(j) => format!("f{j}"),
+            Reference::Ground => "ag".into(),
+        };
+        format!("{}{}/{r}", self.quantity.letter(), self.floor)
+    }
+
+    /// The response channel's name (`a2`), as the effects name channels.
+    pub fn channel(&self) -> String {
+        format!("{}{}", self.quantity.letter(), self.floor)
+    }
+}
+
+/// A set of FRFs on common frequency lines, SI units.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrfSet {
+    /// Lines [Hz], strictly increasing, all > 0.
+    pub f_hz: Vec<f64>,
+    pub pairs: Vec<Pair>,
+    /// Where it came from, for messages.
+    pub source: String,
+}
+
+impl FrfSet {
+    /// Checks the lines and values, naming the source and what is wrong.
+    pub fn new(f_hz: Vec<f64>, pairs: Vec<Pair>, source: &str) -> Result<Self, Error> {
+        let bad = |m: String| Err(Error::Data(format!("{source}: {m}")));
+        if f_hz.len() < 8 {
+            return bad(format!(
+                "{} frequency lines; an FRF needs at least 8",
+                f_hz.len()
+            ));
+        }
+        if let Some(i) = f_hz.iter().position(|f| !f.is_finite() || *f < 0.0) {
+            return bad(format!(
+                "frequency line {} is {}, expected a finite frequency ≥ 0 Hz",
+                i + 1,
+                f_hz[i]
+            ));
+        }
+        if let Some(i) = f_hz.windows(2).position(|w| w[1] <= w[0]) {
+            return bad(format!(
+                "the frequencies are not increasing at line {} ({} Hz after {} Hz)",
+                i + 2,
+                f_hz[i + 1],
+                f_hz[i]
+            ));
+        }
+        if pairs.is_empty() {
+            return bad("no FRF columns".into());
+        }
+        for p in &pairs {
+            if p.h.len() != f_hz.len() {
+                return bad(format!(
+                    "{} has {} values for {} lines",
+                    p.name(),
+                    p.h.len(),
+                    f_hz.len()
+                ));
+            }
+            if let Some(i) = p.h.iter().position(|h| !(h.re.is_finite() && h.im.is_finite())) {
+                return bad(format!(
+                    "{} at line {} ({} Hz) is not a finite number",
+                    p.name(),
+                    i + 1,
+                    f_hz[i]
+                ));
+            }
+            if p.floor == 0 || matches!(p.reference, Reference::Force(0)) {
+                return bad(format!("{}: floors count from 1", p.name()));
+            }
+        }
+        let mut names: Vec<String> = pairs.iter().map(Pair::name).collect();
+        names.sort();
+        if let Some(w) = names.windows(2).find(|w| w[0] == w[1]) {
+            return bad(format!("{} appears twice", w[0]));
+        }
+        Ok(Self {
+            f_hz,
+            pairs,
+            source: source.to_string(),
+        })
+    }
+
+    /// The highest floor any pair names.
+    pub fn floors(&self) -> usize {
+        self.pairs
+            .iter()
+            .map(|p| match p.reference {
+                Reference::Force(j) => p.floor.max(j),
+                Reference::Ground => p.floor,
+            })
+            .max()
+            .unwrap_or(0)
+    }
+
+    /// The line indices within [lo, hi] Hz, above 0 Hz.
+    pub fn band(&self, (lo, hi): (f64, f64)) -> Vec<usize> {
+        (0..self.f_hz.len())
+            .filter(|&k| self.f_hz[k] > 0.0 && self.f_hz[k] >= lo && self.f_hz[k] <= hi)
+            .collect()
+    }
+}
+
+/// The model's FRFs of `pairs` at `f_hz`, with the model's effects: the
+/// structural ones in M, C, K (appended DOFs included, not measured), the
+/// measurement chain's `sensor_gain` on its channel and `time_offset` as
+/// the phase e^{−iωτ}.
+///
+/// Per force at floor j: X = D(ω)⁻¹ e_j with D = K − ω²M + iωC (Eq. 3.1 in
+/// the frequency domain). Per ground acceleration: the relative motion
+/// X = −D⁻¹ G 1 (G the mass the ground acts on) and the absolute
+/// acceleration −ω²X + 1. Velocity is iωX; acceleration per force −ω²X.
+pub fn model_frf(
+    structure: &Structure,
+    effects_list: &[Effect],
+    f_hz: &[f64],
+    pairs: &[(Quantity, usize, Reference)],
+) -> Result<Vec<Vec<C64>>, Error> {
+    let s = effects::apply_structure(structure, effects_list)?;
+    let n = s.dofs();
+    let frame = structure.dofs();
+    for &(q, floor, r) in pairs {
+        let j = match r {
+            Reference::Force(j) => j,
+            Reference::Ground => 1,
+        };
+        if floor > frame || j > frame {
+            return Err(Error::Data(format!(
+                "{}{floor}/{}: the structure has floors 1…{frame}",
+                q.letter(),
+                match r {
+                    Reference::Force(j) => format!("f{j}"),
+                    Reference::Ground => "ag".into(),
+                }
+            )));
+        }
+    }
+    let g = s.ground_mass.clone().unwrap_or_else(|| s.m.clone());
+    let ones = &g * DVector::from_element(n, 1.0);
+    let to_c = |m: &DMatrix<f64>| m.map(|v| C64::new(v, 0.0));
+    let (m, c, k) = (to_c(&s.m), to_c(&s.c), to_c(&s.k));
+    let ground = ones.map(|v| C64::new(-v, 0.0));
+    let mut out = vec![Vec::with_capacity(f_hz.len()); pairs.len()];
+    let gain = |channel: &str| -> f64 {
+        effects_list
+            .iter()
+            .map(|e| match e {
+                Effect::SensorGain { channel: c, gain } if c == channel => *gain,
+                _ => 1.0,
+            })
+            .product()
+    };
+    let offset: f64 = effects_list
+        .iter()
+        .map(|e| match e {
+            Effect::TimeOffset { seconds } => *seconds,
+            _ => 0.0,
+        })
+        .sum();
+    let gains: Vec<f64> = pairs
+        .iter()
+        .map(|(q, f, _)| gain(&format!("{}{f}", q.letter())))
+        .collect();
+    for &f in f_hz {
+        let w = std::f64::consts::TAU * f;
+        let iw = C64::new(0.0, w);
+        let d = &k + &m * C64::new(-w * w, 0.0) + &c * iw;
+        let lu = d.lu();
+        let mut by_force: Vec<Option<DVector<C64>>> = vec![None; frame + 1];
+        let mut by_ground: Option<DVector<C64>> = None;
+        let delay = (-iw * offset).exp();
+        for (p, &(q, floor, r)) in pairs.iter().enumerate() {
+            let x = match r {
+                Reference::Force(j) => by_force[j]
+                    .get_or_insert_with(|| {
+                        let mut e = DVector::from_element(n, C64::new(0.0, 0.0));
+                        e[j - 1] = C64::new(1.0, 0.0);
+                        lu.solve(&e).unwrap_or(e.map(|_| C64::new(f64::NAN, 0.0)))
+                    })
+                    .clone(),
+                Reference::Ground => by_ground
+                    .get_or_insert_with(|| {
+                        lu.solve(&ground)
+                            .unwrap_or(ground.map(|_| C64::new(f64::NAN, 0.0)))
+                    })
+                    .clone(),
+            };
+            let xi = x[floor - 1];
+            let h = match (q, r) {
+                (Quantity::Displacement, _) => xi,
+                (Quantity::Velocity, _) => iw * xi,
+                (Quantity::Acceleration, Reference::Force(_)) => -(w * w) * xi,
+                (Quantity::Acceleration, Reference::Ground) => -(w * w) * xi + 1.0,
+            };
+            out[p].push(h * gains[p] * delay);
+        }
+    }
+    Ok(out)
+}
+
+/// The model's FRFs for the pairs `set` measured, on its lines.
+pub fn model_of(
+    structure: &Structure,
+    effects_list: &[Effect],
+    set: &FrfSet,
+) -> Result<Vec<Vec<C64>>, Error> {
+    let pairs: Vec<(Quantity, usize, Reference)> = set
+        .pairs
+        .iter()
+        .map(|p| (p.quantity, p.floor, p.reference))
+        .collect();
+    model_frf(structure, effects_list, &set.f_hz, &pairs)
+}
+
+/// 20·log10(|a| / |b|) [dB]; ±∞ where one is zero.
+pub fn db_ratio(a: C64, b: C64) -> f64 {
+    20.0 * (a.norm() / b.norm()).log10()
+}
+
+/// The RMS of the log-magnitude error [dB] of `model` against the
+/// measured `set` over the lines `band`, every pair weighed alike.
+pub fn rms_log_error_db(set: &FrfSet, model: &[Vec<C64>], band: &[usize]) -> f64 {
+    let mut sum = 0.0;
+    let mut n = 0usize;
+    for (p, m) in set.pairs.iter().zip(model) {
+        for &k in band {
+            let e = db_ratio(m[k], p.h[k]);
+            sum += if e.is_finite() { e * e } else { 1e6 };
+            n += 1;
+        }
+    }
+    (sum / n.max(1) as f64).sqrt()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// One mass on a spring and dashpot: receptance 1/(k − ω²m + iωc), its
+    /// static value 1/k, and the transmissibility 1 at 0 Hz, Q-fold at
+    /// resonance for light damping.
+    #[test]
+    fn a_single_dof_has_the_textbook_frfs() {
+        let (m, k, zeta): (f64, f64, f64) = (10.0, 4e4, 0.02);
+        let c = 2.0 * zeta * (k * m).sqrt();
+        let s = Structure::new(
+            DMatrix::from_element(1, 1, m),
+            DMatrix::from_element(1, 1, c),
+            DMatrix::from_element(1, 1, k),
+        )
+        .unwrap();
+        let fn_hz = (k / m).sqrt() / std::f64::consts::TAU;
+        let h = model_frf(
+            &s,
+            &[],
+            &[0.01, fn_hz],
+            &[
+                (Quantity::Displacement, 1, Reference::Force(1)),
+                (Quantity::Acceleration, 1, Reference::Ground),
+            ],
+        )
+        .unwrap();
+        assert!((h[0][0].norm() * k - 1.0).abs() < 1e-6);
+        assert!((h[0][1].norm() * c * std::f64::consts::TAU * fn_hz - 1.0).abs() < 1e-9);
+        assert!((h[1][0].norm() - 1.0).abs() < 1e-6);
+        let q = (1.0 + (2.0 * zeta).powi(2)).sqrt() / (2.0 * zeta);
+        assert!((h[1][1].norm() / q - 1.0).abs() < 1e-9, "{}", h[1][1].norm());
+    }
+
+    /// Maxwell–Betti: the receptance matrix is symmetric, x2/f1 = x1/f2.
+    #[test]
+    fn receptances_are_reciprocal() {
+        let s = Structure::mck_eq_3_41();
+        let h = model_frf(
+            &s,
+            &[],
+            &[1.0, 5.0, 9.0],
+            &[
+                (Quantity::Displacement, 2, Reference::Force(1)),
+                (Quantity::Displacement, 1, Reference::Force(2)),
+            ],
+        )
+        .unwrap();
+        for k in 0..3 {
+            assert!((h[0][k] - h[1][k]).norm() < 1e-12 * h[0][k].norm());
+        }
+    }
+}
