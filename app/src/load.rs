@@ -142,6 +142,14 @@ fn with_identified_models(path: &Path, text: String) -> Result<String> {
     toml::to_string(&doc).map_err(|e| bad_input(format!("{}: {e}", path.display())))
 }
 
+/// A structure file and its frame before the file's effects.
+pub fn structure_file(path: &Path) -> Result<(StructureFile, Structure)> {
+    let source = path.display().to_string();
+    let file = StructureFile::from_toml(&read(path)?, &source).map_err(bad_input)?;
+    let frame = file.frame(&source).map_err(bad_input)?;
+    Ok((file, frame))
+}
+
 /// A structure file (`configs/structures/*.toml`).
 pub fn structure(path: &Path) -> Result<Structure> {
     let source = path.display().to_string();

@@ -18,10 +18,15 @@ use crate::log;
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Reference (e.g. the shake-table measurement): .csv or .mcap.
+    /// Reference (e.g. the shake-table measurement): .csv or .mcap; or
+    /// measured FRFs (a table with a column f and pairs like a2/f1, or a
+    /// .uff), against a model or structure file as the candidate.
     reference: PathBuf,
-    /// Candidate (e.g. the model or the RTHS run): .csv or .mcap.
+    /// Candidate (e.g. the model or the RTHS run): .csv or .mcap; a model
+    /// or structure file (.toml) against FRFs.
     candidate: PathBuf,
+    #[command(flatten)]
+    frf: crate::frf::FrfArgs,
     #[command(flatten)]
     post: PostProcessing,
     /// Window τ of the moving RMS error J7/J8 [s].
@@ -444,6 +449,15 @@ impl Comparison {
 }
 
 pub fn run(args: &Args) -> Result<()> {
+    if crate::frf::is_frf(&args.reference) {
+        return crate::frf::compare(
+            &args.reference,
+            &args.candidate,
+            &args.frf,
+            args.json.as_deref(),
+            args.report.as_deref(),
+        );
+    }
     let (rt, ct) = (read_table(&args.reference)?, read_table(&args.candidate)?);
     let (rname, cname) = (
         args.reference.display().to_string(),
@@ -470,10 +484,13 @@ pub fn run(args: &Args) -> Result<()> {
         crate::history::append(
             m,
             &model.file,
-            &args.reference,
-            "compare",
-            100.0 * c.overall,
-            None,
+            crate::history::Measurement {
+                data: &args.reference,
+                command: "compare",
+                error: 100.0 * c.overall,
+                unit: "%",
+                verdict: None,
+            },
         )?;
     }
     Ok(())

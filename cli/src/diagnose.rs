@@ -22,11 +22,15 @@ use crate::{compare::read_table, history};
 
 #[derive(clap::Args)]
 pub struct Args {
-    /// Measured record: a measurement table (.csv) or a run log (.mcap).
+    /// Measured record: a measurement table (.csv) or a run log (.mcap);
+    /// or measured FRFs (a table with a column f and pairs like a2/f1, or
+    /// a .uff).
     measured: PathBuf,
-    /// The model to diagnose.
+    /// The model to diagnose (against FRFs, a structure file will do).
     #[arg(long)]
     model: PathBuf,
+    #[command(flatten)]
+    frf: crate::frf::FrfArgs,
     /// Write the diagnosis as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
@@ -271,8 +275,6 @@ fn report(dir: &Path, d: &Diagnosis, data: &Measured, opts: &Options, args: &Arg
 }
 
 pub fn run(args: &Args) -> Result<()> {
-    let model = load::model(&args.model)?;
-    let data = measured(&args.measured)?;
     for name in &args.only {
         if !rths_models::effects::NAMES.contains(&name.as_str()) {
             return Err(bad_input(format!(
@@ -281,6 +283,22 @@ pub fn run(args: &Args) -> Result<()> {
             )));
         }
     }
+    if crate::frf::is_frf(&args.measured) {
+        return crate::frf::diagnose(
+            &args.measured,
+            &args.model,
+            &args.frf,
+            &args.only,
+            crate::frf::DiagnoseOutputs {
+                json: args.json.as_deref(),
+                report: args.report.as_deref(),
+                apply: args.apply.as_deref(),
+                history: !args.no_history,
+            },
+        );
+    }
+    let model = load::model(&args.model)?;
+    let data = measured(&args.measured)?;
     let opts = Options {
         lowpass: args.post.lowpass(),
         window_s: args.post.window,
@@ -336,10 +354,13 @@ pub fn run(args: &Args) -> Result<()> {
         history::append(
             &args.model,
             &model.file,
-            &args.measured,
-            "diagnose",
-            d.baseline_error,
-            Some(&d.verdict),
+            history::Measurement {
+                data: &args.measured,
+                command: "diagnose",
+                error: d.baseline_error,
+                unit: "%",
+                verdict: Some(&d.verdict),
+            },
         )?;
     }
     Ok(())

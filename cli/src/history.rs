@@ -39,10 +39,18 @@ pub struct Entry {
     pub effects: Vec<String>,
     pub data: String,
     pub data_hash: String,
-    /// Criteria-average error [%].
+    /// Criteria-average error [%], or an FRF set's band RMS log-magnitude
+    /// error [dB] (`unit`).
     pub error: f64,
     #[serde(default)]
     pub verdict: Option<String>,
+    /// The error's unit: `%` (absent in older ledgers) or `dB`.
+    #[serde(default = "percent")]
+    pub unit: String,
+}
+
+fn percent() -> String {
+    "%".into()
 }
 
 fn fnv1a(bytes: &[u8]) -> String {
@@ -58,14 +66,29 @@ fn hash_file(p: &Path) -> String {
     std::fs::read(p).map_or_else(|_| "unreadable".into(), |b| fnv1a(&b))
 }
 
+/// What one command measured of a model against one data set.
+pub struct Measurement<'a> {
+    pub data: &'a Path,
+    pub command: &'a str,
+    pub error: f64,
+    /// `%` or `dB`.
+    pub unit: &'a str,
+    pub verdict: Option<&'a str>,
+}
+
 /// Appends an entry to the ledger in the model's directory.
-pub fn append(
+pub fn append(model_path: &Path, model: &ModelFile, m: Measurement) -> Result<()> {
+    let effects = model.effects.iter().map(|e| e.name().to_string()).collect();
+    append_named(model_path, &model.name, effects, m)
+}
+
+/// [`append`] for a model known by its name and effects' names (a
+/// structure file).
+pub fn append_named(
     model_path: &Path,
-    model: &ModelFile,
-    data: &Path,
-    command: &str,
-    error: f64,
-    verdict: Option<&str>,
+    name: &str,
+    effects: Vec<String>,
+    m: Measurement,
 ) -> Result<()> {
     let dir = model_path.parent().unwrap_or(Path::new("."));
     let ledger = dir.join(LEDGER);
@@ -73,18 +96,19 @@ pub fn append(
         unix_time_s: std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map_or(0, |d| d.as_secs()),
-        command: command.into(),
+        command: m.command.into(),
         model: model_path.display().to_string(),
-        model_name: model.name.clone(),
+        model_name: name.to_string(),
         model_hash: hash_file(model_path),
-        effects: model.effects.iter().map(|e| e.name().to_string()).collect(),
-        data: std::path::absolute(data)
-            .unwrap_or_else(|_| data.to_path_buf())
+        effects,
+        data: std::path::absolute(m.data)
+            .unwrap_or_else(|_| m.data.to_path_buf())
             .display()
             .to_string(),
-        data_hash: hash_file(data),
-        error,
-        verdict: verdict.map(str::to_string),
+        data_hash: hash_file(m.data),
+        error: m.error,
+        verdict: m.verdict.map(str::to_string),
+        unit: m.unit.to_string(),
     };
     let mut f = std::fs::OpenOptions::new()
         .create(true)
@@ -109,22 +133,22 @@ pub fn read(ledger: &Path) -> Result<Vec<Entry>> {
         .collect()
 }
 
-/// Revisions per data set: (data, [(model hash, model, effects, latest error)])
-/// in order of first appearance.
-pub type Revisions = Vec<(String, Vec<(String, String, Vec<String>, f64)>)>;
+/// Revisions per data set: (data, the error's unit, [(model hash, model,
+/// effects, latest error)]) in order of first appearance.
+pub type Revisions = Vec<(String, String, Vec<(String, String, Vec<String>, f64)>)>;
 
 pub fn revisions(entries: &[Entry]) -> Revisions {
     let mut out: Revisions = Vec::new();
     for e in entries {
         let key = format!("{} ({})", e.data, &e.data_hash[..8.min(e.data_hash.len())]);
-        let i = match out.iter().position(|(d, _)| *d == key) {
+        let i = match out.iter().position(|(d, _, _)| *d == key) {
             Some(i) => i,
             None => {
-                out.push((key, Vec::new()));
+                out.push((key, e.unit.clone(), Vec::new()));
                 out.len() - 1
             }
         };
-        let revs = &mut out[i].1;
+        let revs = &mut out[i].2;
         match revs.iter_mut().find(|r| r.0 == e.model_hash) {
             Some(r) => r.3 = e.error,
             None => revs.push((
@@ -157,9 +181,9 @@ pub fn run(args: &Args) -> Result<()> {
         ledger.display(),
         entries.len()
     );
-    for (data, list) in &revs {
+    for (data, unit, list) in &revs {
         let _ = writeln!(t, "\ndata {data}");
-        let _ = writeln!(t, "rev  error [%]  change    model (effects)");
+        let _ = writeln!(t, "rev  {:<9}  change    model (effects)", format!("error [{unit}]"));
         let mut prev: Option<f64> = None;
         for (i, (hash, model, effects, err)) in list.iter().enumerate() {
             let change = prev.map_or("".to_string(), |p| format!("{:+.2}", err - p));
@@ -184,7 +208,7 @@ pub fn run(args: &Args) -> Result<()> {
     if let Some(p) = &args.plot {
         let series: Vec<crate::svg::Series> = revs
             .iter()
-            .map(|(data, list)| crate::svg::Series {
+            .map(|(data, _, list)| crate::svg::Series {
                 label: data.clone(),
                 x: (1..=list.len()).map(|i| i as f64).collect(),
                 y: list.iter().map(|r| r.3).collect(),
@@ -193,7 +217,10 @@ pub fn run(args: &Args) -> Result<()> {
         let svg = crate::svg::line_plot(
             "Error across model revisions",
             "revision",
-            "criteria-average error [%]",
+            &match revs.first().map(|r| r.1.as_str()) {
+                Some("dB") => "band RMS log-magnitude error [dB]".to_string(),
+                _ => "criteria-average error [%]".to_string(),
+            },
             &series,
             true,
         );

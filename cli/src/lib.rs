@@ -6,6 +6,7 @@ mod benchmark;
 mod compare;
 mod diagnose;
 mod excite;
+mod frf;
 mod history;
 mod identify;
 mod launch;

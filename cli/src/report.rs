@@ -289,24 +289,37 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
             },
         )?;
     }
+    page(dir, r.title, &r.text, &r.table, &plots)?;
+    Ok(plots.len())
+}
+
+/// Writes `index.html` into `dir`: the title, the lines of `text`, the
+/// preformatted `table` and the plots (file, caption) already written there.
+pub fn page(
+    dir: &Path,
+    title: &str,
+    text: &[String],
+    table: &str,
+    plots: &[(String, String)],
+) -> Result<()> {
     let mut html = format!(
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n\
          <style>body{{font-family:sans-serif;max-width:1600px;margin:auto}} figure{{display:inline-block;margin:6px}} \
          img{{width:760px;height:380px;border:1px solid #ddd}} pre{{background:#f6f6f6;padding:8px}}</style></head>\n\
          <body><h1>{t}</h1>\n",
-        t = escape(r.title)
+        t = escape(title)
     );
-    if !r.text.is_empty() {
+    if !text.is_empty() {
         html.push_str("<ul>\n");
-        for l in &r.text {
+        for l in text {
             html.push_str(&format!("<li>{}</li>\n", escape(l)));
         }
         html.push_str("</ul>\n");
     }
-    if !r.table.is_empty() {
-        html.push_str(&format!("<pre>{}</pre>\n", escape(&r.table)));
+    if !table.is_empty() {
+        html.push_str(&format!("<pre>{}</pre>\n", escape(table)));
     }
-    for (file, caption) in &plots {
+    for (file, caption) in plots {
         html.push_str(&format!(
             "<figure><img class=\"plot\" src=\"{file}\" alt=\"{c}\"><figcaption>{c}</figcaption></figure>\n",
             c = escape(caption)
@@ -323,5 +336,5 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
     );
     std::fs::write(dir.join("index.html"), html)
         .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
-    Ok(plots.len())
+    Ok(())
 }

@@ -89,6 +89,27 @@ pub struct Args {
     /// Mean peak force of a hit [N] (each ±20 %).
     #[arg(long, default_value_t = 200.0)]
     hit_force: f64,
+    /// The model's FRFs instead, as a hammer or shaker test's H1 would
+    /// give them with the hidden effects: --pairs on lines of --df up to
+    /// --f-max, each line with complex noise of --noise × |H|; written as
+    /// a table (.csv, --complex re-im or numpy) or UFF dataset 58 (.uff).
+    #[arg(long)]
+    frf: bool,
+    /// FRF pairs, response/excitation: a2/f1 (acceleration at floor 2 per
+    /// force at floor 1), v1/f1, x3/f2, a3/ag (per ground acceleration).
+    /// Default: every floor's acceleration per force at floor 1.
+    #[arg(long, value_delimiter = ',')]
+    pairs: Vec<String>,
+    /// FRF line spacing [Hz].
+    #[arg(long, default_value_t = 0.05)]
+    df: f64,
+    /// Highest FRF line [Hz].
+    #[arg(long, default_value_t = 25.0)]
+    f_max: f64,
+    /// How an FRF table writes complex values: re-im (two columns) or
+    /// numpy (a+bj).
+    #[arg(long)]
+    complex: Option<String>,
 }
 
 /// The impact-hammer test table.
@@ -193,6 +214,49 @@ fn actuator_table(args: &Args, name: &str) -> Result<()> {
     Ok(())
 }
 
+/// The virtual lab's FRFs of a model or structure file with the hidden
+/// effects.
+fn frf_table(args: &Args, model_path: &std::path::Path) -> Result<()> {
+    let s = crate::frf::subject(model_path)?;
+    let mut effects = s.effects.clone();
+    for spec in &args.effects {
+        effects.push(parse_effect(spec)?);
+    }
+    let pairs: Vec<String> = if args.pairs.is_empty() {
+        (1..=s.frame.dofs()).map(|i| format!("a{i}/f1")).collect()
+    } else {
+        args.pairs.clone()
+    };
+    let what = crate::frf::synth(
+        &s.frame,
+        &effects,
+        &args.out,
+        &crate::frf::SynthFrf {
+            pairs: &pairs,
+            df_hz: args.df,
+            f_max_hz: args.f_max,
+            noise: args.noise,
+            seed: args.seed,
+            form: args.complex.as_deref(),
+        },
+    )?;
+    let names: Vec<String> = effects
+        .iter()
+        .map(|e| format!("{} {}", e.name(), rths_validation::diagnose::params_json(e)))
+        .collect();
+    print_stdout(&format!(
+        "rths synth: {} {what}, effects: {}\nwrote {}\n",
+        s.name,
+        if names.is_empty() {
+            "none".to_string()
+        } else {
+            names.join("; ")
+        },
+        args.out.display()
+    ));
+    Ok(())
+}
+
 /// `NAME:KEY=VALUE,…` → an effect, through the model file's TOML keys.
 pub fn parse_effect(spec: &str) -> Result<Effect> {
     let (name, rest) = spec.split_once(':').unwrap_or((spec, ""));
@@ -205,6 +269,8 @@ pub fn parse_effect(spec: &str) -> Result<Effect> {
         let value = if k == "channels" {
             let items: Vec<String> = v.split('+').map(|c| format!("{:?}", c.trim())).collect();
             format!("[{}]", items.join(", "))
+        } else if k == "floors" {
+            format!("[{}]", v.split('+').map(str::trim).collect::<Vec<_>>().join(", "))
         } else if v.parse::<f64>().is_ok() {
             v.to_string()
         } else {
@@ -240,6 +306,9 @@ pub fn run(args: &Args) -> Result<()> {
     };
     if args.hammer_test {
         return hammer_table(args, model_path);
+    }
+    if args.frf {
+        return frf_table(args, model_path);
     }
     let mut model = load::model(model_path)?;
     for spec in &args.effects {

@@ -726,6 +726,12 @@ pub struct StructureFile {
     /// The frame from its drawings, story 1 first, instead of the matrices.
     #[serde(default)]
     pub stories: Option<Vec<crate::shear_frame::StoryPart>>,
+    /// Linear structural effects (what `rths diagnose --apply` writes into
+    /// a structure file), applied in [`StructureFile::structure`]; and the
+    /// measurement chain's `sensor_gain` and `time_offset` of the test the
+    /// structure was updated on, which only the FRF comparison applies.
+    #[serde(default)]
+    pub effects: Vec<Effect>,
 }
 
 fn unit_factor(field: &str, unit: &str, allowed: &[(&str, f64)]) -> Result<f64> {
@@ -832,8 +838,46 @@ impl StructureFile {
         Ok((m, k))
     }
 
-    /// M, C, K in SI units, symmetrized when the file asks, validated.
+    /// M, C, K in SI units, symmetrized when the file asks, validated, with
+    /// the file's structural effects applied.
     pub fn structure(&self, source: &str) -> Result<Structure> {
+        let frame = self.frame(source)?;
+        crate::effects::apply_structure(&frame, &self.effects).map_err(|e| Error::Parse {
+            source_name: source.to_string(),
+            message: e.to_string(),
+        })
+    }
+
+    /// M, C, K of the file's matrices or drawings alone, before its
+    /// effects; checks that each effect is one a structure file may hold.
+    pub fn frame(&self, source: &str) -> Result<Structure> {
+        for (i, e) in self.effects.iter().enumerate() {
+            let field = format!("effects[{i}]");
+            e.validate(&field).map_err(|e| Error::Parse {
+                source_name: source.to_string(),
+                message: e.to_string(),
+            })?;
+            let linear = matches!(
+                e,
+                Effect::StoryStiffness { .. }
+                    | Effect::FloorMass { .. }
+                    | Effect::ModalDamping { .. }
+                    | Effect::Appendage { .. }
+                    | Effect::SensorMass { .. }
+                    | Effect::BaseFlexibility { .. }
+                    | Effect::SensorGain { .. }
+                    | Effect::TimeOffset { .. }
+            );
+            if !linear {
+                return Err(Error::Parse {
+                    source_name: source.to_string(),
+                    message: format!(
+                        "{field}: {} belongs in a model file; a structure file holds linear structural effects (story_stiffness, floor_mass, modal_damping, appendage, sensor_mass, base_flexibility) and the test's sensor_gain and time_offset",
+                        e.name()
+                    ),
+                });
+            }
+        }
         let wrap = |e: Error| Error::Parse {
             source_name: source.to_string(),
             message: e.to_string(),

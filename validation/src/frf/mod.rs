@@ -302,6 +302,39 @@ pub fn model_of(
     model_frf(structure, effects_list, &set.f_hz, &pairs)
 }
 
+/// The virtual lab's FRF test: the model's FRFs of `pairs` at `f_hz`, each
+/// line times (1 + ε) with ε complex Gaussian of RMS `noise` (an H1
+/// estimate's relative scatter), seeded.
+pub fn virtual_test(
+    structure: &Structure,
+    effects_list: &[Effect],
+    f_hz: &[f64],
+    pairs: &[(Quantity, usize, Reference)],
+    noise: f64,
+    seed: u64,
+    source: &str,
+) -> Result<FrfSet, Error> {
+    use rand_core::SeedableRng;
+    use rand_distr::{Distribution, StandardNormal};
+    let h = model_frf(structure, effects_list, f_hz, pairs)?;
+    let mut rng = rand_pcg::Pcg64Mcg::seed_from_u64(seed);
+    let mut e = || -> f64 { StandardNormal.sample(&mut rng) };
+    let scale = noise / std::f64::consts::SQRT_2;
+    let pairs = pairs
+        .iter()
+        .zip(h)
+        .map(|(&(quantity, floor, reference), h)| Pair {
+            quantity,
+            floor,
+            reference,
+            h: h.into_iter()
+                .map(|v| v * (C64::new(1.0, 0.0) + C64::new(e(), e()) * scale))
+                .collect(),
+        })
+        .collect();
+    FrfSet::new(f_hz.to_vec(), pairs, source)
+}
+
 /// 20·log10(|a| / |b|) [dB]; ±∞ where one is zero.
 pub fn db_ratio(a: C64, b: C64) -> f64 {
     20.0 * (a.norm() / b.norm()).log10()
