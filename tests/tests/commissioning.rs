@@ -493,25 +493,47 @@ fn stalls_of_the_physical_host_resync_instead_of_tripping_the_velocity_interlock
         );
         std::thread::sleep(Duration::from_millis(20));
     };
+    // A signal that finds no process means the run has ended: stop
+    // stalling and let the assertions below say how it ended.
     let signal = |s: &str| {
-        let ok = Command::new("kill")
+        Command::new("kill")
             .args([s, &pid.to_string()])
+            .stderr(Stdio::null())
             .status()
-            .is_ok_and(|st| st.success());
-        assert!(ok, "kill {s} {pid}");
+            .is_ok_and(|st| st.success())
     };
+    let mut stalls = 0;
     for (at_s, stall_ms) in [(10.0, 60), (25.0, 100), (40.0, 150)] {
         let due = started + Duration::from_secs_f64(at_s);
         std::thread::sleep(due.saturating_duration_since(Instant::now()));
-        signal("-STOP");
+        if !signal("-STOP") {
+            break;
+        }
         std::thread::sleep(Duration::from_millis(stall_ms));
         signal("-CONT");
+        stalls += 1;
     }
     let out = graph.wait_with_output().expect("launch output");
     let _ = target.wait();
+    let logs: String = std::fs::read_dir(dir.join("out"))
+        .into_iter()
+        .flatten()
+        .flatten()
+        .filter(|e| e.path().extension().is_some_and(|x| x == "log"))
+        .map(|e| {
+            format!(
+                "--- {}\n{}",
+                e.path().display(),
+                std::fs::read_to_string(e.path()).unwrap_or_default()
+            )
+        })
+        .collect();
     let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
-    assert!(!stderr.contains("interlock"), "{stderr}");
+    assert!(
+        out.status.success() && stalls == 3,
+        "{stalls} of 3 stalls made; {stderr}\n{logs}"
+    );
+    assert!(!stderr.contains("interlock"), "{stderr}\n{logs}");
     let s = rths_tests::summary(&dir.join("out"));
     assert_eq!(s.outcome, "completed");
     let detail = &s.nodes["actuator"].detail;
