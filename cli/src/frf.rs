@@ -56,21 +56,24 @@ pub fn is_frf(path: &Path) -> bool {
     let Ok(text) = std::fs::read_to_string(path) else {
         return false;
     };
-    let Some(header) = text.lines().find(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#')) else {
+    let Some(header) = text
+        .lines()
+        .find(|l| !l.trim().is_empty() && !l.trim_start().starts_with('#'))
+    else {
         return false;
     };
     let cells: Vec<String> = header
         .split(',')
         .map(|c| c.trim().trim_matches('"').to_ascii_lowercase())
         .collect();
-    cells.iter().any(|c| c == "f" || c.starts_with("f ["))
-        && cells.iter().any(|c| c.contains('/'))
+    cells.iter().any(|c| c == "f" || c.starts_with("f [")) && cells.iter().any(|c| c.contains('/'))
 }
 
 /// Reads a measured FRF file.
 pub fn read(path: &Path, args: &FrfArgs) -> Result<FrfSet> {
     let source = path.display().to_string();
-    let bytes = std::fs::read(path).map_err(|e| bad_input(format!("{source}: cannot read: {e}")))?;
+    let bytes =
+        std::fs::read(path).map_err(|e| bad_input(format!("{source}: cannot read: {e}")))?;
     let is_uff = path
         .extension()
         .and_then(|e| e.to_str())
@@ -78,8 +81,8 @@ pub fn read(path: &Path, args: &FrfArgs) -> Result<FrfSet> {
     let set = if is_uff {
         frf::uff::read_uff(&bytes, &source)
     } else {
-        let text = String::from_utf8(bytes)
-            .map_err(|_| bad_input(format!("{source}: not UTF-8 text")))?;
+        let text =
+            String::from_utf8(bytes).map_err(|_| bad_input(format!("{source}: not UTF-8 text")))?;
         frf::table::read_csv(
             &text,
             &source,
@@ -156,9 +159,9 @@ fn comparison_table(c: &FrfComparison) -> String {
     );
     for (i, m) in c.modes.iter().enumerate() {
         let model = m.model_hz.map_or("-".to_string(), |f| format!("{f:.4}"));
-        let err = m
-            .model_hz
-            .map_or("-".to_string(), |f| format!("{:+.2}", 100.0 * (f / m.measured_hz - 1.0)));
+        let err = m.model_hz.map_or("-".to_string(), |f| {
+            format!("{:+.2}", 100.0 * (f / m.measured_hz - 1.0))
+        });
         let zm = m
             .model_damping
             .map_or("-".to_string(), |z| format!("{:.3}", 100.0 * z));
@@ -288,13 +291,20 @@ pub fn compare(
     if let Some(dir) = report {
         let n = write_report(
             dir,
-            &format!("rths compare: {} vs {}", reference.display(), candidate.display()),
+            &format!(
+                "rths compare: {} vs {}",
+                reference.display(),
+                candidate.display()
+            ),
             &[],
             &table,
             &set,
             &[("model", &c.model)],
         )?;
-        print_stdout(&format!("report: {} ({n} plots)\n", dir.join("index.html").display()));
+        print_stdout(&format!(
+            "report: {} ({n} plots)\n",
+            dir.join("index.html").display()
+        ));
     }
     Ok(())
 }
@@ -341,13 +351,20 @@ pub fn diagnose(
         }
         let n = write_report(
             dir,
-            &format!("rths diagnose: {} against {}", measured.display(), model.display()),
+            &format!(
+                "rths diagnose: {} against {}",
+                measured.display(),
+                model.display()
+            ),
             &d.explanation,
             &table,
             &set,
             &candidates,
         )?;
-        print_stdout(&format!("report: {} ({n} plots)\n", dir.join("index.html").display()));
+        print_stdout(&format!(
+            "report: {} ({n} plots)\n",
+            dir.join("index.html").display()
+        ));
     }
     if let Some(path) = out.apply {
         match d.candidates.iter().find(|c| c.effect == d.verdict) {
@@ -397,8 +414,15 @@ fn print_diagnosis(d: &FrfDiagnosis, measured: &Path, model: &Path) -> String {
     for line in &d.explanation {
         let _ = writeln!(t, "- {line}");
     }
-    let _ = writeln!(t, "\nrank  effect               error [dB]    ΔBIC  fitted parameters");
-    let _ = writeln!(t, "   -  (nominal model)     {:10.3}       -", d.baseline_error);
+    let _ = writeln!(
+        t,
+        "\nrank  effect               error [dB]    ΔBIC  fitted parameters"
+    );
+    let _ = writeln!(
+        t,
+        "   -  (nominal model)     {:10.3}       -",
+        d.baseline_error
+    );
     for (i, c) in d.candidates.iter().enumerate() {
         let params: Vec<String> = c.params.iter().map(|p| p.to_string()).collect();
         let _ = writeln!(
@@ -479,7 +503,11 @@ pub fn synth(frame: &Structure, effects: &[Effect], out: &Path, plan: &SynthFrf)
     Ok(format!(
         "{} FRFs ({}) on {lines} lines of {} Hz up to {} Hz, noise {} % of |H| (seed {})",
         set.pairs.len(),
-        set.pairs.iter().map(Pair::name).collect::<Vec<_>>().join(", "),
+        set.pairs
+            .iter()
+            .map(Pair::name)
+            .collect::<Vec<_>>()
+            .join(", "),
         plan.df_hz,
         plan.f_max_hz,
         100.0 * plan.noise,

@@ -183,7 +183,11 @@ pub fn run(args: &Args) -> Result<()> {
     );
     for (data, unit, list) in &revs {
         let _ = writeln!(t, "\ndata {data}");
-        let _ = writeln!(t, "rev  {:<9}  change    model (effects)", format!("error [{unit}]"));
+        let _ = writeln!(
+            t,
+            "rev  {:<9}  change    model (effects)",
+            format!("error [{unit}]")
+        );
         let mut prev: Option<f64> = None;
         for (i, (hash, model, effects, err)) in list.iter().enumerate() {
             let change = prev.map_or("".to_string(), |p| format!("{:+.2}", err - p));

@@ -270,7 +270,10 @@ pub fn parse_effect(spec: &str) -> Result<Effect> {
             let items: Vec<String> = v.split('+').map(|c| format!("{:?}", c.trim())).collect();
             format!("[{}]", items.join(", "))
         } else if k == "floors" {
-            format!("[{}]", v.split('+').map(str::trim).collect::<Vec<_>>().join(", "))
+            format!(
+                "[{}]",
+                v.split('+').map(str::trim).collect::<Vec<_>>().join(", ")
+            )
         } else if v.parse::<f64>().is_ok() {
             v.to_string()
         } else {

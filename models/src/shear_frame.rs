@@ -97,8 +97,7 @@ impl StoryPart {
                 "must be at least 1",
             ));
         }
-        Ok(self.columns as f64 * self.fixity.coefficient() * self.e_pa * i
-            / self.length_m.powi(3))
+        Ok(self.columns as f64 * self.fixity.coefficient() * self.e_pa * i / self.length_m.powi(3))
     }
 }
 

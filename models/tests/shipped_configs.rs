@@ -62,7 +62,10 @@ fn structure_files_have_the_seed_frequencies_and_damping() {
 /// (Eq. 3.39a, c) to the printed digits.
 #[test]
 fn the_frame_from_its_drawings_is_the_baseline_model() {
-    let (s, b) = (structure(DRAWINGS, "drawings"), Structure::baseline_eq_3_39());
+    let (s, b) = (
+        structure(DRAWINGS, "drawings"),
+        Structure::baseline_eq_3_39(),
+    );
     assert!((&s.m - &b.m).norm() < 1e-9);
     assert!((&s.k - &b.k).amax() < 0.05e3, "{}", s.k);
     let both = format!("mass_unit = \"kg\"\nmass = [[1.0]]\n{DRAWINGS}");

@@ -242,7 +242,12 @@ fn check(field: &str, ok: bool, expected: &str, got: impl std::fmt::Display) -> 
 
 /// A floor, story or mode index of a frame of up to `n` of them.
 pub(crate) fn check_index(field: &str, i: usize, what: &str, n: usize) -> Result<()> {
-    check(field, (1..=n).contains(&i), &format!("must be a {what} 1..={n}"), i)
+    check(
+        field,
+        (1..=n).contains(&i),
+        &format!("must be a {what} 1..={n}"),
+        i,
+    )
 }
 
 /// An index before the structure is known: up to [`MAX_FLOORS`]

@@ -123,12 +123,7 @@ fn append_base(s: &mut Structure, mass_ratio: f64, stiffness_ratio: f64, zeta: f
 pub fn appendages(effects: &[Effect]) -> usize {
     effects
         .iter()
-        .filter(|e| {
-            matches!(
-                e,
-                Effect::Appendage { .. } | Effect::BaseFlexibility { .. }
-            )
-        })
+        .filter(|e| matches!(e, Effect::Appendage { .. } | Effect::BaseFlexibility { .. }))
         .count()
 }
 

@@ -404,15 +404,24 @@ pub fn diagnose(
     }
     if wanted(Kind::ModalDamping) {
         let modes = nominal_damping.len().min(n);
-        jobs.push((Kind::ModalDamping, Box::new(move || modal_damping(fit_ref, modes))));
+        jobs.push((
+            Kind::ModalDamping,
+            Box::new(move || modal_damping(fit_ref, modes)),
+        ));
     }
     if wanted(Kind::Appendage) {
         for floor in 1..=n {
-            jobs.push((Kind::Appendage, Box::new(move || vec![appendage(fit_ref, floor)])));
+            jobs.push((
+                Kind::Appendage,
+                Box::new(move || vec![appendage(fit_ref, floor)]),
+            ));
         }
     }
     if wanted(Kind::SensorMass) {
-        jobs.push((Kind::SensorMass, Box::new(move || vec![sensor_mass(fit_ref)])));
+        jobs.push((
+            Kind::SensorMass,
+            Box::new(move || vec![sensor_mass(fit_ref)]),
+        ));
     }
     if wanted(Kind::BaseFlexibility) {
         jobs.push((
@@ -468,15 +477,39 @@ pub fn diagnose(
         })
         .collect();
     candidates.sort_by(|a, b| b.score.total_cmp(&a.score));
-    let mut seen = std::collections::BTreeSet::new();
-    candidates.retain(|c| seen.insert(c.effect.clone()));
     let qualifies = |c: &FrfCandidate| {
         c.score > EVIDENCE_THRESHOLD
             && c.error < (1.0 - MIN_IMPROVEMENT) * e0
             && c.size > c.limit
             && model_error_cut(e0, c.error, floor) > floor
     };
-    let winner = candidates.iter().find(|c| qualifies(c));
+    // Parsimony: a candidate with more parameters wins only by removing
+    // more model error than the data's scatter beyond a simpler one (a
+    // flexible base can stand in for a softer story 1 and soak up part of
+    // a second effect besides).
+    let mut winner = candidates.iter().position(qualifies);
+    while let Some(w) = winner {
+        let simpler = candidates.iter().position(|c| {
+            qualifies(c)
+                && c.parameters < candidates[w].parameters
+                && model_error_cut(c.error, candidates[w].error, floor) <= floor
+        });
+        match simpler {
+            Some(s) => winner = Some(s),
+            None => break,
+        }
+    }
+    // One candidate per effect: the verdict's own, else the best-scoring.
+    let chosen = winner.map(|w| candidates[w].clone());
+    let mut seen = std::collections::BTreeSet::new();
+    if let Some(c) = &chosen {
+        seen.insert(c.effect.clone());
+    }
+    candidates.retain(|c| seen.insert(c.effect.clone()));
+    if let Some(c) = &chosen {
+        candidates.insert(0, c.clone());
+    }
+    let winner = chosen.as_ref();
     let verdict = winner.map_or("none".to_string(), |c| c.effect.clone());
     let best = match winner {
         Some(c) => {
@@ -488,16 +521,16 @@ pub fn diagnose(
     let mut explanation = vec![format!(
         "The model reproduces {} FRFs ({}) on {} lines over {:.2}–{:.2} Hz with an RMS log-magnitude error of {e0:.3} dB; the data's own scatter is {floor:.3} dB.",
         set.pairs.len(),
-        set.pairs.iter().map(|p| p.name()).collect::<Vec<_>>().join(", "),
+        set.pairs
+            .iter()
+            .map(|p| p.name())
+            .collect::<Vec<_>>()
+            .join(", "),
         fit.band.len(),
         band.0,
         band.1
     )];
-    if let Some((name, e)) = nominal
-        .pairs
-        .iter()
-        .max_by(|a, b| a.1.total_cmp(&b.1))
-    {
+    if let Some((name, e)) = nominal.pairs.iter().max_by(|a, b| a.1.total_cmp(&b.1)) {
         explanation.push(format!("The worst pair is {name} ({e:.3} dB)."));
     }
     for m in &nominal.modes {

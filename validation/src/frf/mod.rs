@@ -147,7 +147,10 @@ impl FrfSet {
                     f_hz.len()
                 ));
             }
-            if let Some(i) = p.h.iter().position(|h| !(h.re.is_finite() && h.im.is_finite())) {
+            if let Some(i) =
+                p.h.iter()
+                    .position(|h| !(h.re.is_finite() && h.im.is_finite()))
+            {
                 return bad(format!(
                     "{} at line {} ({} Hz) is not a finite number",
                     p.name(),
@@ -387,7 +390,11 @@ mod tests {
         assert!((h[0][1].norm() * c * std::f64::consts::TAU * fn_hz - 1.0).abs() < 1e-9);
         assert!((h[1][0].norm() - 1.0).abs() < 1e-6);
         let q = (1.0 + (2.0 * zeta).powi(2)).sqrt() / (2.0 * zeta);
-        assert!((h[1][1].norm() / q - 1.0).abs() < 1e-9, "{}", h[1][1].norm());
+        assert!(
+            (h[1][1].norm() / q - 1.0).abs() < 1e-9,
+            "{}",
+            h[1][1].norm()
+        );
     }
 
     /// Maxwell–Betti: the receptance matrix is symmetric, x2/f1 = x1/f2.

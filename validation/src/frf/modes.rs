@@ -232,8 +232,14 @@ mod tests {
         let want = s.modes().unwrap();
         assert_eq!(got.len(), 3, "{got:?}");
         for (g, w) in got.iter().zip(&want) {
-            assert!((g.frequency_hz / w.frequency_hz - 1.0).abs() < 1e-3, "{g:?} {w:?}");
-            assert!((g.damping_ratio / w.damping_ratio - 1.0).abs() < 0.02, "{g:?} {w:?}");
+            assert!(
+                (g.frequency_hz / w.frequency_hz - 1.0).abs() < 1e-3,
+                "{g:?} {w:?}"
+            );
+            assert!(
+                (g.damping_ratio / w.damping_ratio - 1.0).abs() < 0.02,
+                "{g:?} {w:?}"
+            );
         }
     }
 }

@@ -84,7 +84,10 @@ pub fn unit_factor(unit: &str, q: Quantity, r: Reference, what: &str) -> Result<
     let known = splits
         .iter()
         .rev()
-        .find(|&&i| response_unit(unparen(&u[..i])).is_some() && reference_unit(unparen(&u[i + 1..]), r).is_some())
+        .find(|&&i| {
+            response_unit(unparen(&u[..i])).is_some()
+                && reference_unit(unparen(&u[i + 1..]), r).is_some()
+        })
         .copied()
         .unwrap_or(last);
     unit_factor_of(&u[..known], &u[known + 1..], q, r, what)
@@ -242,7 +245,10 @@ fn part_of(name: &str) -> (String, Part) {
 pub fn read_csv(text: &str, source: &str, stated: &Stated) -> Result<FrfSet, Error> {
     let mut kind = stated.kind.clone();
     let mut unit = stated.unit.clone();
-    let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
+    let mut lines = text
+        .lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty());
     let (header_no, header) = loop {
         let Some((i, l)) = lines.next() else {
             return Err(Error::Data(format!("{source}: no header row")));
@@ -274,7 +280,12 @@ pub fn read_csv(text: &str, source: &str, stated: &Stated) -> Result<FrfSet, Err
     let cells: Vec<(String, Option<String>)> = header.split(',').map(name_and_unit).collect();
     let fcol = cells
         .iter()
-        .position(|(n, _)| matches!(n.to_ascii_lowercase().as_str(), "f" | "f_hz" | "freq" | "frequency"))
+        .position(|(n, _)| {
+            matches!(
+                n.to_ascii_lowercase().as_str(),
+                "f" | "f_hz" | "freq" | "frequency"
+            )
+        })
         .ok_or_else(|| {
             Error::Data(format!(
                 "{source}: no frequency column \"f\" [Hz] in the header (line {})",
@@ -363,8 +374,16 @@ pub fn read_csv(text: &str, source: &str, stated: &Stated) -> Result<FrfSet, Err
         if !(has(Part::Whole) || has(Part::Re) && has(Part::Im)) {
             return Err(Error::Data(format!(
                 "{source}: {name} has {} but not {}: give both {name}.re and {name}.im, or one a+bj column",
-                if has(Part::Re) { "a real part" } else { "an imaginary part" },
-                if has(Part::Re) { "its imaginary part" } else { "its real part" },
+                if has(Part::Re) {
+                    "a real part"
+                } else {
+                    "an imaginary part"
+                },
+                if has(Part::Re) {
+                    "its imaginary part"
+                } else {
+                    "its real part"
+                },
             )));
         }
         let (quantity, floor, reference) = parse_pair(name, q, source)?;
@@ -484,9 +503,16 @@ mod tests {
         }
         assert_eq!(a.pairs[0].reference, Reference::Force(1));
         // Written and read back.
-        let again = read_csv(&write_csv(&a, ComplexForm::Numpy), "c.csv", &Stated::default()).unwrap();
+        let again = read_csv(
+            &write_csv(&a, ComplexForm::Numpy),
+            "c.csv",
+            &Stated::default(),
+        )
+        .unwrap();
         for k in 0..8 {
-            assert!((again.pairs[0].h[k] - a.pairs[0].h[k]).norm() < 1e-12 * a.pairs[0].h[k].norm());
+            assert!(
+                (again.pairs[0].h[k] - a.pairs[0].h[k]).norm() < 1e-12 * a.pairs[0].h[k].norm()
+            );
         }
     }
 
@@ -500,9 +526,23 @@ mod tests {
         };
         assert!(err(&format!("a2/f1.re,a2/f1.im\n{rows}")).contains("\"f\""));
         assert!(err(&format!("f,a2/f1.re,x\n{rows}")).contains("a2/f1"));
-        assert!(err(&format!("f,a2/f1.re,a2/f1.im\n{}", rows.replace("3,5,6", "1.5,5,6"))).contains("not increasing"));
-        assert!(err(&format!("f,a2/f1.re,a2/f1.im\n{}", rows.replace("3,5,6", "3,nan,6"))).contains("not a finite"));
-        assert!(err(&format!("# unit: furlong/N\nf,a2/f1.re,a2/f1.im\n{rows}")).contains("furlong"));
+        assert!(
+            err(&format!(
+                "f,a2/f1.re,a2/f1.im\n{}",
+                rows.replace("3,5,6", "1.5,5,6")
+            ))
+            .contains("not increasing")
+        );
+        assert!(
+            err(&format!(
+                "f,a2/f1.re,a2/f1.im\n{}",
+                rows.replace("3,5,6", "3,nan,6")
+            ))
+            .contains("not a finite")
+        );
+        assert!(
+            err(&format!("# unit: furlong/N\nf,a2/f1.re,a2/f1.im\n{rows}")).contains("furlong")
+        );
         assert!(err(&format!("# unit: m/N\nf,a2/f1.re,a2/f1.im\n{rows}")).contains("receptance"));
     }
 }

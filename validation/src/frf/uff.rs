@@ -80,7 +80,9 @@ fn record6(line: &str) -> Option<[i64; 6]> {
 /// An axis record (8–11) in its fixed columns (I10,3I5,2(1X,20A1)): its
 /// data type and unit label.
 fn axis(line: &str) -> (i64, String) {
-    let data_type = line.get(..10.min(line.len())).and_then(|s| s.trim().parse().ok());
+    let data_type = line
+        .get(..10.min(line.len()))
+        .and_then(|s| s.trim().parse().ok());
     let unit = line
         .get(47.min(line.len())..67.min(line.len()))
         .unwrap_or("")
@@ -214,11 +216,19 @@ fn pair_of(h: &Header, values: &[f64], at: &str) -> Result<(Vec<f64>, Pair), Err
         reference,
         h: Vec::new(),
     };
-    let si = if reference == Reference::Ground { "m/s^2" } else { "N" };
+    let si = if reference == Reference::Ground {
+        "m/s^2"
+    } else {
+        "N"
+    };
     let factor = match (h.numerator_unit.as_str(), h.denominator_unit.as_str()) {
         ("", "") => 1.0,
         (n, d) => unit_factor_of(
-            if n.is_empty() { quantity_si(quantity) } else { n },
+            if n.is_empty() {
+                quantity_si(quantity)
+            } else {
+                n
+            },
             if d.is_empty() { si } else { d },
             quantity,
             reference,
@@ -230,11 +240,7 @@ fn pair_of(h: &Header, values: &[f64], at: &str) -> Result<(Vec<f64>, Pair), Err
     let (mut f, mut hv) = (Vec::with_capacity(h.points), Vec::with_capacity(h.points));
     for k in 0..h.points {
         let (x, re, im) = if h.even {
-            (
-                h.x_min + k as f64 * h.dx,
-                values[2 * k],
-                values[2 * k + 1],
-            )
+            (h.x_min + k as f64 * h.dx, values[2 * k], values[2 * k + 1])
         } else {
             (values[3 * k], values[3 * k + 1], values[3 * k + 2])
         };
@@ -261,15 +267,29 @@ pub fn read_uff(bytes: &[u8], source: &str) -> Result<FrfSet, Error> {
             .position(|b| *b == b'\n')
             .map_or(bytes.len(), |i| start + i);
         *pos = (end + 1).min(bytes.len() + 1);
-        Some((start, String::from_utf8_lossy(&bytes[start..end]).trim_end_matches('\r').to_string()))
+        Some((
+            start,
+            String::from_utf8_lossy(&bytes[start..end])
+                .trim_end_matches('\r')
+                .to_string(),
+        ))
     };
     while let Some((_, line)) = next_line(&mut pos) {
         if line.trim() != "-1" {
             continue;
         }
-        let Some((_, id_line)) = next_line(&mut pos) else {
+        // The dataset's number, past any further -1 (some writers
+        // double it) or blank lines.
+        let mut id_line = String::new();
+        while let Some((_, l)) = next_line(&mut pos) {
+            if !(l.trim() == "-1" || l.trim().is_empty()) {
+                id_line = l;
+                break;
+            }
+        }
+        if id_line.is_empty() {
             break;
-        };
+        }
         let id: Vec<&str> = id_line.split_whitespace().collect();
         let Some(&tag) = id.first() else { continue };
         if tag != "58" && tag != "58b" {
@@ -299,15 +319,32 @@ pub fn read_uff(bytes: &[u8], source: &str) -> Result<FrfSet, Error> {
                     "{at}: the 58b line {id_line:?} must give the byte order, IEEE floats (2) and the byte count"
                 )));
             };
-            let n = nbytes as usize;
-            let data = bytes.get(pos..pos + n).ok_or_else(|| {
-                Error::Data(format!("{at}: {n} bytes of binary data announced, the file ends first"))
-            })?;
-            pos += n;
             let width = match h.ordinate_type {
                 5 => 4,
                 _ => 8,
             };
+            // The announced byte count, or what the header's points need
+            // (some writers announce one value per point for complex data):
+            // whichever the closing -1 follows.
+            let needed = h.points * if h.even { 2 } else { 3 } * width;
+            let closes = |n: usize| {
+                bytes.get(pos + n..).is_some_and(|rest| {
+                    let rest = String::from_utf8_lossy(&rest[..rest.len().min(16)]).to_string();
+                    rest.trim_start_matches(['\r', '\n'])
+                        .trim_start()
+                        .starts_with("-1")
+                })
+            };
+            let n = [needed, nbytes as usize]
+                .into_iter()
+                .find(|&n| closes(n))
+                .unwrap_or(nbytes as usize);
+            let data = bytes.get(pos..pos + n).ok_or_else(|| {
+                Error::Data(format!(
+                    "{at}: {n} bytes of binary data announced, the file ends first"
+                ))
+            })?;
+            pos += n;
             // An uneven abscissa is single-precision real in 5, double in 6.
             let vals: Vec<f64> = data
                 .chunks_exact(width)
@@ -329,7 +366,9 @@ pub fn read_uff(bytes: &[u8], source: &str) -> Result<FrfSet, Error> {
             let mut data = Vec::new();
             loop {
                 let (_, l) = next_line(&mut pos).ok_or_else(|| {
-                    Error::Data(format!("{at}: the data end without the closing -1 (truncated?)"))
+                    Error::Data(format!(
+                        "{at}: the data end without the closing -1 (truncated?)"
+                    ))
                 })?;
                 if l.trim() == "-1" {
                     break;
@@ -345,7 +384,10 @@ pub fn read_uff(bytes: &[u8], source: &str) -> Result<FrfSet, Error> {
             None => lines_f = Some(f),
             Some(first) => {
                 let same = first.len() == f.len()
-                    && first.iter().zip(&f).all(|(a, b)| (a - b).abs() <= 1e-6 * a.abs().max(1e-9));
+                    && first
+                        .iter()
+                        .zip(&f)
+                        .all(|(a, b)| (a - b).abs() <= 1e-6 * a.abs().max(1e-9));
                 if !same {
                     return Err(Error::Data(format!(
                         "{at}: its frequency lines differ from the first record's"
@@ -355,9 +397,7 @@ pub fn read_uff(bytes: &[u8], source: &str) -> Result<FrfSet, Error> {
         }
         pairs.push(pair);
     }
-    let f = lines_f.ok_or_else(|| {
-        Error::Data(format!("{source}: no dataset 58 (FRF) records"))
-    })?;
+    let f = lines_f.ok_or_else(|| Error::Data(format!("{source}: no dataset 58 (FRF) records")))?;
     FrfSet::new(f, pairs, source)
 }
 
@@ -512,7 +552,9 @@ mod tests {
         assert_eq!(back.pairs[0].name(), "a2/f1");
         assert_eq!(back.pairs[0].h, s.pairs[0].h);
         // Truncated: named.
-        let cut = read_uff(&bin[..bin.len() - 40], "cut.uff").unwrap_err().to_string();
+        let cut = read_uff(&bin[..bin.len() - 40], "cut.uff")
+            .unwrap_err()
+            .to_string();
         assert!(cut.contains("cut.uff") && cut.contains("bytes"), "{cut}");
     }
 }
