@@ -1032,6 +1032,26 @@ fn independent_appendage_is_told_from_floor_mass() {
     assert!(after <= 1.5 * floor, "{after} vs floor {floor}");
 }
 
+#[test]
+fn independent_appendage_above_the_highest_mode_is_named_appendage() {
+    // 5 % of floor 3's mass at 18 Hz, ζ 2 %: 1.46× the highest mode
+    // (12.3 Hz), where a heavier floor explains part of it.
+    let d = dir("ind-appendage-high");
+    let ag = ground_5khz(&d);
+    let r = independent_run(&ag, Hidden::Appendage(3, 0.05, 18.0, 0.02));
+    let (verdicts, _, after, floor) = rounds_on("appendage-high", &r, &ag, &d, 2);
+    assert_eq!(
+        verdicts.first().map(String::as_str),
+        Some("appendage"),
+        "{verdicts:?}"
+    );
+    let p = applied_params(&d, verdicts.len(), "appendage");
+    assert_eq!(p["floor"].as_integer(), Some(3));
+    within(&p, "frequency_hz", 18.0, 0.05);
+    within(&p, "mass_ratio", 0.05, 0.2);
+    assert!(after <= 1.5 * floor, "{after} vs floor {floor}");
+}
+
 /// Story 1's peak drift in the linear run and its story stiffness
 /// K[0][0] + K[0][1] (the frame's first story, from the file).
 fn story1(ag: &[f64]) -> (f64, f64) {

@@ -173,11 +173,11 @@ pub(super) fn fit_structural(ev: &Evaluator, kind: Kind) -> Option<(Effect, usiz
 
 /// A coupled oscillator on `floor`. Its frequency is scanned over the
 /// band, from half the first mode to the top of the compared band, at a
-/// light and a heavy mass (2 % and 10 %, ζ 2 %): a light appendage tuned
+/// light, a middling and a heavy mass (2, 5 and 15 %, ζ 2 %): a light appendage tuned
 /// above the highest mode barely moves the error at a heavy mass's best
 /// frequency, so one mass alone can miss it. Mass ratio, frequency and
 /// damping are then fitted together by Nelder–Mead on their logarithms
-/// from each scan's best, and the better fit is kept. `modes_hz`: the
+/// from each scan's best, and the best fit is kept. `modes_hz`: the
 /// nominal model's modes. One search per floor, so the floors share the
 /// cores.
 pub(super) fn fit_appendage(
@@ -196,7 +196,7 @@ pub(super) fn fit_appendage(
         frequency_hz: p[1].exp(),
         damping: p[2].exp().min(0.5),
     };
-    [0.02f64, 0.10]
+    [0.02f64, 0.05, 0.15]
         .into_iter()
         .map(|mass| {
             let (lf, _) = fit::scan_then_golden(
@@ -206,12 +206,15 @@ pub(super) fn fit_appendage(
                 48,
                 10,
             );
-            fit::nelder_mead(
+            let (x, _) = fit::nelder_mead(
                 |p| ev.eval(&[make(p)]),
                 &[mass.ln(), lf, 0.02f64.ln()],
                 &[0.7, 0.05, 0.7],
-                90,
-            )
+                120,
+            );
+            // A restart with small steps: the simplex collapses early on
+            // the long valley between mass and frequency.
+            fit::nelder_mead(|p| ev.eval(&[make(p)]), &x, &[0.15, 0.01, 0.2], 60)
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map(|(x, _)| (make(&x), 3))
