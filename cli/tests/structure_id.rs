@@ -350,3 +350,110 @@ fn a_white_noise_shake_table_test_of_a_known_truth_gives_its_modes() {
     println!("FRF error against the truth, 0.5–20 Hz: MCK {e_mck:.2} dB");
     assert!(e_mck < 3.0, "MCK {e_mck:.2} dB");
 }
+
+/// The seed records one run per contact point (Sec. 3.2): a file of hits
+/// at floor 1, one at floor 2, one at floor 3. The three files combine
+/// into one multi-reference FRF set and identify as the same hits in one
+/// file do (to 0.01 % in frequency and damping); a file of another rate is
+/// refused, naming it.
+#[test]
+fn hammer_runs_one_file_per_contact_point_identify_as_one_file() {
+    let dir = tmp("per-floor");
+    let truth_file = dir.join("truth.toml");
+    std::fs::write(&truth_file, TRUTH).unwrap();
+    let truth_model = model_with(&dir, "truth-model.toml", &truth_file);
+    let (rate, hits, spacing) = (1000usize, 3usize, 16usize);
+    let all = dir.join("all.csv");
+    rths(&[
+        "synth",
+        "--hammer-test",
+        "--model",
+        p(&truth_model),
+        "--rate",
+        &rate.to_string(),
+        "--hits",
+        &hits.to_string(),
+        "--hit-spacing",
+        &spacing.to_string(),
+        "--noise",
+        "0.02",
+        "--out",
+        p(&all),
+    ]);
+    // The hits of floor j are rows lead + (j·hits + h)·per_hit: floor j's
+    // file holds the second before its first hit up to the next floor's.
+    let text = std::fs::read_to_string(&all).unwrap();
+    let mut lines = text.lines();
+    let header = lines.next().unwrap();
+    let rows: Vec<&str> = lines.collect();
+    let (lead, per_hit) = (rate, spacing * rate);
+    let mut files = Vec::new();
+    for j in 0..3 {
+        let start = j * hits * per_hit;
+        let end = (start + lead + hits * per_hit).min(rows.len());
+        let f = dir.join(format!("floor{}.csv", j + 1));
+        std::fs::write(&f, format!("{header}\n{}\n", rows[start..end].join("\n"))).unwrap();
+        files.push(f);
+    }
+    let identify = |data: &[&Path], tag: &str| -> Value {
+        let json = dir.join(format!("{tag}.json"));
+        let mut args = vec!["identify", "structure"];
+        args.extend(data.iter().map(|d| p(d)));
+        let out = dir.join(format!("{tag}.toml"));
+        args.extend([
+            "--structure",
+            "configs/structures/baseline-eq-3.39.toml",
+            "--out",
+            p(&out),
+            "--json",
+            p(&json),
+        ]);
+        rths(&args);
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
+    };
+    let one = identify(&[&all], "one");
+    let three = identify(
+        &files.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
+        "three",
+    );
+    assert_modes(
+        &dir.join("three.json"),
+        &structure(&truth_file),
+        0.005,
+        0.15,
+    );
+    for (a, b) in one["modes"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .zip(three["modes"].as_array().unwrap())
+    {
+        for key in ["frequency_hz", "damping"] {
+            let (x, y) = (a[key].as_f64().unwrap(), b[key].as_f64().unwrap());
+            assert!(
+                (x / y - 1.0).abs() < 1e-4,
+                "{key}: one file {x}, three files {y}"
+            );
+        }
+    }
+    // Another rate is a real mismatch.
+    let slow = dir.join("slow.csv");
+    let resampled: Vec<String> = std::fs::read_to_string(&files[2])
+        .unwrap()
+        .lines()
+        .enumerate()
+        .filter(|(i, _)| *i == 0 || i % 2 == 1)
+        .map(|(_, l)| l.to_string())
+        .collect();
+    std::fs::write(&slow, resampled.join("\n")).unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_rths"))
+        .args(["identify", "structure", p(&files[0]), p(&slow)])
+        .args(["--structure", "configs/structures/baseline-eq-3.39.toml"])
+        .args(["--out", p(&dir.join("bad.toml"))])
+        .current_dir(root())
+        .output()
+        .unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{err}");
+    assert!(err.contains("hammer test 2") && err.contains("Hz"), "{err}");
+}

@@ -111,13 +111,23 @@ pub struct Pole {
 }
 
 /// The hits of a force channel: onsets where |f| first exceeds 5 % of
-/// its peak after at least `quiet` samples below.
+/// its peak (and 5× its noise) after at least `quiet` samples below. The
+/// noise is 1.4826 × the median |f| (hits fill a tiny part of a record);
+/// a channel whose peak is not 20× above it holds no hit, only the noise
+/// of a load cell that was not struck (a run on another floor).
 pub fn find_hits(floor: usize, force: &[f64], quiet: usize) -> Vec<Hit> {
     let peak = force.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    if peak == 0.0 {
+    let mut magnitudes: Vec<f64> = force.iter().map(|v| v.abs()).collect();
+    let mid = magnitudes.len() / 2;
+    let noise = if magnitudes.is_empty() {
+        0.0
+    } else {
+        1.4826 * *magnitudes.select_nth_unstable_by(mid, f64::total_cmp).1
+    };
+    if peak == 0.0 || peak <= 20.0 * noise {
         return Vec::new();
     }
-    let threshold = 0.05 * peak;
+    let threshold = (0.05 * peak).max(5.0 * noise);
     let mut hits: Vec<Hit> = Vec::new();
     let mut below = quiet;
     for (i, v) in force.iter().enumerate() {
@@ -159,8 +169,12 @@ fn bad_hit(force: &[f64], hit: &Hit, dt: f64) -> Option<String> {
     })
 }
 
-/// Identification from impact-hammer tests (one or more files of hits on
-/// the same floors), for a structure of `dofs` DOFs.
+/// Identification from impact-hammer tests, for a structure of `dofs`
+/// DOFs. The tests may each hit other floors, as the seed records them
+/// (Sec. 3.2: one run per contact point): their FRFs combine into one
+/// multi-reference set, each column averaged over the hits on its floor in
+/// every test. Only a real mismatch, another rate or another set of
+/// response channels, is refused.
 pub fn identify_hammer(
     tests: &[HammerTest],
     dofs: usize,
@@ -171,20 +185,39 @@ pub fn identify_hammer(
         .ok_or_else(|| Error::Data("no hammer test".into()))?;
     let dt = first.dt;
     let p = first.responses.len();
-    let inputs: Vec<usize> = first.forces.iter().map(|(f, _)| *f).collect();
+    let mut inputs: Vec<usize> = tests
+        .iter()
+        .flat_map(|t| t.forces.iter().map(|(f, _)| *f))
+        .collect();
+    inputs.sort_unstable();
+    inputs.dedup();
     if p == 0 || inputs.is_empty() {
         return Err(Error::Data(
             "a hammer test needs force (f1, f2, …) and acceleration (a1, a2, …) channels".into(),
         ));
     }
-    if tests.iter().any(|t| {
-        (t.dt - dt).abs() > 1e-9 * dt
-            || t.responses.len() != p
-            || t.forces.iter().map(|(f, _)| *f).ne(inputs.iter().copied())
-    }) {
-        return Err(Error::Data(
-            "the hammer tests differ in rate, channels or floors hit".into(),
-        ));
+    if let Some((i, t)) = tests
+        .iter()
+        .enumerate()
+        .find(|(_, t)| (t.dt - dt).abs() > 1e-9 * dt)
+    {
+        return Err(Error::Data(format!(
+            "hammer test {} is sampled at {:.6} Hz, the first at {:.6} Hz: resample one of them",
+            i + 1,
+            1.0 / t.dt,
+            1.0 / dt
+        )));
+    }
+    if let Some((i, t)) = tests
+        .iter()
+        .enumerate()
+        .find(|(_, t)| t.responses.len() != p)
+    {
+        return Err(Error::Data(format!(
+            "hammer test {} has {} acceleration channels, the first {p}: the response channels must be the same",
+            i + 1,
+            t.responses.len()
+        )));
     }
     let quiet = (0.5 / dt) as usize;
     let pre = (0.01 / dt).ceil() as usize;
@@ -236,7 +269,9 @@ pub fn identify_hammer(
             if start + length > n_total {
                 continue;
             }
-            let force = &test.forces[j].1;
+            let Some((_, force)) = test.forces.iter().find(|(f, _)| *f == h.floor) else {
+                continue;
+            };
             // The seed's boxcar on the force: the pulse only, its noise
             // elsewhere removed.
             let end = h.onset + h.samples + pre;
