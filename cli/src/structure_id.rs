@@ -150,6 +150,13 @@ fn identification(args: &IdentifyArgs, dofs: usize) -> Result<(Identification, &
             args.band
         )));
     }
+    if let [one] = args.data.as_slice()
+        && crate::frf::is_frf(one)
+    {
+        let set = crate::frf::read(one, &crate::frf::FrfArgs::default())?;
+        let id = modal::identify_measured_frfs(&set, dofs, &opts).map_err(bad_input)?;
+        return Ok((id, "measured FRFs"));
+    }
     let tables: Vec<Measured> = args
         .data
         .iter()

@@ -658,3 +658,65 @@ fn bad_frf_files_are_named_and_exit_2() {
     assert_eq!(out.status.code(), Some(2), "{err}");
     assert!(err.contains("floor 4") && err.contains("1…3"), "{err}");
 }
+
+/// `identify structure` from measured FRFs: ERA through the impulse
+/// responses of a full 3 × 3 grid (every floor's acceleration per a force
+/// at every floor) of a frame whose story 2 is 15 % softer than the
+/// baseline's; the identified modes are the frame's.
+#[test]
+fn identify_structure_from_measured_frfs() {
+    let d = dir("identify");
+    let (frame, _) = three_story();
+    let hidden = [Hidden::Story(2, 0.85)];
+    let f: Vec<f64> = (1..=1600).map(|k| k as f64 * 0.025).collect();
+    let mut header = String::from("f");
+    let mut columns: Vec<Vec<C>> = Vec::new();
+    for j in 1..=3 {
+        let h = noisy(&accelerances(&frame, &hidden, &f, j), j as u64);
+        for (i, row) in h.into_iter().enumerate() {
+            header.push_str(&format!(",a{0}/f{j}.re,a{0}/f{j}.im", i + 1));
+            columns.push(row);
+        }
+    }
+    let mut t = format!("{header}\n");
+    for (k, fk) in f.iter().enumerate() {
+        t.push_str(&format!("{fk}"));
+        for c in &columns {
+            t.push_str(&format!(",{:e},{:e}", c[k].0, c[k].1));
+        }
+        t.push('\n');
+    }
+    let data = d.join("grid.csv");
+    std::fs::write(&data, t).unwrap();
+    let out = d.join("id.json");
+    rths(&[
+        "identify",
+        "structure",
+        s(&data),
+        "--structure",
+        "configs/structures/baseline-eq-3.39.toml",
+        "--out",
+        s(&d.join("identified.toml")),
+        "--json",
+        s(&out),
+    ]);
+    // The truth's modes: the peaks of its own driving-point accelerance
+    // on a fine grid (frequency) are within 0.1 % of the identified.
+    let fine: Vec<f64> = (1..=40_000).map(|k| k as f64 * 0.0005).collect();
+    let h = accelerances(&frame, &hidden, &fine, 1);
+    let mag: Vec<f64> = h[0].iter().map(|z| z.0.hypot(z.1)).collect();
+    let peaks: Vec<f64> = (1..mag.len() - 1)
+        .filter(|&k| mag[k] > mag[k - 1] && mag[k] > mag[k + 1])
+        .map(|k| fine[k])
+        .collect();
+    let v = json(&out);
+    let modes = v["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 3, "{modes:?}");
+    for (m, p) in modes.iter().zip(&peaks) {
+        let f_id = m["frequency_hz"].as_f64().unwrap();
+        assert!(
+            (f_id / p - 1.0).abs() < 1e-3,
+            "identified {f_id} Hz, the truth's peak {p} Hz"
+        );
+    }
+}

@@ -318,6 +318,91 @@ pub fn identify_hammer(
     Ok(id)
 }
 
+/// Identification from measured FRFs (a DAQ's H1 estimates, as a table
+/// or UFF): ERA through their impulse responses, as from hammer tests.
+/// The pairs must be force → response pairs on a full grid (every
+/// response floor per every force floor) and on equally spaced lines
+/// k·df; lines below the first are zero (an accelerance vanishes at 0 Hz).
+/// Mobility and receptance are turned into accelerance (× iω, × −ω²).
+pub fn identify_measured_frfs(
+    set: &crate::frf::FrfSet,
+    dofs: usize,
+    opts: &Options,
+) -> Result<Identification, Error> {
+    use crate::frf::{Quantity, Reference};
+    let bad = |m: String| Err(Error::Data(format!("{}: {m}", set.source)));
+    let f = &set.f_hz;
+    let df = f[1] - f[0];
+    let first = (f[0] / df).round() as usize;
+    if let Some(k) = f
+        .iter()
+        .enumerate()
+        .position(|(k, x)| ((x / df) - (first + k) as f64).abs() > 1e-6 * (first + k).max(1) as f64)
+    {
+        return bad(format!(
+            "the lines are not equally spaced k·df (line {} is {} Hz with df {df} Hz): ERA needs uniform lines",
+            k + 1,
+            f[k]
+        ));
+    }
+    let mut outputs: Vec<usize> = set.pairs.iter().map(|p| p.floor).collect();
+    let mut inputs: Vec<usize> = Vec::new();
+    for p in &set.pairs {
+        match p.reference {
+            Reference::Force(j) => inputs.push(j),
+            Reference::Ground => {
+                return bad(format!(
+                    "{} is a transmissibility: structure identification from FRFs takes force → response pairs",
+                    p.name()
+                ));
+            }
+        }
+    }
+    outputs.sort_unstable();
+    outputs.dedup();
+    inputs.sort_unstable();
+    inputs.dedup();
+    let bins = first + f.len();
+    let mut frfs = Vec::new();
+    for &i in &outputs {
+        let mut row = Vec::new();
+        for &j in &inputs {
+            let Some(p) = set
+                .pairs
+                .iter()
+                .find(|p| p.floor == i && p.reference == Reference::Force(j))
+            else {
+                return bad(format!(
+                    "no FRF of floor {i} per force at floor {j}: ERA needs every response floor per every force floor"
+                ));
+            };
+            let mut h = vec![Complex::new(0.0, 0.0); bins];
+            for (k, v) in p.h.iter().enumerate() {
+                let iw = Complex::new(0.0, std::f64::consts::TAU * f[k]);
+                h[first + k] = match p.quantity {
+                    Quantity::Acceleration => *v,
+                    Quantity::Velocity => v * iw,
+                    Quantity::Displacement => v * iw * iw,
+                };
+            }
+            row.push(Frf { df_hz: df, h });
+        }
+        frfs.push(row);
+    }
+    if outputs.len() != dofs || outputs.iter().enumerate().any(|(k, i)| *i != k + 1) {
+        return bad(format!(
+            "the FRFs have responses at floors {outputs:?}; identifying a structure of {dofs} floors needs each of 1…{dofs}"
+        ));
+    }
+    identify_frfs(
+        frfs,
+        inputs.iter().map(|j| j - 1).collect(),
+        dofs,
+        opts,
+        None,
+    )
+}
+
 /// Identification from a base-excitation test: the ground-to-floor
 /// absolute-acceleration FRFs by the correlogram method (lags up to
 /// `opts.lags_s`, the exponential window's damping taken back out).
