@@ -123,7 +123,7 @@ fn history(d: &Path, extra: &[&str]) -> (Vec<f64>, String) {
 /// table; `param` the key whose fitted value must be within 10 %.
 fn check_effect(base: &str, spec: &str, truth: &str, param: &str, seed: u64) {
     let name = spec.split(':').next().unwrap();
-    let d = dir(name);
+    let d = dir(&format!("{name}-{seed}"));
     let nominal = model_copy(base, &d, "nominal.toml", "");
     let true_model = model_copy(base, &d, "true.toml", truth);
     let data = d.join("measured.csv");
@@ -175,6 +175,16 @@ macro_rules! effect_test {
 
 const POFF: &str = "shake-table-poff.toml";
 
+// Any number of floors: the five-story shear building's story 4, in the
+// time domain (its table has x1…x5 and a1…a5).
+effect_test!(
+    five_story_stiffness,
+    "five-story.toml",
+    "story_stiffness:story=4,factor=0.9",
+    "[[effects]]\neffect = \"story_stiffness\"\nstory = 4\nfactor = 0.9",
+    "factor",
+    21
+);
 effect_test!(
     time_offset,
     POFF,
