@@ -720,3 +720,90 @@ fn identify_structure_from_measured_frfs() {
         );
     }
 }
+
+/// The loop as a lab meets it: a model from the drawings
+/// (`drawings-sec-3.6.1.toml`: ideal fixed-fixed columns, 0.5 % damping)
+/// against a frame that differs from them everywhere (semi-rigid joints:
+/// every story off by −8 to +7 %, floor 1 3 % heavier, Rayleigh damping of
+/// 0.9–1.6 %). Round by round, `diagnose --apply` brings each measured
+/// mode within 1 % of the model's and the band's error down at least 2×.
+#[test]
+fn a_model_from_the_drawings_is_updated_to_the_measured_modes() {
+    let d = dir("drawings");
+    let drawings = root().join("configs/structures/drawings-sec-3.6.1.toml");
+    let m = vec![400.1 * 1.03, 355.3, 355.3];
+    let k: Vec<f64> = [0.92, 1.07, 0.95].iter().map(|f| f * 611.1e3).collect();
+    let mut km = vec![vec![0.0; 3]; 3];
+    for st in 0..3 {
+        km[st][st] += k[st];
+        if st > 0 {
+            km[st - 1][st - 1] += k[st];
+            km[st - 1][st] -= k[st];
+            km[st][st - 1] -= k[st];
+        }
+    }
+    let (alpha, beta) = (0.5, 1.6e-4);
+    let c: Vec<Vec<f64>> = (0..3)
+        .map(|i| {
+            (0..3)
+                .map(|j| beta * km[i][j] + if i == j { alpha * m[i] } else { 0.0 })
+                .collect()
+        })
+        .collect();
+    let frame = Frame { m, k, c };
+    let f = lines(20.0);
+    let measured = noisy(&accelerances(&frame, &[Hidden::None], &f, 1), 11);
+    let data = d.join("measured.csv");
+    write_table(&data, &f, &measured, false);
+    let model = d.join("drawings.toml");
+    std::fs::copy(&drawings, &model).unwrap();
+    let compare = |m: &Path, tag: &str| -> Value {
+        let js = d.join(format!("{tag}.json"));
+        rths(&["compare", s(&data), s(m), "--json", s(&js)]);
+        json(&js)
+    };
+    let before = compare(&model, "before");
+    let mut current = model.clone();
+    let mut verdicts = Vec::new();
+    for r in 1..=4 {
+        let (out, js) = (
+            d.join(format!("round{r}.toml")),
+            d.join(format!("round{r}.json")),
+        );
+        rths(&[
+            "diagnose",
+            s(&data),
+            "--model",
+            s(&current),
+            "--apply",
+            s(&out),
+            "--json",
+            s(&js),
+        ]);
+        let v = json(&js)["verdict"].as_str().unwrap().to_string();
+        if v == "none" {
+            break;
+        }
+        verdicts.push(v);
+        current = out;
+    }
+    let after = compare(&current, "after");
+    let (e0, e1) = (
+        before["band_rms_log_error_db"].as_f64().unwrap(),
+        after["band_rms_log_error_db"].as_f64().unwrap(),
+    );
+    eprintln!("drawings: verdicts {verdicts:?}; {e0:.3} dB → {e1:.3} dB");
+    assert!(e1 <= e0 / 2.0, "{e0} dB → {e1} dB ({verdicts:?})");
+    let modes = after["modes"].as_array().unwrap();
+    assert_eq!(modes.len(), 3, "{modes:?}");
+    for md in modes {
+        let (meas, model) = (
+            md["measured_hz"].as_f64().unwrap(),
+            md["model_hz"].as_f64().unwrap(),
+        );
+        assert!((model / meas - 1.0).abs() < 0.01, "{md}");
+    }
+    // The history shows the error falling, in dB.
+    let h = rths(&["history", s(&d)]);
+    assert!(h.contains("error [dB]"), "{h}");
+}
