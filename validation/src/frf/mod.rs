@@ -411,8 +411,8 @@ mod tests {
             ],
         )
         .unwrap();
-        for k in 0..3 {
-            assert!((h[0][k] - h[1][k]).norm() < 1e-12 * h[0][k].norm());
+        for (a, b) in h[0].iter().zip(&h[1]) {
+            assert!((a - b).norm() < 1e-12 * a.norm());
         }
     }
 }

@@ -445,7 +445,7 @@ pub fn write_csv(set: &FrfSet, form: ComplexForm) -> String {
     {
         out.push_str(&format!("# kind: {}\n", first.quantity.kind()));
     }
-    out.push_str("f");
+    out.push('f');
     for p in &set.pairs {
         match form {
             ComplexForm::ReIm => out.push_str(&format!(",{0}.re,{0}.im", p.name())),
