@@ -203,10 +203,22 @@ pub fn diagnose(
     // A discovered story law is the verdict only where the library's best
     // falls short of it by more than the noise floor: the library's names
     // are what a lab can act on (friction is a sign_v law, too).
+    // The best qualifying library candidate, or a simpler one it does not
+    // beat by more than the noise floor.
     let library = candidates
         .iter()
-        .find(|c| c.fitted.kind() != Kind::StoryRestoringForce)
-        .filter(qualifies);
+        .position(|c| c.fitted.kind() != Kind::StoryRestoringForce && qualifies(&c))
+        .map(|best| {
+            significance::parsimonious(
+                &candidates,
+                best,
+                |c| c.parameters,
+                |c| c.error,
+                |c| c.fitted.kind() != Kind::StoryRestoringForce && qualifies(&c),
+                floor,
+            )
+        })
+        .map(|i| &candidates[i]);
     let discovered = candidates
         .iter()
         .find(|c| c.fitted.kind() == Kind::StoryRestoringForce)

@@ -277,6 +277,30 @@ pub fn model_error_cut(e0: f64, e: f64, floor: f64) -> f64 {
     model(e0) - model(e)
 }
 
+/// Parsimony among qualifying candidates (`ok`), best first: from `best`,
+/// a candidate with fewer parameters takes its place while the better one
+/// removes no more model error than the data's `floor` beyond it (a
+/// flexible base can stand in for a softer story 1, with two parameters
+/// more to soak up part of a second effect). Returns the index chosen.
+pub fn parsimonious<T>(
+    candidates: &[T],
+    best: usize,
+    parameters: impl Fn(&T) -> usize,
+    error: impl Fn(&T) -> f64,
+    ok: impl Fn(&T) -> bool,
+    floor: f64,
+) -> usize {
+    let mut w = best;
+    while let Some(s) = candidates.iter().position(|c| {
+        ok(c)
+            && parameters(c) < parameters(&candidates[w])
+            && model_error_cut(error(c), error(&candidates[w]), floor) <= floor
+    }) {
+        w = s;
+    }
+    w
+}
+
 /// Lowest frequency [Hz] of the band the floor is read from, as a multiple
 /// of the model's highest mode: well above every structural resonance.
 const FLOOR_BAND_START: f64 = 2.0;

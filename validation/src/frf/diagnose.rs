@@ -25,7 +25,10 @@ use super::{
 };
 use crate::{
     Error,
-    diagnose::{EVIDENCE_THRESHOLD, MIN_IMPROVEMENT, significance::model_error_cut},
+    diagnose::{
+        EVIDENCE_THRESHOLD, MIN_IMPROVEMENT,
+        significance::{self, model_error_cut},
+    },
     fit,
 };
 
@@ -483,22 +486,16 @@ pub fn diagnose(
             && c.size > c.limit
             && model_error_cut(e0, c.error, floor) > floor
     };
-    // Parsimony: a candidate with more parameters wins only by removing
-    // more model error than the data's scatter beyond a simpler one (a
-    // flexible base can stand in for a softer story 1 and soak up part of
-    // a second effect besides).
-    let mut winner = candidates.iter().position(qualifies);
-    while let Some(w) = winner {
-        let simpler = candidates.iter().position(|c| {
-            qualifies(c)
-                && c.parameters < candidates[w].parameters
-                && model_error_cut(c.error, candidates[w].error, floor) <= floor
-        });
-        match simpler {
-            Some(s) => winner = Some(s),
-            None => break,
-        }
-    }
+    let winner = candidates.iter().position(qualifies).map(|best| {
+        significance::parsimonious(
+            &candidates,
+            best,
+            |c| c.parameters,
+            |c| c.error,
+            qualifies,
+            floor,
+        )
+    });
     // One candidate per effect: the verdict's own, else the best-scoring.
     let chosen = winner.map(|w| candidates[w].clone());
     let mut seen = std::collections::BTreeSet::new();
