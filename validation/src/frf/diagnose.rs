@@ -223,14 +223,14 @@ fn appendage(fit: &Fit, floor: usize) -> Found {
                 |lf| fit.error(&[make(&[mass.ln(), lf, 0.02f64.ln()])]),
                 lo.max(0.1).ln(),
                 hi.ln(),
-                80,
+                64,
                 12,
             );
             fit::nelder_mead(
                 |p| fit.error(&[make(p)]),
                 &[mass.ln(), lf, 0.02f64.ln()],
                 &[0.7, 0.03, 0.7],
-                200,
+                160,
             )
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
@@ -258,7 +258,7 @@ fn base_flexibility(fit: &Fit) -> Found {
         stiffness_ratio: p[1].exp(),
         damping: p[2].exp().min(0.5),
     };
-    let (x, _) = [0.3f64, 1.0, 3.0]
+    let (x, _) = [0.5f64, 2.0]
         .into_iter()
         .map(|mass| {
             let (lk, _) = fit::scan_then_golden(
@@ -272,7 +272,7 @@ fn base_flexibility(fit: &Fit) -> Found {
                 |p| fit.error(&[make(p)]),
                 &[mass.ln(), lk, 0.05f64.ln()],
                 &[0.5, 0.3, 0.7],
-                300,
+                220,
             )
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))

@@ -13,7 +13,7 @@ pub mod modes;
 pub mod table;
 pub mod uff;
 
-use nalgebra::{Complex, DMatrix, DVector};
+use nalgebra::Complex;
 use rths_models::{
     effects::{self, Effect},
     structure::Structure,
@@ -229,11 +229,9 @@ pub fn model_frf(
         }
     }
     let g = s.ground_mass.clone().unwrap_or_else(|| s.m.clone());
-    let ones = &g * DVector::from_element(n, 1.0);
-    let to_c = |m: &DMatrix<f64>| m.map(|v| C64::new(v, 0.0));
-    let (m, c, k) = (to_c(&s.m), to_c(&s.c), to_c(&s.k));
-    let ground = ones.map(|v| C64::new(-v, 0.0));
-    let mut out = vec![Vec::with_capacity(f_hz.len()); pairs.len()];
+    let ground: Vec<f64> = (0..n)
+        .map(|i| -(0..n).map(|j| g[(i, j)]).sum::<f64>())
+        .collect();
     let gain = |channel: &str| -> f64 {
         effects_list
             .iter()
@@ -254,31 +252,43 @@ pub fn model_frf(
         .iter()
         .map(|(q, f, _)| gain(&format!("{}{f}", q.letter())))
         .collect();
+    // The distinct excitations, each solved once per line: index 0 the
+    // ground, j a force at floor j.
+    let mut wanted = vec![false; frame + 1];
+    for (_, _, r) in pairs {
+        wanted[match r {
+            Reference::Ground => 0,
+            Reference::Force(j) => *j,
+        }] = true;
+    }
+    let mut out = vec![Vec::with_capacity(f_hz.len()); pairs.len()];
+    let mut lu = Lu::new(n);
+    let mut x: Vec<Vec<C64>> = vec![vec![C64::new(0.0, 0.0); n]; frame + 1];
     for &f in f_hz {
         let w = std::f64::consts::TAU * f;
         let iw = C64::new(0.0, w);
-        let d = &k + &m * C64::new(-w * w, 0.0) + &c * iw;
-        let lu = d.lu();
-        let mut by_force: Vec<Option<DVector<C64>>> = vec![None; frame + 1];
-        let mut by_ground: Option<DVector<C64>> = None;
+        lu.factor(|i, j| C64::new(s.k[(i, j)] - w * w * s.m[(i, j)], w * s.c[(i, j)]));
+        for (r, xr) in x.iter_mut().enumerate() {
+            if !wanted[r] {
+                continue;
+            }
+            for (i, v) in xr.iter_mut().enumerate() {
+                *v = C64::new(
+                    match r {
+                        0 => ground[i],
+                        j => f64::from(u8::from(i + 1 == j)),
+                    },
+                    0.0,
+                );
+            }
+            lu.solve(xr);
+        }
         let delay = (-iw * offset).exp();
         for (p, &(q, floor, r)) in pairs.iter().enumerate() {
-            let x = match r {
-                Reference::Force(j) => by_force[j]
-                    .get_or_insert_with(|| {
-                        let mut e = DVector::from_element(n, C64::new(0.0, 0.0));
-                        e[j - 1] = C64::new(1.0, 0.0);
-                        lu.solve(&e).unwrap_or(e.map(|_| C64::new(f64::NAN, 0.0)))
-                    })
-                    .clone(),
-                Reference::Ground => by_ground
-                    .get_or_insert_with(|| {
-                        lu.solve(&ground)
-                            .unwrap_or(ground.map(|_| C64::new(f64::NAN, 0.0)))
-                    })
-                    .clone(),
+            let xi = match r {
+                Reference::Ground => x[0][floor - 1],
+                Reference::Force(j) => x[j][floor - 1],
             };
-            let xi = x[floor - 1];
             let h = match (q, r) {
                 (Quantity::Displacement, _) => xi,
                 (Quantity::Velocity, _) => iw * xi,
@@ -289,6 +299,79 @@ pub fn model_frf(
         }
     }
     Ok(out)
+}
+
+/// An LU factorization with partial pivoting of an n × n complex matrix,
+/// in place and reused line after line (the FRF's inner loop: no
+/// allocation per line). A singular matrix (an undamped resonance hit
+/// exactly) solves to NaN.
+struct Lu {
+    n: usize,
+    a: Vec<C64>,
+    piv: Vec<usize>,
+}
+
+impl Lu {
+    fn new(n: usize) -> Self {
+        Self {
+            n,
+            a: vec![C64::new(0.0, 0.0); n * n],
+            piv: vec![0; n],
+        }
+    }
+
+    fn factor(&mut self, entry: impl Fn(usize, usize) -> C64) {
+        let n = self.n;
+        for i in 0..n {
+            for j in 0..n {
+                self.a[i * n + j] = entry(i, j);
+            }
+        }
+        for col in 0..n {
+            let p = (col..n)
+                .max_by(|&i, &j| {
+                    self.a[i * n + col]
+                        .norm_sqr()
+                        .total_cmp(&self.a[j * n + col].norm_sqr())
+                })
+                .unwrap_or(col);
+            self.piv[col] = p;
+            if p != col {
+                for j in 0..n {
+                    self.a.swap(col * n + j, p * n + j);
+                }
+            }
+            let d = self.a[col * n + col];
+            for row in col + 1..n {
+                let l = self.a[row * n + col] / d;
+                self.a[row * n + col] = l;
+                for j in col + 1..n {
+                    let u = self.a[col * n + j];
+                    self.a[row * n + j] -= l * u;
+                }
+            }
+        }
+    }
+
+    fn solve(&self, b: &mut [C64]) {
+        let n = self.n;
+        for col in 0..n {
+            b.swap(col, self.piv[col]);
+        }
+        for row in 0..n {
+            for j in 0..row {
+                let v = self.a[row * n + j] * b[j];
+                b[row] -= v;
+            }
+        }
+        for row in (0..n).rev() {
+            for j in row + 1..n {
+                let v = self.a[row * n + j] * b[j];
+                b[row] -= v;
+            }
+            b[row] /= self.a[row * n + row];
+        }
+    }
 }
 
 /// The model's FRFs for the pairs `set` measured, on its lines.
@@ -360,6 +443,8 @@ pub fn rms_log_error_db(set: &FrfSet, model: &[Vec<C64>], band: &[usize]) -> f64
 
 #[cfg(test)]
 mod tests {
+    use nalgebra::DMatrix;
+
     use super::*;
 
     /// One mass on a spring and dashpot: receptance 1/(k − ω²m + iωc), its
