@@ -803,7 +803,15 @@ fn a_model_from_the_drawings_is_updated_to_the_measured_modes() {
         );
         assert!((model / meas - 1.0).abs() < 0.01, "{md}");
     }
-    // The history shows the error falling, in dB.
+    // The history shows the error falling, in dB, revision by revision.
     let h = rths(&["history", s(&d)]);
     assert!(h.contains("error [dB]"), "{h}");
+    let errors: Vec<f64> = h
+        .lines()
+        .skip_while(|l| !l.contains("error [dB]"))
+        .skip(1)
+        .filter_map(|l| l.split_whitespace().nth(1)?.parse().ok())
+        .collect();
+    assert!(errors.len() >= 3, "{h}");
+    assert!(errors.windows(2).all(|w| w[1] < w[0]), "{errors:?}\n{h}");
 }
