@@ -310,9 +310,17 @@ fn three_story() -> (Frame, PathBuf) {
 /// A five-story frame of unequal floors and stories with Rayleigh damping
 /// C = αM + βK, written as a structure file into `d`.
 fn five_story(d: &Path) -> (Frame, PathBuf) {
-    let m = vec![1200.0, 1100.0, 1000.0, 950.0, 800.0];
-    let k = vec![2.4e6, 2.2e6, 2.0e6, 1.8e6, 1.5e6];
-    let n = 5;
+    frame_file(
+        d,
+        vec![1200.0, 1100.0, 1000.0, 950.0, 800.0],
+        vec![2.4e6, 2.2e6, 2.0e6, 1.8e6, 1.5e6],
+    )
+}
+
+/// A frame of floor masses `m` [kg] and story springs `k` [N/m] with
+/// Rayleigh damping C = αM + βK, written as a structure file into `d`.
+fn frame_file(d: &Path, m: Vec<f64>, k: Vec<f64>) -> (Frame, PathBuf) {
+    let n = m.len();
     let mut km = vec![vec![0.0; n]; n];
     for st in 0..n {
         km[st][st] += k[st];
@@ -347,11 +355,11 @@ fn five_story(d: &Path) -> (Frame, PathBuf) {
     let mass: Vec<Vec<f64>> = (0..n)
         .map(|i| (0..n).map(|j| if i == j { m[i] } else { 0.0 }).collect())
         .collect();
-    let path = d.join("five-story.toml");
+    let path = d.join(format!("{n}-story.toml"));
     std::fs::write(
         &path,
         format!(
-            "name = \"five-story test frame\"\nmass_unit = \"kg\"\nstiffness_unit = \"N/m\"\ndamping_unit = \"N*s/m\"\nmass = [{}]\nstiffness = [{}]\ndamping = [{}]\n",
+            "name = \"{n}-story test frame\"\nmass_unit = \"kg\"\nstiffness_unit = \"N/m\"\ndamping_unit = \"N*s/m\"\nmass = [{}]\nstiffness = [{}]\ndamping = [{}]\n",
             fmt(&mass),
             fmt(&km),
             fmt(&c)
@@ -459,6 +467,35 @@ fn five_story_hidden_effects_are_named_and_fixed() {
     ] {
         check(name, &frame, &model, hidden, effect, 25.0);
     }
+}
+
+/// The ends of the range: a single story (a mass on its columns) and
+/// eight.
+#[test]
+fn one_and_eight_story_frames_work_too() {
+    let d = dir("one-eight");
+    let (one, one_file) = frame_file(&d, vec![500.0], vec![1.0e6]);
+    check(
+        "1-story",
+        &one,
+        &one_file,
+        Hidden::Mass(1, 1.1),
+        "floor_mass",
+        25.0,
+    );
+    let (eight, eight_file) = frame_file(
+        &d,
+        (0..8).map(|i| 1000.0 - 40.0 * i as f64).collect(),
+        (0..8).map(|i| 4.0e6 - 2.5e5 * i as f64).collect(),
+    );
+    check(
+        "8-story",
+        &eight,
+        &eight_file,
+        Hidden::Story(6, 0.85),
+        "story_stiffness",
+        25.0,
+    );
 }
 
 #[test]

@@ -320,3 +320,42 @@ fn an_actuator_given_as_a_transfer_function_runs_as_the_named_one() {
     );
     assert!(e4 > 2.0 * e0 && e4 > 0.01, "{e0} → {e4}");
 }
+
+/// The clipped-optimal controller with its H2/LQG design on five floors
+/// (`five-story-sa.toml`): it runs, and it lowers the frame's RMS
+/// response below the same damper held at 0 V.
+#[test]
+fn clipped_optimal_control_on_five_floors_beats_passive_off() {
+    let text = std::fs::read_to_string(root().join("configs/models/five-story-sa.toml")).unwrap();
+    let start = text.find("[controller]").unwrap();
+    let poff = format!(
+        "{}[controller]\nkind = \"passive\"\nvoltage_V = 0.0\n",
+        &text[..start]
+    );
+    let poff = poff.replace(
+        "\"../structures/",
+        &format!("\"{}/", root().join("configs/structures").display()),
+    );
+    let poff_file = tmp("five-story-poff.toml");
+    std::fs::write(&poff_file, poff).unwrap();
+    let sa = simulate("five-story-sa", &tmp("five-sa.csv"), &[]);
+    let out = tmp("five-poff.csv");
+    let o = rths(&[
+        "simulate",
+        "--model",
+        poff_file.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let off = read_csv(&std::fs::read_to_string(&out).unwrap(), "poff").unwrap();
+    let rms = |t: &Table, c: &str| {
+        let v = t.column(c).unwrap();
+        (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt()
+    };
+    for c in ["x1", "x5", "a5"] {
+        let (a, b) = (rms(&sa, c), rms(&off, c));
+        println!("{c}: RMS {a:.5} clipped-optimal, {b:.5} passive-off");
+        assert!(a < 0.99 * b, "{c}: {a} vs {b}");
+    }
+}

@@ -221,8 +221,8 @@ pub(super) fn fit_appendage(
 }
 
 /// The accelerometers' mass on every instrumented floor (a floor with a
-/// channel in the comparison): one mass for all, scanned up to a third of
-/// the lightest such floor's.
+/// channel in the comparison; two at least, else it is `floor_mass`): one
+/// mass for all, scanned up to a third of the lightest such floor's.
 pub(super) fn fit_sensor_mass(ev: &Evaluator) -> Option<(Effect, usize)> {
     let mut floors: Vec<usize> = ev
         .meas
@@ -236,7 +236,8 @@ pub(super) fn fit_sensor_mass(ev: &Evaluator) -> Option<(Effect, usize)> {
         .iter()
         .map(|f| ev.structure.m[(f - 1, f - 1)])
         .fold(f64::INFINITY, f64::min);
-    if floors.is_empty() || !lightest.is_finite() {
+    // On one instrumented floor the sensors' mass is that floor's mass.
+    if floors.len() < 2 || !lightest.is_finite() {
         return None;
     }
     let make = |m: f64| Effect::SensorMass {

@@ -420,7 +420,8 @@ pub fn diagnose(
             ));
         }
     }
-    if wanted(Kind::SensorMass) {
+    // On one instrumented floor the sensors' mass is that floor's mass.
+    if wanted(Kind::SensorMass) && fit.instrumented().len() > 1 {
         jobs.push((
             Kind::SensorMass,
             Box::new(move || vec![sensor_mass(fit_ref)]),
