@@ -94,6 +94,11 @@ pub fn parse_window(s: &str) -> Result<(f64, f64), String> {
 /// Reads a table from CSV, an `rths simulate` MCAP, or a run log MCAP.
 pub fn read_table(path: &Path) -> Result<Table> {
     let source = path.display().to_string();
+    if path.extension().is_some_and(|e| e == "toml") {
+        return Err(bad_input(format!(
+            "{source}: a TOML file (a model or structure?) where a measurement was expected: a table (.csv), a run log (.mcap) or measured FRFs (.csv, .uff)"
+        )));
+    }
     let bytes =
         std::fs::read(path).map_err(|e| bad_input(format!("{source}: cannot read: {e}")))?;
     let is_mcap = bytes.starts_with(mcap::MAGIC);
