@@ -857,18 +857,7 @@ impl StructureFile {
                 source_name: source.to_string(),
                 message: e.to_string(),
             })?;
-            let linear = matches!(
-                e,
-                Effect::StoryStiffness { .. }
-                    | Effect::FloorMass { .. }
-                    | Effect::ModalDamping { .. }
-                    | Effect::Appendage { .. }
-                    | Effect::SensorMass { .. }
-                    | Effect::BaseFlexibility { .. }
-                    | Effect::SensorGain { .. }
-                    | Effect::TimeOffset { .. }
-            );
-            if !linear {
+            if !e.is_linear() {
                 return Err(Error::Parse {
                     source_name: source.to_string(),
                     message: format!(

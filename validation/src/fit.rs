@@ -114,6 +114,42 @@ pub fn nelder_mead(
     simplex.swap_remove(0)
 }
 
+/// How [`multistart`] searches a three-parameter effect [p0, p1, p2]:
+/// from each of `starts` for p0, p1 scanned over `scan` (lo, hi, grid
+/// points) with p2 at `p2`, then Nelder–Mead from the scan's best with
+/// initial `steps` for `iters`, and a restart with `restart` steps for
+/// `restart_iters` (the simplex can collapse early on a long valley).
+pub struct Multistart<'a> {
+    pub starts: &'a [f64],
+    pub scan: (f64, f64, usize),
+    pub p2: f64,
+    pub steps: [f64; 3],
+    pub iters: usize,
+    pub restart: [f64; 3],
+    pub restart_iters: usize,
+}
+
+/// The best of [`Multistart`]'s searches of `f`: (x, f(x)).
+pub fn multistart(f: impl Fn(&[f64]) -> f64, plan: &Multistart) -> (Vec<f64>, f64) {
+    plan.starts
+        .iter()
+        .map(|&p0| {
+            let (lo, hi, grid) = plan.scan;
+            let (p1, _) = scan_then_golden(|p1| f(&[p0, p1, plan.p2]), lo, hi, grid, 10);
+            let (x, v) = nelder_mead(&f, &[p0, p1, plan.p2], &plan.steps, plan.iters);
+            if plan.restart_iters == 0 {
+                (x, v)
+            } else {
+                nelder_mead(&f, &x, &plan.restart, plan.restart_iters)
+            }
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .unwrap_or((
+            vec![plan.starts.first().copied().unwrap_or(0.0), 0.0, plan.p2],
+            f64::INFINITY,
+        ))
+}
+
 /// Bounded Levenberg–Marquardt on the residual vector `r(x)` (`None` or a
 /// non-finite residual: a point outside the model's domain), Jacobian by
 /// forward differences of `h` in each coordinate, every iterate clamped to

@@ -402,6 +402,23 @@ impl Effect {
         e
     }
 
+    /// Whether the effect is a linear change of M, C and K or a linear
+    /// measurement-chain factor: what a structure file may hold and what a
+    /// frame's FRF can show.
+    pub fn is_linear(&self) -> bool {
+        matches!(
+            self,
+            Effect::StoryStiffness { .. }
+                | Effect::FloorMass { .. }
+                | Effect::ModalDamping { .. }
+                | Effect::Appendage { .. }
+                | Effect::SensorMass { .. }
+                | Effect::BaseFlexibility { .. }
+                | Effect::SensorGain { .. }
+                | Effect::TimeOffset { .. }
+        )
+    }
+
     pub fn place(&self) -> Place {
         match self {
             Effect::StoryStiffness { .. }

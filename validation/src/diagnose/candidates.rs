@@ -196,28 +196,19 @@ pub(super) fn fit_appendage(
         frequency_hz: p[1].exp(),
         damping: p[2].exp().min(0.5),
     };
-    [0.02f64, 0.05, 0.15]
-        .into_iter()
-        .map(|mass| {
-            let (lf, _) = fit::scan_then_golden(
-                |lf| ev.eval(&[make(&[mass.ln(), lf, 0.02f64.ln()])]),
-                lo.ln(),
-                top.ln(),
-                48,
-                10,
-            );
-            let (x, _) = fit::nelder_mead(
-                |p| ev.eval(&[make(p)]),
-                &[mass.ln(), lf, 0.02f64.ln()],
-                &[0.7, 0.05, 0.7],
-                120,
-            );
-            // A restart with small steps: the simplex collapses early on
-            // the long valley between mass and frequency.
-            fit::nelder_mead(|p| ev.eval(&[make(p)]), &x, &[0.15, 0.01, 0.2], 60)
-        })
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .map(|(x, _)| (make(&x), 3))
+    let (x, _) = fit::multistart(
+        |p| ev.eval(&[make(p)]),
+        &fit::Multistart {
+            starts: &[0.02f64.ln(), 0.05f64.ln(), 0.15f64.ln()],
+            scan: (lo.ln(), top.ln(), 48),
+            p2: 0.02f64.ln(),
+            steps: [0.7, 0.05, 0.7],
+            iters: 120,
+            restart: [0.15, 0.01, 0.2],
+            restart_iters: 60,
+        },
+    );
+    Some((make(&x), 3))
 }
 
 /// The accelerometers' mass on every instrumented floor (a floor with a
@@ -257,18 +248,17 @@ pub(super) fn fit_base_flexibility(ev: &Evaluator) -> Option<(Effect, usize)> {
         stiffness_ratio: p[1].exp(),
         damping: p[2].exp().min(0.5),
     };
-    let (lk, _) = fit::scan_then_golden(
-        |lk| ev.eval(&[make(&[0.0, lk, 0.05f64.ln()])]),
-        0.5f64.ln(),
-        1000f64.ln(),
-        30,
-        12,
-    );
-    let (x, _) = fit::nelder_mead(
+    let (x, _) = fit::multistart(
         |p| ev.eval(&[make(p)]),
-        &[0.0, lk, 0.05f64.ln()],
-        &[0.7, 0.3, 0.7],
-        120,
+        &fit::Multistart {
+            starts: &[0.0],
+            scan: (0.5f64.ln(), 1000f64.ln(), 30),
+            p2: 0.05f64.ln(),
+            steps: [0.7, 0.3, 0.7],
+            iters: 120,
+            restart: [0.0; 3],
+            restart_iters: 0,
+        },
     );
     Some((make(&x), 3))
 }

@@ -216,25 +216,18 @@ fn appendage(fit: &Fit, floor: usize) -> Found {
         frequency_hz: p[1].exp(),
         damping: p[2].exp().min(0.5),
     };
-    let (x, _) = [0.02f64, 0.1]
-        .into_iter()
-        .map(|mass| {
-            let (lf, _) = fit::scan_then_golden(
-                |lf| fit.error(&[make(&[mass.ln(), lf, 0.02f64.ln()])]),
-                lo.max(0.1).ln(),
-                hi.ln(),
-                64,
-                12,
-            );
-            fit::nelder_mead(
-                |p| fit.error(&[make(p)]),
-                &[mass.ln(), lf, 0.02f64.ln()],
-                &[0.7, 0.03, 0.7],
-                160,
-            )
-        })
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .unwrap_or((vec![0.0; 3], f64::INFINITY));
+    let (x, _) = fit::multistart(
+        |p| fit.error(&[make(p)]),
+        &fit::Multistart {
+            starts: &[0.02f64.ln(), 0.1f64.ln()],
+            scan: (lo.max(0.1).ln(), hi.ln(), 64),
+            p2: 0.02f64.ln(),
+            steps: [0.7, 0.03, 0.7],
+            iters: 160,
+            restart: [0.0; 3],
+            restart_iters: 0,
+        },
+    );
     one(make(&x), 3)
 }
 
@@ -258,25 +251,18 @@ fn base_flexibility(fit: &Fit) -> Found {
         stiffness_ratio: p[1].exp(),
         damping: p[2].exp().min(0.5),
     };
-    let (x, _) = [0.5f64, 2.0]
-        .into_iter()
-        .map(|mass| {
-            let (lk, _) = fit::scan_then_golden(
-                |lk| fit.error(&[make(&[mass.ln(), lk, 0.05f64.ln()])]),
-                0.3f64.ln(),
-                1000f64.ln(),
-                40,
-                16,
-            );
-            fit::nelder_mead(
-                |p| fit.error(&[make(p)]),
-                &[mass.ln(), lk, 0.05f64.ln()],
-                &[0.5, 0.3, 0.7],
-                220,
-            )
-        })
-        .min_by(|a, b| a.1.total_cmp(&b.1))
-        .unwrap_or((vec![0.0; 3], f64::INFINITY));
+    let (x, _) = fit::multistart(
+        |p| fit.error(&[make(p)]),
+        &fit::Multistart {
+            starts: &[0.5f64.ln(), 2.0f64.ln()],
+            scan: (0.3f64.ln(), 1000f64.ln(), 40),
+            p2: 0.05f64.ln(),
+            steps: [0.5, 0.3, 0.7],
+            iters: 220,
+            restart: [0.0; 3],
+            restart_iters: 0,
+        },
+    );
     one(make(&x), 3)
 }
 

@@ -197,7 +197,9 @@ impl FrfSet {
 /// The model's FRFs of `pairs` at `f_hz`, with the model's effects: the
 /// structural ones in M, C, K (appended DOFs included, not measured), the
 /// measurement chain's `sensor_gain` on its channel and `time_offset` as
-/// the phase e^{−iωτ}.
+/// the phase e^{−iωτ}. The plant's effects (damper, actuator) are not the
+/// frame's and are left out; a nonlinear effect (friction, a story law, a
+/// sensor's backlash) or a filter has no FRF here and is an error.
 ///
 /// Per force at floor j: X = D(ω)⁻¹ e_j with D = K − ω²M + iωC (Eq. 3.1 in
 /// the frequency domain). Per ground acceleration: the relative motion
@@ -209,6 +211,16 @@ pub fn model_frf(
     f_hz: &[f64],
     pairs: &[(Quantity, usize, Reference)],
 ) -> Result<Vec<Vec<C64>>, Error> {
+    if let Some((i, e)) = effects_list
+        .iter()
+        .enumerate()
+        .find(|(_, e)| !e.is_linear() && e.place() != rths_models::effects::Place::Plant)
+    {
+        return Err(Error::Data(format!(
+            "effects[{i}]: {} has no FRF (the FRF comparison takes linear effects: story_stiffness, floor_mass, modal_damping, appendage, sensor_mass, base_flexibility, sensor_gain, time_offset)",
+            e.name()
+        )));
+    }
     let s = effects::apply_structure(structure, effects_list)?;
     let n = s.dofs();
     let frame = structure.dofs();

@@ -197,7 +197,7 @@ pub fn measured_modes(set: &FrfSet, band: &[usize]) -> Vec<MeasuredMode> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::frf::model_frf;
+    use crate::frf::virtual_test;
     use rths_models::structure::Structure;
 
     /// On the model's own FRFs (0.05 Hz lines), the fitted modes are the
@@ -211,22 +211,7 @@ mod tests {
             (Quantity::Acceleration, 2, Reference::Force(1)),
             (Quantity::Acceleration, 3, Reference::Force(1)),
         ];
-        let h = model_frf(&s, &[], &f, &pairs).unwrap();
-        let set = FrfSet::new(
-            f,
-            pairs
-                .iter()
-                .zip(h)
-                .map(|(&(quantity, floor, reference), h)| Pair {
-                    quantity,
-                    floor,
-                    reference,
-                    h,
-                })
-                .collect(),
-            "model",
-        )
-        .unwrap();
+        let set = virtual_test(&s, &[], &f, &pairs, 0.0, 1, "model").unwrap();
         let band: Vec<usize> = (0..set.f_hz.len()).collect();
         let got = measured_modes(&set, &band);
         let want = s.modes().unwrap();
