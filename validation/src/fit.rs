@@ -115,9 +115,9 @@ pub fn nelder_mead(
 }
 
 /// How [`multistart`] searches a three-parameter effect [p0, p1, p2]:
-/// from each of `starts` for p0, p1 scanned over `scan` (lo, hi, grid
-/// points) with p2 at `p2`, then Nelder–Mead from the scan's best with
-/// initial `steps` for `iters`, and a restart with `restart` steps for
+/// for each of `starts` for p0, p1 scanned over `scan` (lo, hi, grid
+/// points) with p2 at `p2`; then Nelder–Mead from the best of those scans
+/// with initial `steps` for `iters`, and a restart with `restart` steps for
 /// `restart_iters` (the simplex can collapse early on a long valley).
 pub struct Multistart<'a> {
     pub starts: &'a [f64],
@@ -129,25 +129,24 @@ pub struct Multistart<'a> {
     pub restart_iters: usize,
 }
 
-/// The best of [`Multistart`]'s searches of `f`: (x, f(x)).
+/// [`Multistart`]'s search of `f`: (x, f(x)).
 pub fn multistart(f: impl Fn(&[f64]) -> f64, plan: &Multistart) -> (Vec<f64>, f64) {
-    plan.starts
+    let (lo, hi, grid) = plan.scan;
+    let x0 = plan
+        .starts
         .iter()
         .map(|&p0| {
-            let (lo, hi, grid) = plan.scan;
-            let (p1, _) = scan_then_golden(|p1| f(&[p0, p1, plan.p2]), lo, hi, grid, 10);
-            let (x, v) = nelder_mead(&f, &[p0, p1, plan.p2], &plan.steps, plan.iters);
-            if plan.restart_iters == 0 {
-                (x, v)
-            } else {
-                nelder_mead(&f, &x, &plan.restart, plan.restart_iters)
-            }
+            let (p1, v) = scan_then_golden(|p1| f(&[p0, p1, plan.p2]), lo, hi, grid, 10);
+            ([p0, p1, plan.p2], v)
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
-        .unwrap_or((
-            vec![plan.starts.first().copied().unwrap_or(0.0), 0.0, plan.p2],
-            f64::INFINITY,
-        ))
+        .map_or([0.0, lo, plan.p2], |(x, _)| x);
+    let (x, v) = nelder_mead(&f, &x0, &plan.steps, plan.iters);
+    if plan.restart_iters == 0 {
+        (x, v)
+    } else {
+        nelder_mead(&f, &x, &plan.restart, plan.restart_iters)
+    }
 }
 
 /// Bounded Levenberg–Marquardt on the residual vector `r(x)` (`None` or a

@@ -173,11 +173,11 @@ pub(super) fn fit_structural(ev: &Evaluator, kind: Kind) -> Option<(Effect, usiz
 
 /// A coupled oscillator on `floor`. Its frequency is scanned over the
 /// band, from half the first mode to the top of the compared band, at a
-/// light, a middling and a heavy mass (2, 5 and 15 %, ζ 2 %): a light appendage tuned
-/// above the highest mode barely moves the error at a heavy mass's best
-/// frequency, so one mass alone can miss it. Mass ratio, frequency and
-/// damping are then fitted together by Nelder–Mead on their logarithms
-/// from each scan's best, and the best fit is kept. `modes_hz`: the
+/// light, a middling and a heavy mass (2, 5 and 15 %, ζ 2 %): a light
+/// appendage tuned above the highest mode barely moves the error at a
+/// heavy mass's best frequency, so one mass alone can miss it. Mass
+/// ratio, frequency and damping are then fitted together by Nelder–Mead
+/// on their logarithms from the best of the scans, with a restart. `modes_hz`: the
 /// nominal model's modes. One search per floor, so the floors share the
 /// cores.
 pub(super) fn fit_appendage(
@@ -200,12 +200,12 @@ pub(super) fn fit_appendage(
         |p| ev.eval(&[make(p)]),
         &fit::Multistart {
             starts: &[0.02f64.ln(), 0.05f64.ln(), 0.15f64.ln()],
-            scan: (lo.ln(), top.ln(), 48),
+            scan: (lo.ln(), top.ln(), 32),
             p2: 0.02f64.ln(),
             steps: [0.7, 0.05, 0.7],
-            iters: 120,
+            iters: 90,
             restart: [0.15, 0.01, 0.2],
-            restart_iters: 60,
+            restart_iters: 40,
         },
     );
     Some((make(&x), 3))
@@ -255,7 +255,7 @@ pub(super) fn fit_base_flexibility(ev: &Evaluator) -> Option<(Effect, usize)> {
             scan: (0.5f64.ln(), 1000f64.ln(), 30),
             p2: 0.05f64.ln(),
             steps: [0.7, 0.3, 0.7],
-            iters: 120,
+            iters: 80,
             restart: [0.0; 3],
             restart_iters: 0,
         },
