@@ -424,7 +424,6 @@ fn print_diagnosis(d: &FrfDiagnosis, measured: &Path, model: &Path) -> String {
         d.baseline_error
     );
     for (i, c) in d.candidates.iter().enumerate() {
-        let params: Vec<String> = c.params.iter().map(|p| p.to_string()).collect();
         let _ = writeln!(
             t,
             "{:>4}  {:<20} {:10.3} {:7.0}  {}",
@@ -432,7 +431,7 @@ fn print_diagnosis(d: &FrfDiagnosis, measured: &Path, model: &Path) -> String {
             c.effect,
             c.error,
             c.score,
-            params.join(" ")
+            c.params
         );
     }
     let _ = writeln!(t, "\nverdict: {}", d.verdict);

@@ -387,7 +387,9 @@ fn rounds(
     let data = d.join("measured.csv");
     write_table(&data, &f, &measured, false);
     let truth = rms_db(&clean, &measured);
-    let mut current = model.to_path_buf();
+    // A copy, so that the history ledger goes beside it, not the shipped file.
+    let mut current = d.join("round0.toml");
+    std::fs::copy(model, &current).unwrap();
     let mut verdicts = Vec::new();
     for r in 1..=rounds {
         let (out, js) = (

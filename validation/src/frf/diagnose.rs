@@ -42,8 +42,11 @@ const DAMPING_TOLERANCE: f64 = 0.10;
 #[derive(Debug, Clone, Serialize)]
 pub struct FrfCandidate {
     pub effect: String,
-    /// The fitted effects' parameters, as the model file spells them.
-    pub params: Vec<serde_json::Value>,
+    /// The fitted parameters, as the model file spells them: one
+    /// effect's table, or for a family fitted together (every story's
+    /// stiffness) each key's values in a list, `{"story": [1, 2, 3],
+    /// "factor": [0.93, 1.06, 0.95]}`.
+    pub params: serde_json::Value,
     /// Band RMS log-magnitude error with it [dB].
     pub error: f64,
     /// ΔBIC over the nominal model.
@@ -332,6 +335,26 @@ fn size_of(found: &[Effect], nominal: &Structure, nominal_damping: &[f64]) -> (f
     (size, limit)
 }
 
+/// One effect's parameters, or a family's as lists per key.
+fn merged_params(found: &[Effect]) -> serde_json::Value {
+    let tables: Vec<serde_json::Value> = found.iter().map(crate::diagnose::params_json).collect();
+    if let [one] = tables.as_slice() {
+        return one.clone();
+    }
+    let mut merged = serde_json::Map::new();
+    for t in &tables {
+        for (k, v) in t.as_object().into_iter().flatten() {
+            let slot = merged
+                .entry(k.clone())
+                .or_insert_with(|| serde_json::Value::Array(Vec::new()));
+            if let Some(list) = slot.as_array_mut() {
+                list.push(v.clone());
+            }
+        }
+    }
+    serde_json::Value::Object(merged)
+}
+
 fn describe(found: &[Effect]) -> String {
     found
         .iter()
@@ -452,7 +475,7 @@ pub fn diagnose(
             let (size, limit) = size_of(&fitted, &frame, &nominal_damping);
             Some(FrfCandidate {
                 effect: fitted[0].name().to_string(),
-                params: fitted.iter().map(crate::diagnose::params_json).collect(),
+                params: merged_params(&fitted),
                 error,
                 score: fit.score(e0, error, k),
                 parameters: k,
