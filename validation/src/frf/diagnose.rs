@@ -140,8 +140,9 @@ fn one(e: Effect, k: usize) -> Found {
     (vec![e], k)
 }
 
-/// A factor per story or floor (`make(i, factor)`), each alone; and, when
-/// `joint`, all of them together by Nelder–Mead from the single fits.
+/// A factor per story or floor (`make(i, factor)`), each alone by a scan
+/// and golden section; and, when `joint`, all of them together by
+/// Nelder–Mead on their logarithms from the nominal, with a restart.
 fn factors(
     fit: &Fit,
     n: usize,
