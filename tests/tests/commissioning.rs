@@ -468,10 +468,13 @@ fn physical_process(run: &str) -> Option<u32> {
 fn stalls_of_the_physical_host_resync_instead_of_tripping_the_velocity_interlock() {
     let _alone = rths_tests::realtime_alone();
     let dir = tmp("stall");
+    // The target's own watchdog (200 ms as shipped) is not under test: a
+    // 150 ms stop, with the time to spawn `kill` on a loaded host, comes
+    // near it, and the watchdog ending the run is a different safe path.
     let launch = lab_launch(
         &dir,
         &root().join("configs/models/rths-sa.toml"),
-        &[("duration_s", "60.0")],
+        &[("duration_s", "60.0"), ("watchdog_ms", "1000.0")],
     );
     let l = launch.to_str().unwrap();
     let mut target = spawn_target(l, &dir.join("target.csv"), &[]);
