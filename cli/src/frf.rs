@@ -106,6 +106,12 @@ pub struct Subject {
 
 /// Loads a model file (one with a `[structure]` table) or a structure file.
 pub fn subject(path: &Path) -> Result<Subject> {
+    if path.extension().is_none_or(|e| e != "toml") {
+        return Err(bad_input(format!(
+            "{}: against measured FRFs the model is a model or structure file (.toml)",
+            path.display()
+        )));
+    }
     let text = std::fs::read_to_string(path)
         .map_err(|e| bad_input(format!("{}: cannot read: {e}", path.display())))?;
     let is_model = text
