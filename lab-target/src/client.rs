@@ -148,6 +148,13 @@ pub struct UdpTarget {
     /// When the first and the last command went out.
     first_sent: Option<Instant>,
     sent_at: Option<Instant>,
+    /// When this host last resumed from a stall of its own (a gap between
+    /// two commands beyond half the timeout: the process stopped or
+    /// starved). The target's silence is counted from there at the
+    /// earliest: it cannot answer commands this host did not send, so a
+    /// stall here is not the target's silence. The target still has the
+    /// whole timeout after the resume to answer.
+    resumed: Option<Instant>,
     /// Returning to zero after a stop: trials at the loop's rate, a silent
     /// target no longer a fault.
     safe: bool,
@@ -204,6 +211,7 @@ impl UdpTarget {
             heard: None,
             first_sent: None,
             sent_at: None,
+            resumed: None,
             safe: false,
             deaf: false,
             silent_before_safe_ms: None,
@@ -242,6 +250,9 @@ impl UdpTarget {
             PlantFault::Backend(format!("sending to the target {}: {e}", self.target))
         })?;
         let now = Instant::now();
+        if self.sent_at.is_some_and(|at| now - at > self.timeout / 2) {
+            self.resumed = Some(now);
+        }
         self.counts.sent += 1;
         self.first_sent.get_or_insert(now);
         self.sent_at = Some(now);
@@ -350,10 +361,12 @@ impl UdpTarget {
     }
 
     /// How long the target has been silent: since its last valid
-    /// measurement, or since the first command when none came.
+    /// measurement, or since the first command when none came, and at the
+    /// earliest since this host resumed from a stall of its own.
     fn silent_for(&self) -> Duration {
         self.heard
             .or(self.first_sent)
+            .max(self.resumed)
             .map_or(Duration::ZERO, |t| t.elapsed())
     }
 
@@ -646,6 +659,27 @@ mod tests {
         fake.send_to(&l.measurement.encode(&m), plant).unwrap();
         let e = udp.daq_response().unwrap_err().to_string();
         assert!(e.starts_with("the target's interlock tripped"), "{e}");
+    }
+
+    #[test]
+    fn a_stall_of_this_host_is_not_the_targets_silence() {
+        // Free-running: answered, then this process stalls past the
+        // timeout (no command sent). On resume the target gets the whole
+        // timeout again before its silence is a fault.
+        let (mut udp, fake, l) = pair(Answering::FreeRunning);
+        udp.set_trial(trial(0.0)).unwrap();
+        let (_, plant) = command(&fake, &l);
+        fake.send_to(&l.measurement.encode(&answer(1, 0.0, 1.0)), plant)
+            .unwrap();
+        std::thread::sleep(Duration::from_millis(5));
+        assert_eq!(udp.daq_response().unwrap().fd, 1.0);
+        std::thread::sleep(Duration::from_millis(80));
+        udp.set_trial(trial(0.0)).unwrap();
+        assert_eq!(udp.daq_response().unwrap().fd, 1.0, "held, not a fault");
+        // Still silent a timeout after the resume: a fault.
+        std::thread::sleep(Duration::from_millis(60));
+        let e = udp.daq_response().unwrap_err().to_string();
+        assert!(e.contains("is silent"), "{e}");
     }
 
     #[test]
