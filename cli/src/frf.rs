@@ -28,7 +28,7 @@ use crate::{
 pub struct FrfArgs {
     /// FRF band "LO,HI" [Hz] the error and the fits use (default: every
     /// line above 0 Hz).
-    #[arg(long, value_parser = crate::compare::parse_window)]
+    #[arg(long, value_parser = parse_band)]
     pub band: Option<(f64, f64)>,
     /// The FRF kind when the file does not say: accelerance, mobility or
     /// receptance.
@@ -38,6 +38,19 @@ pub struct FrfArgs {
     /// "g/N" (default SI: m/s^2/N, m/s/N, m/N).
     #[arg(long)]
     pub unit: Option<String>,
+}
+
+/// `LO,HI` [Hz], 0 ≤ LO < HI.
+fn parse_band(s: &str) -> std::result::Result<(f64, f64), String> {
+    let (lo, hi) = s.split_once(',').ok_or("expected LO,HI in Hz")?;
+    let (lo, hi): (f64, f64) = (
+        lo.trim().parse().map_err(|_| "LO is not a number")?,
+        hi.trim().parse().map_err(|_| "HI is not a number")?,
+    );
+    if !(lo.is_finite() && hi.is_finite() && lo >= 0.0 && hi > lo) {
+        return Err("expected 0 ≤ LO < HI".into());
+    }
+    Ok((lo, hi))
 }
 
 /// Whether `path` holds FRFs: a `.uff`/`.unv` file, or a table whose
@@ -381,8 +394,7 @@ pub fn diagnose(
                     d.baseline_error,
                     w.error
                 );
-                let text =
-                    crate::diagnose::applied_model_text(model, path, &w.fitted, false, &note)?;
+                let text = crate::apply::applied_model_text(model, path, &w.fitted, false, &note)?;
                 std::fs::write(path, text)
                     .map_err(|e| bad_input(format!("--apply {}: {e}", path.display())))?;
                 print_stdout(&format!("wrote {} (with {})\n", path.display(), w.effect));

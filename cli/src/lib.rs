@@ -2,6 +2,7 @@
 //! build with node kinds or plant backends of its own runs the same command
 //! on its registry ([`main_with`]; `src/main.rs` is the stock one).
 
+mod apply;
 mod benchmark;
 mod compare;
 mod diagnose;
