@@ -63,6 +63,15 @@ fn m3(rows: [[f64; 3]; 3]) -> DMatrix<f64> {
 }
 
 impl Structure {
+    /// The smallest lumped mass M[i][i] among `floors` (1-based) [kg]; +∞
+    /// for none: the scale an added mass (a sensor's) is judged against.
+    pub fn lightest_floor(&self, floors: &[usize]) -> f64 {
+        floors
+            .iter()
+            .map(|f| self.m[(f - 1, f - 1)])
+            .fold(f64::INFINITY, f64::min)
+    }
+
     /// Checks sizes, finiteness and definiteness (M and K must be positive
     /// definite, C positive semi-definite) so that a typo in a model file
     /// becomes an error instead of an unstable run.

@@ -171,6 +171,28 @@ pub(super) fn fit_structural(ev: &Evaluator, kind: Kind) -> Option<(Effect, usiz
     Some((best, 1))
 }
 
+/// An appendage on `floor` from the searches' parameters
+/// [ln mass ratio, ln frequency, ln damping], the ratio at most 1 and the
+/// damping at most 0.5 (both domains search it this way).
+pub(crate) fn appendage_of(floor: usize, p: &[f64]) -> Effect {
+    Effect::Appendage {
+        floor,
+        mass_ratio: p[0].exp().min(1.0),
+        frequency_hz: p[1].exp(),
+        damping: p[2].exp().min(0.5),
+    }
+}
+
+/// A flexible base from [ln mass ratio, ln stiffness ratio, ln damping],
+/// the damping at most 0.5.
+pub(crate) fn base_of(p: &[f64]) -> Effect {
+    Effect::BaseFlexibility {
+        mass_ratio: p[0].exp(),
+        stiffness_ratio: p[1].exp(),
+        damping: p[2].exp().min(0.5),
+    }
+}
+
 /// A coupled oscillator on `floor`. Its frequency is scanned over the
 /// band, from half the first mode to the top of the compared band, at a
 /// light, a middling and a heavy mass (2, 5 and 15 %, ζ 2 %): a light
@@ -190,12 +212,7 @@ pub(super) fn fit_appendage(
     if top.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
-    let make = |p: &[f64]| Effect::Appendage {
-        floor,
-        mass_ratio: p[0].exp().min(1.0),
-        frequency_hz: p[1].exp(),
-        damping: p[2].exp().min(0.5),
-    };
+    let make = |p: &[f64]| appendage_of(floor, p);
     let (x, _) = fit::multistart(
         |p| ev.eval(&[make(p)]),
         &fit::Multistart {
@@ -223,10 +240,7 @@ pub(super) fn fit_sensor_mass(ev: &Evaluator) -> Option<(Effect, usize)> {
         .collect();
     floors.sort_unstable();
     floors.dedup();
-    let lightest = floors
-        .iter()
-        .map(|f| ev.structure.m[(f - 1, f - 1)])
-        .fold(f64::INFINITY, f64::min);
+    let lightest = ev.structure.lightest_floor(&floors);
     // On one instrumented floor the sensors' mass is that floor's mass.
     if floors.len() < 2 || !lightest.is_finite() {
         return None;
@@ -243,11 +257,7 @@ pub(super) fn fit_sensor_mass(ev: &Evaluator) -> Option<(Effect, usize)> {
 /// base as heavy as floor 1, then mass, stiffness and damping together by
 /// Nelder–Mead on their logarithms.
 pub(super) fn fit_base_flexibility(ev: &Evaluator) -> Option<(Effect, usize)> {
-    let make = |p: &[f64]| Effect::BaseFlexibility {
-        mass_ratio: p[0].exp(),
-        stiffness_ratio: p[1].exp(),
-        damping: p[2].exp().min(0.5),
-    };
+    let make = base_of;
     let (x, _) = fit::multistart(
         |p| ev.eval(&[make(p)]),
         &fit::Multistart {

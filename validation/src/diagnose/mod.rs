@@ -47,6 +47,7 @@ pub use report::{
 
 use crate::{Error, measured::Measured};
 use candidates::*;
+pub(crate) use candidates::{appendage_of, base_of};
 use evaluator::Evaluator;
 
 /// ΔBIC a candidate needs over the nominal model to be the verdict (Kass &

@@ -128,10 +128,7 @@ pub(super) fn tolerance(
             )
         }
         Effect::SensorMass { floors, mass_kg } => {
-            let m = floors
-                .iter()
-                .map(|f| ev.structure.m[(f - 1, f - 1)])
-                .fold(f64::INFINITY, f64::min);
+            let m = ev.structure.lightest_floor(floors);
             Tolerance::new(
                 *mass_kg / m,
                 FACTOR_TOLERANCE,

@@ -26,7 +26,7 @@ use super::{
 use crate::{
     Error,
     diagnose::{
-        EVIDENCE_THRESHOLD, MIN_IMPROVEMENT,
+        EVIDENCE_THRESHOLD, MIN_IMPROVEMENT, appendage_of, base_of,
         significance::{self, model_error_cut},
     },
     fit,
@@ -214,12 +214,7 @@ fn appendage(fit: &Fit, floor: usize) -> Found {
         fit.set.f_hz[fit.band[0]],
         fit.set.f_hz[fit.band[fit.band.len() - 1]],
     );
-    let make = |p: &[f64]| Effect::Appendage {
-        floor,
-        mass_ratio: p[0].exp().min(1.0),
-        frequency_hz: p[1].exp(),
-        damping: p[2].exp().min(0.5),
-    };
+    let make = |p: &[f64]| appendage_of(floor, p);
     let (x, _) = fit::multistart(
         |p| fit.error(&[make(p)]),
         &fit::Multistart {
@@ -237,10 +232,7 @@ fn appendage(fit: &Fit, floor: usize) -> Found {
 
 fn sensor_mass(fit: &Fit) -> Found {
     let floors = fit.instrumented();
-    let lightest = floors
-        .iter()
-        .map(|f| fit.structure.m[(f - 1, f - 1)])
-        .fold(f64::INFINITY, f64::min);
+    let lightest = fit.structure.lightest_floor(&floors);
     let make = |m: f64| Effect::SensorMass {
         floors: floors.clone(),
         mass_kg: m.max(0.0),
@@ -250,11 +242,7 @@ fn sensor_mass(fit: &Fit) -> Found {
 }
 
 fn base_flexibility(fit: &Fit) -> Found {
-    let make = |p: &[f64]| Effect::BaseFlexibility {
-        mass_ratio: p[0].exp(),
-        stiffness_ratio: p[1].exp(),
-        damping: p[2].exp().min(0.5),
-    };
+    let make = base_of;
     let (x, _) = fit::multistart(
         |p| fit.error(&[make(p)]),
         &fit::Multistart {
@@ -321,10 +309,7 @@ fn size_of(found: &[Effect], nominal: &Structure, nominal_damping: &[f64]) -> (f
             }
             Effect::Appendage { mass_ratio, .. } => size = size.max(*mass_ratio),
             Effect::SensorMass { floors, mass_kg } => {
-                let m = floors
-                    .iter()
-                    .map(|f| nominal.m[(f - 1, f - 1)])
-                    .fold(f64::INFINITY, f64::min);
+                let m = nominal.lightest_floor(floors);
                 size = size.max(mass_kg / m);
             }
             Effect::BaseFlexibility {
