@@ -91,18 +91,22 @@ pub fn parse_window(s: &str) -> Result<(f64, f64), String> {
     Ok((a, b))
 }
 
-/// Reads a table from CSV, an `rths simulate` MCAP, or a run log MCAP.
+/// Reads a table from CSV, a MAT-file, an `rths simulate` MCAP, or a run
+/// log MCAP.
 pub fn read_table(path: &Path) -> Result<Table> {
     let source = path.display().to_string();
     if path.extension().is_some_and(|e| e == "toml") {
         return Err(bad_input(format!(
-            "{source}: a TOML file (a model or structure?) where a measurement was expected: a table (.csv), a run log (.mcap) or measured FRFs (.csv, .uff)"
+            "{source}: a TOML file (a model or structure?) where a measurement was expected: a table (.csv, .mat), a run log (.mcap) or measured FRFs (.csv, .uff)"
         )));
     }
     let bytes =
         std::fs::read(path).map_err(|e| bad_input(format!("{source}: cannot read: {e}")))?;
     let is_mcap = bytes.starts_with(mcap::MAGIC);
-    let mut table = if is_mcap {
+    let is_mat = rths_recording::mat::is_mat(&bytes);
+    let mut table = if is_mat {
+        rths_recording::mat::read(&bytes, &source).map_err(bad_input)?
+    } else if is_mcap {
         match read_mcap(&bytes, Some(SIMULATE_TOPIC), &source) {
             Ok(t) => t,
             Err(_) => log::table(&log::read(&bytes, &source)?, &source)?,
@@ -118,8 +122,8 @@ pub fn read_table(path: &Path) -> Result<Table> {
     let t = &table.columns[it];
     let n = t.len();
     let base = TimeBase::fit(t).map_err(|e| {
-        // CSV rows count from the header (line 1); MCAP rows from 0.
-        let at = if is_mcap {
+        // CSV rows count from the header (line 1); MCAP and MAT rows from 0.
+        let at = if is_mcap || is_mat {
             format!("{source}: sample {}", e.row())
         } else {
             format!("{source}:{}", e.row() + 2)

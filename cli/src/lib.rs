@@ -11,6 +11,7 @@ mod frf;
 mod history;
 mod identify;
 mod launch;
+mod live;
 mod log;
 mod relay;
 mod report;
@@ -83,6 +84,8 @@ enum Command {
     /// Inspect, export or recover a run's MCAP log.
     #[command(subcommand)]
     Log(log::Command),
+    #[command(subcommand)]
+    Live(live::Command),
 }
 
 #[derive(Subcommand)]
@@ -117,6 +120,7 @@ pub fn main_with(build: Registry) {
         Command::Study(args) => study::run(&args),
         Command::History(args) => history::run(&args),
         Command::Log(cmd) => log::run(&cmd),
+        Command::Live(cmd) => live::run(&cmd),
         Command::Relay(args) => relay::run(&args),
         Command::Target(args) => target::run(&args),
         Command::Excite(args) => excite::run(&args),

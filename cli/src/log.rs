@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Result;
 use rths_app::error::{bad_input, print_stdout};
 use rths_recording::{
+    mat,
     runlog::{self, RunLog, analysis::tick_lateness, reader::seq_gaps},
     table::{CsvWriter, Table},
 };
@@ -15,13 +16,17 @@ pub enum Command {
     /// Topics, message counts, sequence gaps and duration; for a realtime run,
     /// each topic's publish lateness against its tick.
     Info { mcap: PathBuf },
-    /// Export the measurement-table columns (t, ag, x1..x3, v1..v3, a1..a3, fd, xd, v_cmd).
+    /// Export the measurement-table columns (t, ag, x1..xn, v1..vn, a1..an, fd, xd, v_cmd).
     Export {
         mcap: PathBuf,
-        /// Write CSV (the only format so far; the flag makes it explicit).
-        #[arg(long)]
+        /// Write CSV (the same as `--format csv`).
+        #[arg(long, conflicts_with = "format")]
         csv: bool,
-        /// Output file (default: standard output).
+        /// csv, or mat: a MATLAB MAT-file (Level 5), one N×1 variable per
+        /// column and the struct `rths` with the run's metadata (needs --out).
+        #[arg(long, value_enum)]
+        format: Option<Format>,
+        /// Output file (default: standard output; a .mat name means --format mat).
         #[arg(long)]
         out: Option<PathBuf>,
     },
@@ -32,6 +37,13 @@ pub enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+}
+
+/// What `rths log export` writes.
+#[derive(Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Format {
+    Csv,
+    Mat,
 }
 
 /// Reads a run log; a file that is not one is bad input naming it.
@@ -95,21 +107,48 @@ pub fn run(cmd: &Command) -> Result<()> {
                 Err(bad_input(log.truncated(&source)))
             }
         }
-        Command::Export { mcap, csv: _, out } => {
+        Command::Export {
+            mcap,
+            csv,
+            format,
+            out,
+        } => {
             let (bytes, source) = load(mcap)?;
             let log = read(&bytes, &source)?;
             let table = table(&log, &source)?;
-            let names: Vec<&str> = table.names.iter().map(String::as_str).collect();
-            let mut w = CsvWriter::new(Vec::new(), &names)?;
-            for i in 0..table.rows() {
-                let row: Vec<f64> = table.columns.iter().map(|c| c[i]).collect();
-                w.write_row(&row)?;
-            }
-            let text = w.finish()?;
+            let by_name = out
+                .as_ref()
+                .is_some_and(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("mat")));
+            let format = match (format, csv) {
+                (Some(f), _) => *f,
+                (None, true) => Format::Csv,
+                (None, false) if by_name => Format::Mat,
+                (None, false) => Format::Csv,
+            };
+            let bytes = match format {
+                Format::Csv => {
+                    let names: Vec<&str> = table.names.iter().map(String::as_str).collect();
+                    let mut w = CsvWriter::new(Vec::new(), &names)?;
+                    for i in 0..table.rows() {
+                        let row: Vec<f64> = table.columns.iter().map(|c| c[i]).collect();
+                        w.write_row(&row)?;
+                    }
+                    w.finish()?
+                }
+                Format::Mat => {
+                    if out.is_none() {
+                        return Err(bad_input(
+                            "--format mat writes a binary file: give it --out FILE.mat",
+                        ));
+                    }
+                    mat::write(Vec::new(), &table, &export_metadata(&log, &table, &source))
+                        .map_err(bad_input)?
+                }
+            };
             match out {
-                Some(p) => std::fs::write(p, text)
+                Some(p) => std::fs::write(p, bytes)
                     .map_err(|e| bad_input(format!("--out {}: {e}", p.display())))?,
-                None => print_stdout(&String::from_utf8_lossy(&text)),
+                None => print_stdout(&String::from_utf8_lossy(&bytes)),
             }
             Ok(())
         }
@@ -128,4 +167,24 @@ pub fn run(cmd: &Command) -> Result<()> {
             Ok(())
         }
     }
+}
+
+/// A run log's metadata for its MAT export: the run, its source file and
+/// the rate of its table.
+fn export_metadata(log: &RunLog, table: &Table, source: &str) -> Vec<(String, mat::Meta)> {
+    let t = table.column("t").unwrap_or_default();
+    let fs = match t {
+        [first, .., last] => (t.len() - 1) as f64 / (last - first),
+        _ => f64::NAN,
+    };
+    let mut fields = std::collections::BTreeMap::new();
+    if let Some(run) = (log.channels.keys().next()).and_then(|k| k.split('/').nth(1)) {
+        fields.insert("run".to_string(), run.to_string());
+    }
+    fields.insert("source".into(), source.into());
+    fields.insert(
+        "exported_by".into(),
+        concat!("rths ", env!("CARGO_PKG_VERSION")).into(),
+    );
+    mat::metadata(&table.names, fs, &fields)
 }

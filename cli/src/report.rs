@@ -17,16 +17,7 @@ pub fn is_floor_channel(name: &str) -> bool {
         .is_some_and(|(q, i)| (q == "x" || q == "a") && i.parse::<usize>().is_ok_and(|i| i >= 1))
 }
 
-/// SI unit of a measurement-table channel.
-pub fn unit(name: &str) -> &'static str {
-    match name.chars().next() {
-        Some('x') => "m",
-        Some('a') => "m/s²",
-        Some('f') => "N",
-        Some('v') => "V",
-        _ => "",
-    }
-}
+pub use rths_models::sample::unit;
 
 /// One channel: the reference (measured) and one or more candidates.
 pub struct Channel<'a> {

@@ -12,7 +12,10 @@ use anyhow::{Context, Result};
 use indicatif::{ProgressBar, ProgressStyle};
 use rths_models::sample::Sample;
 use rths_nodes::sim::Simulation;
-use rths_recording::table::{CsvWriter, McapTableWriter, SIMULATE_TOPIC};
+use rths_recording::{
+    mat,
+    table::{CsvWriter, McapTableWriter, SIMULATE_TOPIC, Table},
+};
 
 use rths_app::{bad_input, fault, load};
 
@@ -36,7 +39,7 @@ pub struct Args {
     /// Past the record's end the ground is at rest (free vibration).
     #[arg(long)]
     duration: Option<f64>,
-    /// Output table: .csv or .mcap. Columns t, ag, x1..x3, v1..v3, a1..a3, fd, xd, v_cmd.
+    /// Output table: .csv, .mcap or .mat (MATLAB). Columns t, ag, x1..x3, v1..v3, a1..a3, fd, xd, v_cmd.
     #[arg(long)]
     out: Option<PathBuf>,
 }
@@ -44,6 +47,12 @@ pub struct Args {
 enum Sink {
     Csv(CsvWriter<BufWriter<File>>),
     Mcap(Box<McapTableWriter<BufWriter<File>>>),
+    /// A MAT-file is written whole at the end: the rows are kept.
+    Mat {
+        out: BufWriter<File>,
+        table: Table,
+        metadata: BTreeMap<String, String>,
+    },
 }
 
 impl Sink {
@@ -51,6 +60,11 @@ impl Sink {
         match self {
             Sink::Csv(w) => w.write_row(values)?,
             Sink::Mcap(w) => w.write_row(values)?,
+            Sink::Mat { table, .. } => {
+                for (c, v) in table.columns.iter_mut().zip(values) {
+                    c.push(*v);
+                }
+            }
         }
         Ok(())
     }
@@ -58,6 +72,18 @@ impl Sink {
         let mut f = match self {
             Sink::Csv(w) => w.finish()?,
             Sink::Mcap(w) => w.finish()?,
+            Sink::Mat {
+                out,
+                table,
+                metadata,
+            } => {
+                let fs = metadata
+                    .get("rate_hz")
+                    .and_then(|r| r.parse().ok())
+                    .unwrap_or(f64::NAN);
+                let meta = mat::metadata(&table.names, fs, &metadata);
+                mat::write(out, &table, &meta)?
+            }
         };
         f.flush()?;
         Ok(())
@@ -91,9 +117,17 @@ fn open_sink(
             columns,
             metadata,
         )?)),
+        Some("mat") => Sink::Mat {
+            out: open()?,
+            table: Table {
+                names: columns.iter().map(|c| c.to_string()).collect(),
+                columns: vec![Vec::new(); columns.len()],
+            },
+            metadata,
+        },
         _ => {
             return Err(bad_input(format!(
-                "--out {}: unknown output format; expected a .csv or .mcap file name",
+                "--out {}: unknown output format; expected a .csv, .mcap or .mat file name",
                 out.display()
             )));
         }

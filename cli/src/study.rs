@@ -109,6 +109,7 @@ fn graph_run(
     crate::log::run(&crate::log::Command::Export {
         mcap: graph_dir.join(format!("{run}.mcap")),
         csv: true,
+        format: None,
         out: Some(out_csv.to_path_buf()),
     })
 }

@@ -78,6 +78,36 @@ pub fn device_channels(i: usize) -> [String; 3] {
     }
 }
 
+/// SI unit of a measurement-table column (by its name's family: `t`, `ag`,
+/// `x1`, `v1`, `a1`, `fd`, `xd`, `v_cmd`, `fd_2`, …); "" when unknown.
+pub fn unit(column: &str) -> &'static str {
+    if column.starts_with("v_cmd") {
+        return "V";
+    }
+    let family = column.split('_').next().unwrap_or(column);
+    match family.trim_end_matches(|c: char| c.is_ascii_digit()) {
+        "t" => "s",
+        "ag" | "a" => "m/s²",
+        "x" | "xd" => "m",
+        "v" => "m/s",
+        "f" | "fd" => "N",
+        _ => "",
+    }
+}
+
+#[cfg(test)]
+mod unit_tests {
+    #[test]
+    fn each_column_family_has_its_unit() {
+        let u: Vec<&str> = [
+            "t", "ag", "x2", "v1", "a3", "fd", "xd_2", "v_cmd", "v_cmd_2", "q",
+        ]
+        .map(super::unit)
+        .to_vec();
+        assert_eq!(u, ["s", "m/s²", "m", "m/s", "m/s²", "N", "m", "V", "V", ""]);
+    }
+}
+
 impl Sample {
     /// Column names of a run of `floors` floors and `substructures`
     /// physical substructures, in the order of [`Sample::values`]: t, ag,

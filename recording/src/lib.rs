@@ -1,6 +1,7 @@
 //! The records of a run, written and read in one place:
 //! - [`table`]: run tables (named f64 columns at a uniform rate) as CSV and
 //!   as MCAP, bit-exact both ways;
+//! - [`mat`]: the same tables as MATLAB MAT-files (Level 5);
 //! - [`runlog`]: the graph's run log, one MCAP file per run (the logger
 //!   writes it; `rths log`, `rths launch` and the tests read it);
 //! - [`summary`]: the run summary `rths launch` writes beside the log;
@@ -10,6 +11,7 @@
 //! with the bytes these modules produce and read.
 
 pub mod latency;
+pub mod mat;
 pub mod runlog;
 pub mod summary;
 pub mod table;

@@ -81,6 +81,9 @@ pub struct LaunchFile {
     /// host (`rths launch` without `--site`): `rths relay` in front of the
     /// site with `via`. Absent: the sites connect directly.
     pub link: Option<Link>,
+    /// The live view the logger serves (absent: on, at its defaults).
+    #[serde(default)]
+    pub live: Live,
     /// Every other key: the tables of plant backends (their sections,
     /// which the registry's backends name and check).
     #[serde(flatten)]
@@ -107,6 +110,46 @@ pub struct Link {
     /// Seed of the impairments' random draws.
     #[serde(default = "default_seed")]
     pub seed: u64,
+}
+
+/// `[live]`: the read-only Foxglove WebSocket server of the run's logger
+/// (the one named `logger`), which publishes every topic decimated to
+/// `rate_hz` and every status as it comes.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Live {
+    #[serde(default = "default_true")]
+    pub enabled: bool,
+    /// `host:port` to listen on (Foxglove's default; port 0: any free one).
+    #[serde(default = "default_live_addr")]
+    pub addr: String,
+    /// Rate of each topic [Hz].
+    #[serde(default = "default_live_rate")]
+    pub rate_hz: f64,
+    /// PEM certificate and PKCS#8 key, relative to the launch file: the
+    /// view serves `wss://` only.
+    pub cert: Option<String>,
+    pub key: Option<String>,
+}
+
+impl Default for Live {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            addr: default_live_addr(),
+            rate_hz: default_live_rate(),
+            cert: None,
+            key: None,
+        }
+    }
+}
+
+fn default_live_addr() -> String {
+    "127.0.0.1:8765".into()
+}
+
+fn default_live_rate() -> f64 {
+    100.0
 }
 
 fn default_rto_ms() -> f64 {

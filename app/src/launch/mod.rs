@@ -37,7 +37,7 @@ use std::path::{Path, PathBuf};
 
 use rths_messages::RunParams;
 
-pub use file::{LOGGER, LaunchFile, Link, ModeName, NodeEntry, Security, Site};
+pub use file::{LOGGER, LaunchFile, Link, Live, ModeName, NodeEntry, Security, Site};
 pub use topology::process_label;
 
 /// A launch file with its location (for relative paths).

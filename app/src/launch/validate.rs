@@ -111,6 +111,22 @@ impl Launch {
                 ));
             }
         }
+        let live = &f.live;
+        if live.addr.parse::<std::net::SocketAddr>().is_err() {
+            return Err(format!(
+                "live.addr = {:?}: expected host:port with an IP address (127.0.0.1:8765)",
+                live.addr
+            ));
+        }
+        if !(live.rate_hz.is_finite() && live.rate_hz > 0.0) {
+            return Err(format!(
+                "live.rate_hz = {}: expected a positive rate [Hz]",
+                live.rate_hz
+            ));
+        }
+        if live.cert.is_some() != live.key.is_some() {
+            return Err("live: give both cert and key (TLS), or neither".into());
+        }
         if let Some(link) = &f.link {
             if !f.sites.values().any(|s| s.via.is_some()) {
                 return Err(

@@ -61,6 +61,13 @@ pub struct Args {
     /// mean round trip of the emulated link [ms], keeping its jitter.
     #[arg(long)]
     rtt_ms: Option<f64>,
+    /// Serve the live view (Foxglove WebSocket) on this host:port instead
+    /// of the launch file's `[live] addr` (default 127.0.0.1:8765).
+    #[arg(long, value_name = "ADDR", conflicts_with = "no_live")]
+    live: Option<String>,
+    /// No live view.
+    #[arg(long)]
+    no_live: bool,
 }
 
 /// A run's mode on the command line (`rths launch --mode`, `rths target --mode`).
@@ -199,6 +206,22 @@ fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<Pa
     }
     if let Some(d) = args.duration {
         v.insert("duration_s".into(), d.into());
+    }
+    let live = v.entry("live").or_insert_with(|| toml::Table::new().into());
+    if let toml::Value::Table(t) = live {
+        for key in ["cert", "key"] {
+            if let Some(toml::Value::String(p)) = t.get(key) {
+                let p = abs(l.relative(p));
+                t.insert(key.into(), p.into());
+            }
+        }
+        if let Some(a) = &args.live {
+            t.insert("addr".into(), a.trim_start_matches("ws://").into());
+            t.insert("enabled".into(), true.into());
+        }
+        if args.no_live {
+            t.insert("enabled".into(), false.into());
+        }
     }
     // Each site its own file: sites sharing one out folder (on one host)
     // never read another's half-written one.

@@ -17,6 +17,7 @@ use std::{
 
 use anyhow::{Context, Result, anyhow};
 use rths_app::{bad_input, launch::LOGGER};
+use rths_live::{LiveConfig, LiveView};
 use rths_messages::{Body, Control, Envelope, NodeState, batch, decode, keys};
 use rths_recording::runlog::{self, FLUSH_PERIOD, RunLogWriter};
 use zenoh::Wait;
@@ -29,6 +30,7 @@ use crate::NodeContext;
 /// samples are logged at their publish time, on their topic's channel.
 fn accept(
     log: &mut RunLogWriter<BufWriter<File>>,
+    live: &mut Option<LiveView>,
     ctx: &NodeContext,
     scope: &Scope,
     key: &str,
@@ -48,6 +50,8 @@ fn accept(
         if !foreign {
             log.write(key, &env, recv_ns)?;
         }
+        // The live view shows every site's status.
+        show(live, key, None, recv_ns, &env);
         return Ok(Some(env));
     };
     let Ok(parts) = batch::split(bytes) else {
@@ -60,11 +64,62 @@ fn accept(
             Some(env) => {
                 ctx.count_received();
                 log.write(&channel, &env, env.header.wall_ns)?;
+                show(live, &channel, Some(env.header.t), env.header.wall_ns, &env);
             }
             None => ctx.count_rejected(),
         }
     }
     Ok(None)
+}
+
+/// Offers `env` on `key` to the live view, if there is one: encoded as the
+/// run log encodes it, only when the view keeps it.
+fn show(live: &mut Option<LiveView>, key: &str, t: Option<f64>, log_ns: u64, env: &Envelope) {
+    if let Some(v) = live {
+        v.offer(key, t, log_ns, || {
+            let obj = runlog::to_json(env);
+            let (title, schema) = runlog::writer::channel_schema(key, &obj);
+            (title, schema, serde_json::to_vec(&obj).unwrap_or_default())
+        });
+    }
+}
+
+/// The live view of the run's logger (the one named `logger`) when the
+/// launch file has it on. A view that cannot start (its port taken) is a
+/// warning in the logger's log, not a failed run: the run and its log do
+/// not depend on anyone watching.
+fn start_live(ctx: &NodeContext) -> Option<LiveView> {
+    let live = &ctx.launch.file.live;
+    if ctx.name != LOGGER || !live.enabled {
+        return None;
+    }
+    let addr = live.addr.parse().ok()?;
+    let cfg = LiveConfig {
+        addr,
+        rate_hz: live.rate_hz,
+        tls: live
+            .cert
+            .as_ref()
+            .zip(live.key.as_ref())
+            .map(|(c, k)| (ctx.launch.relative(c), ctx.launch.relative(k))),
+        name: format!("rths {}", ctx.run),
+    };
+    match LiveView::start(&cfg) {
+        Ok(v) => {
+            let scheme = if cfg.tls.is_some() { "wss" } else { "ws" };
+            eprintln!(
+                "live view: {scheme}://{}:{} ({} Hz a topic)",
+                cfg.addr.ip(),
+                v.port(),
+                cfg.rate_hz
+            );
+            Some(v)
+        }
+        Err(e) => {
+            eprintln!("warning: {e}; the run goes on without a live view");
+            None
+        }
+    }
 }
 
 /// Which nodes a logger records: every node of the run when it is the
@@ -144,6 +199,7 @@ pub(crate) fn record(ctx: &mut NodeContext, publishers: &BTreeMap<String, String
         );
     }
     drop(tx);
+    let mut live = start_live(ctx);
     ctx.wait_start()?;
     let launch = ctx.launch.clone();
     let others: BTreeSet<&str> = launch
@@ -159,7 +215,8 @@ pub(crate) fn record(ctx: &mut NodeContext, publishers: &BTreeMap<String, String
     loop {
         match rx.recv_timeout(Duration::from_millis(50)) {
             Ok((key, bytes, recv_ns)) => {
-                if let Some(env) = accept(&mut rec, ctx, &scope, &key, &bytes, recv_ns)? {
+                if let Some(env) = accept(&mut rec, &mut live, ctx, &scope, &key, &bytes, recv_ns)?
+                {
                     if let Body::Status(st) = &env.body
                         && matches!(st.state, NodeState::Done | NodeState::Failed)
                     {
@@ -184,7 +241,7 @@ pub(crate) fn record(ctx: &mut NodeContext, publishers: &BTreeMap<String, String
         }
         if stop_at.is_some_and(|t| Instant::now() >= t) {
             while let Ok((key, bytes, recv_ns)) = rx.try_recv() {
-                accept(&mut rec, ctx, &scope, &key, &bytes, recv_ns)?;
+                accept(&mut rec, &mut live, ctx, &scope, &key, &bytes, recv_ns)?;
             }
             break;
         }
@@ -195,6 +252,15 @@ pub(crate) fn record(ctx: &mut NodeContext, publishers: &BTreeMap<String, String
     }
     drop(subscribers);
     rec.finish()?;
+    // The log is complete before the view stops (which waits for no client).
+    if let Some(v) = live.take() {
+        let c = v.counts();
+        let (forwarded, dropped) = (
+            c.forwarded.load(std::sync::atomic::Ordering::Relaxed),
+            c.dropped.load(std::sync::atomic::Ordering::Relaxed),
+        );
+        eprintln!("live view: {forwarded} messages forwarded, {dropped} dropped (queue full)");
+    }
     ctx.set_detail(format!("wrote {}", path.display()));
     Ok(())
 }

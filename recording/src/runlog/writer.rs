@@ -29,6 +29,17 @@ fn schema_of(title: &str, sample: &super::Message) -> String {
     serde_json::json!({"title": title, "type": "object", "properties": props}).to_string()
 }
 
+/// The schema name and JSON schema of the channel of `key`, whose first
+/// message is `sample` (the live view serves the same).
+pub fn channel_schema(key: &str, sample: &super::Message) -> (String, String) {
+    let title = format!(
+        "rths.{}",
+        key.rsplit('/').take(2).collect::<Vec<_>>().join(".")
+    );
+    let schema = schema_of(&title, sample);
+    (title, schema)
+}
+
 /// Writes a run's samples, one channel per key, as they come.
 pub struct RunLogWriter<W: Write + Seek> {
     writer: mcap::Writer<W>,
@@ -59,15 +70,10 @@ impl<W: Write + Seek> RunLogWriter<W> {
         let channel = match self.channels.get(key) {
             Some(c) => *c,
             None => {
-                let title = format!(
-                    "rths.{}",
-                    key.rsplit('/').take(2).collect::<Vec<_>>().join(".")
-                );
-                let schema = self.writer.add_schema(
-                    &title,
-                    "jsonschema",
-                    schema_of(&title, &obj).as_bytes(),
-                )?;
+                let (title, schema) = channel_schema(key, &obj);
+                let schema = self
+                    .writer
+                    .add_schema(&title, "jsonschema", schema.as_bytes())?;
                 let c = self
                     .writer
                     .add_channel(schema, key, "json", &BTreeMap::new())?;
