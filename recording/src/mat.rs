@@ -3,13 +3,14 @@
 //! struct `rths` with the table's metadata (its columns in order, their
 //! units, the sample rate and whatever the writer adds).
 //!
-//! Reading goes through the `matrw` crate, which also reads compressed
-//! (`-v7`) files as MATLAB writes them; v7.3 (HDF5) is refused by name.
-//! Writing is done here, on any [`Write`]: matrw's writer takes a path and
-//! discards its write errors, and a table that reads as complete but is not
-//! is worse than none. The element layout is that of MathWorks' "MAT-File
-//! Format" (Level 5): a 128-byte header, then one `miMATRIX` element per
-//! variable, every element padded to 8 bytes.
+//! Both ways are written here, after MathWorks' "MAT-File Format" (Level
+//! 5): a 128-byte header, then one `miMATRIX` element per variable (or one
+//! zlib-compressed `miCOMPRESSED` element holding it, as `save -v7` writes),
+//! every element padded to 8 bytes. The one crate for it (matrw 0.1) was
+//! tried and left: it refuses headers that do not start with MATLAB's exact
+//! wording (scipy's do not), panics on scipy's structs and discards its
+//! write errors. The tests read what this writes with scipy and read what
+//! scipy writes, compressed and not, rows and columns, with structs.
 
 use std::io::Write;
 
@@ -18,9 +19,10 @@ use crate::{Result, format_err, table::Table};
 /// The name of the metadata variable.
 pub const META: &str = "rths";
 
-/// Whether `bytes` start like a Level 5 MAT-file.
+/// Whether `bytes` start like a MAT-file (Level 5, or v7.3, which
+/// [`read`] refuses by name).
 pub fn is_mat(bytes: &[u8]) -> bool {
-    bytes.starts_with(b"MATLAB 5.0 MAT-file")
+    bytes.starts_with(b"MATLAB 5.0 MAT-file") || bytes.starts_with(b"MATLAB 7.3 MAT-file")
 }
 
 const MI_INT8: u32 = 1;
@@ -198,70 +200,258 @@ pub fn write<W: Write>(mut out: W, table: &Table, metadata: &[(String, Meta)]) -
     Ok(out)
 }
 
-/// Reads a table from MAT-file bytes: every numeric vector (N×1 or 1×N,
-/// double or single) is a column, in the file's order; structs, text and
-/// scalars are metadata and skipped. Columns of unequal length, a matrix,
-/// complex or non-finite values are refused, naming the variable.
-pub fn read(bytes: &[u8], source: &str) -> Result<Table> {
-    use matrw::MatVariable;
-    // matrw asserts on some malformed input rather than returning an
-    // error: a panic there is this file's fault, reported as such (and the
-    // default hook's message, which would read as rths's own panic, is
-    // held back while it parses).
-    let hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(|_| {}));
-    let parsed = std::panic::catch_unwind(|| matrw::load_matfile_from_u8(bytes));
-    std::panic::set_hook(hook);
-    let file = match parsed {
-        Ok(Ok(f)) => f,
-        Ok(Err(matrw::MatrwError::MatFile73Error)) => {
-            return Err(format_err(
-                source,
-                "a v7.3 (HDF5) MAT-file: save it with -v7 (or -v6) to read it here",
-            ));
-        }
-        Ok(Err(e)) => return Err(format_err(source, format!("not a readable MAT-file: {e}"))),
-        Err(_) => {
-            return Err(format_err(
-                source,
-                "not a readable MAT-file (malformed or truncated)",
-            ));
-        }
+/// A cursor over the data elements of one level (the file, or a matrix's
+/// sub-elements) in the file's byte order.
+struct Elements<'a> {
+    bytes: &'a [u8],
+    at: usize,
+    big: bool,
+}
+
+/// The value of `mi` type `ty` at the start of `b` in the file's byte order.
+fn numeric(ty: u32, big: bool, b: &[u8]) -> Option<f64> {
+    let w = width(ty)?;
+    let s = b.get(..w)?;
+    let mut x = [0u8; 8];
+    // The w bytes, zero-extended to 64 bits.
+    let u = if big {
+        x[8 - w..].copy_from_slice(s);
+        u64::from_be_bytes(x)
+    } else {
+        x[..w].copy_from_slice(s);
+        u64::from_le_bytes(x)
     };
-    let mut table = Table::default();
-    for (name, var) in file.iter() {
-        let var = match var {
-            MatVariable::Compressed(c) => c.value.as_ref(),
-            v => v,
-        };
-        let MatVariable::NumericArray(a) = var else {
-            continue;
-        };
-        let dims = var.dim();
-        let n: usize = dims.iter().product();
-        let float = matches!(
-            var.numeric_type(),
-            Some(matrw::MatlabType::F64(_) | matrw::MatlabType::F32(_))
-        );
-        if n <= 1 || !float {
-            continue;
+    Some(match ty {
+        1 => u as u8 as i8 as f64,
+        2 => u as u8 as f64,
+        3 => u as u16 as i16 as f64,
+        4 => u as u16 as f64,
+        5 => u as u32 as i32 as f64,
+        6 => u as u32 as f64,
+        7 => f32::from_bits(u as u32) as f64,
+        9 => f64::from_bits(u),
+        12 => u as i64 as f64,
+        13 => u as f64,
+        _ => return None,
+    })
+}
+
+/// Bytes of one value of `mi` type `ty` (the numeric ones).
+fn width(ty: u32) -> Option<usize> {
+    Some(match ty {
+        1 | 2 => 1,
+        3 | 4 => 2,
+        5..=7 => 4,
+        9 | 12 | 13 => 8,
+        _ => return None,
+    })
+}
+
+impl<'a> Elements<'a> {
+    fn u32_at(&self, i: usize) -> Option<u32> {
+        let b: [u8; 4] = self.bytes.get(i..i + 4)?.try_into().ok()?;
+        Some(if self.big {
+            u32::from_be_bytes(b)
+        } else {
+            u32::from_le_bytes(b)
+        })
+    }
+
+    /// The next element: its type and data; `Err` when the bytes end
+    /// inside it.
+    fn next(&mut self) -> Option<Result<(u32, &'a [u8]), String>> {
+        if self.at >= self.bytes.len() {
+            return None;
         }
-        let at = |m: String| format_err(source, format!("variable {name}: {m}"));
-        if dims.iter().filter(|d| **d > 1).count() > 1 {
-            return Err(at(format!(
-                "{dims:?} values: expected one vector (N×1) per column"
+        let Some(first) = self.u32_at(self.at) else {
+            return Some(Err(format!("a cut element tag at byte {}", self.at)));
+        };
+        let (ty, n, data_at, next) = if first >> 16 != 0 {
+            // Small element: size and type in 4 bytes, data in the next 4.
+            (
+                first & 0xffff,
+                (first >> 16) as usize,
+                self.at + 4,
+                self.at + 8,
+            )
+        } else {
+            let Some(n) = self.u32_at(self.at + 4) else {
+                return Some(Err(format!("a cut element tag at byte {}", self.at)));
+            };
+            let n = n as usize;
+            let end = self.at + 8 + n;
+            // Compressed elements are not padded.
+            let next = if first == 15 {
+                end
+            } else {
+                end.next_multiple_of(8)
+            };
+            (first, n, self.at + 8, next)
+        };
+        let Some(data) = self.bytes.get(data_at..data_at + n) else {
+            return Some(Err(format!(
+                "an element of {n} bytes at byte {} runs past the end ({} bytes): the file is cut",
+                self.at,
+                self.bytes.len()
+            )));
+        };
+        self.at = next.min(self.bytes.len());
+        Some(Ok((ty, data)))
+    }
+}
+
+/// A top-level variable: its name and, for a real numeric array, its
+/// dimensions and values.
+struct Variable {
+    name: String,
+    dims: Vec<usize>,
+    /// `None`: not a real numeric array (struct, cell, text, complex, …).
+    values: Option<Vec<f64>>,
+    complex: bool,
+}
+
+/// Reads one `miMATRIX` element's data.
+fn matrix_of(data: &[u8], big: bool) -> Result<Variable, String> {
+    let mut sub = Elements {
+        bytes: data,
+        at: 0,
+        big,
+    };
+    let mut take = || sub.next().unwrap_or(Err("a matrix ends early".into()));
+    let (_, flags) = take()?;
+    let flags = Elements {
+        bytes: flags,
+        at: 0,
+        big,
+    }
+    .u32_at(0)
+    .ok_or("no array flags")?;
+    let (class, complex) = (flags & 0xff, flags & 0x800 != 0);
+    let (dty, d) = take()?;
+    let dims: Vec<usize> = d
+        .chunks_exact(4)
+        .filter_map(|c| numeric(dty, big, c))
+        .map(|v| v.max(0.0) as usize)
+        .collect();
+    let (_, name) = take()?;
+    let name = String::from_utf8_lossy(name)
+        .trim_end_matches('\0')
+        .to_string();
+    // Numeric classes: double, single, int8 … uint64 (MATLAB may store a
+    // double's values in a smaller integer type).
+    let values = if (6..=15).contains(&class) {
+        let (ty, real) = take()?;
+        let w = width(ty).ok_or(format!("variable {name}: unknown data type {ty}"))?;
+        Some(
+            real.chunks_exact(w)
+                .filter_map(|c| numeric(ty, big, c))
+                .collect(),
+        )
+    } else {
+        None
+    };
+    Ok(Variable {
+        name,
+        dims,
+        values,
+        complex,
+    })
+}
+
+/// Every top-level variable of a Level 5 MAT-file.
+fn variables(bytes: &[u8], source: &str) -> Result<Vec<Variable>> {
+    let bad = |m: String| format_err(source, m);
+    if bytes.len() < 128 {
+        return Err(bad(format!(
+            "not a readable MAT-file: {} bytes, shorter than its 128-byte header",
+            bytes.len()
+        )));
+    }
+    if bytes.starts_with(b"MATLAB 7.3") || bytes[124..126] == [0x00, 0x02] {
+        return Err(bad(
+            "a v7.3 (HDF5) MAT-file: save it with -v7 (or -v6) to read it here".into(),
+        ));
+    }
+    let big = match &bytes[126..128] {
+        b"IM" => false,
+        b"MI" => true,
+        e => {
+            return Err(bad(format!(
+                "not a readable MAT-file: endian indicator {e:?}, expected \"IM\" or \"MI\""
             )));
         }
-        if a.value_cmp.is_some() {
+    };
+    let mut out = Vec::new();
+    let mut top = Elements {
+        bytes: &bytes[128..],
+        at: 0,
+        big,
+    };
+    while let Some(e) = top.next() {
+        let (ty, data) = e.map_err(|m| bad(format!("not a readable MAT-file: {m}")))?;
+        let var = match ty {
+            MI_MATRIX => matrix_of(data, big),
+            15 => {
+                use std::io::Read as _;
+                let mut inflated = Vec::new();
+                flate2::read::ZlibDecoder::new(data)
+                    .read_to_end(&mut inflated)
+                    .map_err(|e| {
+                        bad(format!(
+                            "not a readable MAT-file: a compressed variable: {e}"
+                        ))
+                    })?;
+                let mut inner = Elements {
+                    bytes: &inflated,
+                    at: 0,
+                    big,
+                };
+                match inner.next() {
+                    Some(Ok((MI_MATRIX, d))) => matrix_of(d, big),
+                    Some(Err(m)) => Err(m),
+                    _ => continue,
+                }
+            }
+            _ => continue,
+        }
+        .map_err(|m| bad(format!("not a readable MAT-file: {m}")))?;
+        out.push(var);
+    }
+    Ok(out)
+}
+
+/// Reads a table from MAT-file bytes (Level 5, compressed or not, either
+/// byte order): every real numeric vector (N×1 or 1×N, of any numeric
+/// class) is a column, in the file's order; structs, cells, text and
+/// scalars are metadata and skipped. Columns of unequal length, a matrix,
+/// complex or non-finite values are refused, naming the variable; v7.3
+/// (HDF5) is refused by name.
+pub fn read(bytes: &[u8], source: &str) -> Result<Table> {
+    let mut table = Table::default();
+    for var in variables(bytes, source)? {
+        let Some(values) = var.values else { continue };
+        let n: usize = var.dims.iter().product();
+        if n <= 1 {
+            continue;
+        }
+        let name = &var.name;
+        let at = |m: String| format_err(source, format!("variable {name}: {m}"));
+        if var.dims.iter().filter(|d| **d > 1).count() > 1 {
+            let dims: Vec<String> = var.dims.iter().map(usize::to_string).collect();
+            return Err(at(format!(
+                "{} values: expected one vector (N×1) per column",
+                dims.join("×")
+            )));
+        }
+        if var.complex {
             return Err(at("complex values: expected a real column".into()));
         }
-        let values = var
-            .to_vec_f64()
-            .or_else(|| {
-                var.to_vec_f32()
-                    .map(|v| v.into_iter().map(f64::from).collect())
-            })
-            .ok_or_else(|| at("not double or single precision".into()))?;
+        if values.len() != n {
+            return Err(at(format!(
+                "{} values for {n} elements: the file is cut",
+                values.len()
+            )));
+        }
         if let Some(i) = values.iter().position(|v| !v.is_finite()) {
             return Err(at(format!("row {}: non-finite value {}", i + 1, values[i])));
         }
@@ -319,10 +509,11 @@ mod tests {
         assert!(is_mat(&bytes));
         assert_eq!(bytes.len() % 8, 0);
         assert_eq!(read(&bytes, "t.mat").unwrap(), table());
-        // The metadata struct is read by matrw as written.
-        let f = matrw::load_matfile_from_u8(&bytes).unwrap();
-        assert_eq!(f[META]["fs_hz"].to_f64(), Some(100.0));
-        assert_eq!(f[META]["units"].fieldnames(), Some(vec!["x1".to_string()]));
+        // The metadata struct is a variable of its own (scipy reads its
+        // fields: cli/tests/mat.rs).
+        let vars = variables(&bytes, "t.mat").unwrap();
+        assert_eq!(vars[0].name, META);
+        assert!(vars[0].values.is_none());
     }
 
     #[test]
