@@ -52,7 +52,8 @@ pub struct TopicSeen {
     pub last_t: Option<f64>,
     /// Messages per second of sample time.
     pub rate_hz: f64,
-    /// Samples missing between those received (sample topics only).
+    /// Samples missing from the run's start to the last received (sample
+    /// topics only): a client that connects mid-run counts what it missed.
     pub lost: u64,
     /// For a realtime run: when the first message arrived, after the
     /// run's start (its `wall_ns` − `t`) [s].
@@ -107,12 +108,12 @@ impl Probe {
             }
         }
         seen.last_t = Some(t);
+        // The bins of 1/rate from the run's start (t = 0) that brought
+        // nothing: before the first message and between two.
         let bin = (t * rate_hz + 1e-6).floor() as i64;
-        if is_sample_topic(topic)
-            && let Some(last) = seen.last_bin
-            && bin > last + 1
-        {
-            seen.lost += (bin - last - 1) as u64;
+        if is_sample_topic(topic) {
+            let last = seen.last_bin.unwrap_or(-1);
+            seen.lost += (bin - last - 1).max(0) as u64;
         }
         seen.last_bin = Some(bin);
     }

@@ -194,27 +194,77 @@ fn deadline_misses_do_not_rise_with_a_client_connected() {
 fn over_tls_a_client_that_trusts_the_view_receives_it() {
     let _host = realtime_alone();
     let dir = tmp("live-tls");
-    let (cert, key) = (dir.join("live.pem"), dir.join("live.key"));
-    let o = Command::new("openssl")
-        .args([
-            "req",
-            "-x509",
-            "-newkey",
-            "ec",
-            "-pkeyopt",
-            "ec_paramgen_curve:P-256",
-        ])
-        .args(["-nodes", "-days", "2", "-subj", "/CN=127.0.0.1"])
-        .args(["-addext", "subjectAltName=IP:127.0.0.1"])
-        .args([
-            "-keyout",
-            key.to_str().unwrap(),
-            "-out",
-            cert.to_str().unwrap(),
-        ])
-        .output()
-        .expect("openssl (.ci/run installs it)");
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    // A site's CA and the view's certificate from it (127.0.0.1).
+    let openssl = |args: &[&str]| {
+        let o = Command::new("openssl")
+            .args(args)
+            .current_dir(&dir)
+            .output()
+            .expect("openssl (.ci/run installs it)");
+        assert!(
+            o.status.success(),
+            "openssl {args:?}: {}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+    };
+    let ec = [
+        "-newkey",
+        "ec",
+        "-pkeyopt",
+        "ec_paramgen_curve:P-256",
+        "-nodes",
+    ];
+    openssl(
+        &[
+            &["req", "-x509"][..],
+            &ec,
+            &["-days", "2", "-subj", "/CN=rths live CA"],
+            &["-keyout", "ca.key", "-out", "ca.pem"],
+        ]
+        .concat(),
+    );
+    openssl(
+        &[
+            &["req"][..],
+            &ec,
+            &[
+                "-subj",
+                "/CN=127.0.0.1",
+                "-keyout",
+                "live.key",
+                "-out",
+                "live.csr",
+            ],
+        ]
+        .concat(),
+    );
+    std::fs::write(
+        dir.join("ext.cnf"),
+        "subjectAltName=IP:127.0.0.1\nbasicConstraints=CA:FALSE\n",
+    )
+    .unwrap();
+    openssl(&[
+        "x509",
+        "-req",
+        "-in",
+        "live.csr",
+        "-CA",
+        "ca.pem",
+        "-CAkey",
+        "ca.key",
+        "-CAcreateserial",
+        "-days",
+        "2",
+        "-extfile",
+        "ext.cnf",
+        "-out",
+        "live.pem",
+    ]);
+    let (cert, key, ca) = (
+        dir.join("live.pem"),
+        dir.join("live.key"),
+        dir.join("ca.pem"),
+    );
     let port = rths_tests::free_port();
     let l = launch(
         &dir,
@@ -229,7 +279,7 @@ fn over_tls_a_client_that_trusts_the_view_receives_it() {
     let client = probe(
         &format!("wss://127.0.0.1:{port}"),
         &json,
-        &["--ca", cert.to_str().unwrap()],
+        &["--ca", ca.to_str().unwrap()],
     );
     let plain = probe(&format!("ws://127.0.0.1:{port}"), &plain_json, &[]);
     let (code, _) = run_to_end(&l, "livetls");
