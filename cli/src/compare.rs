@@ -384,14 +384,75 @@ impl Comparison {
         t
     }
 
+    /// The summary card of the comparison: the two sides (role, what) and
+    /// the criteria per floor against the seed's Table 6.1 bounds.
+    pub fn card(&self, compared: [(&str, &str); 2]) -> crate::report::Card {
+        use rths_analysis::criteria::{TABLE_6_1_AVERAGE_BOUND, TABLE_6_1_BOUNDS};
+        let per = |v: &dyn Fn(&Floor) -> f64| -> Vec<f64> {
+            self.floors.iter().map(|f| 100.0 * v(f)).collect()
+        };
+        let names = [
+            "J1 RMS displacement",
+            "J2 peak displacement",
+            "J3 RMS acceleration",
+            "J4 peak acceleration",
+            "J5 displacement / range",
+            "J6 acceleration / range",
+        ];
+        let mut criteria: Vec<crate::report::Criterion> = names
+            .iter()
+            .enumerate()
+            .map(|(j, name)| crate::report::Criterion {
+                name: (*name).into(),
+                values: per(&|f| f.criteria.j[j]),
+                bound: Some(100.0 * TABLE_6_1_BOUNDS[j]),
+            })
+            .collect();
+        criteria.push(crate::report::Criterion {
+            name: "average J1–J6".into(),
+            values: per(&|f| f.criteria.average()),
+            bound: Some(100.0 * TABLE_6_1_AVERAGE_BOUND),
+        });
+        for (name, v) in [
+            (
+                "J7 max moving RMS displacement",
+                &(|f: &Floor| f.j7_max) as &dyn Fn(&Floor) -> f64,
+            ),
+            ("J8 max moving RMS acceleration", &|f: &Floor| f.j8_max),
+        ] {
+            criteria.push(crate::report::Criterion {
+                name: name.into(),
+                values: per(v),
+                bound: None,
+            });
+        }
+        crate::report::Card {
+            compared: compared
+                .iter()
+                .map(|(r, w)| (r.to_string(), w.to_string()))
+                .chain([(
+                    "window".to_string(),
+                    format!("{:.2}–{:.2} s at {} Hz", self.window_s.0, self.window_s.1, self.fs_hz),
+                )])
+                .collect(),
+            columns: self.floors.iter().map(|f| format!("floor {}", f.floor)).collect(),
+            unit: "%".into(),
+            bounds_from: "each criterion's largest value in the seed's Table 6.1, over the RTHS runs it verified against the shake table (three records, passive-off, passive-on and semi-active, floors 1–3)".into(),
+            criteria,
+            verdict: None,
+        }
+    }
+
     /// The HTML report of the comparison in `dir` (its `index.html`), the
-    /// two sides labelled `labels`; returns how many plots it drew.
+    /// two sides labelled `labels` and named `names`; returns how many
+    /// plots it drew.
     pub fn write_report(
         &self,
         dir: &Path,
         title: &str,
         table: &str,
         labels: (&str, &str),
+        names: (&str, &str),
     ) -> Result<usize> {
         let pair = |name: &str| self.pairs.iter().find(|(n, _)| *n == name).map(|(_, p)| p);
         let mut damper = Vec::new();
@@ -407,6 +468,7 @@ impl Comparison {
             &crate::report::Report {
                 title,
                 reference_label: labels.0,
+                card: self.card([(labels.0, names.0), (labels.1, names.1)]),
                 text: Vec::new(),
                 table: table.to_string(),
                 fs_hz: self.fs_hz,
@@ -482,7 +544,13 @@ pub fn run(args: &Args) -> Result<()> {
     }
     if let Some(dir) = &args.report {
         let title = format!("rths compare: {rname} vs {cname}");
-        let plots = c.write_report(dir, &title, &t, ("reference", "candidate"))?;
+        let plots = c.write_report(
+            dir,
+            &title,
+            &t,
+            ("reference", "candidate"),
+            (&rname, &cname),
+        )?;
         print_stdout(&format!(
             "report: {} ({plots} plots)\n",
             dir.join("index.html").display()

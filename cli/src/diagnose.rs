@@ -105,6 +105,52 @@ fn print(d: &Diagnosis, args: &Args) {
     print_stdout(&t);
 }
 
+/// The summary card: the data and the model, the model's error as it is
+/// and with the verdict's effect against the data's own scatter, the
+/// verdict and the next step.
+fn card(d: &Diagnosis, args: &Args) -> crate::report::Card {
+    let bound = Some(1.5 * d.noise_floor);
+    let mut criteria = vec![crate::report::Criterion {
+        name: "error of the model as it is".into(),
+        values: vec![d.baseline_error],
+        bound,
+    }];
+    if let Some(c) = d.candidates.iter().find(|c| c.effect == d.verdict) {
+        criteria.push(crate::report::Criterion {
+            name: format!("error with {} ({})", c.effect, c.params),
+            values: vec![c.error],
+            bound,
+        });
+    }
+    let next = if d.verdict == "none" {
+        format!(
+            "none: the model explains the data to within its own scatter ({:.3} %); try another record or a wider band before adding an effect",
+            d.noise_floor
+        )
+    } else {
+        format!(
+            "add {v}: rerun with --apply NEW.toml to write the model with it, then diagnose again on NEW.toml until the verdict is none",
+            v = d.verdict
+        )
+    };
+    crate::report::Card {
+        compared: vec![
+            ("measured".into(), args.measured.display().to_string()),
+            ("model".into(), args.model.display().to_string()),
+            (
+                "search".into(),
+                format!("{} mode, {} model runs", d.mode, d.simulations),
+            ),
+        ],
+        columns: vec!["value".into()],
+        unit: "%".into(),
+        bounds_from:
+            "1.5 × the data's own scatter (its noise floor), the error a right model leaves".into(),
+        criteria,
+        verdict: Some((d.verdict.clone(), next)),
+    }
+}
+
 /// A channel: measured, nominal model, model with the winning effect.
 type Columns<'a> = (&'a str, Vec<f64>, Vec<f64>, Option<Vec<f64>>);
 
@@ -168,6 +214,7 @@ fn report(dir: &Path, d: &Diagnosis, data: &Measured, opts: &Options, args: &Arg
                 args.model.display()
             ),
             reference_label: "measured",
+            card: card(d, args),
             text: d.explanation.clone(),
             table,
             fs_hz: data.fs_hz,

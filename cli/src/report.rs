@@ -1,7 +1,12 @@
-//! `--report DIR`: an HTML page with SVG plots of a comparison (compare,
-//! diagnose) — overlays per floor, moving RMS error over time, PSDs with the
-//! error PSD, error against amplitude and velocity, damper loops, measured
-//! against model — the seed's Ch. 5/6 figures for any two records.
+//! `--report DIR`: one self-contained HTML page of a comparison (compare,
+//! diagnose, launch), the seed's Ch. 5/6 figures for any two records. A
+//! summary card first (what was compared, each criterion against its
+//! bound, the verdict and the next step), then a grid of interactive plots
+//! (zoom, pan, each plot's data as CSV; `report.js`, in the page) with units
+//! that fit: overlays per floor, moving RMS error, PSDs with the error PSD
+//! at ≤ 0.1 Hz where the record is long enough, error against amplitude and
+//! velocity, measured against model, the damper's loops and the tracking
+//! with its synchronization subspace plot. The page fetches nothing.
 
 use std::path::Path;
 
@@ -9,7 +14,7 @@ use anyhow::Result;
 use rths_analysis::{criteria::moving_normalized_rms_error, spectral::welch};
 use rths_app::bad_input;
 
-use crate::svg::{Plot, Series, render};
+use crate::svg::Series;
 
 /// Whether `name` is a floor channel (`x1`, `a2`, …).
 pub fn is_floor_channel(name: &str) -> bool {
@@ -27,13 +32,38 @@ pub struct Channel<'a> {
     pub candidates: Vec<(&'a str, &'a [f64])>,
 }
 
+/// One row of the summary card: a criterion's value per column (floor) and
+/// its bound; it passes where the value is within the bound.
+pub struct Criterion {
+    pub name: String,
+    /// Per column; NaN where the column lacks it.
+    pub values: Vec<f64>,
+    pub bound: Option<f64>,
+}
+
+/// The summary card at the top of a report.
+#[derive(Default)]
+pub struct Card {
+    /// What was compared: (role, what), e.g. ("measured", "run.csv").
+    pub compared: Vec<(String, String)>,
+    /// The criteria's columns ("floor 1", …) and the unit of their values.
+    pub columns: Vec<String>,
+    pub unit: String,
+    /// Where the bounds come from.
+    pub bounds_from: String,
+    pub criteria: Vec<Criterion>,
+    /// A diagnosis: the verdict and the next step.
+    pub verdict: Option<(String, String)>,
+}
+
 /// What a report shows.
 pub struct Report<'a> {
     pub title: &'a str,
     pub reference_label: &'a str,
-    /// Lines of text (the summary, the explanation).
+    pub card: Card,
+    /// Lines of text (the explanation).
     pub text: Vec<String>,
-    /// A preformatted table (the criteria).
+    /// A preformatted table (the full criteria, as the command printed them).
     pub table: String,
     pub fs_hz: f64,
     /// Highest frequency the PSDs show [Hz] (the low-pass cutoff).
@@ -51,6 +81,7 @@ fn escape(s: &str) -> String {
     s.replace('&', "&amp;")
         .replace('<', "&lt;")
         .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 fn series(label: &str, x: Vec<f64>, y: Vec<f64>) -> Series {
@@ -107,38 +138,146 @@ fn error_by(key: &[f64], c: &Channel) -> Vec<Series> {
         .collect()
 }
 
-/// Writes `index.html` and its SVG plots into `dir`; returns the plot count.
-pub fn write(dir: &Path, r: &Report) -> Result<usize> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| bad_input(format!("--report {}: cannot create: {e}", dir.display())))?;
-    let mut plots: Vec<(String, String)> = Vec::new();
-    let mut add = |file: String, caption: String, plot: Plot| -> Result<()> {
-        std::fs::write(dir.join(&file), render(&plot))
-            .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
-        plots.push((file, caption));
-        Ok(())
-    };
+/// A unit that fits values of magnitude up to `peak` in `unit`: the unit
+/// and the factor to it (a 6 mm drift reads 6 mm, not 6.00e-3 m).
+pub fn fit(unit: &str, peak: f64) -> (String, f64) {
+    match unit {
+        "m" if peak < 0.5 => ("mm".into(), 1e3),
+        "m/s" if peak < 0.5 => ("mm/s".into(), 1e3),
+        "N" if peak >= 5e3 => ("kN".into(), 1e-3),
+        u => (u.into(), 1.0),
+    }
+}
+
+fn peak_of(x: &[f64]) -> f64 {
+    x.iter().fold(0.0f64, |m, v| m.max(v.abs()))
+}
+
+/// Five significant digits: the page's numbers are for the eye.
+fn sig(v: f64) -> f64 {
+    if v == 0.0 || !v.is_finite() {
+        return v;
+    }
+    let e = 10f64.powi(4 - v.abs().log10().floor() as i32);
+    (v * e).round() / e
+}
+
+/// At most about `max` points of a line whose x increases: the min and the
+/// max of each bucket, in order, so a peak survives the decimation.
+fn envelope(x: &[f64], y: &[f64], max: usize) -> (Vec<f64>, Vec<f64>) {
+    let n = x.len().min(y.len());
+    if n <= max {
+        return (x[..n].to_vec(), y[..n].to_vec());
+    }
+    let bucket = n.div_ceil(max / 2).max(1);
+    let (mut xs, mut ys) = (Vec::with_capacity(max + 2), Vec::with_capacity(max + 2));
+    for start in (0..n).step_by(bucket) {
+        let end = (start + bucket).min(n);
+        let (mut lo, mut hi) = (start, start);
+        for i in start..end {
+            if y[i] < y[lo] {
+                lo = i;
+            }
+            if y[i] > y[hi] {
+                hi = i;
+            }
+        }
+        for i in if lo <= hi { [lo, hi] } else { [hi, lo] } {
+            xs.push(x[i]);
+            ys.push(y[i]);
+        }
+    }
+    (xs, ys)
+}
+
+/// Every `n.div_ceil(max)`th point (a scatter of many cycles).
+fn strided(x: &[f64], y: &[f64], max: usize) -> (Vec<f64>, Vec<f64>) {
+    let step = x.len().div_ceil(max).max(1);
+    x.iter().zip(y).step_by(step).map(|(a, b)| (*a, *b)).unzip()
+}
+
+/// One interactive plot: its data in display units.
+struct Figure {
+    id: String,
+    caption: String,
+    x_label: String,
+    y_label: String,
+    series: Vec<Series>,
+    scatter: bool,
+    log_y: bool,
+}
+
+impl Figure {
+    fn json(&self) -> serde_json::Value {
+        let series: Vec<serde_json::Value> = self
+            .series
+            .iter()
+            .map(|s| {
+                let (x, y) = if self.scatter {
+                    strided(&s.x, &s.y, 3000)
+                } else {
+                    envelope(&s.x, &s.y, 3000)
+                };
+                serde_json::json!({
+                    "label": s.label,
+                    "x": x.into_iter().map(sig).collect::<Vec<_>>(),
+                    "y": y.into_iter().map(sig).collect::<Vec<_>>(),
+                })
+            })
+            .collect();
+        serde_json::json!({
+            "id": self.id, "x_label": self.x_label, "y_label": self.y_label,
+            "scatter": self.scatter, "log_y": self.log_y, "series": series,
+        })
+    }
+}
+
+/// Frequency resolution of the report's PSDs where the record allows it
+/// [Hz]: finer than the modes' half-power bandwidths.
+const PSD_RESOLUTION_HZ: f64 = 0.1;
+
+/// The report's figures, in the order of the page.
+fn figures(r: &Report) -> Vec<Figure> {
     let fs = r.fs_hz;
+    let mut out = Vec::new();
+    let mut add = |id: String,
+                   caption: String,
+                   x_label: String,
+                   y_label: String,
+                   series: Vec<Series>,
+                   scatter: bool,
+                   log_y: bool| {
+        out.push(Figure {
+            id,
+            caption,
+            x_label,
+            y_label,
+            series,
+            scatter,
+            log_y,
+        });
+    };
     for c in &r.channels {
         let n = c.reference.len();
         let t: Vec<f64> = (0..n).map(|i| r.t0_s + i as f64 / fs).collect();
-        let mut overlay = vec![series(r.reference_label, t.clone(), c.reference.to_vec())];
+        let (u, k) = fit(c.unit, peak_of(c.reference));
+        let scaled = |y: &[f64]| -> Vec<f64> { y.iter().map(|v| v * k).collect() };
+        let mut overlay = vec![series(r.reference_label, t.clone(), scaled(c.reference))];
         overlay.extend(
             c.candidates
                 .iter()
-                .map(|(l, y)| series(l, t.clone(), y.to_vec())),
+                .map(|(l, y)| series(l, t.clone(), scaled(y))),
         );
-        let y_label = format!("{} [{}]", c.name, c.unit);
+        let y_label = format!("{} [{u}]", c.name);
         add(
-            format!("{}-overlay.svg", c.name),
+            format!("{}-overlay", c.name),
             format!("{}: time histories", c.name),
-            Plot::lines(
-                &format!("{} over time", c.name),
-                "t [s]",
-                &y_label,
-                &overlay,
-            ),
-        )?;
+            "t [s]".into(),
+            y_label.clone(),
+            overlay,
+            false,
+            false,
+        );
         let window = (fs.round() as usize).max(1);
         let moving: Vec<Series> = c
             .candidates
@@ -149,23 +288,28 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
             })
             .collect();
         add(
-            format!("{}-moving-rms.svg", c.name),
-            format!("{}: moving RMS error over 1 s (J7/J8)", c.name),
-            Plot::lines(
-                &format!("{}: moving normalized RMS error (1 s)", c.name),
-                "t [s]",
-                "error [%]",
-                &moving,
-            ),
-        )?;
-        let seg = 4096.min(n / 4).max(64);
-        let band = |label: &str, x: &[f64]| {
+            format!("{}-moving-rms", c.name),
+            format!("{}: moving normalized RMS error over 1 s (J7/J8)", c.name),
+            "t [s]".into(),
+            "error [%]".into(),
+            moving,
+            false,
+            false,
+        );
+        // Segments long enough for PSD_RESOLUTION_HZ (welch rounds down to
+        // a power of two and to the record).
+        let seg = ((fs / PSD_RESOLUTION_HZ).ceil() as usize).next_power_of_two();
+        let mut df = fs;
+        let mut band = |label: &str, x: &[f64]| {
             let p = welch(x, x, fs, seg);
-            let keep: Vec<usize> = (0..p.f.len()).filter(|k| p.f[*k] <= r.f_max_hz).collect();
+            if p.f.len() > 1 {
+                df = p.f[1] - p.f[0];
+            }
+            let keep: Vec<usize> = (1..p.f.len()).filter(|i| p.f[*i] <= r.f_max_hz).collect();
             series(
                 label,
-                keep.iter().map(|k| p.f[*k]).collect(),
-                keep.iter().map(|k| p.pxx[*k]).collect(),
+                keep.iter().map(|i| p.f[*i]).collect(),
+                keep.iter().map(|i| p.pxx[*i] * k * k).collect(),
             )
         };
         let mut psd = vec![band(r.reference_label, c.reference)];
@@ -173,90 +317,99 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
             psd.push(band(l, y));
             psd.push(band(&format!("error ({l})"), &residual(c.reference, y)));
         }
-        let psd_label = format!("PSD [{}²/Hz]", c.unit);
         add(
-            format!("{}-psd.svg", c.name),
-            format!("{}: Welch PSDs with the error PSD", c.name),
-            Plot {
-                log_y: true,
-                ..Plot::lines(
-                    &format!("{}: power spectral density", c.name),
-                    "f [Hz]",
-                    &psd_label,
-                    &psd,
-                )
-            },
-        )?;
-        let amp: Vec<f64> = c.reference.iter().map(|v| v.abs()).collect();
-        let by_amp = error_by(&amp, c);
-        let amp_label = format!("|{}| [{}]", c.name, c.unit);
-        let err_label = format!("mean |error| [{}]", c.unit);
+            format!("{}-psd", c.name),
+            format!(
+                "{}: Welch PSDs with the error PSD (Δf = {df:.3} Hz)",
+                c.name
+            ),
+            "f [Hz]".into(),
+            format!("PSD [{u}²/Hz]"),
+            psd,
+            false,
+            true,
+        );
+        let amp: Vec<f64> = c.reference.iter().map(|v| v.abs() * k).collect();
+        let err_label = format!("mean |error| [{u}]");
+        let by = |key: &[f64]| -> Vec<Series> {
+            error_by(key, c)
+                .into_iter()
+                .map(|s| Series {
+                    y: s.y.iter().map(|v| v * k).collect(),
+                    ..s
+                })
+                .collect()
+        };
         add(
-            format!("{}-error-vs-amplitude.svg", c.name),
+            format!("{}-error-vs-amplitude", c.name),
             format!("{}: error against response amplitude", c.name),
-            Plot {
-                markers: true,
-                ..Plot::lines(
-                    &format!("{}: error against amplitude", c.name),
-                    &amp_label,
-                    &err_label,
-                    &by_amp,
-                )
-            },
-        )?;
+            format!("|{}| [{u}]", c.name),
+            err_label.clone(),
+            by(&amp),
+            true,
+            false,
+        );
         if let Some(v) = r.velocity {
             let speed: Vec<f64> = v.iter().map(|x| x.abs()).collect();
-            let by_v = error_by(&speed, c);
             add(
-                format!("{}-error-vs-velocity.svg", c.name),
+                format!("{}-error-vs-velocity", c.name),
                 format!("{}: error against floor-1 speed", c.name),
-                Plot {
-                    markers: true,
-                    ..Plot::lines(
-                        &format!("{}: error against floor-1 speed", c.name),
-                        "|v1| [m/s]",
-                        &err_label,
-                        &by_v,
-                    )
-                },
-            )?;
+                "|v1| [m/s]".into(),
+                err_label,
+                by(&speed),
+                true,
+                false,
+            );
         }
         let scatter: Vec<Series> = c
             .candidates
             .iter()
-            .map(|(l, y)| series(l, c.reference.to_vec(), y.to_vec()))
+            .map(|(l, y)| series(l, scaled(c.reference), scaled(y)))
             .collect();
-        let model_label = format!("model {} [{}]", c.name, c.unit);
-        let meas_label = format!("{} {} [{}]", r.reference_label, c.name, c.unit);
         add(
-            format!("{}-measured-vs-model.svg", c.name),
+            format!("{}-measured-vs-model", c.name),
             format!("{}: model against {}", c.name, r.reference_label),
-            Plot {
-                scatter: true,
-                ..Plot::lines(
-                    &format!("{}: model against {}", c.name, r.reference_label),
-                    &meas_label,
-                    &model_label,
-                    &scatter,
-                )
-            },
-        )?;
+            format!("{} {} [{u}]", r.reference_label, c.name),
+            format!("model {} [{u}]", c.name),
+            scatter,
+            true,
+            false,
+        );
     }
     if !r.damper.is_empty() {
         let dt = 1.0 / fs;
+        let fpeak = r
+            .damper
+            .iter()
+            .map(|(_, _, f)| peak_of(f))
+            .fold(0.0, f64::max);
+        let xpeak = r
+            .damper
+            .iter()
+            .map(|(_, x, _)| peak_of(x))
+            .fold(0.0, f64::max);
+        let (fu, fk) = fit("N", fpeak);
+        let (xu, xk) = fit("m", xpeak);
         let fx: Vec<Series> = r
             .damper
             .iter()
-            .map(|(l, x, f)| series(l, x.iter().map(|v| v * 1e3).collect(), f.to_vec()))
+            .map(|(l, x, f)| {
+                series(
+                    l,
+                    x.iter().map(|v| v * xk).collect(),
+                    f.iter().map(|v| v * fk).collect(),
+                )
+            })
             .collect();
         add(
-            "damper-force-displacement.svg".into(),
-            "damper force against displacement".into(),
-            Plot {
-                scatter: true,
-                ..Plot::lines("damper force–displacement", "xd [mm]", "fd [N]", &fx)
-            },
-        )?;
+            "damper-force-displacement".into(),
+            "damper force against displacement (hysteresis)".into(),
+            format!("xd [{xu}]"),
+            format!("fd [{fu}]"),
+            fx,
+            true,
+            false,
+        );
         let fv: Vec<Series> = r
             .damper
             .iter()
@@ -268,24 +421,198 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
                         (x[b] - x[a]) / ((b - a).max(1) as f64 * dt)
                     })
                     .collect();
-                series(l, v, f.to_vec())
+                series(l, v, f.iter().map(|v| v * fk).collect())
             })
             .collect();
         add(
-            "damper-force-velocity.svg".into(),
+            "damper-force-velocity".into(),
             "damper force against velocity".into(),
-            Plot {
-                scatter: true,
-                ..Plot::lines("damper force–velocity", "ẋd [m/s]", "fd [N]", &fv)
-            },
-        )?;
+            "ẋd [m/s]".into(),
+            format!("fd [{fu}]"),
+            fv,
+            true,
+            false,
+        );
+        // The tracking: the story drift the numerical part asks for (x1,
+        // the damper's story) against the damper displacement measured.
+        if let Some(x1) = r.channels.iter().find(|c| c.name == "x1") {
+            let (l, xd, _) = r.damper[0];
+            let n = xd.len().min(x1.reference.len());
+            let t: Vec<f64> = (0..n).map(|i| r.t0_s + i as f64 / fs).collect();
+            let s = |y: &[f64]| -> Vec<f64> { y[..n].iter().map(|v| v * xk).collect() };
+            add(
+                "tracking".into(),
+                format!("tracking ({l}): desired x1 and measured xd"),
+                "t [s]".into(),
+                format!("displacement [{xu}]"),
+                vec![
+                    series("desired (x1)", t.clone(), s(x1.reference)),
+                    series("measured (xd)", t, s(xd)),
+                ],
+                false,
+                false,
+            );
+            let mut sync = vec![series(l, s(x1.reference), s(xd))];
+            for ((cl, cxd, _), (_, cx1)) in r.damper[1..].iter().zip(&x1.candidates) {
+                let m = cxd.len().min(cx1.len());
+                sync.push(series(
+                    cl,
+                    cx1[..m].iter().map(|v| v * xk).collect(),
+                    cxd[..m].iter().map(|v| v * xk).collect(),
+                ));
+            }
+            add("synchronization".into(), "synchronization subspace: measured against desired (a 45° line is perfect tracking; an ellipse, a delay)".into(), format!("desired x1 [{xu}]"), format!("measured xd [{xu}]"), sync, true, false);
+        }
     }
-    page(dir, r.title, &r.text, &r.table, &plots)?;
-    Ok(plots.len())
+    out
 }
 
-/// Writes `index.html` into `dir`: the title, the lines of `text`, the
-/// preformatted `table` and the plots (file, caption) already written there.
+/// Writes `index.html` into `dir`; returns the plot count.
+pub fn write(dir: &Path, r: &Report) -> Result<usize> {
+    let figs = figures(r);
+    let data = serde_json::Value::Array(figs.iter().map(Figure::json).collect()).to_string();
+    let mut body = String::new();
+    for f in &figs {
+        body.push_str(&format!(
+            "<figure class=\"fig\" id=\"{id}\"><figcaption>{c}</figcaption><canvas width=\"660\" height=\"330\"></canvas>\
+             <div class=\"axes\">x: <span class=\"unit\">{x}</span> · y: <span class=\"unit\">{y}</span> \
+             <button class=\"csv\" type=\"button\">CSV</button></div></figure>\n",
+            id = escape(&f.id),
+            c = escape(&f.caption),
+            x = escape(&f.x_label),
+            y = escape(&f.y_label),
+        ));
+    }
+    // `</` cannot end the data's script element early: JSON has no need of it.
+    let data = data.replace("</", "<\\/");
+    body.push_str(&format!(
+        "<script type=\"application/json\" id=\"figures\">{data}</script>\n<script>{}</script>\n",
+        include_str!("report.js")
+    ));
+    html(dir, r.title, &r.card, &r.text, &r.table, &body)?;
+    Ok(figs.len())
+}
+
+fn card_html(card: &Card) -> String {
+    let mut h = String::from("<section id=\"card\" class=\"card\"><h2>Summary</h2>\n");
+    if !card.compared.is_empty() {
+        h.push_str("<dl>");
+        for (role, what) in &card.compared {
+            h.push_str(&format!(
+                "<dt>{}</dt><dd>{}</dd>",
+                escape(role),
+                escape(what)
+            ));
+        }
+        h.push_str("</dl>\n");
+    }
+    if !card.criteria.is_empty() {
+        h.push_str("<table class=\"criteria\"><tr><th>criterion</th>");
+        for c in &card.columns {
+            h.push_str(&format!("<th>{}</th>", escape(c)));
+        }
+        h.push_str(&format!(
+            "<th>bound [{}]</th><th>result</th></tr>\n",
+            escape(&card.unit)
+        ));
+        for c in &card.criteria {
+            let ok = |v: f64| c.bound.is_none_or(|b| !v.is_finite() || v <= b);
+            h.push_str(&format!("<tr><td>{}</td>", escape(&c.name)));
+            for v in &c.values {
+                let class = match c.bound {
+                    None => "",
+                    Some(_) if !v.is_finite() => "",
+                    Some(_) if ok(*v) => " class=\"pass\"",
+                    Some(_) => " class=\"fail\"",
+                };
+                let text = if v.is_finite() {
+                    format!("{v:.2}")
+                } else {
+                    "–".into()
+                };
+                h.push_str(&format!("<td{class}>{text}</td>"));
+            }
+            let (bound, result) = match c.bound {
+                None => ("–".to_string(), "<td>–</td>".to_string()),
+                Some(b) if c.values.iter().all(|v| ok(*v)) => {
+                    (format!("≤ {b:.2}"), "<td class=\"pass\">pass</td>".into())
+                }
+                Some(b) => (format!("≤ {b:.2}"), "<td class=\"fail\">fail</td>".into()),
+            };
+            h.push_str(&format!("<td>{bound}</td>{result}</tr>\n"));
+        }
+        h.push_str("</table>\n");
+        if !card.bounds_from.is_empty() {
+            h.push_str(&format!(
+                "<p class=\"note\">Bounds: {}</p>\n",
+                escape(&card.bounds_from)
+            ));
+        }
+    }
+    if let Some((verdict, next)) = &card.verdict {
+        h.push_str(&format!(
+            "<p class=\"verdict\">Verdict: <b>{}</b></p><p class=\"next\">Next step: {}</p>\n",
+            escape(verdict),
+            escape(next)
+        ));
+    }
+    h.push_str("</section>\n");
+    h
+}
+
+const STYLE: &str = "body{font-family:sans-serif;max-width:1400px;margin:auto;padding:0 12px;color:#222}\
+h1{font-size:22px}.card{border:1px solid #ccc;border-radius:6px;padding:8px 16px;margin:12px 0;background:#fafafa}\
+.card h2{font-size:17px;margin:6px 0}dl{display:grid;grid-template-columns:max-content 1fr;gap:2px 12px}dt{font-weight:bold}dd{margin:0}\
+table.criteria{border-collapse:collapse;margin:8px 0}table.criteria td,table.criteria th{border:1px solid #ccc;padding:3px 8px;text-align:right}\
+table.criteria td:first-child{text-align:left}.pass{background:#dff2df}.fail{background:#f8d7d7}.note{font-size:12px;color:#555}\
+.grid{display:grid;grid-template-columns:repeat(auto-fill,minmax(660px,1fr));gap:10px}\
+figure.fig,figure.img{margin:0;border:1px solid #ddd;padding:4px}figure canvas{width:100%;height:auto;cursor:crosshair}\
+figure img{width:100%;height:auto}.axes{font-size:12px;color:#555}button.csv{float:right;font-size:11px}\
+details pre{background:#f6f6f6;padding:8px;overflow:auto}";
+
+/// Writes `index.html` into `dir`: the title, the card, the text, the
+/// full table (folded) and `body` (the figures).
+fn html(
+    dir: &Path,
+    title: &str,
+    card: &Card,
+    text: &[String],
+    table: &str,
+    body: &str,
+) -> Result<()> {
+    std::fs::create_dir_all(dir)
+        .map_err(|e| bad_input(format!("--report {}: cannot create: {e}", dir.display())))?;
+    let mut h = format!(
+        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n\
+         <style>{STYLE}</style></head>\n<body><h1>{t}</h1>\n",
+        t = escape(title)
+    );
+    h.push_str(&card_html(card));
+    if !text.is_empty() {
+        h.push_str("<ul>\n");
+        for l in text {
+            h.push_str(&format!("<li>{}</li>\n", escape(l)));
+        }
+        h.push_str("</ul>\n");
+    }
+    if !table.is_empty() {
+        h.push_str(&format!(
+            "<details><summary>All numbers</summary><pre>{}</pre></details>\n",
+            escape(table)
+        ));
+    }
+    h.push_str("<p class=\"note\">Plots: drag to zoom, shift-drag to pan, wheel to zoom in time, double-click to reset; CSV downloads a plot's data.</p>\n");
+    h.push_str("<p id=\"status\">loading</p>\n<div class=\"grid\">\n");
+    h.push_str(body);
+    h.push_str("</div>\n</body></html>\n");
+    std::fs::write(dir.join("index.html"), h)
+        .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
+    Ok(())
+}
+
+/// Writes `index.html` into `dir` for plots drawn as SVG files already
+/// there (file, caption): the title, the lines of `text`, the table and
+/// the images in the grid.
 pub fn page(
     dir: &Path,
     title: &str,
@@ -293,39 +620,21 @@ pub fn page(
     table: &str,
     plots: &[(String, String)],
 ) -> Result<()> {
-    let mut html = format!(
-        "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\"><title>{t}</title>\n\
-         <style>body{{font-family:sans-serif;max-width:1600px;margin:auto}} figure{{display:inline-block;margin:6px}} \
-         img{{width:760px;height:380px;border:1px solid #ddd}} pre{{background:#f6f6f6;padding:8px}}</style></head>\n\
-         <body><h1>{t}</h1>\n",
-        t = escape(title)
-    );
-    if !text.is_empty() {
-        html.push_str("<ul>\n");
-        for l in text {
-            html.push_str(&format!("<li>{}</li>\n", escape(l)));
-        }
-        html.push_str("</ul>\n");
-    }
-    if !table.is_empty() {
-        html.push_str(&format!("<pre>{}</pre>\n", escape(table)));
-    }
+    let mut body = String::new();
     for (file, caption) in plots {
-        html.push_str(&format!(
-            "<figure><img class=\"plot\" src=\"{file}\" alt=\"{c}\"><figcaption>{c}</figcaption></figure>\n",
+        body.push_str(&format!(
+            "<figure class=\"img\"><img class=\"plot\" src=\"{file}\" alt=\"{c}\"><figcaption>{c}</figcaption></figure>\n",
             c = escape(caption)
         ));
     }
     // The page reports whether every plot loaded (the report test reads it).
-    html.push_str(
-        "<p id=\"status\">loading</p>\n<script>\n\
+    body.push_str(
+        "<script>\n\
          function check(){const imgs=[...document.querySelectorAll('img.plot')];\
          if(!imgs.every(i=>i.complete)){setTimeout(check,50);return;}\
          const ok=imgs.filter(i=>i.naturalWidth>0).length;\
          document.getElementById('status').textContent='plots loaded: '+ok+' of '+imgs.length;}\n\
-         window.addEventListener('load',check);\n</script>\n</body></html>\n",
+         window.addEventListener('load',check);\n</script>\n",
     );
-    std::fs::write(dir.join("index.html"), html)
-        .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
-    Ok(())
+    html(dir, title, &Card::default(), text, table, &body)
 }

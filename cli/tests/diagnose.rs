@@ -870,34 +870,21 @@ fn rendered_dom(page: &Path) -> String {
 
 fn check_report(dir: &Path, min_plots: usize) {
     let page = dir.join("index.html");
-    let svgs: Vec<_> = std::fs::read_dir(dir)
-        .unwrap()
-        .filter_map(|e| e.ok())
-        .filter(|e| e.path().extension().is_some_and(|x| x == "svg"))
-        .collect();
+    let html = std::fs::read_to_string(&page).unwrap();
+    let figures = html.matches("<figure class=\"fig\"").count();
     assert!(
-        svgs.len() >= min_plots,
-        "{} plots in {}",
-        svgs.len(),
-        dir.display()
+        figures >= min_plots,
+        "{figures} plots in {}",
+        page.display()
     );
-    for e in &svgs {
-        let text = std::fs::read_to_string(e.path()).unwrap();
-        // Non-trivial: axes, a legend and drawn data.
-        assert!(
-            text.len() > 4000 && (text.contains("<polyline") || text.contains("<circle")),
-            "{} looks empty ({} bytes)",
-            e.path().display(),
-            text.len()
-        );
-    }
     let dom = rendered_dom(&page);
-    let status = format!("plots loaded: {n} of {n}", n = svgs.len());
+    let status = format!("plots drawn: {figures} of {figures}");
     assert!(
         dom.contains(&status),
         "{}: expected '{status}' in the rendered page",
         page.display()
     );
+    assert_eq!(dom.matches("data-drawn=\"1\"").count(), figures);
 }
 
 #[test]
@@ -919,7 +906,10 @@ fn reports_render_and_every_plot_loads_in_chromium() {
     // 6 floor channels × 6 plots each.
     check_report(&rep, 36);
     let html = std::fs::read_to_string(rep.join("index.html")).unwrap();
-    assert!(html.contains("Verdict: time_offset"));
+    assert!(
+        html.contains("Verdict: <b>time_offset</b>"),
+        "no verdict on the card"
+    );
     // compare: the same data against the model's own run, with damper loops.
     let model_run = d.join("model.csv");
     rths(&[

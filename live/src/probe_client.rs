@@ -58,6 +58,8 @@ pub struct TopicSeen {
     /// For a realtime run: when the first message arrived, after the
     /// run's start (its `wall_ns` − `t`) [s].
     pub first_after_start_s: Option<f64>,
+    /// The topic's first message.
+    pub sample: Option<serde_json::Value>,
     #[serde(skip)]
     last_bin: Option<i64>,
 }
@@ -97,6 +99,9 @@ impl Probe {
         }
         let seen = self.topics.entry(topic.to_string()).or_default();
         seen.messages += 1;
+        if seen.sample.is_none() {
+            seen.sample = Some(v.clone());
+        }
         let Some(t) = v.get("t").and_then(serde_json::Value::as_f64) else {
             return;
         };

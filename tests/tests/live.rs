@@ -114,6 +114,45 @@ fn a_client_receives_every_topic_at_the_set_rate_and_cannot_publish() {
         }
     }
     assert!(data >= 6, "{seen}");
+    // The shipped layout plots only what the view serves: each of its
+    // message paths (`/topic.field[i]`) resolves in the topic's messages.
+    let layout: Value = serde_json::from_str(
+        &std::fs::read_to_string(rths_tests::root().join("docs/foxglove/rths-live.json")).unwrap(),
+    )
+    .unwrap();
+    let mut paths = Vec::new();
+    for panel in layout["configById"].as_object().unwrap().values() {
+        for p in panel["paths"].as_array().into_iter().flatten() {
+            paths.push(p["value"].as_str().unwrap().to_string());
+        }
+        for key in ["xAxisPath"] {
+            if let Some(v) = panel[key]["value"].as_str() {
+                paths.push(v.to_string());
+            }
+        }
+        if let Some(t) = panel["topicPath"].as_str() {
+            paths.push(t.to_string());
+        }
+    }
+    assert!(paths.len() >= 10, "{paths:?}");
+    for p in &paths {
+        let (topic, fields) = p.split_once('.').unwrap_or((p, ""));
+        let mut v = topics
+            .get(topic)
+            .unwrap_or_else(|| panic!("layout path {p}: no topic {topic}"))["sample"]
+            .clone();
+        for f in fields.split('.').filter(|f| !f.is_empty()) {
+            let (name, index) = match f.split_once('[') {
+                Some((n, i)) => (n, i.trim_end_matches(']').parse::<usize>().ok()),
+                None => (f, None),
+            };
+            v = v[name].clone();
+            if let Some(i) = index {
+                v = v[i].clone();
+            }
+        }
+        assert!(v.is_number() || v.is_object(), "layout path {p}: {v}");
+    }
     let first = topics["/rths/numerical/response"]["first_after_start_s"]
         .as_f64()
         .unwrap();

@@ -346,6 +346,7 @@ fn vs_shake_table(
         &format!("RTHS run {} vs the virtual shake table", plan.run),
         &table,
         ("shake table", "RTHS"),
+        (&names.0, &names.1),
     )?;
     let index = dir.join("index.html");
     let _ = writeln!(
