@@ -126,6 +126,16 @@ impl FloorCriteria {
     }
 }
 
+/// The bound of each criterion J1…J6 [fraction]: the largest value the
+/// seed's Table 6.1 reports for it over every RTHS run it judged a valid
+/// stand-in for the shake table (El Centro, Kobe and Morgan Hill; POFF,
+/// PON and SA; floors 1–3). A run within them all errs no more than the
+/// seed's own verified runs did.
+pub const TABLE_6_1_BOUNDS: [f64; 6] = [0.5112, 0.2950, 0.4525, 0.2413, 0.1085, 0.0994];
+
+/// The bound of the criteria average (Table 6.1's largest, Kobe PON floor 1).
+pub const TABLE_6_1_AVERAGE_BOUND: f64 = 0.2233;
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -175,13 +185,3 @@ mod tests {
         assert!(c.j[2].is_nan());
     }
 }
-
-/// The bound of each criterion J1…J6 [fraction]: the largest value the
-/// seed's Table 6.1 reports for it over every RTHS run it judged a valid
-/// stand-in for the shake table (El Centro, Kobe and Morgan Hill; POFF,
-/// PON and SA; floors 1–3). A run within them all errs no more than the
-/// seed's own verified runs did.
-pub const TABLE_6_1_BOUNDS: [f64; 6] = [0.5112, 0.2950, 0.4525, 0.2413, 0.1085, 0.0994];
-
-/// The bound of the criteria average (Table 6.1's largest, Kobe PON floor 1).
-pub const TABLE_6_1_AVERAGE_BOUND: f64 = 0.2233;

@@ -95,19 +95,6 @@ pub fn unit(column: &str) -> &'static str {
     }
 }
 
-#[cfg(test)]
-mod unit_tests {
-    #[test]
-    fn each_column_family_has_its_unit() {
-        let u: Vec<&str> = [
-            "t", "ag", "x2", "v1", "a3", "fd", "xd_2", "v_cmd", "v_cmd_2", "q",
-        ]
-        .map(super::unit)
-        .to_vec();
-        assert_eq!(u, ["s", "m/s²", "m", "m/s", "m/s²", "N", "m", "V", "V", ""]);
-    }
-}
-
 impl Sample {
     /// Column names of a run of `floors` floors and `substructures`
     /// physical substructures, in the order of [`Sample::values`]: t, ag,
@@ -211,5 +198,18 @@ impl Sample {
         for i in 0..self.others.len() {
             out.extend_from_slice(&self.others.v[i]);
         }
+    }
+}
+
+#[cfg(test)]
+mod unit_tests {
+    #[test]
+    fn each_column_family_has_its_unit() {
+        let u: Vec<&str> = [
+            "t", "ag", "x2", "v1", "a3", "fd", "xd_2", "v_cmd", "v_cmd_2", "q",
+        ]
+        .map(super::unit)
+        .to_vec();
+        assert_eq!(u, ["s", "m/s²", "m", "m/s", "m/s²", "N", "m", "V", "V", ""]);
     }
 }
