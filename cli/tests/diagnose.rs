@@ -10,6 +10,8 @@
 // The independent generator's 3×3 algebra reads best with indices.
 #![allow(clippy::needless_range_loop)]
 
+mod common;
+
 use std::{
     path::{Path, PathBuf},
     process::{Command, Output},
@@ -852,20 +854,7 @@ fn independent_high_pass_of_another_shape_is_found() {
 
 /// Headless Chromium's DOM after the page's scripts ran.
 fn rendered_dom(page: &Path) -> String {
-    let out = Command::new("chromium")
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--virtual-time-budget=20000",
-            "--dump-dom",
-        ])
-        .arg(format!("file://{}", page.canonicalize().unwrap().display()))
-        .output()
-        .expect("chromium (Debian's package; .ci/run installs it)");
-    String::from_utf8_lossy(&out.stdout).into_owned()
+    String::from_utf8_lossy(&common::chromium(&["--dump-dom"], page).stdout).into_owned()
 }
 
 fn check_report(dir: &Path, min_plots: usize) {

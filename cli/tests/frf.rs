@@ -11,45 +11,18 @@
 // The generator's algebra reads best with indices.
 #![allow(clippy::needless_range_loop)]
 
+mod common;
+
 use std::{
     path::{Path, PathBuf},
-    process::{Command, Output},
+    process::Command,
 };
 
+use common::{root, rths, run, s};
 use serde_json::Value;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
-
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rths"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run rths")
-}
-
-fn rths(args: &[&str]) -> String {
-    let out = run(args);
-    assert!(
-        out.status.success(),
-        "rths {args:?} failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
-
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rths-frf-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
+    common::dir("frf", name)
 }
 
 fn json(p: &Path) -> Value {

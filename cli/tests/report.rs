@@ -4,59 +4,14 @@
 //! (drawn) and every unit label are there; the page fetches nothing, is
 //! ≤ 5 MB, and its PSDs resolve 0.1 Hz.
 
-use std::{
-    path::{Path, PathBuf},
-    process::{Command, Output},
-};
+mod common;
 
-fn root() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("..")
-}
+use std::path::PathBuf;
 
-fn run(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_rths"))
-        .args(args)
-        .current_dir(root())
-        .output()
-        .expect("run rths")
-}
-
-fn rths(args: &[&str]) -> String {
-    let out = run(args);
-    assert!(
-        out.status.success(),
-        "rths {args:?} failed: {}\n{}",
-        String::from_utf8_lossy(&out.stderr),
-        String::from_utf8_lossy(&out.stdout)
-    );
-    String::from_utf8_lossy(&out.stdout).into_owned()
-}
+use common::{chromium, rths, s};
 
 fn dir(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("rths-report-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().unwrap()
-}
-
-fn chromium(args: &[&str], page: &Path) -> Output {
-    Command::new("chromium")
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--no-first-run",
-            "--disable-background-networking",
-            "--virtual-time-budget=20000",
-        ])
-        .args(args)
-        .arg(format!("file://{}", page.canonicalize().unwrap().display()))
-        .output()
-        .expect("chromium (Debian's package; .ci/run installs it)")
+    common::dir("report", name)
 }
 
 #[test]

@@ -88,6 +88,21 @@ pub fn beside_others() -> RwLockReadGuard<'static, ()> {
     HOST.read().unwrap_or_else(PoisonError::into_inner)
 }
 
+/// Runs `openssl args…` in `dir` (certificates for the TLS tests; `.ci/run`
+/// installs it); panics with its stderr when it fails.
+pub fn openssl(dir: &Path, args: &[&str]) {
+    let o = Command::new("openssl")
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("openssl is needed: .ci/run installs it");
+    assert!(
+        o.status.success(),
+        "openssl {args:?}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
 /// A fresh temporary folder for one test.
 pub fn tmp(name: &str) -> PathBuf {
     let d = std::env::temp_dir().join(format!("rths-it-{}-{name}", std::process::id()));

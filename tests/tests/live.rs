@@ -244,18 +244,7 @@ fn over_tls_a_client_that_trusts_the_view_receives_it() {
     let _host = realtime_alone();
     let dir = tmp("live-tls");
     // A site's CA and the view's certificate from it (127.0.0.1).
-    let openssl = |args: &[&str]| {
-        let o = Command::new("openssl")
-            .args(args)
-            .current_dir(&dir)
-            .output()
-            .expect("openssl (.ci/run installs it)");
-        assert!(
-            o.status.success(),
-            "openssl {args:?}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-    };
+    let openssl = |args: &[&str]| rths_tests::openssl(&dir, args);
     let ec = [
         "-newkey",
         "ec",

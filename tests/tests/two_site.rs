@@ -381,18 +381,7 @@ fn realtime_through_a_delaying_lossy_relay_counts_late_and_stale_samples() {
 fn certificates(dir: &Path, names: &[&str]) -> PathBuf {
     let d = dir.join("certs");
     std::fs::create_dir_all(&d).unwrap();
-    let openssl = |args: &[&str]| {
-        let o = Command::new("openssl")
-            .args(args)
-            .current_dir(&d)
-            .output()
-            .expect("openssl is needed: .ci/run installs it");
-        assert!(
-            o.status.success(),
-            "openssl {args:?}: {}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-    };
+    let openssl = |args: &[&str]| rths_tests::openssl(&d, args);
     let ec = [
         "-newkey",
         "ec",
