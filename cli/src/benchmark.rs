@@ -34,6 +34,11 @@ pub struct Args {
     /// Write J1–J9 of the nominal plant and of every trial as JSON.
     #[arg(long)]
     json: Option<PathBuf>,
+    /// Write an HTML report of the nominal run: J1–J9 on a card, the
+    /// tracking with its synchronization subspace plot, the floors against
+    /// the reference structure.
+    #[arg(long)]
+    report: Option<PathBuf>,
 }
 
 #[derive(serde::Deserialize)]
@@ -44,8 +49,8 @@ struct TrackingFile {
 
 /// How one run ended.
 enum Outcome {
-    /// J1–J9 and the RMS of the desired displacement y_n1 [m].
-    Done(Criteria, f64),
+    /// J1–J9.
+    Done(Criteria),
     /// An interlock tripped or the response went non-finite.
     Stopped(String),
 }
@@ -163,10 +168,9 @@ pub fn run(args: &Args) -> Result<()> {
 
     let evaluate = |file: &ModelFile| -> Result<Outcome> {
         Ok(match run_rths(file, &model.structure, &ground)? {
-            Ok(Run { xm, yn }) => Outcome::Done(
-                Criteria::new(&xm, [&yn[0], &yn[1], &yn[2]], xr_refs, dt),
-                rms(&yn[0]),
-            ),
+            Ok(Run { xm, yn }) => {
+                Outcome::Done(Criteria::new(&xm, [&yn[0], &yn[1], &yn[2]], xr_refs, dt))
+            }
             Err(why) => Outcome::Stopped(why),
         })
     };
@@ -185,12 +189,19 @@ pub fn run(args: &Args) -> Result<()> {
         "",
         Criteria::NAMES.map(|n| format!("{n:>6}")).join(" ")
     );
-    let (nominal, rms_y1) = match evaluate(&model.file)? {
-        Outcome::Done(c, r) => (c, r),
-        Outcome::Stopped(why) => {
+    let nominal_run = match run_rths(&model.file, &model.structure, &ground)? {
+        Ok(r) => r,
+        Err(why) => {
             return Err(fault(format!("{path}: the nominal plant stopped: {why}")));
         }
     };
+    let nominal = Criteria::new(
+        &nominal_run.xm,
+        [&nominal_run.yn[0], &nominal_run.yn[1], &nominal_run.yn[2]],
+        xr_refs,
+        dt,
+    );
+    let rms_y1 = rms(&nominal_run.yn[0]);
     println!("{}", row("nominal", &nominal.values()));
     let sigma = model.file.sensors.map_or(0.0, |s| s.displacement_std);
     let floor = 100.0 * sigma / rms_y1;
@@ -223,7 +234,7 @@ pub fn run(args: &Args) -> Result<()> {
             json!({"beta1": p.beta1, "beta2": p.beta2, "a3": p.a3, "k_e": s.stiffness}),
         );
         match evaluate(&file)? {
-            Outcome::Done(c, _) => {
+            Outcome::Done(c) => {
                 println!("{}", row(&format!("trial {seed}"), &c.values()));
                 done.push(c.values());
                 t.extend(criteria_json(&c.values()));
@@ -256,8 +267,16 @@ pub fn run(args: &Args) -> Result<()> {
     }
     out.insert("trials".into(), Value::Array(trials));
     if let Some(p) = &args.json {
-        std::fs::write(p, serde_json::to_string_pretty(&Value::Object(out))?)
+        std::fs::write(p, serde_json::to_string_pretty(&out)?)
             .with_context(|| format!("writing {}", p.display()))?;
+    }
+    if let Some(dir) = &args.report {
+        let worst = out.get("trials_worst").cloned();
+        let plots = report(dir, &path, &nominal_run, &xr, dt, &nominal.values(), worst)?;
+        println!(
+            "report: {} ({plots} plots)",
+            dir.join("index.html").display()
+        );
     }
     if stopped > 0 {
         return Err(fault(format!(
@@ -266,4 +285,119 @@ pub fn run(args: &Args) -> Result<()> {
         )));
     }
     Ok(())
+}
+
+/// The benchmark's report: J1–J9 of the nominal run (and the trials'
+/// worst) on the card, the tracking (x_m against y_n1) over time and in
+/// the synchronization subspace, the tracking error, and each floor
+/// against the reference structure.
+fn report(
+    dir: &std::path::Path,
+    path: &str,
+    run: &Run,
+    xr: &[Vec<f64>; 3],
+    dt: f64,
+    nominal: &[f64; 9],
+    worst: Option<Value>,
+) -> Result<usize> {
+    use crate::report::{Card, Criterion, Figure, fit, series, write_page};
+    let n = run.xm.len().min(run.yn[0].len());
+    let t: Vec<f64> = (0..n).map(|i| i as f64 * dt).collect();
+    let peak = run.yn[0].iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let (u, k) = fit("m", peak);
+    let sc = |y: &[f64]| -> Vec<f64> { y[..n].iter().map(|v| v * k).collect() };
+    let err: Vec<f64> = (0..n).map(|i| (run.xm[i] - run.yn[0][i]) * k).collect();
+    let mut figs = vec![
+        Figure::new(
+            "tracking",
+            "tracking: desired y_n1 and measured x_m",
+            "t [s]",
+            &format!("displacement [{u}]"),
+            vec![
+                series("desired y_n1", t.clone(), sc(&run.yn[0])),
+                series("measured x_m", t.clone(), sc(&run.xm)),
+            ],
+            false,
+        ),
+        Figure::new(
+            "synchronization",
+            "synchronization subspace: measured against desired (a 45° line is perfect tracking; an ellipse, a delay)",
+            &format!("desired y_n1 [{u}]"),
+            &format!("measured x_m [{u}]"),
+            vec![series("nominal", sc(&run.yn[0]), sc(&run.xm))],
+            true,
+        ),
+        Figure::new(
+            "tracking-error",
+            "tracking error x_m − y_n1",
+            "t [s]",
+            &format!("error [{u}]"),
+            vec![series("nominal", t.clone(), err)],
+            false,
+        ),
+    ];
+    for f in 0..3 {
+        figs.push(Figure::new(
+            &format!("floor-{}", f + 1),
+            &format!("floor {}: RTHS against the reference structure", f + 1),
+            "t [s]",
+            &format!("x{} [{u}]", f + 1),
+            vec![
+                series("reference x_r", t.clone(), sc(&xr[f])),
+                series(
+                    "RTHS",
+                    t.clone(),
+                    sc(if f == 0 { &run.xm } else { &run.yn[f] }),
+                ),
+            ],
+            false,
+        ));
+    }
+    let label = |name: &str| match name.strip_suffix("_ms") {
+        Some(j) => format!("{j} [ms]"),
+        None => format!("{name} [%]"),
+    };
+    let worst: Option<Vec<f64>> = worst.map(|w| {
+        Criteria::NAMES
+            .iter()
+            .map(|n| w[n].as_f64().unwrap_or(f64::NAN))
+            .collect()
+    });
+    let criteria = Criteria::NAMES
+        .iter()
+        .enumerate()
+        .map(|(j, name)| Criterion {
+            name: label(name),
+            values: std::iter::once(nominal[j])
+                .chain(worst.as_ref().map(|w| w[j]))
+                .collect(),
+            bound: None,
+        })
+        .collect();
+    let card = Card {
+        compared: vec![
+            ("model".into(), path.into()),
+            (
+                "against".into(),
+                "the reference structure under the same ground motion".into(),
+            ),
+        ],
+        columns: std::iter::once("nominal".to_string())
+            .chain(worst.as_ref().map(|_| "trials worst".to_string()))
+            .collect(),
+        unit: "ms, %".into(),
+        bounds_from:
+            "the benchmark (Silva et al. 2020) sets none: J1–J9 rank controllers against each other"
+                .into(),
+        criteria,
+        verdict: None,
+    };
+    write_page(
+        dir,
+        &format!("rths benchmark: {path}"),
+        &card,
+        &[],
+        "",
+        &figs,
+    )
 }

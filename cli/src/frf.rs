@@ -18,10 +18,7 @@ use rths_validation::frf::{
     table::{ComplexForm, Stated},
 };
 
-use crate::{
-    history,
-    svg::{Plot, Series},
-};
+use crate::{history, svg::Series};
 
 /// How to read a measured FRF file.
 #[derive(clap::Args, Debug, Clone, Default)]
@@ -208,18 +205,18 @@ fn comparison_json(c: &FrfComparison) -> serde_json::Value {
     })
 }
 
-/// Magnitude and phase of every pair: measured against each candidate.
+/// Magnitude and phase of every pair: measured against each candidate,
+/// under `card`.
 fn write_report(
     dir: &Path,
     title: &str,
+    card: &crate::report::Card,
     text: &[String],
     table: &str,
     set: &FrfSet,
     candidates: &[(&str, &[Vec<C64>])],
 ) -> Result<usize> {
-    std::fs::create_dir_all(dir)
-        .map_err(|e| bad_input(format!("--report {}: cannot create: {e}", dir.display())))?;
-    let mut plots = Vec::new();
+    let mut figs = Vec::new();
     for (p, pair) in set.pairs.iter().enumerate() {
         let name = pair.name();
         let unit = match (pair.quantity, pair.reference) {
@@ -239,35 +236,78 @@ fn write_report(
             }));
             s
         };
-        let file_name = name.replace('/', "-per-");
-        for (kind, caption, y_label, series, log_y) in [
-            (
-                "magnitude",
-                format!("{name}: magnitude"),
-                format!("|{name}| [{unit}]"),
+        let id = name.replace('/', "-per-");
+        figs.push(
+            crate::report::Figure::new(
+                &format!("{id}-magnitude"),
+                &format!("{name}: magnitude"),
+                "f [Hz]",
+                &format!("|{name}| [{unit}]"),
                 curves(&|h| h.norm()),
-                true,
-            ),
-            (
-                "phase",
-                format!("{name}: phase"),
-                format!("∠{name} [°]"),
-                curves(&|h| h.arg().to_degrees()),
                 false,
-            ),
-        ] {
-            let file = format!("{file_name}-{kind}.svg");
-            let plot = Plot {
-                log_y,
-                ..Plot::lines(&caption, "f [Hz]", &y_label, &series)
-            };
-            std::fs::write(dir.join(&file), crate::svg::render(&plot))
-                .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
-            plots.push((file, caption));
-        }
+            )
+            .log_y(),
+        );
+        figs.push(crate::report::Figure::new(
+            &format!("{id}-phase"),
+            &format!("{name}: phase"),
+            "f [Hz]",
+            &format!("∠{name} [°]"),
+            curves(&|h| h.arg().to_degrees()),
+            false,
+        ));
     }
-    crate::report::page(dir, title, text, table, &plots)?;
-    Ok(plots.len())
+    crate::report::write_page(dir, title, card, text, table, &figs)
+}
+
+/// The card of an FRF comparison: the files, the band and its error (in
+/// dB, against `bound` when there is one), each mode's measured and model
+/// frequency.
+fn card(
+    compared: [(&str, &Path); 2],
+    c: &FrfComparison,
+    bound: Option<f64>,
+    verdict: Option<(String, String)>,
+) -> crate::report::Card {
+    use crate::report::Criterion;
+    let mut criteria = vec![Criterion {
+        name: "band RMS log-magnitude error [dB]".into(),
+        values: vec![c.band_rms_log_error_db],
+        bound,
+    }];
+    for (i, m) in c.modes.iter().enumerate() {
+        criteria.push(Criterion {
+            name: format!(
+                "mode {}: measured {:.3} Hz, model [Hz]",
+                i + 1,
+                m.measured_hz
+            ),
+            values: vec![m.model_hz.unwrap_or(f64::NAN)],
+            bound: None,
+        });
+    }
+    crate::report::Card {
+        compared: compared
+            .iter()
+            .map(|(r, p)| (r.to_string(), p.display().to_string()))
+            .chain([(
+                "band".to_string(),
+                format!(
+                    "{:.2}–{:.2} Hz, {} lines",
+                    c.band_hz.0, c.band_hz.1, c.lines
+                ),
+            )])
+            .collect(),
+        columns: vec!["value".into()],
+        unit: "dB".into(),
+        bounds_from: if bound.is_some() {
+            "1.5 × the data's own scatter (its noise floor), the error a right model leaves".into()
+        } else {
+            String::new()
+        },
+        criteria,
+        verdict,
+    }
 }
 
 fn si(q: Quantity) -> &'static str {
@@ -315,6 +355,12 @@ pub fn compare(
                 reference.display(),
                 candidate.display()
             ),
+            &card(
+                [("measured", reference), ("model", candidate)],
+                &c,
+                None,
+                None,
+            ),
             &[],
             &table,
             &set,
@@ -326,6 +372,17 @@ pub fn compare(
         ));
     }
     Ok(())
+}
+
+/// The next step after a verdict (the report's card).
+fn next_step(verdict: &str) -> String {
+    if verdict == "none" {
+        "none: the model explains the FRFs to within their own scatter; try a wider band or another test before adding an effect".into()
+    } else {
+        format!(
+            "add {verdict}: rerun with --apply NEW.toml to write the model with it, then diagnose again on NEW.toml until the verdict is none"
+        )
+    }
 }
 
 /// What `rths diagnose` on FRFs writes besides the print.
@@ -374,6 +431,12 @@ pub fn diagnose(
                 "rths diagnose: {} against {}",
                 measured.display(),
                 model.display()
+            ),
+            &card(
+                [("measured", measured), ("model", model)],
+                d.best.as_ref().unwrap_or(&d.nominal),
+                Some(1.5 * d.noise_floor),
+                Some((d.verdict.clone(), next_step(&d.verdict))),
             ),
             &d.explanation,
             &table,

@@ -84,7 +84,7 @@ fn escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
-fn series(label: &str, x: Vec<f64>, y: Vec<f64>) -> Series {
+pub fn series(label: &str, x: Vec<f64>, y: Vec<f64>) -> Series {
     Series {
         label: label.to_string(),
         x,
@@ -197,7 +197,7 @@ fn strided(x: &[f64], y: &[f64], max: usize) -> (Vec<f64>, Vec<f64>) {
 }
 
 /// One interactive plot: its data in display units.
-struct Figure {
+pub struct Figure {
     id: String,
     caption: String,
     x_label: String,
@@ -208,6 +208,35 @@ struct Figure {
 }
 
 impl Figure {
+    /// The same on a logarithmic y axis (magnitudes, PSDs).
+    pub fn log_y(self) -> Self {
+        Self {
+            log_y: true,
+            ..self
+        }
+    }
+
+    /// Lines (or points, with `scatter`) of `series` on linear axes; the
+    /// labels carry their units (`t [s]`).
+    pub fn new(
+        id: &str,
+        caption: &str,
+        x_label: &str,
+        y_label: &str,
+        series: Vec<Series>,
+        scatter: bool,
+    ) -> Self {
+        Self {
+            id: id.into(),
+            caption: caption.into(),
+            x_label: x_label.into(),
+            y_label: y_label.into(),
+            series,
+            scatter,
+            log_y: false,
+        }
+    }
+
     fn json(&self) -> serde_json::Value {
         let series: Vec<serde_json::Value> = self
             .series
@@ -469,10 +498,22 @@ fn figures(r: &Report) -> Vec<Figure> {
 
 /// Writes `index.html` into `dir`; returns the plot count.
 pub fn write(dir: &Path, r: &Report) -> Result<usize> {
-    let figs = figures(r);
+    write_page(dir, r.title, &r.card, &r.text, &r.table, &figures(r))
+}
+
+/// Writes `index.html` into `dir`: the title, the card, the text, the
+/// table and the interactive `figs`; returns the plot count.
+pub fn write_page(
+    dir: &Path,
+    title: &str,
+    card: &Card,
+    text: &[String],
+    table: &str,
+    figs: &[Figure],
+) -> Result<usize> {
     let data = serde_json::Value::Array(figs.iter().map(Figure::json).collect()).to_string();
     let mut body = String::new();
-    for f in &figs {
+    for f in figs {
         body.push_str(&format!(
             "<figure class=\"fig\" id=\"{id}\"><figcaption>{c}</figcaption><canvas width=\"660\" height=\"330\"></canvas>\
              <div class=\"axes\">x: <span class=\"unit\">{x}</span> · y: <span class=\"unit\">{y}</span> \
@@ -489,7 +530,7 @@ pub fn write(dir: &Path, r: &Report) -> Result<usize> {
         "<script type=\"application/json\" id=\"figures\">{data}</script>\n<script>{}</script>\n",
         include_str!("report.js")
     ));
-    html(dir, r.title, &r.card, &r.text, &r.table, &body)?;
+    html(dir, title, card, text, table, &body)?;
     Ok(figs.len())
 }
 
@@ -608,33 +649,4 @@ fn html(
     std::fs::write(dir.join("index.html"), h)
         .map_err(|e| bad_input(format!("--report {}: {e}", dir.display())))?;
     Ok(())
-}
-
-/// Writes `index.html` into `dir` for plots drawn as SVG files already
-/// there (file, caption): the title, the lines of `text`, the table and
-/// the images in the grid.
-pub fn page(
-    dir: &Path,
-    title: &str,
-    text: &[String],
-    table: &str,
-    plots: &[(String, String)],
-) -> Result<()> {
-    let mut body = String::new();
-    for (file, caption) in plots {
-        body.push_str(&format!(
-            "<figure class=\"img\"><img class=\"plot\" src=\"{file}\" alt=\"{c}\"><figcaption>{c}</figcaption></figure>\n",
-            c = escape(caption)
-        ));
-    }
-    // The page reports whether every plot loaded (the report test reads it).
-    body.push_str(
-        "<script>\n\
-         function check(){const imgs=[...document.querySelectorAll('img.plot')];\
-         if(!imgs.every(i=>i.complete)){setTimeout(check,50);return;}\
-         const ok=imgs.filter(i=>i.naturalWidth>0).length;\
-         document.getElementById('status').textContent='plots loaded: '+ok+' of '+imgs.length;}\n\
-         window.addEventListener('load',check);\n</script>\n",
-    );
-    html(dir, title, &Card::default(), text, table, &body)
 }

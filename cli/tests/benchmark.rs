@@ -127,3 +127,50 @@ fn the_inverse_with_feedback_tracks_to_the_noise_floor_on_nominal_and_perturbed_
         }
     }
 }
+
+/// The benchmark's report: J1–J9 of the nominal run on the card, as the
+/// JSON has them, and the tracking, synchronization and floor plots drawn
+/// in headless Chromium.
+#[test]
+fn the_benchmark_report_has_its_criteria_and_tracking_plots() {
+    let dir = std::env::temp_dir().join(format!("rths-benchmark-{}-report", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let d = dir.display().to_string();
+    let v = values(&benchmark(1, &["--report", &d]));
+    let page = dir.join("index.html");
+    let html = std::fs::read_to_string(&page).unwrap();
+    for id in [
+        "tracking",
+        "synchronization",
+        "tracking-error",
+        "floor-1",
+        "floor-2",
+        "floor-3",
+    ] {
+        assert!(html.contains(&format!("id=\"{id}\"")), "no {id} plot");
+    }
+    // J2 on the card is the JSON's, to the card's two decimals.
+    assert!(html.contains("<td>J2 [%]</td>"), "no J2 row");
+    assert!(
+        html.contains(&format!("<td>{:.2}</td>", v[1])),
+        "J2 {:.2} not on the card",
+        v[1]
+    );
+    assert!(html.contains("<td>J1 [ms]</td>"));
+    let o = Command::new("chromium")
+        .args([
+            "--headless",
+            "--no-sandbox",
+            "--disable-gpu",
+            "--virtual-time-budget=20000",
+            "--dump-dom",
+        ])
+        .arg(format!("file://{}", page.canonicalize().unwrap().display()))
+        .output()
+        .expect("chromium (Debian's package; .ci/run installs it)");
+    let dom = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        dom.contains("plots drawn: 6 of 6"),
+        "the plots were not drawn"
+    );
+}

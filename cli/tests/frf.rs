@@ -549,8 +549,12 @@ fn compare_reports_the_modes_and_both_complex_forms_agree() {
         assert!((zm / zo - 1.0).abs() < 0.03, "{m}");
     }
     let html = std::fs::read_to_string(d.join("report/index.html")).unwrap();
+    assert!(
+        html.contains("band RMS log-magnitude error [dB]"),
+        "no card"
+    );
     assert_eq!(
-        html.matches("<img class=\"plot\"").count(),
+        html.matches("<figure class=\"fig\"").count(),
         6,
         "magnitude and phase of 3 pairs"
     );
