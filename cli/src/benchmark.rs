@@ -336,19 +336,15 @@ fn report(
             false,
         ),
     ];
-    for f in 0..3 {
+    for (f, (reference, rths)) in xr.iter().zip([&run.xm, &run.yn[1], &run.yn[2]]).enumerate() {
         figs.push(Figure::new(
             &format!("floor-{}", f + 1),
             &format!("floor {}: RTHS against the reference structure", f + 1),
             "t [s]",
             &format!("x{} [{u}]", f + 1),
             vec![
-                series("reference x_r", t.clone(), sc(&xr[f])),
-                series(
-                    "RTHS",
-                    t.clone(),
-                    sc(if f == 0 { &run.xm } else { &run.yn[f] }),
-                ),
+                series("reference x_r", t.clone(), sc(reference)),
+                series("RTHS", t.clone(), sc(rths)),
             ],
             false,
         ));

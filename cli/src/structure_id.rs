@@ -23,10 +23,7 @@ use rths_validation::{
     },
 };
 
-use crate::{
-    diagnose::measured,
-    svg::{self, Series},
-};
+use crate::{diagnose::measured, svg::Series};
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum MethodArg {
@@ -417,13 +414,11 @@ pub fn identify(args: &IdentifyArgs) -> Result<()> {
 
 /// The report: each measured FRF's magnitude and phase against the
 /// models' (the seed's Fig. 3.8–3.9), the mode shapes (Fig. 3.10) and the
-/// stabilization diagram. [`write`] makes the folder.
+/// stabilization diagram, under a card of the identified modes against
+/// each model's.
 fn report(dir: &Path, id: &Identification, models: &[(&str, &Structure)]) -> Result<usize> {
-    let mut html = String::from(
-        "<!doctype html><meta charset=utf-8><title>rths identify structure</title>\
-         <h1>Structure identification</h1>",
-    );
-    let mut count = 0;
+    use crate::report::Figure;
+    let mut figs = Vec::new();
     let df = id.frfs[0][0].df_hz;
     let top = id.modes.last().map_or(40.0, |m| {
         (m.frequency_hz * 1.5).min(df * id.frfs[0][0].h.len() as f64)
@@ -471,25 +466,26 @@ fn report(dir: &Path, id: &Identification, models: &[(&str, &Structure)]) -> Res
                     .collect()
             };
             let (magnitude, phase) = (series(|h| h.norm()), series(|h| h.arg().to_degrees()));
-            let plots = [
-                (
-                    format!("frf-{}-{}.svg", j + 1, i + 1),
-                    svg::render(&svg::Plot {
-                        log_y: true,
-                        ..svg::Plot::lines(&title, "f [Hz]", "|H|", &magnitude)
-                    }),
-                ),
-                (
-                    format!("phase-{}-{}.svg", j + 1, i + 1),
-                    svg::render(&svg::Plot::lines(&title, "f [Hz]", "phase [°]", &phase)),
-                ),
-            ];
-            let _ = write!(html, "<h2>{title}</h2>");
-            for (file, svg) in plots {
-                write(&dir.join(&file), &svg, "--report")?;
-                let _ = write!(html, "<img src=\"{file}\">");
-                count += 1;
-            }
+            let id = format!("{}-{}", j + 1, i + 1);
+            figs.push(
+                Figure::new(
+                    &format!("frf-{id}"),
+                    &format!("{title}: magnitude"),
+                    "f [Hz]",
+                    &format!("|{title}|"),
+                    magnitude,
+                    false,
+                )
+                .log_y(),
+            );
+            figs.push(Figure::new(
+                &format!("phase-{id}"),
+                &format!("{title}: phase"),
+                "f [Hz]",
+                "phase [°]",
+                phase,
+                false,
+            ));
         }
     }
     // The mode shapes (Fig. 3.10): identified (Eq. 3.16) against the
@@ -523,13 +519,14 @@ fn report(dir: &Path, id: &Identification, models: &[(&str, &Structure)]) -> Res
             });
         }
     }
-    let svg = svg::render(&svg::Plot {
-        markers: true,
-        ..svg::Plot::lines("Mode shapes", "floor", "shape", &shapes)
-    });
-    write(&dir.join("shapes.svg"), &svg, "--report")?;
-    let _ = write!(html, "<h2>Mode shapes</h2><img src=\"shapes.svg\">");
-    count += 1;
+    figs.push(Figure::new(
+        "shapes",
+        "mode shapes (Fig. 3.10): identified against the analytical structure's",
+        "floor",
+        "shape (largest 1)",
+        shapes,
+        false,
+    ));
     let (mut stable, mut unstable) = (
         Series {
             label: "stable".into(),
@@ -549,18 +546,78 @@ fn report(dir: &Path, id: &Identification, models: &[(&str, &Structure)]) -> Res
             target.y.push(*order as f64);
         }
     }
-    let series = [stable, unstable];
-    let svg = svg::render(&svg::Plot {
-        scatter: true,
-        ..svg::Plot::lines("Stabilization diagram", "f [Hz]", "model order", &series)
-    });
-    write(&dir.join("stabilization.svg"), &svg, "--report")?;
-    let _ = write!(
-        html,
-        "<h2>Stabilization</h2><img src=\"stabilization.svg\">"
-    );
-    write(&dir.join("index.html"), &html, "--report")?;
-    Ok(count + 1)
+    figs.push(Figure::new(
+        "stabilization",
+        "stabilization diagram",
+        "f [Hz]",
+        "model order",
+        vec![stable, unstable],
+        true,
+    ));
+    crate::report::write_page(
+        dir,
+        "rths identify structure",
+        &modes_card(id, models),
+        &[],
+        "",
+        &figs,
+    )
+}
+
+/// The card: each identified mode's frequency and damping beside each
+/// model's undamped frequency.
+fn modes_card(id: &Identification, models: &[(&str, &Structure)]) -> crate::report::Card {
+    use crate::report::Criterion;
+    let model_hz: Vec<Vec<f64>> = models
+        .iter()
+        .map(|(_, s)| {
+            rths_models::structure::normal_modes(&s.m, &s.k)
+                .map(|m| {
+                    m.iter()
+                        .map(|(w2, _)| w2.sqrt() / std::f64::consts::TAU)
+                        .collect()
+                })
+                .unwrap_or_default()
+        })
+        .collect();
+    let mut criteria = Vec::new();
+    for (i, m) in id.modes.iter().enumerate() {
+        criteria.push(Criterion {
+            name: format!("mode {} frequency [Hz]", i + 1),
+            values: std::iter::once(m.frequency_hz)
+                .chain(
+                    model_hz
+                        .iter()
+                        .map(|f| f.get(i).copied().unwrap_or(f64::NAN)),
+                )
+                .collect(),
+            bound: None,
+        });
+        criteria.push(Criterion {
+            name: format!("mode {} damping [%]", i + 1),
+            values: std::iter::once(100.0 * m.damping)
+                .chain(models.iter().map(|_| f64::NAN))
+                .collect(),
+            bound: None,
+        });
+    }
+    crate::report::Card {
+        compared: vec![(
+            "identified".into(),
+            format!(
+                "{} modes from {} response channels",
+                id.modes.len(),
+                id.frfs.len()
+            ),
+        )],
+        columns: std::iter::once("identified".to_string())
+            .chain(models.iter().map(|(l, _)| l.to_string()))
+            .collect(),
+        unit: "Hz, %".into(),
+        bounds_from: String::new(),
+        criteria,
+        verdict: None,
+    }
 }
 
 /// Mode shapes from a CSV: one mode per row, one column per DOF.

@@ -1,4 +1,5 @@
-//! SVG plots for reports and the history view (plotters, SVG backend).
+//! SVG plots for `rths history --plot` (plotters, SVG backend); the HTML
+//! reports draw theirs in the page (`report.rs`).
 
 use plotters::prelude::*;
 

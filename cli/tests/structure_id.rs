@@ -246,8 +246,14 @@ fn hammer_tests_of_a_known_truth_give_its_modes_frfs_and_response() {
     assert!(e_mck < 0.5 * e_ck, "MCK {e_mck:.2} dB vs CK {e_ck:.2} dB");
     assert!(e_mck < 2.0, "MCK {e_mck:.2} dB");
     // The report has every FRF and the stabilization diagram.
-    assert!(dir.join("report/frf-3-3.svg").exists());
-    assert!(dir.join("report/stabilization.svg").exists());
+    let html = std::fs::read_to_string(dir.join("report/index.html")).unwrap();
+    for id in ["frf-3-3", "phase-3-3", "shapes", "stabilization"] {
+        assert!(html.contains(&format!("id=\"{id}\"")), "no {id} plot");
+    }
+    assert!(
+        html.contains("mode 1 frequency [Hz]"),
+        "no modes on the card"
+    );
 
     let mck_model = model_with(&dir, "mck-model.toml", &mck_file);
     let err = el_centro_error(&dir, &truth_model, &mck_model, "hammer");
