@@ -661,6 +661,41 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
             &["l-malformed.toml"],
         ),
         case(
+            "launch: --live not an address",
+            &["launch", "launch/all-simulated.toml", "--live", "localhost"],
+            &["--live localhost", "host:port"],
+        ),
+        case(
+            "launch: [live] rate",
+            &[
+                "launch",
+                &launch(&d, "l-live", "all-simulated", |t| {
+                    format!("live = {{ rate_hz = 0.0 }}\n{t}")
+                }),
+            ],
+            &["live.rate_hz", "positive"],
+        ),
+        case(
+            "launch: [live] cert without key",
+            &[
+                "launch",
+                &launch(&d, "l-live-tls", "all-simulated", |t| {
+                    format!("live = {{ cert = \"live.pem\" }}\n{t}")
+                }),
+            ],
+            &["l-live-tls.toml", "cert and key"],
+        ),
+        case(
+            "live probe: not a WebSocket address",
+            &["live", "probe", "http://127.0.0.1:8765"],
+            &["http://127.0.0.1:8765", "ws://"],
+        ),
+        case(
+            "log export: MAT to standard output",
+            &["log", "export", &mcap, "--format", "mat"],
+            &["--format mat", "--out"],
+        ),
+        case(
             "launch: unknown mode",
             &[
                 "launch",

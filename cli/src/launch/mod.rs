@@ -216,7 +216,13 @@ fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<Pa
             }
         }
         if let Some(a) = &args.live {
-            t.insert("addr".into(), a.trim_start_matches("ws://").into());
+            let a = a.trim_start_matches("ws://");
+            if a.parse::<std::net::SocketAddr>().is_err() {
+                return Err(bad_input(format!(
+                    "--live {a}: expected host:port with an IP address (127.0.0.1:8765)"
+                )));
+            }
+            t.insert("addr".into(), a.into());
             t.insert("enabled".into(), true.into());
         }
         if args.no_live {
