@@ -113,9 +113,6 @@ pub fn run(cmd: &Command) -> Result<()> {
             format,
             out,
         } => {
-            let (bytes, source) = load(mcap)?;
-            let log = read(&bytes, &source)?;
-            let table = table(&log, &source)?;
             let by_name = out
                 .as_ref()
                 .is_some_and(|p| p.extension().is_some_and(|e| e.eq_ignore_ascii_case("mat")));
@@ -125,6 +122,14 @@ pub fn run(cmd: &Command) -> Result<()> {
                 (None, false) if by_name => Format::Mat,
                 (None, false) => Format::Csv,
             };
+            if format == Format::Mat && out.is_none() {
+                return Err(bad_input(
+                    "--format mat writes a binary file: give it --out FILE.mat",
+                ));
+            }
+            let (bytes, source) = load(mcap)?;
+            let log = read(&bytes, &source)?;
+            let table = table(&log, &source)?;
             let bytes = match format {
                 Format::Csv => {
                     let names: Vec<&str> = table.names.iter().map(String::as_str).collect();
@@ -136,11 +141,6 @@ pub fn run(cmd: &Command) -> Result<()> {
                     w.finish()?
                 }
                 Format::Mat => {
-                    if out.is_none() {
-                        return Err(bad_input(
-                            "--format mat writes a binary file: give it --out FILE.mat",
-                        ));
-                    }
                     mat::write(Vec::new(), &table, &export_metadata(&log, &table, &source))
                         .map_err(bad_input)?
                 }

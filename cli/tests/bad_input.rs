@@ -559,7 +559,7 @@ fn every_bad_input_exits_2_naming_the_file_or_field() {
                 "--out",
                 &d.join("x.txt").display().to_string(),
             ],
-            &["--out", ".csv or .mcap"],
+            &["--out", ".csv, .mcap or .mat"],
         )
         .no_output(&d.join("x.txt")),
         // Measurement tables.

@@ -175,9 +175,9 @@ fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
     }
 }
 
-/// A realtime rate no host of this class holds (200 kHz, 5 µs a tick;
+/// A realtime rate no host of this class holds (1 MHz, 1 µs a tick;
 /// one process per site at SCHED_FIFO when permitted; a quiet host was
-/// seen to hold 50 kHz for 4 s): the nodes fall behind their ticks, and the
+/// seen to hold 50 kHz for 4 s, and once 200 kHz for 1 s): the nodes fall behind their ticks, and the
 /// first to end a step more than `max_lag_s` (0.1 s here) after its
 /// deadline stops the run, exit 3, naming the overrun, or an interlock of
 /// `[limits]` (velocity or stroke) does first: a loop that far behind runs
@@ -195,7 +195,7 @@ fn killing_or_stopping_a_site_process_aborts_the_run_safely() {
 fn a_realtime_rate_the_host_cannot_hold_stops_on_the_overrun() {
     let _host = realtime_alone();
     let dir = tmp("overrun");
-    let launch = by_site_realtime(&dir, 200_000.0, 1.0);
+    let launch = by_site_realtime(&dir, 1_000_000.0, 1.0);
     let text = std::fs::read_to_string(&launch).unwrap();
     assert!(text.contains("max_lag_s = 0.5 "), "{text}");
     std::fs::write(

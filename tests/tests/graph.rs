@@ -434,9 +434,22 @@ fn realtime_priority_puts_the_loop_in_sched_fifo_and_leaves_the_logger_out() {
     // the nodes' own, which wait for the loop to return them) but the
     // logger's, one priority below the loop's (network_priority by
     // default), so a sample arriving mid-tick waits for the tick's steps.
+    // The live view's threads (its runtime's and its feed) are the
+    // logger's: normal policy, its nice, any CPU.
+    let live: Vec<_> = seen
+        .iter()
+        .filter(|(n, ..)| n.starts_with("rths-live"))
+        .collect();
+    assert!(!live.is_empty(), "no live view threads: {seen:?}");
+    assert!(
+        live.iter().all(
+            |(_, p, prio, nice, c)| (*p, *prio, *nice, c.as_str()) == (0, 0, 10, cpus.as_str())
+        ),
+        "the live view runs as the logger does: {seen:?}"
+    );
     let others: Vec<_> = seen
         .iter()
-        .filter(|(n, ..)| !n.starts_with("logger") && n != "loop")
+        .filter(|(n, ..)| !n.starts_with("logger") && !n.starts_with("rths-live") && n != "loop")
         .collect();
     assert!(
         others.iter().any(|(n, ..)| n.ends_with("-status")) && others.len() > 5,

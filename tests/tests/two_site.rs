@@ -644,9 +644,15 @@ fn realtime_compensator_absorbs_the_loop_delay_between_sites() {
         println!("lead {lead}: {detail}");
         // "desired A steps old … + force B steps old …": each crossing is
         // 3 ms = 3 steps plus the pacing and processing.
+        // After "loop delay:": a stall's resync note before it also says
+        // "desired" ("1 stall of the desired motion resynced …").
+        let delay = detail
+            .split("loop delay: ")
+            .nth(1)
+            .unwrap_or_else(|| panic!("no loop delay reported: {detail}"));
         let steps = |w: &str| -> u64 {
-            let i = detail.find(w).unwrap() + w.len();
-            detail[i..]
+            let i = delay.find(w).unwrap() + w.len();
+            delay[i..]
                 .split_whitespace()
                 .next()
                 .unwrap()

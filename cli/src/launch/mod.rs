@@ -388,6 +388,18 @@ pub fn run(args: &Args) -> Result<()> {
         plan.rate_hz(),
         plan.launch.file.mode
     );
+    let live = &plan.launch.file.live;
+    let serves = plan
+        .launch
+        .node(LOGGER)
+        .is_some_and(|n| n.site == plan.site);
+    if live.enabled && serves {
+        let scheme = if live.cert.is_some() { "wss" } else { "ws" };
+        eprintln!(
+            "live view: {scheme}://{} for Foxglove (layout docs/foxglove/rths-live.json; --no-live: off)",
+            live.addr
+        );
+    }
     let fault_reason = coord.supervise(&plan, &mut children);
     let elapsed = started.elapsed();
     let host_steal = steal_before
