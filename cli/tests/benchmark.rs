@@ -4,6 +4,8 @@
 //! plant with PI feedback tracks to the sensor-noise floor, on the nominal
 //! plant and on perturbed ones.
 
+mod common;
+
 use std::{path::PathBuf, process::Command};
 
 use serde_json::Value;
@@ -157,17 +159,7 @@ fn the_benchmark_report_has_its_criteria_and_tracking_plots() {
         v[1]
     );
     assert!(html.contains("<td>J1 [ms]</td>"));
-    let o = Command::new("chromium")
-        .args([
-            "--headless",
-            "--no-sandbox",
-            "--disable-gpu",
-            "--virtual-time-budget=20000",
-            "--dump-dom",
-        ])
-        .arg(format!("file://{}", page.canonicalize().unwrap().display()))
-        .output()
-        .expect("chromium (Debian's package; .ci/run installs it)");
+    let o = common::chromium(&["--dump-dom"], &page);
     let dom = String::from_utf8_lossy(&o.stdout);
     assert!(
         dom.contains("plots drawn: 6 of 6"),
