@@ -41,6 +41,12 @@ pub(super) fn run(args: &Args, launch: &Launch) -> Result<()> {
         if let Some(m) = args.mode {
             c.args(["--mode", m.name()]);
         }
+        if let Some(a) = &args.live {
+            c.args(["--live", a]);
+        }
+        if args.no_live {
+            c.arg("--no-live");
+        }
         if let Some(d) = args.duration {
             c.args(["--duration", &d.to_string()]);
         }
