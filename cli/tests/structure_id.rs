@@ -418,6 +418,22 @@ fn hammer_runs_one_file_per_contact_point_identify_as_one_file() {
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap()
     };
     let one = identify(&[&all], "one");
+    // The same test as a DAQ's MATLAB export (scipy's savemat, compressed
+    // as MATLAB's -v7): the same modes, value for value.
+    let mat = dir.join("all.mat");
+    let script = format!(
+        "import numpy as np, scipy.io as sio; c = np.genfromtxt({:?}, delimiter=',', names=True); \
+         sio.savemat({:?}, {{n: c[n] for n in c.dtype.names}}, do_compression=True)",
+        p(&all),
+        p(&mat)
+    );
+    let o = std::process::Command::new("python3")
+        .args(["-c", &script])
+        .output()
+        .expect("python3 with numpy and scipy (.ci/run installs them)");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let from_mat = identify(&[&mat], "mat");
+    assert_eq!(from_mat["modes"], one["modes"], "the MAT-file's modes");
     let three = identify(
         &files.iter().map(PathBuf::as_path).collect::<Vec<_>>(),
         "three",
