@@ -77,8 +77,8 @@ impl ServerListener for Listener {
 /// blocking. Dropping it stops the server.
 pub struct LiveView {
     tx: Option<SyncSender<Item>>,
-    /// Per run-log key: its live topic, whether its schema went, and the
-    /// last 1/rate bin a message of it was forwarded in.
+    /// Per run-log key: its live topic and the last 1/rate bin a message
+    /// of it was forwarded in.
     topics: HashMap<String, (String, i64)>,
     rate_hz: f64,
     counts: Arc<Counts>,
@@ -164,31 +164,34 @@ impl LiveView {
     /// Offers the message of run-log key `key` at sample time `t` [s]
     /// (`None`: an event, always forwarded — statuses, run control). A
     /// sample is forwarded if it is its topic's first in its 1/rate bin;
-    /// `encode` (schema name, JSON schema, JSON message) is called only
-    /// then, so the decimated ones cost nothing.
+    /// `encode` is called only then, so the decimated ones cost nothing. It
+    /// returns the JSON message and, when asked (`true`: the topic's first
+    /// message), the schema name and JSON schema.
     pub fn offer(
         &mut self,
         key: &str,
         t: Option<f64>,
         log_ns: u64,
-        encode: impl FnOnce() -> (String, String, Vec<u8>),
+        encode: impl FnOnce(bool) -> (Vec<u8>, Option<(String, String)>),
     ) {
         self.counts.offered.fetch_add(1, Ordering::Relaxed);
         let bin = t.map_or(i64::MIN, |t| (t * self.rate_hz + 1e-6).floor() as i64);
-        let first = !self.topics.contains_key(key);
-        let entry = self
-            .topics
-            .entry(key.to_string())
-            .or_insert_with(|| (live_topic(key), i64::MIN));
-        if t.is_some() && !first && bin <= entry.1 {
-            return;
-        }
-        entry.1 = bin;
+        let first = match self.topics.get_mut(key) {
+            Some(last) if t.is_some() && bin <= last.1 => return,
+            Some(last) => {
+                last.1 = bin;
+                false
+            }
+            None => {
+                self.topics.insert(key.to_string(), (live_topic(key), bin));
+                true
+            }
+        };
         let Some(tx) = &self.tx else { return };
-        let (name, schema, json) = encode();
+        let (json, schema) = encode(first);
         let item = Item {
-            topic: entry.0.clone(),
-            schema: first.then_some((name, schema)),
+            topic: self.topics[key].0.clone(),
+            schema,
             json,
             log_ns,
         };

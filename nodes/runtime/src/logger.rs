@@ -73,13 +73,14 @@ fn accept(
 }
 
 /// Offers `env` on `key` to the live view, if there is one: encoded as the
-/// run log encodes it, only when the view keeps it.
+/// run log encodes it, only when the view keeps it, its schema only with
+/// its topic's first message.
 fn show(live: &mut Option<LiveView>, key: &str, t: Option<f64>, log_ns: u64, env: &Envelope) {
     if let Some(v) = live {
-        v.offer(key, t, log_ns, || {
+        v.offer(key, t, log_ns, |with_schema| {
             let obj = runlog::to_json(env);
-            let (title, schema) = runlog::writer::channel_schema(key, &obj);
-            (title, schema, serde_json::to_vec(&obj).unwrap_or_default())
+            let schema = with_schema.then(|| runlog::writer::channel_schema(key, &obj));
+            (serde_json::to_vec(&obj).unwrap_or_default(), schema)
         });
     }
 }
