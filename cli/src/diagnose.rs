@@ -54,9 +54,8 @@ pub struct Args {
 /// A measurement table as the diagnosis reads it.
 pub fn measured(path: &Path) -> Result<Measured> {
     let table = read_table(path)?;
-    let t = table.column("t").unwrap_or_default();
     // read_table made the axis uniform (fitted if it was rounded).
-    let fs = (t.len() - 1) as f64 / (t[t.len() - 1] - t[0]);
+    let fs = table.rate_hz().unwrap_or(f64::NAN);
     let channels: BTreeMap<String, Vec<f64>> = table
         .names
         .iter()

@@ -172,11 +172,6 @@ pub fn run(cmd: &Command) -> Result<()> {
 /// A run log's metadata for its MAT export: the run, its source file and
 /// the rate of its table.
 fn export_metadata(log: &RunLog, table: &Table, source: &str) -> Vec<(String, mat::Meta)> {
-    let t = table.column("t").unwrap_or_default();
-    let fs = match t {
-        [first, .., last] => (t.len() - 1) as f64 / (last - first),
-        _ => f64::NAN,
-    };
     let mut fields = std::collections::BTreeMap::new();
     if let Some(run) = (log.channels.keys().next()).and_then(|k| k.split('/').nth(1)) {
         fields.insert("run".to_string(), run.to_string());
@@ -186,5 +181,5 @@ fn export_metadata(log: &RunLog, table: &Table, source: &str) -> Vec<(String, ma
         "exported_by".into(),
         concat!("rths ", env!("CARGO_PKG_VERSION")).into(),
     );
-    mat::metadata(&table.names, fs, &fields)
+    mat::metadata(&table.names, table.rate_hz().unwrap_or(f64::NAN), &fields)
 }

@@ -31,6 +31,14 @@ impl Table {
     pub fn rows(&self) -> usize {
         self.columns.first().map_or(0, Vec::len)
     }
+    /// The rate of a uniform `t` column [Hz], from its ends; `None` without
+    /// one of two rows or more.
+    pub fn rate_hz(&self) -> Option<f64> {
+        match self.column("t")? {
+            t @ [first, .., last] => Some((t.len() - 1) as f64 / (last - first)),
+            _ => None,
+        }
+    }
 }
 
 /// Streams rows to CSV with a header line.
