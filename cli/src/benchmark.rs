@@ -300,11 +300,10 @@ fn report(
     nominal: &[f64; 9],
     worst: Option<Value>,
 ) -> Result<usize> {
-    use crate::report::{Card, Criterion, Figure, fit, series, write_page};
+    use crate::report::{Card, Criterion, Figure, fit, peak_of, series, write_page};
     let n = run.xm.len().min(run.yn[0].len());
     let t: Vec<f64> = (0..n).map(|i| i as f64 * dt).collect();
-    let peak = run.yn[0].iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let (u, k) = fit("m", peak);
+    let (u, k) = fit("m", peak_of(&run.yn[0]));
     let sc = |y: &[f64]| -> Vec<f64> { y[..n].iter().map(|v| v * k).collect() };
     let err: Vec<f64> = (0..n).map(|i| (run.xm[i] - run.yn[0][i]) * k).collect();
     let mut figs = vec![

@@ -121,17 +121,13 @@ fn card(d: &Diagnosis, args: &Args) -> crate::report::Card {
             bound,
         });
     }
-    let next = if d.verdict == "none" {
+    let next = crate::report::next_step(
+        &d.verdict,
         format!(
             "none: the model explains the data to within its own scatter ({:.3} %); try another record or a wider band before adding an effect",
             d.noise_floor
-        )
-    } else {
-        format!(
-            "add {v}: rerun with --apply NEW.toml to write the model with it, then diagnose again on NEW.toml until the verdict is none",
-            v = d.verdict
-        )
-    };
+        ),
+    );
     crate::report::Card {
         compared: vec![
             ("measured".into(), args.measured.display().to_string()),
@@ -143,8 +139,7 @@ fn card(d: &Diagnosis, args: &Args) -> crate::report::Card {
         ],
         columns: vec!["value".into()],
         unit: "%".into(),
-        bounds_from:
-            "1.5 × the data's own scatter (its noise floor), the error a right model leaves".into(),
+        bounds_from: crate::report::NOISE_FLOOR_BOUND.into(),
         criteria,
         verdict: Some((d.verdict.clone(), next)),
     }

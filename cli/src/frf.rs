@@ -301,7 +301,7 @@ fn card(
         columns: vec!["value".into()],
         unit: "dB".into(),
         bounds_from: if bound.is_some() {
-            "1.5 × the data's own scatter (its noise floor), the error a right model leaves".into()
+            crate::report::NOISE_FLOOR_BOUND.into()
         } else {
             String::new()
         },
@@ -374,17 +374,6 @@ pub fn compare(
     Ok(())
 }
 
-/// The next step after a verdict (the report's card).
-fn next_step(verdict: &str) -> String {
-    if verdict == "none" {
-        "none: the model explains the FRFs to within their own scatter; try a wider band or another test before adding an effect".into()
-    } else {
-        format!(
-            "add {verdict}: rerun with --apply NEW.toml to write the model with it, then diagnose again on NEW.toml until the verdict is none"
-        )
-    }
-}
-
 /// What `rths diagnose` on FRFs writes besides the print.
 pub struct DiagnoseOutputs<'a> {
     pub json: Option<&'a Path>,
@@ -436,7 +425,13 @@ pub fn diagnose(
                 [("measured", measured), ("model", model)],
                 d.best.as_ref().unwrap_or(&d.nominal),
                 Some(1.5 * d.noise_floor),
-                Some((d.verdict.clone(), next_step(&d.verdict))),
+                Some((
+                    d.verdict.clone(),
+                    crate::report::next_step(
+                        &d.verdict,
+                        "none: the model explains the FRFs to within their own scatter; try a wider band or another test before adding an effect".into(),
+                    ),
+                )),
             ),
             &d.explanation,
             &table,

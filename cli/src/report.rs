@@ -56,6 +56,22 @@ pub struct Card {
     pub verdict: Option<(String, String)>,
 }
 
+/// The bound of a diagnosis's error on its card.
+pub const NOISE_FLOOR_BOUND: &str =
+    "1.5 × the data's own scatter (its noise floor), the error a right model leaves";
+
+/// The next step after a diagnosis's `verdict`: add the effect and diagnose
+/// again, or (`none`) why nothing is to be added.
+pub fn next_step(verdict: &str, none: String) -> String {
+    if verdict == "none" {
+        none
+    } else {
+        format!(
+            "add {verdict}: rerun with --apply NEW.toml to write the model with it, then diagnose again on NEW.toml until the verdict is none"
+        )
+    }
+}
+
 /// What a report shows.
 pub struct Report<'a> {
     pub title: &'a str,
@@ -149,7 +165,8 @@ pub fn fit(unit: &str, peak: f64) -> (String, f64) {
     }
 }
 
-fn peak_of(x: &[f64]) -> f64 {
+/// Largest |value| (what a unit must fit, [`fit`]).
+pub fn peak_of(x: &[f64]) -> f64 {
     x.iter().fold(0.0f64, |m, v| m.max(v.abs()))
 }
 
@@ -269,23 +286,6 @@ const PSD_RESOLUTION_HZ: f64 = 0.1;
 fn figures(r: &Report) -> Vec<Figure> {
     let fs = r.fs_hz;
     let mut out = Vec::new();
-    let mut add = |id: String,
-                   caption: String,
-                   x_label: String,
-                   y_label: String,
-                   series: Vec<Series>,
-                   scatter: bool,
-                   log_y: bool| {
-        out.push(Figure {
-            id,
-            caption,
-            x_label,
-            y_label,
-            series,
-            scatter,
-            log_y,
-        });
-    };
     for c in &r.channels {
         let n = c.reference.len();
         let t: Vec<f64> = (0..n).map(|i| r.t0_s + i as f64 / fs).collect();
@@ -298,15 +298,14 @@ fn figures(r: &Report) -> Vec<Figure> {
                 .map(|(l, y)| series(l, t.clone(), scaled(y))),
         );
         let y_label = format!("{} [{u}]", c.name);
-        add(
-            format!("{}-overlay", c.name),
-            format!("{}: time histories", c.name),
-            "t [s]".into(),
-            y_label.clone(),
+        out.push(Figure::new(
+            &format!("{}-overlay", c.name),
+            &format!("{}: time histories", c.name),
+            "t [s]",
+            &y_label,
             overlay,
             false,
-            false,
-        );
+        ));
         let window = (fs.round() as usize).max(1);
         let moving: Vec<Series> = c
             .candidates
@@ -316,15 +315,14 @@ fn figures(r: &Report) -> Vec<Figure> {
                 series(l, t.clone(), m.iter().map(|v| 100.0 * v).collect())
             })
             .collect();
-        add(
-            format!("{}-moving-rms", c.name),
-            format!("{}: moving normalized RMS error over 1 s (J7/J8)", c.name),
-            "t [s]".into(),
-            "error [%]".into(),
+        out.push(Figure::new(
+            &format!("{}-moving-rms", c.name),
+            &format!("{}: moving normalized RMS error over 1 s (J7/J8)", c.name),
+            "t [s]",
+            "error [%]",
             moving,
             false,
-            false,
-        );
+        ));
         // Segments long enough for PSD_RESOLUTION_HZ (welch rounds down to
         // a power of two and to the record).
         let seg = ((fs / PSD_RESOLUTION_HZ).ceil() as usize).next_power_of_two();
@@ -346,17 +344,19 @@ fn figures(r: &Report) -> Vec<Figure> {
             psd.push(band(l, y));
             psd.push(band(&format!("error ({l})"), &residual(c.reference, y)));
         }
-        add(
-            format!("{}-psd", c.name),
-            format!(
-                "{}: Welch PSDs with the error PSD (Δf = {df:.3} Hz)",
-                c.name
-            ),
-            "f [Hz]".into(),
-            format!("PSD [{u}²/Hz]"),
-            psd,
-            false,
-            true,
+        out.push(
+            Figure::new(
+                &format!("{}-psd", c.name),
+                &format!(
+                    "{}: Welch PSDs with the error PSD (Δf = {df:.3} Hz)",
+                    c.name
+                ),
+                "f [Hz]",
+                &format!("PSD [{u}²/Hz]"),
+                psd,
+                false,
+            )
+            .log_y(),
         );
         let amp: Vec<f64> = c.reference.iter().map(|v| v.abs() * k).collect();
         let err_label = format!("mean |error| [{u}]");
@@ -369,41 +369,38 @@ fn figures(r: &Report) -> Vec<Figure> {
                 })
                 .collect()
         };
-        add(
-            format!("{}-error-vs-amplitude", c.name),
-            format!("{}: error against response amplitude", c.name),
-            format!("|{}| [{u}]", c.name),
-            err_label.clone(),
+        out.push(Figure::new(
+            &format!("{}-error-vs-amplitude", c.name),
+            &format!("{}: error against response amplitude", c.name),
+            &format!("|{}| [{u}]", c.name),
+            &err_label,
             by(&amp),
             true,
-            false,
-        );
+        ));
         if let Some(v) = r.velocity {
             let speed: Vec<f64> = v.iter().map(|x| x.abs()).collect();
-            add(
-                format!("{}-error-vs-velocity", c.name),
-                format!("{}: error against floor-1 speed", c.name),
-                "|v1| [m/s]".into(),
-                err_label,
+            out.push(Figure::new(
+                &format!("{}-error-vs-velocity", c.name),
+                &format!("{}: error against floor-1 speed", c.name),
+                "|v1| [m/s]",
+                &err_label,
                 by(&speed),
                 true,
-                false,
-            );
+            ));
         }
         let scatter: Vec<Series> = c
             .candidates
             .iter()
             .map(|(l, y)| series(l, scaled(c.reference), scaled(y)))
             .collect();
-        add(
-            format!("{}-measured-vs-model", c.name),
-            format!("{}: model against {}", c.name, r.reference_label),
-            format!("{} {} [{u}]", r.reference_label, c.name),
-            format!("model {} [{u}]", c.name),
+        out.push(Figure::new(
+            &format!("{}-measured-vs-model", c.name),
+            &format!("{}: model against {}", c.name, r.reference_label),
+            &format!("{} {} [{u}]", r.reference_label, c.name),
+            &format!("model {} [{u}]", c.name),
             scatter,
             true,
-            false,
-        );
+        ));
     }
     if !r.damper.is_empty() {
         let dt = 1.0 / fs;
@@ -430,15 +427,14 @@ fn figures(r: &Report) -> Vec<Figure> {
                 )
             })
             .collect();
-        add(
-            "damper-force-displacement".into(),
-            "damper force against displacement (hysteresis)".into(),
-            format!("xd [{xu}]"),
-            format!("fd [{fu}]"),
+        out.push(Figure::new(
+            "damper-force-displacement",
+            "damper force against displacement (hysteresis)",
+            &format!("xd [{xu}]"),
+            &format!("fd [{fu}]"),
             fx,
             true,
-            false,
-        );
+        ));
         let fv: Vec<Series> = r
             .damper
             .iter()
@@ -453,15 +449,14 @@ fn figures(r: &Report) -> Vec<Figure> {
                 series(l, v, f.iter().map(|v| v * fk).collect())
             })
             .collect();
-        add(
-            "damper-force-velocity".into(),
-            "damper force against velocity".into(),
-            "ẋd [m/s]".into(),
-            format!("fd [{fu}]"),
+        out.push(Figure::new(
+            "damper-force-velocity",
+            "damper force against velocity",
+            "ẋd [m/s]",
+            &format!("fd [{fu}]"),
             fv,
             true,
-            false,
-        );
+        ));
         // The tracking: the story drift the numerical part asks for (x1,
         // the damper's story) against the damper displacement measured.
         if let Some(x1) = r.channels.iter().find(|c| c.name == "x1") {
@@ -469,18 +464,17 @@ fn figures(r: &Report) -> Vec<Figure> {
             let n = xd.len().min(x1.reference.len());
             let t: Vec<f64> = (0..n).map(|i| r.t0_s + i as f64 / fs).collect();
             let s = |y: &[f64]| -> Vec<f64> { y[..n].iter().map(|v| v * xk).collect() };
-            add(
-                "tracking".into(),
-                format!("tracking ({l}): desired x1 and measured xd"),
-                "t [s]".into(),
-                format!("displacement [{xu}]"),
+            out.push(Figure::new(
+                "tracking",
+                &format!("tracking ({l}): desired x1 and measured xd"),
+                "t [s]",
+                &format!("displacement [{xu}]"),
                 vec![
                     series("desired (x1)", t.clone(), s(x1.reference)),
                     series("measured (xd)", t, s(xd)),
                 ],
                 false,
-                false,
-            );
+            ));
             let mut sync = vec![series(l, s(x1.reference), s(xd))];
             for ((cl, cxd, _), (_, cx1)) in r.damper[1..].iter().zip(&x1.candidates) {
                 let m = cxd.len().min(cx1.len());
@@ -490,7 +484,7 @@ fn figures(r: &Report) -> Vec<Figure> {
                     cxd[..m].iter().map(|v| v * xk).collect(),
                 ));
             }
-            add("synchronization".into(), "synchronization subspace: measured against desired (a 45° line is perfect tracking; an ellipse, a delay)".into(), format!("desired x1 [{xu}]"), format!("measured xd [{xu}]"), sync, true, false);
+            out.push(Figure::new("synchronization", "synchronization subspace: measured against desired (a 45° line is perfect tracking; an ellipse, a delay)", &format!("desired x1 [{xu}]"), &format!("measured xd [{xu}]"), sync, true));
         }
     }
     out

@@ -132,6 +132,14 @@ pub struct Live {
     pub key: Option<String>,
 }
 
+impl Live {
+    /// A listening address: `IP:port`.
+    pub fn parse_addr(addr: &str) -> Result<std::net::SocketAddr, String> {
+        addr.parse()
+            .map_err(|_| "expected host:port with an IP address (127.0.0.1:8765)".into())
+    }
+}
+
 impl Default for Live {
     fn default() -> Self {
         Self {

@@ -112,11 +112,8 @@ impl Launch {
             }
         }
         let live = &f.live;
-        if live.addr.parse::<std::net::SocketAddr>().is_err() {
-            return Err(format!(
-                "live.addr = {:?}: expected host:port with an IP address (127.0.0.1:8765)",
-                live.addr
-            ));
+        if let Err(e) = super::Live::parse_addr(&live.addr) {
+            return Err(format!("live.addr = {:?}: {e}", live.addr));
         }
         if !(live.rate_hz.is_finite() && live.rate_hz > 0.0) {
             return Err(format!(

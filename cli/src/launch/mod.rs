@@ -217,11 +217,8 @@ fn effective_launch(l: &Launch, args: &Args, out: &Path, run: &str) -> Result<Pa
         }
         if let Some(a) = &args.live {
             let a = a.trim_start_matches("ws://");
-            if a.parse::<std::net::SocketAddr>().is_err() {
-                return Err(bad_input(format!(
-                    "--live {a}: expected host:port with an IP address (127.0.0.1:8765)"
-                )));
-            }
+            rths_app::launch::Live::parse_addr(a)
+                .map_err(|e| bad_input(format!("--live {a}: {e}")))?;
             t.insert("addr".into(), a.into());
             t.insert("enabled".into(), true.into());
         }
